@@ -1,0 +1,1 @@
+"""One module per sub-command of the ``contacthandover`` CLI (see `contacthandover.cli`)."""
