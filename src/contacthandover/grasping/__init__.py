@@ -1,0 +1,1 @@
+"""Grasp prediction (Contact-GraspNet), contact clustering, occlusion and re-ranking."""
