@@ -165,8 +165,11 @@ def _parse_ycb_urdf(urdf: Path) -> tuple[Path, tuple, float | None]:
             rpy = [float(v) for v in origin.group(2).split()]
             T[:3, :3] = Rotation.from_euler("xyz", rpy).as_matrix()
     mass = re.search(r'<mass value="([^"]+)"', text)
-    return (urdf.parent / mesh.group(1), tuple(map(tuple, T.tolist())),
-            float(mass.group(1)) if mass else None)
+    return (
+        urdf.parent / mesh.group(1),
+        tuple(map(tuple, T.tolist())),
+        float(mass.group(1)) if mass else None,
+    )
 
 
 def resolve_object(name: str) -> ObjectAsset:
@@ -179,8 +182,9 @@ def resolve_object(name: str) -> ObjectAsset:
         raise UnknownObjectError(f"object '{raw}' is unavailable: {CONTACTDB_UNAVAILABLE[name]}")
     if name in CONTACTDB_STAND_INS:
         asset = resolve_object(CONTACTDB_STAND_INS[name])
-        return ObjectAsset(name, asset.source, asset.mesh_path, asset.urdf_path,
-                           asset.T_link_mesh, asset.mass_kg)
+        return ObjectAsset(
+            name, asset.source, asset.mesh_path, asset.urdf_path, asset.T_link_mesh, asset.mass_kg
+        )
     if name.startswith("ycb:"):
         short = name[4:]
         index = _ycb_index(root)

@@ -35,8 +35,9 @@ class GridFrame:
         """(R, R, R, 3) voxel centres in the parent frame, metres."""
         r = np.arange(self.resolution)
         ijk = np.stack(np.meshgrid(r, r, r, indexing="ij"), axis=-1).reshape(-1, 3)
-        return self.indices_to_points(ijk).reshape(self.resolution, self.resolution,
-                                                   self.resolution, 3)
+        return self.indices_to_points(ijk).reshape(
+            self.resolution, self.resolution, self.resolution, 3
+        )
 
     def indices_to_points(self, ijk: np.ndarray) -> np.ndarray:
         """(N, 3) int voxel indices -> (N, 3) voxel centres in the parent frame, metres."""
@@ -59,8 +60,9 @@ class GridFrame:
         return GridFrame(T_new_frame @ self.T_frame_grid, self.voxel_size_m, self.resolution)
 
 
-def frame_cube(points: np.ndarray, resolution: int = RESOLUTION,
-               pad_voxels: int = PAD_VOXELS) -> GridFrame:
+def frame_cube(
+    points: np.ndarray, resolution: int = RESOLUTION, pad_voxels: int = PAD_VOXELS
+) -> GridFrame:
     """Frame a cube grid around (N, 3) points (metres) by the module's framing rule.
 
     The grid axes are those of the points' frame; the returned ``T_frame_grid`` is a pure

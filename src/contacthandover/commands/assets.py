@@ -7,8 +7,9 @@ from pathlib import Path
 NAME = "assets"
 
 
-def main(check: bool = True, download: bool = False, mirror: str | None = None,
-         dest: Path | None = None) -> int:
+def main(
+    check: bool = True, download: bool = False, mirror: str | None = None, dest: Path | None = None
+) -> int:
     """List every asset the package needs and whether it is found; or download them.
 
     Args:

@@ -26,8 +26,12 @@ class Grasps:
 
     def subset(self, index: np.ndarray) -> Grasps:
         """The grasps at `index` (bool mask or integer indices), in that order."""
-        return Grasps(self.T_world_grasp[index], self.scores[index], self.widths_m[index],
-                      self.contact_points_world[index])
+        return Grasps(
+            self.T_world_grasp[index],
+            self.scores[index],
+            self.widths_m[index],
+            self.contact_points_world[index],
+        )
 
     def filter(self, min_score: float = 0.23) -> Grasps:
         """The grasps with S >= `min_score`, in their original order."""
