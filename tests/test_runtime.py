@@ -8,9 +8,9 @@ from contacthandover.runtime import seed_everything
 
 def test_same_seed_same_numbers():
     a = seed_everything(3)
-    x = (a.random(3), np.random.rand(), torch.rand(2))
+    x = (a.random(3), np.random.rand(), torch.rand(2))  # noqa: NPY002
     b = seed_everything(3)
-    y = (b.random(3), np.random.rand(), torch.rand(2))
+    y = (b.random(3), np.random.rand(), torch.rand(2))  # noqa: NPY002
     assert np.array_equal(x[0], y[0]) and x[1] == y[1] and torch.equal(x[2], y[2])
     c = seed_everything(4)
     assert not np.array_equal(c.random(3), x[0])

@@ -19,7 +19,7 @@ def seed_everything(seed: int) -> np.random.Generator:
         raise InputError(f"seed must be an integer, got {seed!r}")
     seed = int(seed)
     random.seed(seed)
-    np.random.seed(seed % (2**32))
+    np.random.seed(seed % (2**32))  # noqa: NPY002 - seeding the legacy global RNG is the point
     os.environ.setdefault("PYTHONHASHSEED", str(seed))
     try:
         import torch
