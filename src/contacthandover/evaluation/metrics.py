@@ -1,0 +1,322 @@
+"""Handover metrics on the realised handover state: visibility, reachability, success.
+
+Pure functions of arrays: the simulator renders the receiver's eye view and passes it in
+with the ground-truth contact voxels (as world points), the gripper's closing volumes and
+sample points of the gripper; nothing here touches a physics client.
+
+Definitions (ContactHandover, Wang et al. 2024, Sec. V):
+
+- **Visibility** of one participant map: the fraction of its contact voxels that the
+  receiver sees. A voxel centre is *seen* when (1) it projects inside the eye camera's
+  image, in front of the camera; (2) some pixel within ``window_px`` of its projection shows
+  the object (segmentation == the object's body id, so a robot link or the table in front
+  of it hides it) at a rendered depth within the tolerance of the point's depth (so another
+  part of the object in front of it hides it too); and (3) it is not inside any closing
+  volume of the gripper (the space between the fingers counts as covered by the hand).
+- **Reachability** of one participant map: the fraction of contact voxels with
+  ``d1 < l_arm`` and ``d2 < d2_gripper``, where d1 is the distance to the receiver's
+  shoulder, l_arm the arm length, d2 the horizontal distance to the receiver's body axis
+  and d2_gripper the smallest such distance over the gripper's points. The body axis is
+  the vertical line through the human model's base (``T_world_base``'s origin), the centre
+  line of the standing figure; "horizontal" means in the world xy plane (z is up).
+- Per episode: the median visibility and the median reachability over the object's
+  participant maps; **success** when both exceed 0.5.
+
+Depth tolerance: a contact voxel's centre lies inside the object, up to half a voxel
+diagonal (0.87 voxel) behind the true surface, and further along the view ray on surfaces
+seen at a slant; the rendered depth also changes from pixel to pixel on a slanted surface
+(one pixel spans depth/focal metres, about 2 mm at 0.8 m for a 400 px focal length, times
+the slope), which matters because neighbouring pixels are searched. The depth buffer's own
+quantisation is negligible (micrometres at these ranges). ``VisibilityConfig`` therefore
+accepts a depth mismatch of ``depth_tol_voxels * voxel_size_m + depth_tol_abs_m +
+depth_tol_rel * depth``: with the defaults (1.5 voxels, 2 mm, 0.5 %) and a 3.4 mm voxel
+seen from 0.8 m, about 11 mm, still much thinner than the gap between two surfaces of an
+object that could hide one another (a mug's far wall is over 5 cm behind its near wall).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from contacthandover.camera_model import RGBDView
+from contacthandover.errors import InputError
+from contacthandover.human_model import HumanModel
+from contacthandover.voxelgrid import GridFrame
+
+SUCCESS_THRESHOLD = 0.5
+
+
+@dataclass(frozen=True)
+class VisibilityConfig:
+    """Tolerances of the visibility test (see the module docstring for their reasoning).
+
+    ``window_px``: a point counts as seen if any pixel within this many pixels (Chebyshev
+    radius) of its projection matches; 1 absorbs the sub-voxel offset of voxel centres at
+    silhouettes without letting a point see round an occluder wider than 3 pixels.
+    """
+
+    depth_tol_voxels: float = 1.5
+    depth_tol_abs_m: float = 0.002
+    depth_tol_rel: float = 0.005
+    window_px: int = 1
+
+
+@dataclass(frozen=True)
+class OrientedBox:
+    """A box ``T_world_box`` (4x4, world <- box, box centred on its origin) with
+    ``half_extents_m`` (3,) along the box's own x, y, z axes."""
+
+    T_world_box: np.ndarray
+    half_extents_m: np.ndarray
+
+    def contains(self, points_world: np.ndarray) -> np.ndarray:
+        """(N,) bool: which of the (N, 3) world points lie inside the box (boundary inside)."""
+        T = np.asarray(self.T_world_box, float)
+        local = (np.asarray(points_world, float) - T[:3, 3]) @ T[:3, :3]
+        return np.all(np.abs(local) <= np.asarray(self.half_extents_m, float), axis=1)
+
+
+def as_box(box) -> OrientedBox:
+    """An `OrientedBox` from an `OrientedBox`, any object with ``T_world_box`` and
+    ``half_extents_m`` attributes (e.g. the gripper module's closing volume), or a
+    ``(T_world_box, half_extents_m)`` pair."""
+    if isinstance(box, OrientedBox):
+        return box
+    if hasattr(box, "T_world_box") and hasattr(box, "half_extents_m"):
+        T, half = box.T_world_box, box.half_extents_m
+    else:
+        try:
+            T, half = box
+        except (TypeError, ValueError) as exc:
+            raise InputError(
+                f"a closing volume must be an OrientedBox or (T_world_box, half_extents_m), "
+                f"got {type(box).__name__}"
+            ) from exc
+    T = np.asarray(T, float)
+    half = np.asarray(half, float).reshape(-1)
+    if T.shape != (4, 4) or half.shape != (3,) or not np.all(np.isfinite(T)):
+        raise InputError(
+            f"closing volume needs a finite 4x4 T_world_box and 3 half extents, got shapes "
+            f"{T.shape} and {half.shape}"
+        )
+    if np.any(half < 0):
+        raise InputError(f"closing volume half extents must be >= 0, got {half.tolist()}")
+    return OrientedBox(T, half)
+
+
+def _check_points(points_world: np.ndarray, what: str = "contact points") -> np.ndarray:
+    points = np.asarray(points_world, float)
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise InputError(f"{what} must have shape (N, 3), got {points.shape}")
+    if not np.all(np.isfinite(points)):
+        raise InputError(f"{what} contain NaN or inf")
+    return points
+
+
+def contact_points_world(
+    labels: np.ndarray,
+    grid_obj: GridFrame,
+    T_world_obj: np.ndarray,
+    surface: np.ndarray | None = None,
+) -> np.ndarray:
+    """World positions (M, 3) of one participant map's contact voxels.
+
+    ``labels`` (R, R, R): the map, 1 on contact voxels; ``grid_obj``: where that grid sits in
+    the object (mesh) frame; ``T_world_obj``: the object's realised pose at handover;
+    ``surface`` (R, R, R) bool, optional: restrict to these voxels (the surface).
+    """
+    labels = np.asarray(labels)
+    r = grid_obj.resolution
+    if labels.shape != (r, r, r):
+        raise InputError(f"participant map shape {labels.shape} != grid ({r}, {r}, {r})")
+    mask = labels == 1
+    if surface is not None:
+        mask &= np.asarray(surface, bool)
+    ijk = np.argwhere(mask)
+    points_obj = grid_obj.indices_to_points(ijk)
+    T = np.asarray(T_world_obj, float)
+    return points_obj @ T[:3, :3].T + T[:3, 3]
+
+
+def inside_any_box(points_world: np.ndarray, boxes: Iterable) -> np.ndarray:
+    """(N,) bool: which (N, 3) world points lie inside at least one of the boxes."""
+    points = _check_points(points_world, "points")
+    inside = np.zeros(len(points), bool)
+    for box in boxes:
+        inside |= as_box(box).contains(points)
+    return inside
+
+
+def visible_mask(
+    points_world: np.ndarray,
+    view: RGBDView,
+    object_body_id: int,
+    voxel_size_m: float,
+    closing_boxes: Sequence = (),
+    config: VisibilityConfig = VisibilityConfig(),
+) -> np.ndarray:
+    """(N,) bool: which (N, 3) world contact points the eye camera of ``view`` sees.
+
+    ``view.depth_m`` (H, W) metres along the optical axis (inf for no hit),
+    ``view.segmentation`` (H, W) body ids; ``object_body_id``: the held object's id;
+    ``voxel_size_m``: edge of the map's voxels; ``closing_boxes``: the gripper's closing
+    volumes (anything `as_box` accepts). The criteria are in the module docstring.
+    """
+    points = _check_points(points_world)
+    if not voxel_size_m > 0:
+        raise InputError(f"voxel_size_m must be > 0, got {voxel_size_m}")
+    cam = view.camera
+    depth = np.asarray(view.depth_m, float)
+    seg = np.asarray(view.segmentation)
+    if depth.shape != (cam.height, cam.width) or seg.shape != depth.shape:
+        raise InputError(
+            f"depth {depth.shape} / segmentation {seg.shape} do not match the camera's "
+            f"{cam.height}x{cam.width} image"
+        )
+    n = len(points)
+    seen = np.zeros(n, bool)
+    if n == 0:
+        return seen
+    uv, z = cam.project(points)
+    u0 = np.floor(uv[:, 0])
+    v0 = np.floor(uv[:, 1])
+    ok = (z > 0) & np.isfinite(u0) & np.isfinite(v0)
+    ok &= (u0 >= 0) & (u0 < cam.width) & (v0 >= 0) & (v0 < cam.height)
+    idx = np.nonzero(ok)[0]
+    u0 = u0[idx].astype(np.int64)
+    v0 = v0[idx].astype(np.int64)
+    zi = z[idx]
+    tol = (
+        config.depth_tol_voxels * voxel_size_m + config.depth_tol_abs_m + config.depth_tol_rel * zi
+    )
+    hit = np.zeros(len(idx), bool)
+    w = int(config.window_px)
+    for dv in range(-w, w + 1):
+        for du in range(-w, w + 1):
+            uu, vv = u0 + du, v0 + dv
+            inb = (uu >= 0) & (uu < cam.width) & (vv >= 0) & (vv < cam.height)
+            uu, vv = np.clip(uu, 0, cam.width - 1), np.clip(vv, 0, cam.height - 1)
+            d = depth[vv, uu]
+            match = inb & (seg[vv, uu] == object_body_id) & np.isfinite(d)
+            match &= np.abs(d - zi) <= tol
+            hit |= match
+    seen[idx] = hit
+    if len(closing_boxes):
+        seen &= ~inside_any_box(points, closing_boxes)
+    return seen
+
+
+def reachable_mask(
+    points_world: np.ndarray,
+    shoulder_world: np.ndarray,
+    arm_length_m: float,
+    body_axis_xy: np.ndarray,
+    gripper_points_world: np.ndarray,
+) -> np.ndarray:
+    """(N,) bool: which (N, 3) world contact points the receiver reaches first.
+
+    ``d1 = |p - shoulder_world| < arm_length_m`` and ``d2 < d2_gripper``, with d2 the
+    horizontal (xy) distance from ``body_axis_xy`` (2,) and d2_gripper its minimum over the
+    (M, 3) ``gripper_points_world``. Metres, world frame, z up.
+    """
+    points = _check_points(points_world)
+    grip = _check_points(gripper_points_world, "gripper points")
+    if len(grip) == 0:
+        raise InputError("reachability needs at least one gripper point")
+    if not arm_length_m > 0:
+        raise InputError(f"arm_length_m must be > 0, got {arm_length_m}")
+    shoulder = np.asarray(shoulder_world, float).reshape(3)
+    axis = np.asarray(body_axis_xy, float).reshape(-1)[:2]
+    d1 = np.linalg.norm(points - shoulder, axis=1)
+    d2 = np.linalg.norm(points[:, :2] - axis, axis=1)
+    d2_gripper = float(np.min(np.linalg.norm(grip[:, :2] - axis, axis=1)))
+    return (d1 < arm_length_m) & (d2 < d2_gripper)
+
+
+def _fraction(mask: np.ndarray, what: str) -> float:
+    if mask.size == 0:
+        raise InputError(f"{what} of a participant map with no contact voxels is undefined")
+    return float(np.mean(mask))
+
+
+def visibility(
+    points_world: np.ndarray,
+    view: RGBDView,
+    object_body_id: int,
+    voxel_size_m: float,
+    closing_boxes: Sequence = (),
+    config: VisibilityConfig = VisibilityConfig(),
+) -> float:
+    """Fraction in [0, 1] of the (N, 3) contact points seen (see `visible_mask`); N > 0."""
+    return _fraction(
+        visible_mask(points_world, view, object_body_id, voxel_size_m, closing_boxes, config),
+        "visibility",
+    )
+
+
+def reachability(
+    points_world: np.ndarray, human: HumanModel, gripper_points_world: np.ndarray
+) -> float:
+    """Fraction in [0, 1] of the (N, 3) contact points the receiver reaches (see
+    `reachable_mask`), from the human model's shoulder, arm length and base axis; N > 0."""
+    mask = reachable_mask(
+        points_world,
+        human.shoulder_world,
+        human.arm_length_m,
+        np.asarray(human.T_world_base, float)[:2, 3],
+        gripper_points_world,
+    )
+    return _fraction(mask, "reachability")
+
+
+@dataclass(frozen=True)
+class EpisodeScores:
+    """An episode's scores: medians over the participant maps and the per-map values."""
+
+    visibility: float
+    reachability: float
+    success: bool
+    visibility_per_map: tuple[float, ...]
+    reachability_per_map: tuple[float, ...]
+
+    def to_json(self) -> dict:
+        return {
+            "visibility": self.visibility,
+            "reachability": self.reachability,
+            "success": self.success,
+            "visibility_per_map": list(self.visibility_per_map),
+            "reachability_per_map": list(self.reachability_per_map),
+        }
+
+
+def episode_scores(
+    visibility_per_map: Sequence[float], reachability_per_map: Sequence[float]
+) -> EpisodeScores:
+    """Median visibility and median reachability over the participant maps (same order,
+    one value each in [0, 1]); success when both medians exceed `SUCCESS_THRESHOLD`."""
+    vis = np.asarray(visibility_per_map, float).reshape(-1)
+    reach = np.asarray(reachability_per_map, float).reshape(-1)
+    if len(vis) == 0 or len(vis) != len(reach):
+        raise InputError(
+            f"need one visibility and one reachability per participant map, got {len(vis)} "
+            f"and {len(reach)}"
+        )
+    for name, arr in (("visibility", vis), ("reachability", reach)):
+        if not np.all(np.isfinite(arr)) or np.any((arr < 0) | (arr > 1)):
+            raise InputError(f"{name} values must lie in [0, 1], got {arr.tolist()}")
+    v, r = float(np.median(vis)), float(np.median(reach))
+    return EpisodeScores(
+        v,
+        r,
+        bool(v > SUCCESS_THRESHOLD and r > SUCCESS_THRESHOLD),
+        tuple(vis.tolist()),
+        tuple(reach.tolist()),
+    )
+
+
+def failed_scores() -> dict:
+    """The scores of a failed episode (no grasp, dropped object, unreachable pose): 0."""
+    return {"visibility": 0.0, "reachability": 0.0, "success": False}

@@ -1,0 +1,233 @@
+"""Metrics against hand-built scenes with known answers.
+
+The eye views are rendered here by exact ray casting of fronto-parallel rectangles and a
+sphere (an independent little renderer), then posed in the world by an arbitrary camera
+transform so the metrics' frame handling is exercised too.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from contacthandover.camera_model import PinholeCamera, RGBDView, intrinsics_from_fov
+from contacthandover.errors import InputError
+from contacthandover.evaluation import metrics as m
+from contacthandover.human_model import HumanModel
+from contacthandover.transforms import apply, look_at, make_T
+from contacthandover.voxelgrid import GridFrame, frame_cube, surface_of
+
+OBJ, ROBOT = 3, 1
+W, H = 160, 120
+VOXEL = 0.004
+T_WORLD_CAM = look_at(np.array([0.3, -0.2, 1.55]), np.array([1.1, 0.1, 1.0]))
+
+
+def camera() -> PinholeCamera:
+    return PinholeCamera(intrinsics_from_fov(W, H, 45.0), W, H, T_WORLD_CAM)
+
+
+def pixel_rays(cam: PinholeCamera) -> np.ndarray:
+    """(H, W, 3) camera-frame ray directions with z = 1 through the pixel centres."""
+    u, v = np.meshgrid(np.arange(W) + 0.5, np.arange(H) + 0.5)
+    x = (u - cam.K[0, 2]) / cam.K[0, 0]
+    y = (v - cam.K[1, 2]) / cam.K[1, 1]
+    return np.stack([x, y, np.ones_like(x)], axis=-1)
+
+
+def render_rects(rects) -> RGBDView:
+    """Rectangles facing the camera: (z_m, x_lo, x_hi, y_lo, y_hi, body) in camera frame;
+    nearest hit wins (an exact z-buffer)."""
+    cam = camera()
+    rays = pixel_rays(cam)
+    depth = np.full((H, W), np.inf)
+    seg = np.full((H, W), -1, int)
+    for z, x0, x1, y0, y1, body in rects:
+        x, y = rays[..., 0] * z, rays[..., 1] * z
+        hit = (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1) & (z < depth)
+        depth[hit] = z
+        seg[hit] = body
+    return RGBDView(np.zeros((H, W, 3), np.uint8), depth, seg, cam)
+
+
+def patch_cam(z, x0, x1, y0, y1, step=VOXEL) -> np.ndarray:
+    """Camera-frame voxel-centre grid on the plane z, half a voxel behind it."""
+    xs = np.arange(x0 + step / 2, x1, step)
+    ys = np.arange(y0 + step / 2, y1, step)
+    x, y = np.meshgrid(xs, ys)
+    return np.stack([x.ravel(), y.ravel(), np.full(x.size, z + step / 2)], axis=1)
+
+
+def to_world(points_cam: np.ndarray) -> np.ndarray:
+    return apply(T_WORLD_CAM, points_cam)
+
+
+PLATE = (0.8, -0.1, 0.1, -0.08, 0.08, OBJ)  # the object's front face, 0.8 m away
+
+
+def test_cluster_on_front_face_is_fully_visible():
+    view = render_rects([PLATE])
+    pts = to_world(patch_cam(0.8, -0.03, 0.03, -0.02, 0.02))
+    assert m.visibility(pts, view, OBJ, VOXEL) == 1.0
+
+
+def test_fully_hidden_cluster_behind_robot_link():
+    view = render_rects([PLATE, (0.6, -0.05, 0.05, -0.04, 0.04, ROBOT)])
+    pts = to_world(patch_cam(0.8, -0.03, 0.03, -0.02, 0.02))
+    assert m.visibility(pts, view, OBJ, VOXEL) == 0.0
+
+
+def test_cluster_behind_gripper_finger_half_hidden():
+    # a finger covering x < 0 hides exactly the left half of a symmetric patch
+    view = render_rects([PLATE, (0.7, -0.2, 0.0, -0.2, 0.2, ROBOT)])
+    # columns at |x| >= 14 mm: farther from the finger's edge than the search window
+    # (1 px = 5.5 mm at 0.8 m with this camera)
+    xs = 0.014 + VOXEL * np.arange(5)
+    x, y = np.meshgrid(np.concatenate([-xs, xs]), VOXEL * np.arange(-4, 5))
+    pts_cam = np.stack([x.ravel(), y.ravel(), np.full(x.size, 0.8 + VOXEL / 2)], axis=1)
+    expected = 0.5
+    assert m.visibility(to_world(pts_cam), view, OBJ, VOXEL) == pytest.approx(expected)
+
+
+def test_cluster_on_back_face_is_self_occluded():
+    # the back face of a 5 cm thick object: rendered depth 0.8, points at 0.85
+    view = render_rects([PLATE])
+    pts = to_world(patch_cam(0.85 - VOXEL, -0.03, 0.03, -0.02, 0.02))
+    assert m.visibility(pts, view, OBJ, VOXEL) == 0.0
+
+
+def test_cluster_inside_gripper_closing_volume_is_not_visible():
+    view = render_rects([PLATE])
+    pts_cam = patch_cam(0.8, -0.03, 0.03, -0.02, 0.02)
+    pts = to_world(pts_cam)
+    # closing volume: box around the right half of the patch, posed in the world
+    # (x from 2 to 32 mm: edges between the 4 mm grid's columns, at x = 0, 4, 8, ... mm)
+    centre_cam = np.array([0.017, 0.0, 0.8])
+    T_cam_box = make_T(np.eye(3), centre_cam)
+    box = m.OrientedBox(T_WORLD_CAM @ T_cam_box, np.array([0.015, 0.03, 0.02]))
+    seen = m.visible_mask(pts, view, OBJ, VOXEL, closing_boxes=[box])
+    inside = (pts_cam[:, 0] > 0.002) & (pts_cam[:, 0] < 0.032)
+    assert inside.any() and (~inside).any()
+    np.testing.assert_array_equal(seen, ~inside)
+    # the tuple form is accepted too
+    seen_tuple = m.visible_mask(
+        pts, view, OBJ, VOXEL, closing_boxes=[(box.T_world_box, box.half_extents_m)]
+    )
+    np.testing.assert_array_equal(seen_tuple, seen)
+
+
+def test_points_outside_image_or_behind_camera_are_not_visible():
+    view = render_rects([PLATE])
+    pts_cam = np.array([[5.0, 0.0, 0.8], [0.0, 0.0, -0.8], [0.0, 0.0, 0.8 + VOXEL / 2]])
+    assert m.visible_mask(to_world(pts_cam), view, OBJ, VOXEL).tolist() == [False, False, True]
+
+
+def test_sphere_visible_fraction_matches_spherical_cap():
+    """Voxelised sphere surface seen from distance D: the visible cap is (1 - r/D)/2 of the
+    area. Independent of the metric's code: exact ray-sphere depth, analytic fraction."""
+    r, D = 0.06, 0.7
+    cam = PinholeCamera(intrinsics_from_fov(320, 240, 30.0), 320, 240, T_WORLD_CAM)
+    rays = np.stack(np.meshgrid(np.arange(320) + 0.5, np.arange(240) + 0.5), -1)
+    d = np.concatenate([(rays - cam.K[:2, 2]) / np.diag(cam.K)[:2], np.ones((240, 320, 1))], -1)
+    d /= np.linalg.norm(d, axis=-1, keepdims=True)
+    c = np.array([0.0, 0.0, D])
+    b = d @ c
+    disc = b**2 - (c @ c - r**2)
+    t = np.where(disc >= 0, b - np.sqrt(np.maximum(disc, 0)), np.inf)
+    depth = t * d[..., 2]
+    seg = np.where(np.isfinite(depth), OBJ, -1)
+    view = RGBDView(np.zeros((240, 320, 3), np.uint8), depth, seg, cam)
+    # voxelise the solid sphere in a grid framed by the package's rule, take the surface
+    surf_pts = np.array([[r, 0, 0], [-r, 0, 0], [0, r, 0], [0, -r, 0], [0, 0, r], [0, 0, -r]])
+    grid: GridFrame = frame_cube(surf_pts)
+    centres = grid.centres()
+    solid = np.linalg.norm(centres, axis=-1) <= r
+    surface = surface_of(solid)
+    labels = surface.astype(int)
+    T_world_obj = T_WORLD_CAM @ make_T(np.eye(3), c)
+    pts = m.contact_points_world(labels, grid, T_world_obj)
+    assert len(pts) == surface.sum()
+    frac = m.visibility(pts, view, OBJ, grid.voxel_size_m)
+    assert frac == pytest.approx((1 - r / D) / 2, abs=0.04)
+
+
+def human(shoulder=(2.0, 0.0, 1.4), base=(2.0, 0.0, 0.0)) -> HumanModel:
+    T = make_T(np.eye(3), base)
+    z3 = np.zeros(3)
+    return HumanModel(
+        T_world_base=T,
+        height_m=1.7,
+        mass_kg=70.0,
+        shoulder_world=np.array(shoulder),
+        elbow_world=z3,
+        wrist_world=z3,
+        hand_world=z3,
+        eye_world=z3,
+        waist_height_m=1.0,
+        shoulder_height_m=1.4,
+        upper_arm_m=0.3,
+        forearm_m=0.25,
+        hand_m=0.1,
+        upper_arm_kg=2,
+        forearm_kg=1.5,
+        hand_kg=0.5,
+        forward_world=np.array([-1.0, 0, 0]),
+        right_world=np.array([0, 1.0, 0]),
+    )  # arm length 0.6 m
+
+
+def test_points_beyond_arms_length_are_not_reachable():
+    h = human()
+    grip = np.array([[1.0, 0.0, 1.2]])  # gripper 1 m from the body axis
+    far = np.array([[2.0 - 0.7, 0.0, 1.4], [2.0, 0.65, 1.4]])  # 0.7 and 0.65 m from shoulder
+    near = np.array([[2.0 - 0.5, 0.0, 1.4], [2.0 - 0.3, 0.2, 1.2]])
+    assert m.reachability(far, h, grip) == 0.0
+    assert m.reachability(near, h, grip) == 1.0
+
+
+def test_points_behind_gripper_are_not_reachable():
+    h = human()
+    grip = np.array([[1.6, 0.0, 1.3], [1.58, 0.02, 1.3]])  # 0.4 m from the axis (nearest)
+    front = np.array([[1.65, 0.0, 1.3]])  # 0.35 m from axis: between gripper and person
+    behind = np.array([[1.55, 0.0, 1.3]])  # 0.45 m: the gripper is in the way
+    assert m.reachable_mask(
+        np.vstack([front, behind]), h.shoulder_world, h.arm_length_m, h.T_world_base[:2, 3], grip
+    ).tolist() == [True, False]
+
+
+def test_reachability_matches_brute_force(rng):
+    h = human()
+    pts = rng.uniform([1.0, -0.6, 0.8], [2.2, 0.6, 1.8], size=(500, 3))
+    grip = rng.uniform([1.3, -0.2, 1.0], [1.7, 0.2, 1.4], size=(40, 3))
+    d2g = min(np.hypot(g[0] - 2.0, g[1]) for g in grip)
+    expected = [
+        np.sqrt(sum((p[i] - h.shoulder_world[i]) ** 2 for i in range(3))) < 0.6
+        and np.hypot(p[0] - 2.0, p[1]) < d2g
+        for p in pts
+    ]
+    assert m.reachability(pts, h, grip) == pytest.approx(np.mean(expected))
+    assert 0.05 < np.mean(expected) < 0.95  # the case is not trivial
+
+
+def test_episode_scores_median_and_strict_threshold():
+    s = m.episode_scores([0.2, 0.9, 0.6, 0.7], [1.0, 0.4, 0.8, 0.6])
+    assert s.visibility == pytest.approx(0.65)
+    assert s.reachability == pytest.approx(0.7)
+    assert s.success
+    assert not m.episode_scores([0.5], [0.9]).success  # "exceed 0.5": 0.5 fails
+    with pytest.raises(InputError):
+        m.episode_scores([0.5, 0.2], [0.9])
+    with pytest.raises(InputError):
+        m.episode_scores([1.5], [0.9])
+
+
+def test_bad_inputs_raise_one_line_errors():
+    view = render_rects([PLATE])
+    with pytest.raises(InputError):
+        m.visibility(np.zeros((0, 3)), view, OBJ, VOXEL)
+    with pytest.raises(InputError):
+        m.visibility(np.full((2, 3), np.nan), view, OBJ, VOXEL)
+    with pytest.raises(InputError):
+        m.reachability(np.zeros((2, 3)), human(), np.zeros((0, 3)))
+    with pytest.raises(InputError):
+        m.as_box("not a box")
