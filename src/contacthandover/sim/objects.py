@@ -1,0 +1,223 @@
+"""Objects as PyBullet bodies: ContactDB meshes with a cached convex decomposition, YCB
+objects from their ``_compound.urdf``.
+
+ContactDB STL meshes are concave (mugs, glasses); PyBullet would turn a single mesh into one
+convex hull, so each mesh is decomposed with CoACD once and the hulls are cached in
+``assets.cache_dir()/"convex"/<sha256 of the mesh file>.obj`` (one ``o`` group per hull) with
+a ``.json`` holding the mass properties. Mass = volume x `DecompositionConfig.density_kg_m3`
+(1000 kg/m^3, household plastic/ceramic average), clamped to [`min_mass_kg`, `max_mass_kg`];
+the volume is the mesh's own when it is watertight, else the summed hull volume.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import pybullet as pb
+
+from contacthandover import assets
+from contacthandover.errors import AssetError
+from contacthandover.sim._pb import get_T_world_base, load_urdf
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class DecompositionConfig:
+    """CoACD settings (chosen for speed: a few seconds per object) and mass rule."""
+
+    threshold: float = 0.08  # concavity tolerance; smaller = more hulls, slower
+    max_convex_hull: int = 16
+    resolution: int = 1000
+    mcts_iterations: int = 50
+    mcts_max_depth: int = 2
+    mcts_nodes: int = 10
+    max_faces: int = 20000  # meshes above this are simplified before decomposition
+    density_kg_m3: float = 1000.0
+    min_mass_kg: float = 0.05
+    max_mass_kg: float = 1.5
+    version: int = 1  # bump to invalidate the cache when these settings change
+
+    def key(self) -> str:
+        return hashlib.sha256(json.dumps(asdict(self), sort_keys=True).encode()).hexdigest()[:8]
+
+
+@dataclass(frozen=True)
+class ConvexDecomposition:
+    """Hulls of one mesh, in the mesh file's frame, and its mass properties."""
+
+    hulls: tuple[np.ndarray, ...]  # each (V, 3) float metres, mesh frame
+    mass_kg: float
+    volume_m3: float
+    com_mesh: np.ndarray  # (3,) centre of mass, mesh frame
+    inertia_diag_kg_m2: np.ndarray  # (3,) principal moments about the COM (mesh axes)
+    seconds: float  # time the decomposition took when it was computed
+    cache_path: Path
+
+
+def file_sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _load_mesh(path: Path):
+    import trimesh
+
+    try:
+        mesh = trimesh.load(str(path), force="mesh")
+    except Exception as exc:  # noqa: BLE001 - trimesh raises many types for bad files
+        raise AssetError(f"unreadable mesh {path} ({exc}); re-download the assets") from exc
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+        raise AssetError(f"unreadable mesh {path}: no triangles; re-download the assets")
+    return mesh
+
+
+def _write_hulls_obj(path: Path, hulls: list[np.ndarray], faces: list[np.ndarray]) -> None:
+    lines, offset = [], 1
+    for i, (v, f) in enumerate(zip(hulls, faces, strict=True)):
+        lines.append(f"o hull_{i}")
+        lines += [f"v {x:.7f} {y:.7f} {z:.7f}" for x, y, z in v]
+        lines += [f"f {a + offset} {b + offset} {c + offset}" for a, b, c in f]
+        offset += len(v)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text("\n".join(lines) + "\n")
+    tmp.replace(path)
+
+
+def _read_hulls_obj(path: Path) -> list[np.ndarray]:
+    hulls: list[list[list[float]]] = []
+    for line in path.read_text().splitlines():
+        if line.startswith("o "):
+            hulls.append([])
+        elif line.startswith("v "):
+            hulls[-1].append([float(x) for x in line.split()[1:4]])
+    return [np.asarray(h, float) for h in hulls]
+
+
+def convex_decomposition(
+    mesh_path: Path, config: DecompositionConfig = DecompositionConfig()
+) -> ConvexDecomposition:
+    """Convex hulls and mass properties of a mesh, computed once and cached by its sha256."""
+    import trimesh
+
+    mesh_path = Path(mesh_path)
+    if not mesh_path.is_file():
+        raise AssetError(f"asset missing: {mesh_path}; run `contacthandover assets --check`")
+    folder = assets.cache_dir() / "convex"
+    stem = f"{file_sha256(mesh_path)}_{config.key()}"
+    obj_path, meta_path = folder / f"{stem}.obj", folder / f"{stem}.json"
+    if obj_path.is_file() and meta_path.is_file():
+        try:
+            meta = json.loads(meta_path.read_text())
+            return ConvexDecomposition(
+                tuple(_read_hulls_obj(obj_path)), meta["mass_kg"], meta["volume_m3"],
+                np.asarray(meta["com_mesh"]), np.asarray(meta["inertia_diag_kg_m2"]),
+                meta["seconds"], obj_path,
+            )
+        except (json.JSONDecodeError, KeyError, IndexError, ValueError):
+            log.warning("corrupt convex-decomposition cache %s; recomputing", obj_path)
+
+    import coacd
+
+    mesh = _load_mesh(mesh_path)
+    work = mesh
+    if len(work.faces) > config.max_faces:
+        try:
+            work = mesh.simplify_quadric_decimation(face_count=config.max_faces)
+        except Exception:  # noqa: BLE001 - optional dependency of trimesh; fall back
+            log.info("mesh simplification unavailable; decomposing the full mesh")
+    coacd.set_log_level("error")
+    t0 = time.perf_counter()
+    parts = coacd.run_coacd(
+        coacd.Mesh(np.asarray(work.vertices), np.asarray(work.faces)),
+        threshold=config.threshold, max_convex_hull=config.max_convex_hull,
+        preprocess_mode="auto", resolution=config.resolution,
+        mcts_iterations=config.mcts_iterations, mcts_max_depth=config.mcts_max_depth,
+        mcts_nodes=config.mcts_nodes, seed=0,
+    )
+    seconds = time.perf_counter() - t0
+    hulls = [trimesh.Trimesh(v, f).convex_hull for v, f in parts]
+    hull_volume = float(sum(h.volume for h in hulls))
+    if mesh.is_watertight and mesh.volume > 0:
+        volume, com = float(mesh.volume), np.asarray(mesh.center_mass)
+    else:
+        volume = hull_volume
+        com = sum(h.volume * h.center_mass for h in hulls) / max(hull_volume, 1e-12)
+    mass = float(np.clip(volume * config.density_kg_m3, config.min_mass_kg, config.max_mass_kg))
+    # Inertia of the hull union at the chosen mass (diagonal in mesh axes; good enough for
+    # a body that only rests and is grasped).
+    ext = mesh.extents
+    inertia = mass / 12.0 * np.array(
+        [ext[1] ** 2 + ext[2] ** 2, ext[0] ** 2 + ext[2] ** 2, ext[0] ** 2 + ext[1] ** 2]
+    )
+    folder.mkdir(parents=True, exist_ok=True)
+    _write_hulls_obj(obj_path, [np.asarray(h.vertices) for h in hulls],
+                     [np.asarray(h.faces) for h in hulls])
+    meta = {"mesh": str(mesh_path), "hulls": len(hulls), "mass_kg": mass, "volume_m3": volume,
+            "com_mesh": com.tolist(), "inertia_diag_kg_m2": inertia.tolist(),
+            "seconds": seconds, "config": asdict(config)}
+    meta_path.write_text(json.dumps(meta, indent=1))
+    log.info("convex decomposition of %s: %d hulls in %.1f s (cached at %s)",
+             mesh_path.name, len(hulls), seconds, obj_path)
+    return ConvexDecomposition(tuple(np.asarray(h.vertices) for h in hulls), mass, volume,
+                               com, inertia, seconds, obj_path)
+
+
+@dataclass(frozen=True)
+class LoadedObject:
+    """An object body in a PyBullet client. ``T_link_mesh`` maps mesh-file coordinates into
+    the body's base link frame."""
+
+    body: int
+    asset: assets.ObjectAsset
+    T_link_mesh: np.ndarray
+    mass_kg: float
+
+    def T_world_obj(self, client: int) -> np.ndarray:
+        """Pose of the mesh file's frame in the world (4x4)."""
+        return get_T_world_base(self.body, client) @ self.T_link_mesh
+
+
+OBJECT_RGBA = (0.85, 0.45, 0.15, 1.0)
+
+
+def load_object(
+    asset: assets.ObjectAsset, client: int, config: DecompositionConfig = DecompositionConfig()
+) -> LoadedObject:
+    """Create the object body at the origin (mesh frame = link frame for ContactDB)."""
+    if asset.source == "ycb":
+        body = load_urdf(asset.urdf_path, client, useFixedBase=False)
+        T_link_mesh = np.asarray(asset.T_link_mesh, float)
+        mass = float(pb.getDynamicsInfo(body, -1, physicsClientId=client)[0])
+        return LoadedObject(body, asset, T_link_mesh, mass)
+    deco = convex_decomposition(asset.mesh_path, config)
+    try:
+        # An OBJ with several groups becomes a compound of one convex hull per group.
+        collision = pb.createCollisionShape(
+            pb.GEOM_MESH, fileName=str(deco.cache_path), physicsClientId=client
+        )
+        visual = pb.createVisualShape(
+            pb.GEOM_MESH, fileName=str(asset.mesh_path), rgbaColor=OBJECT_RGBA,
+            physicsClientId=client,
+        )
+    except pb.error as exc:
+        raise AssetError(f"unreadable mesh {asset.mesh_path} ({exc}); re-download it") from exc
+    if visual < 0 or collision < 0:
+        raise AssetError(f"unreadable mesh {asset.mesh_path}: PyBullet could not load it")
+    body = pb.createMultiBody(
+        baseMass=deco.mass_kg, baseCollisionShapeIndex=collision,
+        baseVisualShapeIndex=visual, basePosition=[0, 0, 0],
+        baseInertialFramePosition=deco.com_mesh.tolist(), physicsClientId=client,
+    )
+    pb.changeDynamics(body, -1, localInertiaDiagonal=deco.inertia_diag_kg_m2.tolist(),
+                      physicsClientId=client)
+    return LoadedObject(body, asset, np.eye(4), deco.mass_kg)

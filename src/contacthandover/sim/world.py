@@ -1,0 +1,281 @@
+"""The handover world: floor, table, Fetch, the standing receiver and one object.
+
+Layout (world frame, metres, z up; `WorldConfig` defaults):
+
+* robot ``base_link`` at the origin facing +x;
+* table: a solid box 0.50 m deep (x) x 0.80 m wide (y), top at 0.73 m, its near edge
+  0.40 m in front of the robot (centre at x = 0.65 m);
+* the receiver stands 2.0 m behind the robot (base axis at x = -2.0 m) facing +x (the
+  robot), so the robot turns around (yaw pi) to deliver;
+* the object rests on the table top near its centre: per seed a yaw in [-pi, pi) and an xy
+  offset in [-0.04, 0.04]^2 m drawn from ``np.random.default_rng(seed)``, dropped from
+  2 mm above the top in the mesh's own orientation and left to settle under gravity.
+
+Each world owns its PyBullet client (DIRECT unless ``gui``), so several can coexist.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import pybullet as pb
+
+from contacthandover import assets
+from contacthandover.camera_model import PinholeCamera, RGBDView
+from contacthandover.errors import InputError
+from contacthandover.human_model import HumanModel
+from contacthandover.sim import cameras
+from contacthandover.sim._pb import body_aabb, get_T_world_base, set_T_world_base
+from contacthandover.sim.fetch import Fetch
+from contacthandover.sim.human import HumanConfig, HumanFigure
+from contacthandover.sim.objects import DecompositionConfig, LoadedObject, load_object
+from contacthandover.transforms import make_T, rot_z
+
+log = logging.getLogger(__name__)
+
+TABLE_RGBA = (0.55, 0.38, 0.24, 1.0)
+FLOOR_RGBA = (0.80, 0.80, 0.78, 1.0)
+
+
+@dataclass(frozen=True)
+class WorldConfig:
+    """Geometry of the scene and the physics settings (see the module docstring)."""
+
+    table_size_m: tuple[float, float] = (0.50, 0.80)  # depth (x), width (y)
+    table_top_height_m: float = 0.73
+    table_near_edge_m: float = 0.40  # robot base origin to the table's near edge, along +x
+    object_offset_m: float = 0.04  # max |dx|, |dy| of the object from the table centre
+    drop_clearance_m: float = 0.002
+    timestep_s: float = 1.0 / 240.0
+    settle_max_s: float = 3.0
+    settle_min_s: float = 0.25
+    rest_speed_m_s: float = 2e-3
+    rest_angular_rad_s: float = 2e-2
+    human: HumanConfig = field(default_factory=HumanConfig)
+    decomposition: DecompositionConfig = field(default_factory=DecompositionConfig)
+
+    @property
+    def table_centre_xy(self) -> np.ndarray:
+        return np.array([self.table_near_edge_m + self.table_size_m[0] / 2, 0.0])
+
+
+@dataclass(frozen=True)
+class ObjectPlacement:
+    """Where the seed dropped the object and how it came to rest."""
+
+    seed: int
+    yaw_rad: float
+    offset_xy_m: np.ndarray
+    settled: bool
+    settle_s: float
+    on_table: bool
+
+
+class HandoverWorld:
+    """Build with ``HandoverWorld(object_name, seed)``; use as a context manager or call
+    `close`. ``object_name=None`` builds the world without an object."""
+
+    def __init__(self, object_name: str | None = None, seed: int = 0,
+                 config: WorldConfig = WorldConfig(), gui: bool = False):
+        if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool):
+            raise InputError(f"seed must be an integer, got {seed!r}")
+        self.config = config
+        self.asset = assets.resolve_object(object_name) if object_name is not None else None
+        fetch_urdf = assets.asset_path("fetch/robots/fetch_pybullet.urdf")
+        human_urdf = assets.asset_path("human/human.urdf")
+        self.client = pb.connect(pb.GUI if gui else pb.DIRECT)
+        if self.client < 0:
+            raise InputError("could not start a PyBullet client (GUI needs a display; "
+                             "drop --gui)")
+        try:
+            c = self.client
+            pb.setGravity(0, 0, -9.81, physicsClientId=c)
+            pb.setTimeStep(config.timestep_s, physicsClientId=c)
+            if gui:
+                pb.configureDebugVisualizer(pb.COV_ENABLE_GUI, 0, physicsClientId=c)
+            self.floor = self._make_floor()
+            self.table = self._make_table()
+            self.fetch = Fetch(c, fetch_urdf, np.eye(4))
+            self.fetch.point_head(self.table_top_centre_world())
+            self.fetch.hold_position()
+            h = config.human
+            self.human = HumanFigure(c, human_urdf, h, x_m=-h.distance_behind_robot_m,
+                                     y_m=0.0, facing_yaw_rad=0.0)
+            self.obj: LoadedObject | None = None
+            self.placement: ObjectPlacement | None = None
+            if self.asset is not None:
+                self.obj = load_object(self.asset, c, config.decomposition)
+                self.place_object(int(seed))
+        except BaseException:
+            self.close()
+            raise
+        self.seed = int(seed)
+
+    # ---- construction --------------------------------------------------------------------
+    def _make_floor(self) -> int:
+        c = self.client
+        col = pb.createCollisionShape(pb.GEOM_PLANE, physicsClientId=c)
+        vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=[6, 6, 0.005], rgbaColor=FLOOR_RGBA,
+                                   visualFramePosition=[0, 0, -0.005], physicsClientId=c)
+        return pb.createMultiBody(0, col, vis, [0, 0, 0], physicsClientId=c)
+
+    def _make_table(self) -> int:
+        c, cfg = self.client, self.config
+        half = [cfg.table_size_m[0] / 2, cfg.table_size_m[1] / 2, cfg.table_top_height_m / 2]
+        col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half, physicsClientId=c)
+        vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=half, rgbaColor=TABLE_RGBA,
+                                   physicsClientId=c)
+        x, y = cfg.table_centre_xy
+        body = pb.createMultiBody(0, col, vis, [x, y, half[2]], physicsClientId=c)
+        pb.changeDynamics(body, -1, lateralFriction=0.8, physicsClientId=c)
+        return body
+
+    # ---- table ---------------------------------------------------------------------------
+    @property
+    def table_top_height_m(self) -> float:
+        return float(self.config.table_top_height_m)
+
+    @property
+    def T_world_table(self) -> np.ndarray:
+        """Pose of the table frame: centre of the top surface, axes along the world's."""
+        x, y = self.config.table_centre_xy
+        return make_T(t=[x, y, self.table_top_height_m])
+
+    def table_top_centre_world(self) -> np.ndarray:
+        return self.T_world_table[:3, 3].copy()
+
+    # ---- object --------------------------------------------------------------------------
+    def _require_object(self) -> LoadedObject:
+        if self.obj is None:
+            raise InputError("this world has no object; build it with an object name")
+        return self.obj
+
+    def T_world_obj(self) -> np.ndarray:
+        """4x4 pose mapping the object's mesh-file coordinates into the world."""
+        return self._require_object().T_world_obj(self.client)
+
+    def object_aabb(self) -> tuple[np.ndarray, np.ndarray]:
+        return body_aabb(self._require_object().body, self.client)
+
+    def object_centre_world(self) -> np.ndarray:
+        lo, hi = self.object_aabb()
+        return 0.5 * (lo + hi)
+
+    def place_object(self, seed: int) -> ObjectPlacement:
+        """Drop the object at the seed's pose on the table and let it settle."""
+        obj, cfg, c = self._require_object(), self.config, self.client
+        rng = np.random.default_rng(seed)
+        yaw = float(rng.uniform(-np.pi, np.pi))
+        offset = rng.uniform(-cfg.object_offset_m, cfg.object_offset_m, size=2)
+        # Lowest point of the object at that yaw (yaw does not change heights): place the
+        # mesh frame, read the AABB, lift.
+        xy = cfg.table_centre_xy + offset
+        T = make_T(rot_z(yaw), [xy[0], xy[1], 0.0]) @ np.linalg.inv(obj.T_link_mesh)
+        set_T_world_base(obj.body, T, c)
+        lo, _ = body_aabb(obj.body, c)
+        T[2, 3] += self.table_top_height_m + cfg.drop_clearance_m - lo[2]
+        set_T_world_base(obj.body, T, c)
+        settled, t = self._settle(obj.body)
+        lo, hi = body_aabb(obj.body, c)
+        centre = 0.5 * (lo + hi)
+        half = np.asarray(cfg.table_size_m) / 2
+        on_table = bool(abs(lo[2] - self.table_top_height_m) < 0.01
+                        and np.all(np.abs(centre[:2] - cfg.table_centre_xy) < half))
+        if not (settled and on_table):
+            log.warning("object %s (seed %d) did not come to rest on the table (settled=%s, "
+                        "on_table=%s)", obj.asset.name, seed, settled, on_table)
+        self.placement = ObjectPlacement(int(seed), yaw, offset, settled, t, on_table)
+        self.seed = int(seed)
+        return self.placement
+
+    def _settle(self, body: int) -> tuple[bool, float]:
+        cfg, c = self.config, self.client
+        steps_min = int(round(cfg.settle_min_s / cfg.timestep_s))
+        steps_max = int(round(cfg.settle_max_s / cfg.timestep_s))
+        for i in range(1, steps_max + 1):
+            pb.stepSimulation(physicsClientId=c)
+            if i >= steps_min and i % 10 == 0:
+                v, w = pb.getBaseVelocity(body, physicsClientId=c)
+                if np.linalg.norm(v) < cfg.rest_speed_m_s and \
+                        np.linalg.norm(w) < cfg.rest_angular_rad_s:
+                    pb.resetBaseVelocity(body, [0, 0, 0], [0, 0, 0], physicsClientId=c)
+                    return True, i * cfg.timestep_s
+        return False, steps_max * cfg.timestep_s
+
+    # ---- people and robots ---------------------------------------------------------------
+    def human_model(self) -> HumanModel:
+        return self.human.model()
+
+    @property
+    def T_world_robot_base(self) -> np.ndarray:
+        return self.fetch.T_world_base()
+
+    def step(self, n: int = 1) -> None:
+        for _ in range(n):
+            pb.stepSimulation(physicsClientId=self.client)
+
+    @contextlib.contextmanager
+    def hidden(self, bodies: Sequence[int]) -> Iterator[None]:
+        """Temporarily move bodies far below the floor (e.g. the robot out of the capture
+        views); their poses are restored on exit. No physics is stepped."""
+        saved = [(b, get_T_world_base(b, self.client)) for b in bodies]
+        try:
+            for k, (b, T) in enumerate(saved):
+                set_T_world_base(b, make_T(T[:3, :3], [100.0 + 10 * k, 0.0, -50.0]),
+                                 self.client)
+            yield
+        finally:
+            for b, T in saved:
+                set_T_world_base(b, T, self.client)
+
+    # ---- cameras -------------------------------------------------------------------------
+    def render(self, camera: PinholeCamera,
+               config: cameras.RenderConfig = cameras.RenderConfig()) -> RGBDView:
+        return cameras.render(self.client, camera, config)
+
+    def capture_cameras(self, config: cameras.CaptureConfig = cameras.CaptureConfig()
+                        ) -> list[PinholeCamera]:
+        """The 16 capture cameras around the table centre, aimed at the object's centre (or
+        the table-top centre without an object)."""
+        target = (self.object_centre_world() if self.obj is not None
+                  else self.table_top_centre_world())
+        return cameras.capture_cameras(self.table_top_centre_world(), self.table_top_height_m,
+                                       target, config)
+
+    def capture_views(self, config: cameras.CaptureConfig = cameras.CaptureConfig(),
+                      hide_robot_and_human: bool = True) -> list[RGBDView]:
+        """Render the 16 capture views (robot and human hidden by default: they stand
+        inside the lower ring)."""
+        cams = self.capture_cameras(config)
+        hide = [self.fetch.body, self.human.body] if hide_robot_and_human else []
+        with self.hidden(hide):
+            return [self.render(cam) for cam in cams]
+
+    def eye_camera(self, target_world: np.ndarray | None = None, width: int = 320,
+                   height: int = 240, fov_y_deg: float = 60.0) -> PinholeCamera:
+        """Camera at the human's eyes looking at `target_world` (default: the object)."""
+        if target_world is None:
+            target_world = (self.object_centre_world() if self.obj is not None
+                            else self.table_top_centre_world())
+        return cameras.camera_looking_at(self.human_model().eye_world, target_world, width,
+                                         height, fov_y_deg)
+
+    def head_camera_view(self, width: int = 320, height: int = 240) -> RGBDView:
+        return self.render(self.fetch.head_camera(width, height))
+
+    # ---- lifetime ------------------------------------------------------------------------
+    def close(self) -> None:
+        if getattr(self, "client", -1) >= 0:
+            with contextlib.suppress(pb.error):
+                pb.disconnect(physicsClientId=self.client)
+            self.client = -1
+
+    def __enter__(self) -> HandoverWorld:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
