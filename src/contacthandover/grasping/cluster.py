@@ -1,0 +1,144 @@
+"""The largest cluster of predicted contacts, ``C_pred``, which drives occlusion and orientation.
+
+Surface points whose predicted contact probability is at least ``threshold`` are clustered with
+DBSCAN (scikit-learn, Euclidean, ``eps_m`` metres); the cluster with most points is kept (ties:
+the larger summed probability, then the lower label). Recorded fallbacks, never silent:
+
+- ``"below_threshold"``: no point reaches the threshold -> the ``top_k`` most probable points;
+- ``"dbscan_noise"``: points pass but DBSCAN labels them all noise -> the ``top_k`` most probable
+  of the passing points;
+- ``"no_points"``: the input has no surface point -> an empty cluster (later stages record it).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+
+from contacthandover.errors import InputError
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class ClusterConfig:
+    """``threshold``: contact probability for a point to count as predicted contact;
+    ``eps_m``/``min_samples``: DBSCAN neighbourhood radius (m) and core size (the point itself
+    included); ``fallback_top_k``: points kept when no cluster is found."""
+
+    threshold: float = 0.5
+    eps_m: float = 0.01
+    min_samples: int = 5
+    fallback_top_k: int = 50
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.threshold <= 1.0:
+            raise InputError(f"cluster threshold {self.threshold} is not a probability in [0, 1]")
+        if self.eps_m <= 0 or self.min_samples < 1 or self.fallback_top_k < 1:
+            raise InputError(
+                "cluster config needs eps_m > 0, min_samples >= 1 and fallback_top_k >= 1; got "
+                f"{self.eps_m}, {self.min_samples}, {self.fallback_top_k}"
+            )
+
+
+@dataclass(frozen=True)
+class ContactCluster:
+    """``points_world``/``normals_world`` (K, 3) (metres / unit, world), ``probabilities`` (K,),
+    ``indices`` (K,) rows of the input; ``fallback`` None or the reason (module docstring);
+    ``n_above_threshold``; ``cluster_sizes`` of every DBSCAN cluster, largest first."""
+
+    points_world: np.ndarray
+    normals_world: np.ndarray
+    probabilities: np.ndarray
+    indices: np.ndarray
+    fallback: str | None
+    n_input: int
+    n_above_threshold: int
+    cluster_sizes: tuple[int, ...]
+    config: ClusterConfig
+
+    def __len__(self) -> int:
+        return int(self.indices.shape[0])
+
+    @property
+    def centroid_world(self) -> np.ndarray | None:
+        return self.points_world.mean(0) if len(self) else None
+
+    def to_json(self) -> dict:
+        c = self.centroid_world
+        return {
+            "n_points": len(self),
+            "fallback": self.fallback,
+            "n_input": self.n_input,
+            "n_above_threshold": self.n_above_threshold,
+            "n_clusters": len(self.cluster_sizes),
+            "cluster_sizes": list(self.cluster_sizes),
+            "centroid_world": None if c is None else c.tolist(),
+            "mean_probability": float(self.probabilities.mean()) if len(self) else None,
+            "config": self.config.__dict__.copy(),
+        }
+
+    def to_npz_dict(self) -> dict[str, np.ndarray]:
+        return {
+            "points_world": self.points_world,
+            "normals_world": self.normals_world,
+            "probabilities": self.probabilities,
+            "indices": self.indices,
+        }
+
+
+def _check(points: np.ndarray, normals: np.ndarray, prob: np.ndarray) -> tuple[np.ndarray, ...]:
+    p = np.asarray(points, dtype=float)
+    n = np.asarray(normals, dtype=float)
+    q = np.asarray(prob, dtype=float).reshape(-1)
+    if p.ndim != 2 or p.shape[1] != 3 or n.shape != p.shape or q.shape[0] != p.shape[0]:
+        raise InputError(
+            f"contact points must be (N, 3) with (N, 3) normals and (N,) probabilities; got "
+            f"{p.shape}, {n.shape}, {q.shape}"
+        )
+    if not (np.isfinite(p).all() and np.isfinite(n).all() and np.isfinite(q).all()):
+        raise InputError("contact points, normals or probabilities contain NaN/inf")
+    return p, n, q
+
+
+def largest_contact_cluster(
+    points_world: np.ndarray,
+    normals_world: np.ndarray,
+    probabilities: np.ndarray,
+    config: ClusterConfig = ClusterConfig(),
+) -> ContactCluster:
+    """``C_pred`` from N surface points (N, 3) world metres, their outward normals (N, 3) and
+    predicted contact probabilities (N,)."""
+    from sklearn.cluster import DBSCAN
+
+    p, n, q = _check(points_world, normals_world, probabilities)
+    N = p.shape[0]
+
+    def record(idx: np.ndarray, fallback: str | None, n_above: int, sizes=()) -> ContactCluster:
+        idx = np.asarray(idx, dtype=np.int64)
+        if fallback:
+            log.warning("contact cluster fallback %s: %d of %d points kept", fallback, len(idx), N)
+        return ContactCluster(
+            p[idx], n[idx], q[idx], idx, fallback, N, n_above, tuple(int(s) for s in sizes), config
+        )
+
+    def top_k(candidates: np.ndarray) -> np.ndarray:
+        order = np.argsort(-q[candidates], kind="stable")
+        return np.sort(candidates[order[: config.fallback_top_k]])
+
+    if N == 0:
+        return record(np.zeros(0, np.int64), "no_points", 0)
+    above = np.nonzero(q >= config.threshold)[0]
+    if above.size == 0:
+        return record(top_k(np.arange(N)), "below_threshold", 0)
+    labels = DBSCAN(eps=config.eps_m, min_samples=config.min_samples).fit_predict(p[above])
+    ids = np.unique(labels[labels >= 0])
+    if ids.size == 0:
+        return record(top_k(above), "dbscan_noise", above.size)
+    sizes = np.array([(labels == i).sum() for i in ids])
+    mass = np.array([q[above][labels == i].sum() for i in ids])
+    order = np.lexsort((ids, -mass, -sizes))  # most points, then most probability, then label
+    best = ids[order[0]]
+    return record(above[labels == best], None, above.size, sizes[order])

@@ -1,0 +1,339 @@
+"""The Fetch gripper as oriented boxes in the ``gripper_link`` frame, for ray and volume tests.
+
+Geometry comes from the robot's own files: the collision meshes ``gripper_link.STL`` (the palm)
+and ``l/r_gripper_finger_link.STL``, placed by the finger joints and collision origins of
+``fetch/robots/fetch_pybullet.urdf``. Frame facts read from that URDF (and checked in the tests):
+
+- **x** is the approach axis: the palm lies at x < 0 (its mesh spans x in [-0.154, -0.032] m),
+  the fingers span x in [-0.029, 0.031] m, so the fingertips point along +x;
+- **y** is the closing axis: ``r_gripper_finger_joint`` slides along +y, ``l_gripper_finger_joint``
+  along -y (each 0 to 0.05 m), symmetric about y = 0;
+- **z** completes the right-handed frame (the fingers are 0.026 m thick along z).
+
+The ``gripper_link`` origin lies between the fingers, on the closing axis. Each part is the
+axis-aligned bounding box of its collision mesh in its own link frame (the palm mesh is convex
+and fills 90 % of its box, each finger 99 %). The closing volume is the box between the inner
+finger faces over the fingers' x and z extents.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from contacthandover.errors import AssetError, InputError
+
+URDF_RELATIVE = "fetch/robots/fetch_pybullet.urdf"
+PALM_LINK = "gripper_link"
+FINGER_JOINTS = ("r_gripper_finger_joint", "l_gripper_finger_joint")
+PART_NAMES = ("palm", "r_finger", "l_finger")
+
+
+@dataclass(frozen=True)
+class Box:
+    """An oriented box: ``T_frame_box`` (4x4, box centre and axes) and ``half_extents_m`` (3,)."""
+
+    T_frame_box: np.ndarray
+    half_extents_m: np.ndarray
+
+
+@dataclass(frozen=True)
+class FingerSpec:
+    """One prismatic finger: its box in the finger link frame, where the link sits on the palm at
+    joint position 0 (``origin_m``, gripper_link frame), and the unit joint axis (gripper_link)."""
+
+    box_link: Box
+    origin_m: np.ndarray
+    axis: np.ndarray
+    lower_m: float
+    upper_m: float
+
+
+@dataclass(frozen=True)
+class FetchGripperGeometry:
+    """Palm box (gripper_link frame) and the two fingers, from the URDF and collision meshes."""
+
+    palm: Box
+    fingers: tuple[FingerSpec, FingerSpec]  # (right, left)
+
+    @property
+    def approach_axis(self) -> np.ndarray:
+        """The gripper_link axis (signed unit basis vector) closest to the direction from the
+        palm box centre to the finger box centres (derived, not assumed)."""
+        finger_c = np.mean([f.origin_m + f.box_link.T_frame_box[:3, 3] for f in self.fingers], 0)
+        v = finger_c - self.palm.T_frame_box[:3, 3]
+        k = int(np.argmax(np.abs(v)))
+        out = np.zeros(3)
+        out[k] = np.sign(v[k])
+        return out
+
+    @property
+    def closing_axis(self) -> np.ndarray:
+        """Unit vector (gripper_link) along which the right finger opens."""
+        return self.fingers[0].axis.copy()
+
+    def finger_position_for_width(self, width_m: np.ndarray) -> np.ndarray:
+        """Joint position (m, each finger) giving an inner-face gap of `width_m`, clamped to the
+        joint limits. (M,) -> (M,)."""
+        width_m = np.asarray(width_m, dtype=float)
+        gap0 = self.inner_gap_m(np.zeros(1))[0]
+        q = 0.5 * (width_m - gap0)
+        return np.clip(q, self.fingers[0].lower_m, self.fingers[0].upper_m)
+
+    def inner_gap_m(self, q_m: np.ndarray) -> np.ndarray:
+        """Distance (m) between the inner finger faces at joint position `q_m` (M,)."""
+        q_m = np.asarray(q_m, dtype=float)
+        faces = []
+        for f in self.fingers:
+            c = f.origin_m + f.box_link.T_frame_box[:3, 3]
+            half = np.abs(f.box_link.T_frame_box[:3, :3] @ f.box_link.half_extents_m)
+            # inner face: the box side facing the centre, along the finger's own axis
+            faces.append(np.dot(c, f.axis) - np.dot(half, np.abs(f.axis)))
+        return faces[0] + faces[1] + 2.0 * q_m
+
+    @property
+    def max_width_m(self) -> float:
+        return float(self.inner_gap_m(np.array([self.fingers[0].upper_m]))[0])
+
+    def boxes_in_gripper(self, width_m: float) -> list[Box]:
+        """Palm, right and left finger boxes in the gripper_link frame at opening `width_m`."""
+        q = float(self.finger_position_for_width(np.array([width_m]))[0])
+        out = [self.palm]
+        for f in self.fingers:
+            T = f.box_link.T_frame_box.copy()
+            T[:3, 3] = T[:3, 3] + f.origin_m + q * f.axis
+            out.append(Box(T, f.box_link.half_extents_m))
+        return out
+
+    def closing_box_in_gripper(self, width_m: float) -> Box:
+        """The box between the inner finger faces (gripper_link frame) at opening `width_m`."""
+        q = float(self.finger_position_for_width(np.array([width_m]))[0])
+        gap = float(self.inner_gap_m(np.array([q]))[0])
+        fr = self.boxes_in_gripper(width_m)[1]
+        c = fr.T_frame_box[:3, 3].copy()
+        c = c - np.dot(c, self.closing_axis) * self.closing_axis  # centre on the closing axis
+        half = fr.half_extents_m.copy()
+        k = int(np.argmax(np.abs(fr.T_frame_box[:3, :3].T @ self.closing_axis)))
+        half[k] = 0.5 * max(gap, 0.0)
+        T = fr.T_frame_box.copy()
+        T[:3, 3] = c
+        return Box(T, half)
+
+
+def _floats(text: str | None, n: int = 3) -> np.ndarray:
+    if text is None:
+        return np.zeros(n)
+    return np.array([float(v) for v in text.split()])
+
+
+def _origin_T(elem: ET.Element | None) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
+
+    T = np.eye(4)
+    if elem is None:
+        return T
+    T[:3, 3] = _floats(elem.get("xyz"))
+    T[:3, :3] = Rotation.from_euler("xyz", _floats(elem.get("rpy"))).as_matrix()
+    return T
+
+
+def _mesh_box(link: ET.Element, urdf_dir) -> Box:
+    """AABB of a link's collision mesh, in the link frame (collision origin applied)."""
+    import trimesh
+
+    col = link.find("collision")
+    mesh_el = col.find("geometry/mesh") if col is not None else None
+    if mesh_el is None:
+        raise AssetError(f"{URDF_RELATIVE}: link {link.get('name')} has no collision mesh")
+    path = (urdf_dir / mesh_el.get("filename")).resolve()
+    if not path.is_file():
+        raise AssetError(f"asset missing: {path} (collision mesh of {link.get('name')})")
+    mesh = trimesh.load(path, force="mesh")
+    T_link_col = _origin_T(col.find("origin"))
+    v = mesh.vertices @ T_link_col[:3, :3].T + T_link_col[:3, 3]
+    v = np.asarray(v, dtype=float)
+    lo, hi = v.min(0), v.max(0)
+    T = np.eye(4)
+    T[:3, 3] = 0.5 * (lo + hi)
+    return Box(T, np.asarray(0.5 * (hi - lo), dtype=float))
+
+
+@lru_cache(maxsize=2)
+def fetch_gripper_geometry(urdf_path: str | None = None) -> FetchGripperGeometry:
+    """Parse the Fetch URDF (default: the asset ``fetch/robots/fetch_pybullet.urdf``) and fit
+    boxes to the gripper's collision meshes. Cached."""
+    from pathlib import Path
+
+    from contacthandover.assets import asset_path
+
+    path = Path(urdf_path) if urdf_path else asset_path(URDF_RELATIVE)
+    try:
+        root = ET.parse(path).getroot()
+    except (ET.ParseError, OSError) as exc:
+        raise AssetError(f"unreadable URDF {path}: {exc}") from exc
+    links = {ln.get("name"): ln for ln in root.findall("link")}
+    joints = {j.get("name"): j for j in root.findall("joint")}
+    if PALM_LINK not in links:
+        raise AssetError(f"{path}: no link {PALM_LINK}; is this the Fetch URDF?")
+    palm = _mesh_box(links[PALM_LINK], path.parent)
+    fingers = []
+    for name in FINGER_JOINTS:
+        j = joints.get(name)
+        if j is None or j.find("parent").get("link") != PALM_LINK:
+            raise AssetError(f"{path}: joint {name} missing or not attached to {PALM_LINK}")
+        T_palm_link = _origin_T(j.find("origin"))
+        if not np.allclose(T_palm_link[:3, :3], np.eye(3)):
+            raise AssetError(f"{path}: joint {name} has a rotated origin, not supported")
+        axis = _floats(j.find("axis").get("xyz"))
+        axis = axis / np.linalg.norm(axis)
+        lim = j.find("limit")
+        box = _mesh_box(links[j.find("child").get("link")], path.parent)
+        fingers.append(
+            FingerSpec(
+                box, T_palm_link[:3, 3], axis, float(lim.get("lower")), float(lim.get("upper"))
+            )
+        )
+    return FetchGripperGeometry(palm, (fingers[0], fingers[1]))
+
+
+@dataclass(frozen=True)
+class PosedBoxes:
+    """B boxes for each of M grasps, world frame: ``R_world_box`` (M, B, 3, 3), ``centre_world``
+    (M, B, 3) metres, ``half_extents_m`` (M, B, 3)."""
+
+    R_world_box: np.ndarray
+    centre_world: np.ndarray
+    half_extents_m: np.ndarray
+
+
+def _check_poses(T_world_gripper: np.ndarray, widths_m: np.ndarray) -> tuple[np.ndarray, ...]:
+    T = np.asarray(T_world_gripper, dtype=float)
+    w = np.asarray(widths_m, dtype=float).reshape(-1)
+    if T.ndim != 3 or T.shape[1:] != (4, 4) or T.shape[0] != w.shape[0]:
+        raise InputError(
+            f"poses must be (M, 4, 4) with M widths; got {T.shape} and {w.shape} widths"
+        )
+    if not (np.isfinite(T).all() and np.isfinite(w).all()):
+        raise InputError("grasp poses or widths contain NaN/inf; drop those grasps first")
+    if (w < 0).any():
+        raise InputError(f"{int((w < 0).sum())} grasp widths are negative; widths are metres >= 0")
+    return T, w
+
+
+def _pose_boxes(T: np.ndarray, boxes_per_grasp: list[list[Box]]) -> PosedBoxes:
+    T_box = np.array([[b.T_frame_box for b in bs] for bs in boxes_per_grasp])  # (M, B, 4, 4)
+    half = np.array([[b.half_extents_m for b in bs] for bs in boxes_per_grasp])
+    T_world_box = np.einsum("mij,mbjk->mbik", T, T_box)
+    return PosedBoxes(T_world_box[..., :3, :3], T_world_box[..., :3, 3], half)
+
+
+def pose_gripper_boxes(
+    T_world_gripper: np.ndarray, widths_m: np.ndarray, geometry: FetchGripperGeometry | None = None
+) -> PosedBoxes:
+    """Palm + two finger boxes (B = 3, order `PART_NAMES`) for M Fetch gripper poses
+    ``T_world_gripper`` (M, 4, 4, gripper_link in world) opened to ``widths_m`` (M,) metres
+    (clamped to the finger range)."""
+    T, w = _check_poses(T_world_gripper, widths_m)
+    g = geometry or fetch_gripper_geometry()
+    return _pose_boxes(T, [g.boxes_in_gripper(float(wi)) for wi in w])
+
+
+def pose_closing_volumes(
+    T_world_gripper: np.ndarray, widths_m: np.ndarray, geometry: FetchGripperGeometry | None = None
+) -> PosedBoxes:
+    """The between-the-fingers box (B = 1) for M gripper poses and widths, world frame."""
+    T, w = _check_poses(T_world_gripper, widths_m)
+    g = geometry or fetch_gripper_geometry()
+    return _pose_boxes(T, [[g.closing_box_in_gripper(float(wi))] for wi in w])
+
+
+def points_in_boxes(points_world: np.ndarray, boxes: PosedBoxes) -> np.ndarray:
+    """(M, N) bool: point n lies inside (or on) any of grasp m's boxes."""
+    p = np.asarray(points_world, dtype=float).reshape(-1, 3)
+    d = p[None, None] - boxes.centre_world[:, :, None, :]  # (M, B, N, 3)
+    local = np.einsum("mbji,mbnj->mbni", boxes.R_world_box, d)
+    inside = (np.abs(local) <= boxes.half_extents_m[:, :, None, :] + 1e-12).all(-1)
+    return inside.any(1)
+
+
+def gripper_meshes_in_gripper(width_m: float):
+    """The actual collision meshes (trimesh) of palm and fingers in the gripper_link frame at
+    opening `width_m`, for pictures and for checking the boxes."""
+    import trimesh
+
+    from contacthandover.assets import asset_path
+
+    g = fetch_gripper_geometry()
+    path = asset_path(URDF_RELATIVE)
+    root = ET.parse(path).getroot()
+    links = {ln.get("name"): ln for ln in root.findall("link")}
+    joints = {j.get("name"): j for j in root.findall("joint")}
+    q = float(g.finger_position_for_width(np.array([width_m]))[0])
+    out = []
+    names = [PALM_LINK] + [joints[j].find("child").get("link") for j in FINGER_JOINTS]
+    for i, name in enumerate(names):
+        col = links[name].find("collision")
+        mesh = trimesh.load(path.parent / col.find("geometry/mesh").get("filename"), force="mesh")
+        T = _origin_T(col.find("origin"))
+        if i > 0:
+            f = g.fingers[i - 1]
+            T[:3, 3] += f.origin_m + q * f.axis
+        out.append(mesh.copy().apply_transform(T))
+    return out
+
+
+def rays_hit_boxes(
+    origins_world: np.ndarray,
+    directions_world: np.ndarray,
+    boxes: PosedBoxes,
+    max_distance_m: float = np.inf,
+    chunk_pairs: int = 120_000,
+) -> np.ndarray:
+    """(M, N) bool: the ray from origin n along direction n hits any box of grasp m within
+    ``max_distance_m`` metres (directions are normalised here; an infinite limit means 1 km).
+
+    Slab test in each box's frame. A ray starting inside a box counts as a hit (the point is
+    covered). A direction component below 1e-12 is replaced by +-1e-12, so a ray parallel to a
+    slab outside it meets that slab only beyond 1 km for any gap over 1 nm, i.e. never. Work is
+    chunked over grasps so that M_chunk * B * N stays near `chunk_pairs`.
+    """
+    o = np.asarray(origins_world, dtype=float).reshape(-1, 3)
+    d = np.asarray(directions_world, dtype=float).reshape(-1, 3)
+    d = d / np.linalg.norm(d, axis=1, keepdims=True)
+    M, B = boxes.centre_world.shape[:2]
+    N = o.shape[0]
+    out = np.zeros((M, N), dtype=bool)
+    if M == 0 or N == 0:
+        return out
+    t_max = min(float(max_distance_m), 1e3)
+    # The boxes of one grasp usually share its rotation (the Fetch parts are axis-aligned in
+    # gripper_link): then origins and directions are rotated once per grasp, not per box.
+    shared = np.allclose(boxes.R_world_box, boxes.R_world_box[:, :1], atol=1e-12)
+    groups = 1 if shared else B
+    R_all = boxes.R_world_box[:, :groups].reshape(M * groups, 3, 3)
+    c_loc = np.einsum("mbji,mbj->mbi", boxes.R_world_box, boxes.centre_world)  # R^T c
+    h = boxes.half_extents_m
+    step = max(1, chunk_pairs // max(1, B * N))
+    for s in range(0, M, step):
+        e = min(M, s + step)
+        R = R_all[s * groups : e * groups]  # (K, 3, 3)
+        o_rot = np.matmul(o[None], R).reshape(e - s, groups, N, 3)  # R^T o
+        inv = 1.0 / _nonzero(np.matmul(d[None], R)).reshape(e - s, groups, N, 3)
+        abs_inv = np.abs(inv)
+        hit = np.zeros((e - s, N), dtype=bool)
+        for b in range(B):
+            g = 0 if shared else b
+            mid = (c_loc[s:e, b, None, :] - o_rot[:, g]) * inv[:, g]  # slab mid-plane crossing
+            half = h[s:e, b, None, :] * abs_inv[:, g]
+            t_enter = (mid - half).max(-1)  # (m, N)
+            t_exit = (mid + half).min(-1)
+            hit |= (t_enter <= t_exit) & (t_exit >= 0.0) & (t_enter <= t_max)
+        out[s:e] = hit
+    return out
+
+
+def _nonzero(x: np.ndarray, tiny: float = 1e-12) -> np.ndarray:
+    return np.where(np.abs(x) < tiny, np.copysign(tiny, x), x)
