@@ -1,0 +1,338 @@
+"""Tables and plots of a benchmark folder, drawn from ``episodes.jsonl`` only.
+
+Per method: the mean visibility, reachability and success over all its episodes (objects x
+seeds; a failed episode counts as 0), and a 95 % interval across seeds: the t-interval
+``mean +- t(0.975, n-1) * sd(seed means) / sqrt(n)`` over the n per-seed means (each the
+mean over that seed's objects), clipped to [0, 1]; with one seed there is no interval
+(blank). Files written into the folder: ``table.md``, ``table.csv``, ``per_object.csv``,
+``methods.png`` (methods side by side, error bars, the paper's figures as markers),
+``success_heatmap.png`` (object x method success rate).
+"""
+
+from __future__ import annotations
+
+import csv
+import logging
+from collections import Counter, defaultdict
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from contacthandover.errors import InputError
+from contacthandover.evaluation.benchmark import METHODS
+from contacthandover.evaluation.episodes import FILENAME, read_episodes
+
+log = logging.getLogger(__name__)
+
+METRICS = ("visibility", "reachability", "success")
+# Table I of Wang et al. 2024 (ContactHandover), as fractions: visibility, reachability,
+# success; 27 ContactDB `use` objects, ground-truth participant maps.
+PAPER = {
+    "ours": (0.717, 0.902, 0.685),
+    "a1": (0.696, 0.880, 0.630),
+    "a2": (0.620, 0.772, 0.511),
+    "a3": (0.652, 0.707, 0.500),
+    "a4": (0.326, 0.000, 0.000),
+}
+METHOD_LABELS = {
+    "ours": "Ours (re-ranked grasp, computed position + orientation)",
+    "a1": "A1 (highest-S grasp, computed position + orientation)",
+    "a2": "A2 (re-ranked grasp, random orientation)",
+    "a3": "A3 (highest-S grasp, random orientation)",
+    "a4": "A4 (highest-S grasp, post-grasp pose kept)",
+}
+TABLE_COLUMNS = [
+    "method",
+    "visibility",
+    "visibility_lo",
+    "visibility_hi",
+    "reachability",
+    "reachability_lo",
+    "reachability_hi",
+    "success",
+    "success_lo",
+    "success_hi",
+    "episodes",
+    "failures",
+    "seeds",
+    "objects",
+    "contact_source",
+    "paper_visibility",
+    "paper_reachability",
+    "paper_success",
+]
+
+
+def _method_order(methods: set[str]) -> list[str]:
+    return [m for m in METHODS if m in methods] + sorted(methods - set(METHODS))
+
+
+def _value(record: dict, metric: str) -> float:
+    v = record.get(metric)
+    return 0.0 if v is None or record.get("failure") is not None else float(v)
+
+
+def t_interval(values: Sequence[float], level: float = 0.95) -> tuple[float, float]:
+    """Two-sided t-interval of the mean of ``values`` (NaNs if fewer than two)."""
+    from scipy import stats
+
+    x = np.asarray(values, float)
+    if len(x) < 2:
+        return (float("nan"), float("nan"))
+    half = stats.t.ppf(0.5 + level / 2, len(x) - 1) * x.std(ddof=1) / np.sqrt(len(x))
+    return (float(x.mean() - half), float(x.mean() + half))
+
+
+def method_rows(records: list[dict]) -> list[dict]:
+    """One row per method (columns `TABLE_COLUMNS`); fractions in [0, 1]."""
+    by_method: dict[str, list[dict]] = defaultdict(list)
+    for r in records:
+        by_method[r["method"]].append(r)
+    rows = []
+    for method in _method_order(set(by_method)):
+        recs = by_method[method]
+        row: dict = {"method": method, "episodes": len(recs)}
+        row["failures"] = sum(r.get("failure") is not None for r in recs)
+        seeds = sorted({int(r["seed"]) for r in recs})
+        row["seeds"] = len(seeds)
+        row["objects"] = len({r["object"] for r in recs})
+        for metric in METRICS:
+            values = np.array([_value(r, metric) for r in recs])
+            mean = float(values.mean())
+            seed_means = [
+                np.mean([_value(r, metric) for r in recs if int(r["seed"]) == s]) for s in seeds
+            ]
+            lo, hi = t_interval(seed_means)
+            centre_shift = mean - float(np.mean(seed_means))  # 0 when every seed is complete
+            row[metric] = mean
+            row[f"{metric}_lo"] = float(np.clip(lo + centre_shift, 0, 1)) if seeds else np.nan
+            row[f"{metric}_hi"] = float(np.clip(hi + centre_shift, 0, 1)) if seeds else np.nan
+        sources = sorted(
+            {str(r.get("contact_source")) for r in recs if r.get("contact_source") is not None}
+        )
+        row["contact_source"] = "+".join(sources) if sources else "unknown"
+        paper = PAPER.get(method, (np.nan, np.nan, np.nan))
+        for metric, value in zip(METRICS, paper, strict=True):
+            row[f"paper_{metric}"] = value
+        rows.append(row)
+    return rows
+
+
+def per_object_rows(records: list[dict]) -> list[dict]:
+    """One row per (object, method): means over seeds, episodes, failures."""
+    groups: dict[tuple[str, str], list[dict]] = defaultdict(list)
+    for r in records:
+        groups[(r["object"], r["method"])].append(r)
+    rows = []
+    methods = _method_order({m for _, m in groups})
+    for obj in sorted({o for o, _ in groups}):
+        for method in methods:
+            recs = groups.get((obj, method))
+            if not recs:
+                continue
+            row = {"object": obj, "method": method}
+            for metric in METRICS:
+                row[metric] = float(np.mean([_value(r, metric) for r in recs]))
+            row["episodes"] = len(recs)
+            row["failures"] = sum(r.get("failure") is not None for r in recs)
+            reasons = Counter(r["failure"] for r in recs if r.get("failure") is not None)
+            row["failure_reasons"] = "; ".join(f"{k} (x{v})" for k, v in reasons.most_common())
+            rows.append(row)
+    return rows
+
+
+def stage_timings(records: list[dict]) -> list[tuple[str, float, int]]:
+    """(stage, median seconds, episodes reporting it) over the episodes' ``timings_s`` and
+    the benchmark's own ``bench.prepare_s`` (shared by an (object, seed)'s methods, so
+    counted once per pair) and ``bench.run_s``."""
+    values: dict[str, list[float]] = defaultdict(list)
+    prepare_seen: set[tuple[str, int]] = set()
+    for r in records:
+        for stage, secs in (r.get("timings_s") or {}).items():
+            if isinstance(secs, (int, float)) and not isinstance(secs, bool):
+                values[stage].append(float(secs))
+        bench = r.get("bench") or {}
+        pair = (r["object"], int(r["seed"]))
+        if "prepare_s" in bench and pair not in prepare_seen:
+            prepare_seen.add(pair)
+            values["benchmark: prepare (per object+seed)"].append(float(bench["prepare_s"]))
+        if "run_s" in bench:
+            values["benchmark: run_method (per episode)"].append(float(bench["run_s"]))
+    return [(k, float(np.median(v)), len(v)) for k, v in values.items()]
+
+
+def failure_counts(records: list[dict]) -> list[tuple[str, int]]:
+    return Counter(r["failure"] for r in records if r.get("failure") is not None).most_common()
+
+
+def _pct(x: float) -> str:
+    return "" if x is None or not np.isfinite(x) else f"{100 * x:.1f}"
+
+
+def _cell(row: dict, metric: str) -> str:
+    lo, hi = row[f"{metric}_lo"], row[f"{metric}_hi"]
+    ci = f" [{_pct(lo)}, {_pct(hi)}]" if np.isfinite(lo) else ""
+    return f"{_pct(row[metric])}{ci}"
+
+
+def markdown(rows: list[dict], records: list[dict], title: str) -> str:
+    """The ``table.md`` text."""
+    sources = sorted({r["contact_source"] for r in rows})
+    n_obj = len({r["object"] for r in records})
+    n_seed = len({int(r["seed"]) for r in records})
+    lines = [
+        f"# {title}",
+        "",
+        f"{len(records)} episodes: {n_obj} objects x {n_seed} seeds x {len(rows)} methods; "
+        f"{sum(r['failures'] for r in rows)} failed (scored 0). Contact source of the "
+        f"evaluated participant maps: **{', '.join(sources)}**.",
+        "",
+        "Percent; this run's value with its 95 % interval across seeds in brackets, then "
+        "the paper's Table I figure (27 objects).",
+        "",
+        "| method | visibility | paper | reachability | paper | success | paper | episodes "
+        "| failures | contact source |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for row in rows:
+        lines.append(
+            f"| {row['method']} | {_cell(row, 'visibility')} | {_pct(row['paper_visibility'])} "
+            f"| {_cell(row, 'reachability')} | {_pct(row['paper_reachability'])} "
+            f"| {_cell(row, 'success')} | {_pct(row['paper_success'])} | {row['episodes']} "
+            f"| {row['failures']} | {row['contact_source']} |"
+        )
+    lines += ["", "Methods: " + "; ".join(f"{m}: {METHOD_LABELS[m]}" for m in METHODS), ""]
+    lines += [
+        "Means are over all episodes of a method (objects x seeds, failed episodes count 0); "
+        "intervals are t-intervals over the per-seed means (n = seeds, clipped to [0, 100]); "
+        "blank with one seed.",
+        "",
+        "## Per-stage timing medians",
+        "",
+        "| stage | median (s) | count |",
+        "|---|---|---|",
+    ]
+    for stage, med, n in stage_timings(records):
+        lines.append(f"| {stage} | {med:.3f} | {n} |")
+    fails = failure_counts(records)
+    if fails:
+        lines += ["", "## Failures", "", "| reason | episodes |", "|---|---|"]
+        lines += [f"| {reason.replace('|', '/')} | {n} |" for reason, n in fails]
+    return "\n".join(lines) + "\n"
+
+
+def _write_csv(path: Path, rows: list[dict], columns: list[str]) -> None:
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=columns, extrasaction="ignore")
+        w.writeheader()
+        for row in rows:
+            w.writerow(
+                {
+                    k: ("" if isinstance(v, float) and not np.isfinite(v) else v)
+                    for k, v in row.items()
+                }
+            )
+
+
+def plot_methods(rows: list[dict], path: Path, title: str) -> None:
+    """Grouped bars: one group per metric, one bar per method, 95 % interval whiskers,
+    the paper's figures as black diamonds."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 4.2), dpi=120)
+    n = len(rows)
+    width = 0.8 / max(n, 1)
+    colors = plt.cm.tab10(np.arange(n) % 10)
+    for i, row in enumerate(rows):
+        x = np.arange(len(METRICS)) + (i - (n - 1) / 2) * width
+        mean = np.array([row[m] for m in METRICS]) * 100
+        lo = np.array([row[f"{m}_lo"] for m in METRICS]) * 100
+        hi = np.array([row[f"{m}_hi"] for m in METRICS]) * 100
+        err = np.vstack([np.nan_to_num(mean - lo), np.nan_to_num(hi - mean)])
+        ax.bar(
+            x,
+            mean,
+            width * 0.92,
+            color=colors[i],
+            label=row["method"],
+            yerr=err,
+            capsize=2,
+            error_kw={"lw": 0.8},
+        )
+        paper = np.array([row[f"paper_{m}"] for m in METRICS]) * 100
+        ax.plot(x, paper, "kD", ms=4, mfc="none", label="paper" if i == 0 else None)
+    ax.set_xticks(np.arange(len(METRICS)), [m.capitalize() for m in METRICS])
+    ax.set_ylabel("% (mean over objects and seeds)")
+    ax.set_ylim(0, 105)
+    ax.set_title(title, fontsize=10)
+    ax.legend(ncol=min(n + 1, 6), fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.08))
+    ax.grid(axis="y", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def plot_success_heatmap(per_object: list[dict], path: Path, title: str) -> None:
+    """Object x method success rate (over seeds), annotated in percent."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    objects = sorted({r["object"] for r in per_object})
+    methods = _method_order({r["method"] for r in per_object})
+    grid = np.full((len(objects), len(methods)), np.nan)
+    for r in per_object:
+        grid[objects.index(r["object"]), methods.index(r["method"])] = r["success"]
+    fig, ax = plt.subplots(figsize=(1.2 * len(methods) + 2.5, 0.3 * len(objects) + 1.5), dpi=120)
+    im = ax.imshow(grid * 100, cmap="RdYlGn", vmin=0, vmax=100, aspect="auto")
+    ax.set_xticks(np.arange(len(methods)), methods)
+    ax.set_yticks(np.arange(len(objects)), objects, fontsize=8)
+    for i in range(len(objects)):
+        for j in range(len(methods)):
+            if np.isfinite(grid[i, j]):
+                ax.text(j, i, f"{100 * grid[i, j]:.0f}", ha="center", va="center", fontsize=7)
+    fig.colorbar(im, ax=ax, label="success % over seeds")
+    ax.set_title(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def write_report(out_dir: Path) -> dict[str, Path]:
+    """Redraw every table and plot of a benchmark folder from its ``episodes.jsonl``."""
+    out_dir = Path(out_dir)
+    store = out_dir / FILENAME
+    if not store.exists():
+        raise InputError(
+            f"{store} does not exist; run `contacthandover benchmark --out {out_dir}` first"
+        )
+    records = read_episodes(store)
+    if not records:
+        raise InputError(f"{store} holds no episodes yet")
+    rows = method_rows(records)
+    per_obj = per_object_rows(records)
+    source = ", ".join(sorted({r["contact_source"] for r in rows}))
+    title = f"ContactHandover benchmark ({out_dir.name}; contact source: {source})"
+    paths = {
+        "table.md": out_dir / "table.md",
+        "table.csv": out_dir / "table.csv",
+        "per_object.csv": out_dir / "per_object.csv",
+        "methods.png": out_dir / "methods.png",
+        "success_heatmap.png": out_dir / "success_heatmap.png",
+    }
+    paths["table.md"].write_text(markdown(rows, records, title))
+    _write_csv(paths["table.csv"], rows, TABLE_COLUMNS)
+    _write_csv(
+        paths["per_object.csv"],
+        per_obj,
+        ["object", "method", *METRICS, "episodes", "failures", "failure_reasons"],
+    )
+    plot_methods(rows, paths["methods.png"], title)
+    plot_success_heatmap(per_obj, paths["success_heatmap.png"], title)
+    log.info("wrote %s", ", ".join(str(p) for p in paths.values()))
+    return paths
