@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from contacthandover.errors import InputError
-from contacthandover.evaluation.metrics import failed_scores
+from contacthandover.evaluation.metrics import SUCCESS_THRESHOLD, failed_scores
 
 log = logging.getLogger(__name__)
 
@@ -71,7 +71,9 @@ def normalise_episode(result: dict, object_name: str, seed: int, method: str) ->
 
     Sets the key fields; a failed episode (``failure`` not null) scores 0 on visibility,
     reachability and success whatever it reported; a finished one must report all three
-    (otherwise it becomes a failure saying so). Returns a new, JSON-safe dict.
+    (otherwise it becomes a failure saying so), and its success is the rule's (both
+    medians > 0.5; a disagreeing reported value is kept as ``success_reported`` with a
+    warning). Returns a new, JSON-safe dict.
     """
     if not isinstance(result, dict):
         result = {
@@ -98,9 +100,23 @@ def normalise_episode(result: dict, object_name: str, seed: int, method: str) ->
         record["failure"] = str(record["failure"])
         record.update(failed_scores())
     else:
-        record["visibility"] = float(record["visibility"])
-        record["reachability"] = float(record["reachability"])
-        record["success"] = bool(record["success"])
+        v = record["visibility"] = float(record["visibility"])
+        r = record["reachability"] = float(record["reachability"])
+        success = bool(v > SUCCESS_THRESHOLD and r > SUCCESS_THRESHOLD)
+        if bool(record["success"]) != success:
+            log.warning(
+                "episode %s/%s/%s reported success=%s with visibility %.3f and "
+                "reachability %.3f; recording %s",
+                object_name,
+                seed,
+                method,
+                record["success"],
+                v,
+                r,
+                success,
+            )
+            record["success_reported"] = bool(record["success"])
+        record["success"] = success
     record.setdefault("timings_s", {})
     return record
 

@@ -87,6 +87,11 @@ def as_box(box) -> OrientedBox:
         return box
     if hasattr(box, "T_world_box") and hasattr(box, "half_extents_m"):
         T, half = box.T_world_box, box.half_extents_m
+    elif hasattr(box, "T_frame_box"):
+        raise InputError(
+            "closing volume is posed in its own frame (T_frame_box); pass "
+            "(T_world_gripper @ box.T_frame_box, box.half_extents_m) in world coordinates"
+        )
     else:
         try:
             T, half = box

@@ -1,0 +1,312 @@
+"""The benchmark machinery with the fake episode module (tests/evaluation/fake_episodes.py):
+completeness, shared prepare, kill-and-resume, errors, and the Ray executor."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections import Counter
+from pathlib import Path
+
+import pytest
+
+from contacthandover.errors import InputError
+from contacthandover.evaluation.benchmark import (
+    BenchmarkIncomplete,
+    load_episode_module,
+    parse_seeds,
+    run_benchmark,
+)
+from contacthandover.evaluation.episodes import episode_key, read_episodes
+
+FAKE = str(Path(__file__).with_name("fake_episodes.py"))
+fake = load_episode_module(FAKE)  # by path, as the benchmark loads it
+REPO = Path(__file__).resolve().parents[2]
+
+
+def lines_of(out_dir: Path) -> list[dict]:
+    return [json.loads(x) for x in (out_dir / "episodes.jsonl").read_text().splitlines()]
+
+
+def check_complete(out_dir: Path, objects, seeds, methods=fake.METHODS) -> list[dict]:
+    """Every wanted key exactly once, each with the fake module's expected scores, and the
+    methods of one (object, seed) sharing one prepare."""
+    records = lines_of(out_dir)
+    keys = Counter(episode_key(r) for r in records)
+    wanted = {(o, s, m) for o in objects for s in seeds for m in methods}
+    assert set(keys) == wanted, f"missing {wanted - set(keys)}, extra {set(keys) - wanted}"
+    assert max(keys.values()) == 1, f"duplicated: {[k for k, n in keys.items() if n > 1]}"
+    tokens: dict = {}
+    for r in records:
+        exp = fake.expected(r["object"], r["seed"], r["method"])
+        got = {k: r[k] for k in exp}
+        assert got == pytest.approx(exp), (episode_key(r), got, exp)
+        tokens.setdefault((r["object"], r["seed"]), set()).add(r["prepared_token"])
+    return records, tokens
+
+
+@pytest.fixture(autouse=True)
+def _fast(monkeypatch):
+    monkeypatch.setenv("FAKE_EPISODE_SLEEP_S", "0.01")
+    monkeypatch.setenv("FAKE_PREPARE_SLEEP_S", "0.01")
+
+
+def test_small_benchmark_two_objects_one_seed_five_methods(tmp_path):
+    s = run_benchmark(
+        "obj_a,obj_c",
+        "0",
+        "all",
+        out_dir=tmp_path,
+        executor="serial",
+        episode_module=FAKE,
+        progress=False,
+    )
+    assert (s.episodes_total, s.written, s.failures, s.done_before) == (10, 10, 1, 0)
+    records, tokens = check_complete(tmp_path, ["obj_a", "obj_c"], [0])
+    assert all(len(t) == 1 for t in tokens.values())  # prepare once per (object, seed)
+    failed = [r for r in records if r["failure"]]
+    assert [episode_key(r) for r in failed] == [("obj_c", 0, "a4")]
+    assert failed[0]["visibility"] == 0.0  # the reported 0.9 was zeroed
+    for name in ("table.md", "table.csv", "per_object.csv", "methods.png", "run.json"):
+        assert (tmp_path / name).exists()
+    run = json.loads((tmp_path / "run.json").read_text())["runs"][-1]
+    assert run["status"] == "complete" and run["episodes_written"] == 10
+    assert run["versions"]["numpy"] and "commit" in run["git"]
+
+
+def test_local_process_pool_shares_prepare_and_is_complete(tmp_path):
+    objects, seeds = ["obj_a", "obj_b", "obj_c"], [0, 1]
+    s = run_benchmark(
+        objects,
+        seeds,
+        "all",
+        out_dir=tmp_path,
+        workers=2,
+        executor="local",
+        episode_module=FAKE,
+        progress=False,
+        write_report=False,
+    )
+    assert s.written == 30
+    _, tokens = check_complete(tmp_path, objects, seeds)
+    assert len(tokens) == 6 and all(len(t) == 1 for t in tokens.values())
+    assert len({r["bench"]["worker_pid"] for r in lines_of(tmp_path)}) >= 1
+    assert all(r["bench"]["worker_pid"] != os.getpid() for r in lines_of(tmp_path))
+
+
+def test_resume_skips_done_and_tolerates_truncated_last_line(tmp_path):
+    run_benchmark(
+        "obj_a,obj_b",
+        "0",
+        "all",
+        out_dir=tmp_path,
+        executor="serial",
+        episode_module=FAKE,
+        progress=False,
+        write_report=False,
+    )
+    with open(tmp_path / "episodes.jsonl", "a") as f:
+        f.write('{"object": "obj_b", "seed": 1, "meth')  # a kill mid-line
+    s = run_benchmark(
+        "obj_a,obj_b",
+        "0-1",
+        "all",
+        out_dir=tmp_path,
+        executor="serial",
+        episode_module=FAKE,
+        progress=False,
+        write_report=False,
+    )
+    assert (s.done_before, s.written) == (10, 10)
+    check_complete(tmp_path, ["obj_a", "obj_b"], [0, 1])
+    s = run_benchmark(
+        "obj_a,obj_b",
+        "0-1",
+        "all",
+        out_dir=tmp_path,
+        executor="serial",
+        episode_module=FAKE,
+        progress=False,
+        write_report=False,
+    )
+    assert s.written == 0 and len(lines_of(tmp_path)) == 20
+    assert len(json.loads((tmp_path / "run.json").read_text())["runs"]) == 3
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    # a zombie that nobody reaps still answers kill(0): check its state
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z"
+    except OSError:
+        return False
+
+
+def test_kill_and_resume_loses_and_duplicates_nothing(tmp_path):
+    objects, seeds = ["obj_a", "obj_b", "obj_c"], [0, 1, 2]
+    cmd = [
+        sys.executable,
+        "-m",
+        "contacthandover.cli",
+        "benchmark",
+        "--out",
+        str(tmp_path),
+        "--episode-module",
+        FAKE,
+        "--objects",
+        ",".join(objects),
+        "--seeds",
+        "0-2",
+        "--workers",
+        "2",
+        "--no-progress",
+    ]
+    env = {**os.environ, "FAKE_EPISODE_SLEEP_S": "0.15", "FAKE_PREPARE_SLEEP_S": "0.05"}
+    store = tmp_path / "episodes.jsonl"
+    proc = subprocess.Popen(
+        cmd, env=env, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+    )
+    deadline = time.monotonic() + 90
+    while time.monotonic() < deadline and proc.poll() is None:
+        if store.exists() and store.read_text().count("\n") >= 6:
+            break
+        time.sleep(0.05)
+    assert proc.poll() is None, f"finished or died before the kill: {proc.stderr.read()[-500:]}"
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=30)
+    proc.stderr.close()
+    first = read_episodes(store)
+    assert 6 <= len(first) < 45, "the kill must interrupt the run"
+    # the killed run's workers notice their parent is gone and exit
+    pids = {r["bench"]["worker_pid"] for r in first}
+    deadline = time.monotonic() + 15
+    while any(_pid_alive(p) for p in pids) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not any(_pid_alive(p) for p in pids), "orphaned worker processes"
+
+    done = subprocess.run(cmd, env=env, cwd=REPO, capture_output=True, text=True, timeout=180)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert f"{len(first)} already on file" in done.stdout
+    check_complete(tmp_path, objects, seeds)
+    assert len(store.read_text().splitlines()) == 45
+    runs = json.loads((tmp_path / "run.json").read_text())["runs"]
+    assert [r["status"] for r in runs] == ["running", "complete"]  # the first was killed
+
+
+def test_prepare_exception_becomes_failed_episodes(tmp_path, monkeypatch):
+    monkeypatch.setenv("FAKE_PREPARE_RAISES", "obj_b")
+    s = run_benchmark(
+        "obj_a,obj_b",
+        "0",
+        "ours,a1",
+        out_dir=tmp_path,
+        executor="serial",
+        episode_module=FAKE,
+        progress=False,
+        write_report=False,
+    )
+    assert (s.written, s.failures) == (4, 2)
+    bad = [r for r in lines_of(tmp_path) if r["object"] == "obj_b"]
+    assert all(
+        r["failure"] == "error: prepare: RuntimeError: no point cloud for obj_b" for r in bad
+    )
+    assert all(r["success"] is False and "traceback" in r["bench"] for r in bad)
+
+
+def test_dead_worker_is_reported_and_resumed(tmp_path, monkeypatch):
+    monkeypatch.setenv("FAKE_CRASH_OBJECT", "obj_b")
+    with pytest.raises(BenchmarkIncomplete, match="rerun the same command"):
+        run_benchmark(
+            "obj_a,obj_b",
+            "0",
+            "all",
+            out_dir=tmp_path,
+            workers=1,
+            executor="local",
+            episode_module=FAKE,
+            progress=False,
+            write_report=False,
+        )
+    partial = read_episodes(tmp_path / "episodes.jsonl")
+    assert all(r["object"] != "obj_b" for r in partial)
+    assert json.loads((tmp_path / "run.json").read_text())["runs"][-1]["status"] == "incomplete"
+    monkeypatch.delenv("FAKE_CRASH_OBJECT")
+    run_benchmark(
+        "obj_a,obj_b",
+        "0",
+        "all",
+        out_dir=tmp_path,
+        workers=1,
+        executor="local",
+        episode_module=FAKE,
+        progress=False,
+        write_report=False,
+    )
+    check_complete(tmp_path, ["obj_a", "obj_b"], [0])
+
+
+def test_bad_configuration_gives_one_line_errors(tmp_path):
+    if importlib.util.find_spec("contacthandover.pipeline") is None:
+        with pytest.raises(InputError, match="--episode-module"):
+            load_episode_module("contacthandover.pipeline")
+    with pytest.raises(InputError, match="cannot be imported"):
+        load_episode_module("no_such_module_xyz")
+    lacking = tmp_path / "lacking.py"
+    lacking.write_text("def prepare(o, s):\n    return None\n")
+    with pytest.raises(InputError, match="lacks run_method"):
+        load_episode_module(str(lacking))
+    with pytest.raises(InputError, match="unknown methods a9"):
+        run_benchmark("obj_a", "0", "ours,a9", out_dir=tmp_path, episode_module=FAKE)
+    with pytest.raises(InputError, match="unknown objects mug"):
+        run_benchmark("mug", "0", "ours", out_dir=tmp_path, episode_module=FAKE)
+    with pytest.raises(InputError, match="bad seed list"):
+        parse_seeds("4-1")
+    assert parse_seeds("0-2,7") == (0, 1, 2, 7)
+    run_benchmark(
+        "obj_a",
+        "0",
+        "ours",
+        out_dir=tmp_path / "r",
+        executor="serial",
+        episode_module=FAKE,
+        progress=False,
+        write_report=False,
+    )
+    other = tmp_path / "other.py"
+    other.write_text(Path(FAKE).read_text())
+    with pytest.raises(InputError, match="holds episodes of episode module"):
+        run_benchmark("obj_a", "0", "ours", out_dir=tmp_path / "r", episode_module=str(other))
+
+
+def test_ray_executor_on_local_two_cpu_cluster(tmp_path):
+    try:
+        import ray
+    except ImportError:
+        pytest.skip("ray is not installed: pip install '.[ray]' to test --executor ray")
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        objects = ["obj_a", "obj_c"]
+        s = run_benchmark(
+            objects,
+            "0-1",
+            "all",
+            out_dir=tmp_path,
+            executor="ray",
+            episode_module=FAKE,
+            progress=False,
+            write_report=False,
+        )
+        assert s.written == 20
+        _, tokens = check_complete(tmp_path, objects, [0, 1])
+        assert all(len(t) == 1 for t in tokens.values())
+        assert ray.is_initialized()  # a cluster it did not start is left running
+    finally:
+        ray.shutdown()
