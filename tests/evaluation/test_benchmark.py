@@ -310,3 +310,25 @@ def test_ray_executor_on_local_two_cpu_cluster(tmp_path):
         assert ray.is_initialized()  # a cluster it did not start is left running
     finally:
         ray.shutdown()
+
+
+@pytest.mark.slow
+@pytest.mark.sim
+def test_small_real_benchmark_two_objects_one_seed_five_methods(tmp_path):
+    """The real pipeline (contacthandover.pipeline) end to end through the benchmark."""
+    if importlib.util.find_spec("contacthandover.pipeline") is None:
+        pytest.skip("contacthandover.pipeline does not exist yet (the episode function)")
+    from contacthandover.assets import benchmark_objects
+
+    objects = list(benchmark_objects()[:2])
+    s = run_benchmark(objects, "0", "all", out_dir=tmp_path, workers=2, progress=False)
+    records = read_episodes(tmp_path / "episodes.jsonl")
+    assert s.written == 10 and len(records) == 10
+    keys = {episode_key(r) for r in records}
+    assert keys == {(o, 0, m) for o in objects for m in ("ours", "a1", "a2", "a3", "a4")}
+    for r in records:
+        assert 0.0 <= r["visibility"] <= 1.0 and 0.0 <= r["reachability"] <= 1.0
+        assert r["success"] == (r["visibility"] > 0.5 and r["reachability"] > 0.5)
+        assert r["failure"] is None or r["visibility"] == 0.0
+        assert not str(r["failure"] or "").startswith("error:"), r["failure"]
+    assert (tmp_path / "table.md").exists()

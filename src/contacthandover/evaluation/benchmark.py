@@ -42,6 +42,7 @@ import multiprocessing as mp
 import os
 import platform
 import queue as queue_mod
+import signal
 import socket
 import subprocess
 import sys
@@ -626,6 +627,7 @@ def run_benchmark(
     bar = None
     backend = None
     writer = EpisodeWriter(store)
+    previous_sigterm = _raise_on_sigterm()
     try:
         if tasks:
             backend = {
@@ -648,6 +650,8 @@ def run_benchmark(
             _drive(backend, tasks, writer, summary, bar, wanted)
         status = "complete" if not summary.not_run else "incomplete"
     finally:
+        if previous_sigterm is not None:
+            signal.signal(signal.SIGTERM, previous_sigterm)
         aborted = status == "interrupted"
         if backend is not None:
             backend.close(abort=aborted)
@@ -677,6 +681,19 @@ def run_benchmark(
             f"saved in {store}: rerun the same command to resume"
         )
     return summary
+
+
+def _raise_on_sigterm():
+    """Make SIGTERM (a scheduler's or `kill`'s stop) interrupt like Ctrl-C, so the workers
+    are stopped and run.json is closed; returns the previous handler (None off the main
+    thread, where signals cannot be set)."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    return signal.signal(signal.SIGTERM, handler)
 
 
 def _drive(
