@@ -54,12 +54,19 @@ def check_mesh(mesh: trimesh.Trimesh, name: str = "mesh") -> trimesh.Trimesh:
     return mesh
 
 
-def winding_numbers(mesh: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:
-    """(N,) generalized winding number of (N, 3) points w.r.t. the mesh (same frame)."""
+def winding_numbers(mesh: trimesh.Trimesh, points: np.ndarray,
+                    max_edge_m: float | None = None) -> np.ndarray:
+    """(N,) generalized winding number of (N, 3) points w.r.t. the mesh (same frame); faces
+    longer than ``max_edge_m`` are subdivided first (same surface, faster evaluation)."""
     import igl
 
     vertices = np.ascontiguousarray(mesh.vertices, dtype=np.float64)
     faces = np.ascontiguousarray(mesh.faces, dtype=np.int64)
+    if max_edge_m is not None:
+        # Long triangles make the fast (tree) evaluation slow near them: split them first.
+        vertices, faces = trimesh.remesh.subdivide_to_size(vertices, faces, max_edge=max_edge_m)
+        vertices = np.ascontiguousarray(vertices, dtype=np.float64)
+        faces = np.ascontiguousarray(faces, dtype=np.int64)
     query = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
     w = np.asarray(igl.fast_winding_number(vertices, faces, query))
     # Orientation-agnostic: a mesh with inward normals gives -1 inside.
@@ -96,7 +103,8 @@ def voxelize_mesh(mesh: trimesh.Trimesh, resolution: int = RESOLUTION,
     mesh = check_mesh(mesh, name)
     frame = frame_cube(mesh.vertices, resolution=resolution)
     centres = frame.centres().reshape(-1, 3)
-    solid = (winding_numbers(mesh, centres) > WINDING_THRESHOLD).reshape((resolution,) * 3)
+    wn = winding_numbers(mesh, centres, max_edge_m=2 * frame.voxel_size_m)
+    solid = (wn > WINDING_THRESHOLD).reshape((resolution,) * 3)
     hits = frame.points_to_indices(surface_samples(mesh, 0.5 * frame.voxel_size_m))
     hits = hits[frame.inside(hits)]
     shell = np.zeros_like(solid)

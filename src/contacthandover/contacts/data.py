@@ -1,0 +1,453 @@
+"""Real ContactDB contact maps: file readers, the ContactDB label processing, frame handling and
+the transfer of point values onto the 64^3 surface voxels of `voxelize.voxelize_mesh`.
+
+Formats (``../shared/assets/README.md``):
+
+- per-vertex PLY, ``full<participant>_<intent>/<object>.ply``: binary little-endian, vertex
+  ``x y z nx ny nz`` (double) and ``red green blue`` (uchar), faces ``vertex_indices``; the
+  contact value is ``red / 255``, 0 meaning "not observed"; coordinates in the original
+  ContactDB frame (centred mesh + ``undo_translation["contactdb+<name>"]``).
+- voxelized ``full<participant>_<intent>_<object>_solid.npy``: (N, 7) rows ``x, y, z, c, X, Y,
+  Z`` (voxel indices of a 64^3 solid voxelization, contact value, metric coordinates).
+
+Processing (`contactdb_sigmoid`, `labels_from_processed`): the observed values go through the
+sigmoid that maps their min to 0.05 and their max to 0.95; a voxel is contact (1) when its
+processed value is above 0.4, no contact (0) otherwise, and 2 ("ignore") when it is interior,
+empty or unobserved. PLY values are processed per vertex, then each surface voxel takes the
+mean of the processed values within one voxel pitch of its centre (vertices plus samples of the
+faces interpolated from fully observed triangles, so sparse meshes leave no holes).
+
+Frames: points are brought into the frame of the object's mesh file (the centred STL the
+simulator uses) by subtracting the undo translation; the fit to the mesh is checked and an
+already-centred file is accepted (logged). ``banana`` uses the YCB mesh as a stand-in, whose
+frame differs from ContactDB's: its maps are registered to it by ICP (logged as approximate).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import trimesh
+from scipy.spatial import cKDTree
+
+from contacthandover.contacts.voxelize import VoxelizedMesh, surface_samples
+from contacthandover.errors import InputError, UnknownObjectError
+
+log = logging.getLogger(__name__)
+
+SIGMOID_LOW = 0.05
+SIGMOID_HIGH = 0.95
+CONTACT_THRESHOLD = 0.4
+LABEL_NO_CONTACT, LABEL_CONTACT, LABEL_IGNORE = 0, 1, 2
+
+PLY_VERTEX_PROPERTIES = (("x", "double"), ("y", "double"), ("z", "double"),
+                         ("nx", "double"), ("ny", "double"), ("nz", "double"),
+                         ("red", "uchar"), ("green", "uchar"), ("blue", "uchar"))
+_PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2",
+              "int16": "i2", "ushort": "u2", "uint16": "u2", "int": "i4", "int32": "i4",
+              "uint": "u4", "uint32": "u4", "float": "f4", "float32": "f4", "double": "f8",
+              "float64": "f8"}
+
+
+# ---------------------------------------------------------------------------------------
+# Processing
+
+
+def contactdb_sigmoid(values: np.ndarray) -> np.ndarray:
+    """ContactDB's processing of raw contact values (any shape, 0 = unobserved).
+
+    Returns float values of the same shape: observed entries through the logistic curve that
+    maps the observed minimum to 0.05 and maximum to 0.95, unobserved entries NaN.
+    `InputError` when nothing is observed or all observed values are equal.
+    """
+    values = np.asarray(values, dtype=float)
+    observed = values > 0
+    if not observed.any():
+        raise InputError("contact map has no observed value (all zero); the file is empty")
+    lo, hi = float(values[observed].min()), float(values[observed].max())
+    if hi <= lo:
+        raise InputError(f"contact map has one constant observed value ({lo:g}); no contrast "
+                         "to threshold")
+    logit_lo = np.log(SIGMOID_LOW / (1 - SIGMOID_LOW))
+    logit_hi = np.log(SIGMOID_HIGH / (1 - SIGMOID_HIGH))
+    k = (logit_hi - logit_lo) / (hi - lo)
+    mu = lo - logit_lo / k
+    out = np.full(values.shape, np.nan)
+    out[observed] = 1.0 / (1.0 + np.exp(-k * (values[observed] - mu)))
+    return out
+
+
+def labels_from_processed(processed: np.ndarray) -> np.ndarray:
+    """uint8 labels of processed values: 1 above `CONTACT_THRESHOLD`, 0 at or below, 2 NaN."""
+    processed = np.asarray(processed, dtype=float)
+    labels = np.full(processed.shape, LABEL_IGNORE, dtype=np.uint8)
+    ok = np.isfinite(processed)
+    labels[ok] = np.where(processed[ok] > CONTACT_THRESHOLD, LABEL_CONTACT, LABEL_NO_CONTACT)
+    return labels
+
+
+def values_to_labels(values: np.ndarray) -> np.ndarray:
+    """Raw values (0 = unobserved) -> labels 0/1/2 by the ContactDB processing."""
+    return labels_from_processed(contactdb_sigmoid(values))
+
+
+def surface_labels_to_grid(vox: VoxelizedMesh, surface_labels: np.ndarray) -> np.ndarray:
+    """(S,) labels of ``argwhere(vox.surface)`` -> (R, R, R) uint8 grid, 2 off the surface."""
+    grid = np.full(vox.solid.shape, LABEL_IGNORE, dtype=np.uint8)
+    ijk = np.argwhere(vox.surface)
+    grid[ijk[:, 0], ijk[:, 1], ijk[:, 2]] = surface_labels
+    return grid
+
+
+def transfer_to_voxels(vox: VoxelizedMesh, points_obj: np.ndarray, processed: np.ndarray,
+                       radius_m: float | None = None) -> np.ndarray:
+    """Mean of processed point values within ``radius_m`` (default one voxel pitch) of each
+    surface voxel centre -> (S,) float, NaN where no observed point is that close.
+
+    ``points_obj`` (N, 3) metres in the mesh frame; ``processed`` (N,) with NaN = unobserved.
+    """
+    radius_m = vox.frame.voxel_size_m if radius_m is None else radius_m
+    ok = np.isfinite(processed)
+    if not ok.any():
+        raise InputError("no observed contact value to transfer onto the voxels")
+    tree = cKDTree(points_obj[ok])
+    centres = vox.frame.indices_to_points(np.argwhere(vox.surface))
+    hits = tree.query_ball_point(centres, r=radius_m)
+    vals = processed[ok]
+    return np.array([vals[h].mean() if h else np.nan for h in hits])
+
+
+# ---------------------------------------------------------------------------------------
+# Readers
+
+
+@dataclass(frozen=True)
+class VertexMap:
+    """A per-vertex map as read from a PLY: vertices (N, 3) m, values (N,) in [0, 1] (0 =
+    unobserved), faces (F, 3) int, in the file's frame."""
+
+    vertices: np.ndarray
+    values: np.ndarray
+    faces: np.ndarray
+
+
+def read_contact_ply(path: Path) -> VertexMap:
+    """Read a ContactDB per-vertex PLY (binary little-endian, see module doc); `InputError`
+    naming the problem for other layouts (no colours, ASCII, missing properties)."""
+    path = Path(path)
+    raw = path.read_bytes()
+    end = raw.find(b"end_header\n")
+    if not raw.startswith(b"ply") or end < 0:
+        raise InputError(f"{path.name}: not a PLY file (no 'ply' magic / end_header)")
+    header = raw[:end].decode("ascii", errors="replace").splitlines()
+    body = raw[end + len(b"end_header\n"):]
+    fmt = next((ln.split()[1] for ln in header if ln.startswith("format")), None)
+    if fmt != "binary_little_endian":
+        raise InputError(f"{path.name}: PLY format '{fmt}', expected binary_little_endian "
+                         "(as written by Open3D)")
+    elements: list[tuple[str, int, list[list[str]]]] = []
+    for ln in header:
+        parts = ln.split()
+        if not parts:
+            continue
+        if parts[0] == "element":
+            elements.append((parts[1], int(parts[2]), []))
+        elif parts[0] == "property" and elements:
+            elements[-1][2].append(parts[1:])
+    by_name = {e[0]: e for e in elements}
+    if "vertex" not in by_name:
+        raise InputError(f"{path.name}: PLY has no vertex element")
+    props = [(p[-1], p[0]) for p in by_name["vertex"][2]]
+    names = [n for n, _ in props]
+    for needed in ("red", "green", "blue"):
+        if needed not in names:
+            raise InputError(f"{path.name}: PLY vertices have no '{needed}' colour; a ContactDB "
+                             "map stores contact in the colours (x y z nx ny nz red green blue)")
+    for needed in ("x", "y", "z"):
+        if needed not in names:
+            raise InputError(f"{path.name}: PLY vertices lack '{needed}'")
+    if any(p[0] == "list" for p in by_name["vertex"][2]):
+        raise InputError(f"{path.name}: unexpected list property in the vertex element")
+    for n, t in props:
+        if t not in _PLY_TYPES:
+            raise InputError(f"{path.name}: unknown PLY type '{t}' of vertex property '{n}'")
+    if dict(props)["red"] not in ("uchar", "uint8"):
+        raise InputError(f"{path.name}: colour 'red' is {dict(props)['red']}, expected uchar")
+    offset = 0
+    vertex_dtype = np.dtype([(n, "<" + _PLY_TYPES[t]) for n, t in props])
+    out: dict[str, np.ndarray] = {}
+    for name, count, eprops in elements:
+        if name == "vertex":
+            size = vertex_dtype.itemsize * count
+            if len(body) < offset + size:
+                raise InputError(f"{path.name}: file truncated inside the vertex data")
+            out["vertex"] = np.frombuffer(body, dtype=vertex_dtype, count=count, offset=offset)
+            offset += size
+        elif name == "face":
+            if len(eprops) != 1 or eprops[0][0] != "list":
+                raise InputError(f"{path.name}: face element must be one vertex_indices list")
+            _, count_t, index_t, _ = eprops[0]
+            row = np.dtype([("n", "<" + _PLY_TYPES[count_t]),
+                            ("i", "<" + _PLY_TYPES[index_t], 3)])
+            size = row.itemsize * count
+            if len(body) < offset + size:
+                raise InputError(f"{path.name}: file truncated inside the face data")
+            rows = np.frombuffer(body, dtype=row, count=count, offset=offset)
+            if count and np.any(rows["n"] != 3):
+                raise InputError(f"{path.name}: only triangle faces are supported")
+            out["face"] = rows["i"].astype(np.int64)
+            offset += size
+        else:
+            raise InputError(f"{path.name}: unexpected PLY element '{name}'")
+    v = out["vertex"]
+    if len(v) == 0:
+        raise InputError(f"{path.name}: PLY has no vertices")
+    vertices = np.stack([v["x"], v["y"], v["z"]], axis=1).astype(float)
+    if not np.all(np.isfinite(vertices)):
+        raise InputError(f"{path.name}: non-finite vertex coordinates")
+    faces = out.get("face", np.zeros((0, 3), np.int64))
+    if len(faces) and (faces.min() < 0 or faces.max() >= len(vertices)):
+        raise InputError(f"{path.name}: face indices out of range")
+    return VertexMap(vertices, v["red"].astype(float) / 255.0, faces)
+
+
+@dataclass(frozen=True)
+class VoxelRows:
+    """A voxelized ``_solid.npy`` map: ijk (N, 3) int, values (N,), points (N, 3) metres."""
+
+    ijk: np.ndarray
+    values: np.ndarray
+    points: np.ndarray
+
+    def pitch_m(self) -> float:
+        """Their voxel size from the index/metric relation (least squares), metres."""
+        sizes = []
+        for a in range(3):
+            x = self.ijk[:, a].astype(float)
+            if np.ptp(x) > 0:
+                sizes.append(np.polyfit(x, self.points[:, a], 1)[0])
+        return float(np.median(sizes)) if sizes else 0.0
+
+
+def read_contact_npy(path: Path) -> VoxelRows:
+    """Read a ContactDB voxelized map; `InputError` unless it is an (N, 7) finite array with
+    integer voxel indices in [0, 64)."""
+    path = Path(path)
+    try:
+        arr = np.load(path, allow_pickle=False)
+    except (ValueError, OSError) as exc:
+        raise InputError(f"{path.name}: not a readable .npy array ({exc})") from exc
+    if arr.ndim != 2 or arr.shape[1] != 7 or arr.shape[0] == 0:
+        raise InputError(f"{path.name}: shape {arr.shape}, expected (N, 7) rows "
+                         "x, y, z, c, X, Y, Z")
+    arr = arr.astype(float)
+    if not np.all(np.isfinite(arr)):
+        raise InputError(f"{path.name}: non-finite entries")
+    ijk = arr[:, :3]
+    if np.any(ijk != np.round(ijk)) or ijk.min() < 0 or ijk.max() >= 64:
+        raise InputError(f"{path.name}: columns x, y, z must be voxel indices in [0, 64)")
+    return VoxelRows(ijk.astype(np.int64), arr[:, 3], arr[:, 4:7])
+
+
+# ---------------------------------------------------------------------------------------
+# Frames
+
+
+def undo_translation(object_name: str) -> np.ndarray:
+    """(3,) metres: centred mesh frame -> original ContactDB frame translation of an object."""
+    from contacthandover import assets
+
+    table = json.loads(assets.asset_path("contactdb/undo_translation.json").read_text())
+    key = f"contactdb+{object_name}"
+    if key not in table:
+        raise UnknownObjectError(f"no undo translation for '{object_name}' in "
+                                 "contactdb/undo_translation.json")
+    return np.asarray(table[key], dtype=float)
+
+
+def _fit_distance(tree: cKDTree, points: np.ndarray) -> float:
+    sample = points[:: max(1, len(points) // 3000)]
+    return float(np.median(tree.query(sample)[0]))
+
+
+def _icp_register(points: np.ndarray, mesh: trimesh.Trimesh) -> tuple[np.ndarray, float]:
+    """Best rigid 4x4 mapping points onto the mesh: PCA alignments refined by ICP."""
+    def frame(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        c = p.mean(axis=0)
+        _, _, vt = np.linalg.svd(p - c, full_matrices=False)
+        return c, vt
+
+    sample = points[:: max(1, len(points) // 2000)]
+    cp, vp = frame(sample)
+    cm, vm = frame(mesh.sample(4000, seed=0) if hasattr(mesh, "sample") else mesh.vertices)
+    best = (np.eye(4), np.inf)
+    for sx in (1, -1):
+        for sy in (1, -1):
+            flip = np.diag([sx, sy, sx * sy])
+            R = vm.T @ flip @ vp
+            T0 = np.eye(4)
+            T0[:3, :3] = R
+            T0[:3, 3] = cm - R @ cp
+            T, _, cost = trimesh.registration.icp(sample, mesh, initial=T0, max_iterations=40,
+                                                  scale=False)
+            if cost < best[1]:
+                best = (T, cost)
+    return best
+
+
+def to_mesh_frame(points: np.ndarray, object_name: str, mesh: trimesh.Trimesh, source: str,
+                  tolerance_m: float, label: str) -> np.ndarray:
+    """(N, 3) points of a ContactDB file -> the mesh file's frame (see module doc).
+
+    ``source`` is the asset source of ``mesh`` ("contactdb" or "ycb" stand-in). `InputError`
+    when the points fit the mesh in none of the candidate frames (another object's file).
+    """
+    tree = cKDTree(surface_samples(mesh, tolerance_m / 3))
+    shift = undo_translation(object_name) if source == "contactdb" or object_name == "banana" \
+        else np.zeros(3)
+    centred = points - shift
+    if source == "contactdb":
+        d_undo = _fit_distance(tree, centred)
+        if d_undo <= tolerance_m:
+            return centred
+        d_raw = _fit_distance(tree, points)
+        if d_raw <= tolerance_m:
+            log.info("%s: points already fit the centred mesh; undo translation not applied",
+                     label)
+            return points
+        raise InputError(f"{label}: points do not fit the '{object_name}' mesh (median "
+                         f"distance {1000 * min(d_undo, d_raw):.1f} mm); is it another object's "
+                         "file?")
+    T, _ = _icp_register(centred, mesh)
+    moved = centred @ T[:3, :3].T + T[:3, 3]
+    d = _fit_distance(tree, moved)
+    log.warning("%s: '%s' mesh is a %s stand-in; map registered to it by ICP (approximate, "
+                "median residual %.1f mm)", label, object_name, source, 1000 * d)
+    if d > 3 * tolerance_m:
+        raise InputError(f"{label}: could not register the map onto the {source} stand-in "
+                         f"mesh of '{object_name}' (residual {1000 * d:.1f} mm)")
+    return moved
+
+
+def _face_samples(vmap: VertexMap, spacing_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Points on fully observed faces and their values interpolated from the vertices."""
+    if len(vmap.faces) == 0:
+        return np.zeros((0, 3)), np.zeros(0)
+    faces = vmap.faces[np.all(vmap.values[vmap.faces] > 0, axis=1)]
+    if len(faces) == 0:
+        return np.zeros((0, 3)), np.zeros(0)
+    points_list, values_list = [], []
+    tris = vmap.vertices[faces]
+    vals = vmap.values[faces]
+    edge = np.linalg.norm(tris[:, [1, 2, 0]] - tris, axis=2).max(axis=1)
+    n_sub = np.clip(np.ceil(edge / spacing_m).astype(int), 1, 32)
+    for n in np.unique(n_sub):
+        if n == 1:
+            continue
+        sel = n_sub == n
+        a, b = np.meshgrid(np.arange(n + 1), np.arange(n + 1), indexing="ij")
+        keep = a + b <= n
+        bary = np.stack([1 - (a[keep] + b[keep]) / n, a[keep] / n, b[keep] / n], axis=1)
+        points_list.append(np.einsum("kj,fjd->fkd", bary, tris[sel]).reshape(-1, 3))
+        values_list.append(np.einsum("kj,fj->fk", bary, vals[sel]).reshape(-1))
+    if not points_list:
+        return np.zeros((0, 3)), np.zeros(0)
+    return np.concatenate(points_list), np.concatenate(values_list)
+
+
+def ply_map_to_labels(path: Path, object_name: str, mesh: trimesh.Trimesh, source: str,
+                      vox: VoxelizedMesh) -> np.ndarray:
+    """A per-vertex PLY map -> (R, R, R) uint8 labels on ``vox`` (mesh frame)."""
+    vmap = read_contact_ply(path)
+    pitch = vox.frame.voxel_size_m
+    extra_points, extra_values = _face_samples(vmap, 0.5 * pitch)
+    points = np.concatenate([vmap.vertices, extra_points])
+    raw = np.concatenate([vmap.values, extra_values])
+    processed = contactdb_sigmoid(raw)
+    points_obj = to_mesh_frame(points, object_name, mesh, source, 1.5 * pitch, path.name)
+    voxel_values = transfer_to_voxels(vox, points_obj, processed)
+    return _checked_grid(vox, labels_from_processed(voxel_values), path.name)
+
+
+def npy_map_to_labels(path: Path, object_name: str, mesh: trimesh.Trimesh, source: str,
+                      vox: VoxelizedMesh) -> np.ndarray:
+    """A voxelized ``_solid.npy`` map -> (R, R, R) uint8 labels on ``vox`` (mesh frame)."""
+    rows = read_contact_npy(path)
+    observed = rows.values > 0
+    if not observed.any():
+        raise InputError(f"{path.name}: no observed contact value (column c is all zero)")
+    their_pitch = abs(rows.pitch_m())
+    radius = max(vox.frame.voxel_size_m, their_pitch)
+    processed = contactdb_sigmoid(rows.values)
+    pts = to_mesh_frame(rows.points[observed], object_name, mesh, source, 1.5 * radius,
+                        path.name)
+    voxel_values = transfer_to_voxels(vox, pts, processed[observed], radius_m=radius)
+    return _checked_grid(vox, labels_from_processed(voxel_values), path.name)
+
+
+def _checked_grid(vox: VoxelizedMesh, surface_labels: np.ndarray, label: str) -> np.ndarray:
+    observed = surface_labels != LABEL_IGNORE
+    if observed.mean() < 0.2:
+        raise InputError(f"{label}: only {100 * observed.mean():.0f}% of the surface voxels "
+                         "received a value; the map does not cover this mesh")
+    return surface_labels_to_grid(vox, surface_labels)
+
+
+# ---------------------------------------------------------------------------------------
+# Folder scan
+
+_PLY_RE = re.compile(r"^full(\d+)_([a-z]+)$")
+_NPY_RE = re.compile(r"^full(\d+)_([a-z]+)_(.+)_solid\.npy$")
+
+
+def scan_contact_data(root: Path, intent: str = "use") -> dict[str, dict[int, Path]]:
+    """Find ContactDB map files under ``root`` by their names: ``full<P>_<intent>/<obj>.ply``
+    and ``full<P>_<intent>_<obj>_solid.npy``. Returns object -> participant -> path (a PLY is
+    preferred over an NPY of the same map). `InputError` for a missing folder or one with no
+    map; `UnknownObjectError` for a `use` file naming an object that is not a `use` object."""
+    from contacthandover import assets
+
+    root = Path(root)
+    if not root.is_dir():
+        raise InputError(f"--contact-data {root}: not a folder")
+    known = set(assets.contactdb_use_objects())
+    found: dict[str, dict[int, Path]] = {}
+    for path in sorted(root.rglob("*")):
+        if not path.is_file():
+            continue
+        m_ply = _PLY_RE.match(path.parent.name) if path.suffix.lower() == ".ply" else None
+        m_npy = _NPY_RE.match(path.name)
+        if m_ply:
+            participant, file_intent, obj = int(m_ply.group(1)), m_ply.group(2), path.stem
+        elif m_npy:
+            participant, file_intent, obj = int(m_npy.group(1)), m_npy.group(2), m_npy.group(3)
+        else:
+            continue
+        if file_intent != intent:
+            continue
+        obj = obj.lower()
+        if obj not in known:
+            raise UnknownObjectError(f"{path}: '{obj}' is not a ContactDB `{intent}` object "
+                                     f"({', '.join(sorted(known)[:5])}, ...); rename or remove "
+                                     "the file")
+        per = found.setdefault(obj, {})
+        if participant in per and per[participant].suffix.lower() == ".ply":
+            continue
+        per[participant] = path
+    if not found:
+        raise InputError(f"--contact-data {root}: no ContactDB map found (expected "
+                         f"full<N>_{intent}/<object>.ply or full<N>_{intent}_<object>_solid.npy)")
+    return found
+
+
+def map_file_to_labels(path: Path, object_name: str, mesh: trimesh.Trimesh, source: str,
+                       vox: VoxelizedMesh) -> np.ndarray:
+    """Either format -> (R, R, R) uint8 labels (by the file's suffix)."""
+    if Path(path).suffix.lower() == ".ply":
+        return ply_map_to_labels(path, object_name, mesh, source, vox)
+    return npy_map_to_labels(path, object_name, mesh, source, vox)

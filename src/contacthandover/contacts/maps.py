@@ -1,0 +1,232 @@
+"""Per-object contact-map datasets: build (synthetic or real), cache on disk, save, draw.
+
+`load_object_maps` is the entry point used by training and evaluation; results are cached
+under ``assets.cache_dir() / "contact_maps"`` keyed by the mesh file's hash, the generator
+version, the grasp table and (for real data) the files used, so nothing is regenerated twice.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+from contacthandover.contacts.voxelize import VoxelizedMesh, voxelize_mesh
+from contacthandover.errors import InputError, UnknownObjectError
+from contacthandover.voxelgrid import GridFrame
+
+log = logging.getLogger(__name__)
+
+VOXELIZER_VERSION = "wn-v1"
+SOURCE_SYNTHETIC = "synthetic"
+SOURCE_CONTACTDB = "contactdb"
+
+
+@dataclass(frozen=True)
+class ContactMaps:
+    """All `use` maps of one object on its 64^3 grid.
+
+    labels: (P, R, R, R) uint8, 0 no contact / 1 contact / 2 ignore (off-surface, unobserved);
+    participants: (P,) int ContactDB participant ids; frame: `GridFrame` whose
+    ``T_frame_grid`` is ``T_obj_grid`` (mesh-file frame <- grid, metres); solid, surface:
+    (R, R, R) bool; contact_source: "synthetic" or "contactdb".
+    """
+
+    object_name: str
+    labels: np.ndarray
+    participants: np.ndarray
+    frame: GridFrame
+    solid: np.ndarray
+    surface: np.ndarray
+    contact_source: str
+
+    @property
+    def T_obj_grid(self) -> np.ndarray:
+        return self.frame.T_frame_grid
+
+    def contact_points_obj(self, index: int) -> np.ndarray:
+        """(K, 3) contact voxel centres of map ``index``, metres, mesh frame."""
+        return self.frame.indices_to_points(np.argwhere(self.labels[index] == 1))
+
+    def save_npz(self, path: Path) -> Path:
+        """Write ``maps.npz`` (labels, participants, T_obj_grid, voxel_size_m, contact_source,
+        solid, surface, object_name)."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.name + f".tmp{os.getpid()}.npz")
+        np.savez_compressed(tmp, labels=self.labels, participants=self.participants,
+                            T_obj_grid=self.T_obj_grid, voxel_size_m=self.frame.voxel_size_m,
+                            contact_source=self.contact_source, solid=self.solid,
+                            surface=self.surface, object_name=self.object_name)
+        os.replace(tmp, path)
+        return path
+
+    @staticmethod
+    def load_npz(path: Path) -> ContactMaps:
+        with np.load(path, allow_pickle=False) as z:
+            frame = GridFrame(z["T_obj_grid"].astype(float), float(z["voxel_size_m"]),
+                              int(z["labels"].shape[-1]))
+            return ContactMaps(str(z["object_name"]), z["labels"], z["participants"], frame,
+                               z["solid"], z["surface"], str(z["contact_source"]))
+
+
+def load_mesh(object_name: str) -> tuple[trimesh.Trimesh, str, Path]:
+    """The object's mesh (mesh-file frame), its asset source and file path."""
+    from contacthandover import assets
+    from contacthandover.contacts.synthetic import unavailable_objects
+
+    missing = unavailable_objects()
+    if object_name in missing:
+        raise UnknownObjectError(f"object '{object_name}' has no contact maps: "
+                                 f"{missing[object_name]}")
+    asset = assets.resolve_object(object_name)
+    mesh = trimesh.load(asset.mesh_path, force="mesh")
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+        raise InputError(f"mesh of '{object_name}' ({asset.mesh_path}) is empty")
+    return mesh, asset.source, asset.mesh_path
+
+
+def use_participants(object_name: str) -> np.ndarray:
+    """Valid `use` participant ids of an object from ``datapoints.json``."""
+    from contacthandover import assets
+
+    table = assets.load_datapoints().get("use", {})
+    if object_name not in table:
+        raise UnknownObjectError(f"'{object_name}' is not in datapoints.json (use); choose one "
+                                 f"of {', '.join(sorted(table))}")
+    return np.asarray(sorted(int(p) for p in table[object_name]), dtype=np.int64)
+
+
+def _cache_key(object_name: str, mesh_path: Path, files: dict[int, Path] | None) -> str:
+    from contacthandover.contacts.synthetic import GENERATOR_VERSION, grasps_yaml_text
+
+    h = hashlib.sha256()
+    h.update(mesh_path.read_bytes())
+    h.update(f"{VOXELIZER_VERSION}|{object_name}".encode())
+    if files is None:
+        h.update(GENERATOR_VERSION.encode())
+        h.update(grasps_yaml_text().encode())
+        h.update(",".join(map(str, use_participants(object_name))).encode())
+    else:
+        for p, f in sorted(files.items()):
+            st = f.stat()
+            h.update(f"{p}|{f.resolve()}|{st.st_size}|{st.st_mtime_ns}".encode())
+    return h.hexdigest()[:20]
+
+
+def build_synthetic(object_name: str, vox: VoxelizedMesh) -> ContactMaps:
+    """Synthetic maps for every `use` participant of the object (no cache)."""
+    from contacthandover.contacts.data import surface_labels_to_grid, values_to_labels
+    from contacthandover.contacts.synthetic import synthetic_values
+
+    participants = use_participants(object_name)
+    _, values = synthetic_values(vox, object_name, participants)
+    labels = np.stack([surface_labels_to_grid(vox, values_to_labels(v)) for v in values])
+    return ContactMaps(object_name, labels, participants, vox.frame, vox.solid, vox.surface,
+                       SOURCE_SYNTHETIC)
+
+
+def build_real(object_name: str, files: dict[int, Path], mesh: trimesh.Trimesh, source: str,
+               vox: VoxelizedMesh) -> ContactMaps:
+    """Maps from real ContactDB files (participant -> path) on the object's grid."""
+    from contacthandover.contacts.data import map_file_to_labels
+
+    participants = np.asarray(sorted(files), dtype=np.int64)
+    labels = np.stack([map_file_to_labels(files[int(p)], object_name, mesh, source, vox)
+                       for p in participants])
+    return ContactMaps(object_name, labels, participants, vox.frame, vox.solid, vox.surface,
+                       SOURCE_CONTACTDB)
+
+
+def load_object_maps(object_name: str, contact_data: Path | None = None,
+                     cache: bool = True) -> ContactMaps:
+    """The `use` contact maps of an object: real ones from ``contact_data`` (a ContactDB folder)
+    when given, synthetic ones otherwise; cached on disk (see module doc)."""
+    from contacthandover import assets
+    from contacthandover.assets import _normalise
+
+    object_name = _normalise(object_name)
+    mesh, source, mesh_path = load_mesh(object_name)
+    files = None
+    if contact_data is not None:
+        from contacthandover.contacts.data import scan_contact_data
+
+        found = scan_contact_data(Path(contact_data))
+        if object_name not in found:
+            raise InputError(f"--contact-data {contact_data}: no map of '{object_name}' (found "
+                             f"{', '.join(sorted(found))})")
+        files = found[object_name]
+    key = _cache_key(object_name, mesh_path, files)
+    path = assets.cache_dir() / "contact_maps" / f"{object_name}-{key}.npz"
+    if cache and path.is_file():
+        try:
+            return ContactMaps.load_npz(path)
+        except (OSError, ValueError, KeyError) as exc:
+            log.warning("unreadable cached maps %s (%s): rebuilding", path, exc)
+    vox = voxelize_mesh(mesh, name=object_name)
+    if files is None:
+        maps = build_synthetic(object_name, vox)
+    else:
+        maps = build_real(object_name, files, mesh, source, vox)
+    if cache:
+        maps.save_npz(path)
+    return maps
+
+
+# ---------------------------------------------------------------------------------------
+# Pictures
+
+
+def draw_sheet(maps: ContactMaps, path: Path, n_single: int = 4) -> Path:
+    """PNG: surface voxels coloured by contact frequency across participants, from three
+    views, plus ``n_single`` single maps (contact red, no contact grey, ignore light blue)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ijk = np.argwhere(maps.surface)
+    pts = maps.frame.indices_to_points(ijk) * 100
+    lab = maps.labels[:, ijk[:, 0], ijk[:, 1], ijk[:, 2]]
+    observed = (lab != 2).sum(axis=0)
+    freq = np.where(observed > 0, (lab == 1).sum(axis=0) / np.maximum(observed, 1), np.nan)
+    views = (("top: x, y", 0, 1, 2, 1), ("front: x, z", 0, 2, 1, -1), ("side: y, z", 1, 2, 0, 1))
+    n_cols = 3
+    fig, axes = plt.subplots(1 + int(np.ceil(n_single * 2 / n_cols)), n_cols,
+                             figsize=(4.2 * n_cols, 3.6 * (1 + np.ceil(n_single * 2 / n_cols))))
+    axes = np.atleast_2d(axes)
+    for col, (title, a, b, depth, sign) in enumerate(views):
+        ax = axes[0, col]
+        order = np.argsort(sign * pts[:, depth])
+        sc = ax.scatter(pts[order, a], pts[order, b], c=freq[order], cmap="inferno", s=4,
+                        vmin=0, vmax=1)
+        ax.set_title(f"contact frequency ({title})", fontsize=9)
+        ax.set_aspect("equal")
+    fig.colorbar(sc, ax=axes[0, -1], fraction=0.046)
+    picks = np.linspace(0, len(maps.labels) - 1, n_single).astype(int)
+    colours = np.array([[0.75, 0.75, 0.75], [0.85, 0.1, 0.1], [0.6, 0.8, 1.0]])
+    flat = axes[1:].ravel()
+    for i, m in enumerate(picks):
+        for v, (title, a, b, depth, sign) in enumerate(views[:2]):
+            ax = flat[2 * i + v]
+            order = np.argsort(sign * pts[:, depth])
+            ax.scatter(pts[order, a], pts[order, b], c=colours[lab[m, order]], s=4)
+            share = (lab[m] == 1).mean()
+            ax.set_title(f"participant {maps.participants[m]} ({title}), contact "
+                         f"{100 * share:.0f}%", fontsize=8)
+            ax.set_aspect("equal")
+    for ax in flat[2 * len(picks):]:
+        ax.axis("off")
+    fig.suptitle(f"{maps.object_name}: {len(maps.labels)} maps, source {maps.contact_source} "
+                 "(cm, mesh frame)")
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=70)
+    plt.close(fig)
+    return path
