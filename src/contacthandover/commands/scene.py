@@ -3,11 +3,28 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Annotated
+
+import tyro
 
 NAME = "scene"
 
 
-def main(object: str, out: Path, seed: int = 0, gui: bool = False) -> int:
+def parse_seed(text: str) -> int:
+    """An integer seed from the command line; `InputError` (one line, exit 2) otherwise."""
+    from contacthandover.errors import InputError
+
+    try:
+        return int(text)
+    except (TypeError, ValueError):
+        raise InputError(f"--seed must be an integer, got {text!r}") from None
+
+
+# Parsed by `parse_seed` rather than tyro so that a bad value is a one-line error.
+Seed = Annotated[str, tyro.conf.arg(metavar="INT")]
+
+
+def main(object: str, out: Path, seed: Seed = "0", gui: bool = False) -> int:
     """Build the simulated world with one object and write third_person.png, eye_view.png,
     head_camera.png, capture_views.png (the 16 capture views) and scene.json into OUT.
 
@@ -23,10 +40,15 @@ def main(object: str, out: Path, seed: int = 0, gui: bool = False) -> int:
     from contacthandover.sim.scene import write_scene
     from contacthandover.sim.world import HandoverWorld
 
-    seed_everything(seed)
-    with HandoverWorld(object, seed=seed, gui=gui) as world:
+    seed_value = parse_seed(seed)
+    seed_everything(seed_value)
+    with HandoverWorld(object, seed=seed_value, gui=gui) as world:
         record = write_scene(world, out)
     logging.getLogger(__name__).info(
-        "scene of %s (seed %d) written to %s; object settled: %s", record["object"], seed, out,
-        record["object_settled"])
+        "scene of %s (seed %d) written to %s; object settled: %s",
+        record["object"],
+        seed_value,
+        out,
+        record["object_settled"],
+    )
     return 0

@@ -42,6 +42,10 @@ def projection_matrix(camera: PinholeCamera, near_m: float, far_m: float) -> lis
     pixel centres at integer + 0.5), row 0 at the top of the image."""
     K, w, h = np.asarray(camera.K, float), camera.width, camera.height
     fx, fy, cx, cy, s = K[0, 0], K[1, 1], K[0, 2], K[1, 2], K[0, 1]
+    # TinyRenderer samples pixel (i, j) at window coordinates (i, j) from the bottom-left,
+    # not at pixel centres; shifting the principal point by half a pixel makes pixel
+    # (u, v) of the returned image (row 0 at the top) sample the point u + 0.5, v + 0.5.
+    cx, cy = cx - 0.5, cy + 0.5
     n, f = near_m, far_m
     P = np.zeros((4, 4))
     P[0, 0] = 2 * fx / w
@@ -65,10 +69,13 @@ def linearise_depth(buffer: np.ndarray, near_m: float, far_m: float) -> np.ndarr
 def render(client: int, camera: PinholeCamera, config: RenderConfig = RenderConfig()) -> RGBDView:
     """Render RGB, linear depth and body segmentation with the CPU TinyRenderer."""
     _, _, rgba, depth, seg = pb.getCameraImage(
-        camera.width, camera.height,
+        camera.width,
+        camera.height,
         viewMatrix=view_matrix(camera),
         projectionMatrix=projection_matrix(camera, config.near_m, config.far_m),
-        renderer=pb.ER_TINY_RENDERER, shadow=int(config.shadow), physicsClientId=client,
+        renderer=pb.ER_TINY_RENDERER,
+        shadow=int(config.shadow),
+        physicsClientId=client,
     )
     rgba = np.asarray(rgba, np.uint8).reshape(camera.height, camera.width, 4)
     depth = np.asarray(depth, float).reshape(camera.height, camera.width)
@@ -83,12 +90,17 @@ def render(client: int, camera: PinholeCamera, config: RenderConfig = RenderConf
 
 
 def camera_looking_at(
-    eye_world: np.ndarray, target_world: np.ndarray, width: int = 320, height: int = 240,
+    eye_world: np.ndarray,
+    target_world: np.ndarray,
+    width: int = 320,
+    height: int = 240,
     fov_y_deg: float = 45.0,
 ) -> PinholeCamera:
     """A camera at `eye_world` (3,) m looking at `target_world` (3,) m, world z up."""
     return PinholeCamera(
-        intrinsics_from_fov(width, height, fov_y_deg), width, height,
+        intrinsics_from_fov(width, height, fov_y_deg),
+        width,
+        height,
         look_at(np.asarray(eye_world, float), np.asarray(target_world, float)),
     )
 
@@ -107,7 +119,9 @@ class CaptureConfig:
 
 
 def capture_cameras(
-    table_centre_world: np.ndarray, table_top_height_m: float, target_world: np.ndarray,
+    table_centre_world: np.ndarray,
+    table_top_height_m: float,
+    target_world: np.ndarray,
     config: CaptureConfig = CaptureConfig(),
 ) -> list[PinholeCamera]:
     """Ring cameras around the table centre (x, y), ring by ring, azimuth 0 (+x) first, counter
@@ -117,10 +131,16 @@ def capture_cameras(
     for dz in config.ring_heights_m:
         for k in range(config.n_per_ring):
             az = 2 * np.pi * k / config.n_per_ring
-            eye = np.array([cx + config.radius_m * np.cos(az), cy + config.radius_m * np.sin(az),
-                            table_top_height_m + dz])
-            cams.append(camera_looking_at(eye, target_world, config.width, config.height,
-                                          config.fov_y_deg))
+            eye = np.array(
+                [
+                    cx + config.radius_m * np.cos(az),
+                    cy + config.radius_m * np.sin(az),
+                    table_top_height_m + dz,
+                ]
+            )
+            cams.append(
+                camera_looking_at(eye, target_world, config.width, config.height, config.fov_y_deg)
+            )
     return cams
 
 

@@ -18,13 +18,23 @@ import numpy as np
 import pybullet as pb
 
 from contacthandover.camera_model import PinholeCamera, intrinsics_from_fov
-from contacthandover.sim._pb import get_T_world_base, get_T_world_link, link_index, load_urdf
-from contacthandover.sim._pb import set_T_world_base
+from contacthandover.sim._pb import (
+    get_T_world_base,
+    get_T_world_link,
+    link_index,
+    load_urdf,
+    set_T_world_base,
+)
 from contacthandover.transforms import angle_between_rotations, make_T, rot_z
 
 ARM_JOINTS = (
-    "shoulder_pan_joint", "shoulder_lift_joint", "upperarm_roll_joint", "elbow_flex_joint",
-    "forearm_roll_joint", "wrist_flex_joint", "wrist_roll_joint",
+    "shoulder_pan_joint",
+    "shoulder_lift_joint",
+    "upperarm_roll_joint",
+    "elbow_flex_joint",
+    "forearm_roll_joint",
+    "wrist_flex_joint",
+    "wrist_roll_joint",
 )
 TORSO_JOINT = "torso_lift_joint"
 IK_JOINTS = (TORSO_JOINT, *ARM_JOINTS)
@@ -114,19 +124,21 @@ class Fetch:
     # ---- joint state ---------------------------------------------------------------------
     def joint_positions(self, names: Sequence[str] = IK_JOINTS) -> np.ndarray:
         """Current positions (rad or m) of the named joints."""
-        return np.array([
-            pb.getJointState(self.body, self.joint_index[n], physicsClientId=self.client)[0]
-            for n in names
-        ])
+        return np.array(
+            [
+                pb.getJointState(self.body, self.joint_index[n], physicsClientId=self.client)[0]
+                for n in names
+            ]
+        )
 
     def set_joint_positions(self, names: Sequence[str], values: Sequence[float]) -> None:
         """Reset joints to `values` (no physics; velocities zeroed)."""
         for n, v in zip(names, values, strict=True):
-            pb.resetJointState(self.body, self.joint_index[n], float(v), 0.0,
-                               physicsClientId=self.client)
+            pb.resetJointState(
+                self.body, self.joint_index[n], float(v), 0.0, physicsClientId=self.client
+            )
 
-    def set_arm_configuration(self, arm_rad: Sequence[float], torso_m: float | None = None
-                              ) -> None:
+    def set_arm_configuration(self, arm_rad: Sequence[float], torso_m: float | None = None) -> None:
         """Reset the 7 arm joints (and the torso if given), clamped to their limits."""
         arm = np.clip(np.asarray(arm_rad, float), self.lower[1:], self.upper[1:])
         self.set_joint_positions(ARM_JOINTS, arm)
@@ -139,15 +151,19 @@ class Fetch:
         for j in self.movable:
             q = pb.getJointState(self.body, j, physicsClientId=self.client)[0]
             name = pb.getJointInfo(self.body, j, physicsClientId=self.client)[1].decode()
-            pb.setJointMotorControl2(self.body, j, pb.POSITION_CONTROL, targetPosition=q,
-                                     force=max(self.max_force[name], 10.0),
-                                     physicsClientId=self.client)
+            pb.setJointMotorControl2(
+                self.body,
+                j,
+                pb.POSITION_CONTROL,
+                targetPosition=q,
+                force=max(self.max_force[name], 10.0),
+                physicsClientId=self.client,
+            )
 
     def save(self) -> RobotState:
         """Snapshot of base pose and all joint positions."""
         n = pb.getNumJoints(self.body, physicsClientId=self.client)
-        q = tuple(pb.getJointState(self.body, j, physicsClientId=self.client)[0]
-                  for j in range(n))
+        q = tuple(pb.getJointState(self.body, j, physicsClientId=self.client)[0] for j in range(n))
         return RobotState(self.T_world_base(), q)
 
     def restore(self, state: RobotState) -> None:
@@ -175,12 +191,19 @@ class Fetch:
 
     def _pose_error(self, T_target: np.ndarray) -> tuple[float, float]:
         T = self.T_world_gripper()
-        return (float(np.linalg.norm(T[:3, 3] - T_target[:3, 3])),
-                angle_between_rotations(T[:3, :3], T_target[:3, :3]))
+        return (
+            float(np.linalg.norm(T[:3, 3] - T_target[:3, 3])),
+            angle_between_rotations(T[:3, :3], T_target[:3, :3]),
+        )
 
-    def solve_ik(self, T_world_gripper_target: np.ndarray, rng: np.random.Generator,
-                 config: IkConfig = IkConfig(), q_start: Sequence[float] | None = None,
-                 apply: bool = False) -> IkResult:
+    def solve_ik(
+        self,
+        T_world_gripper_target: np.ndarray,
+        rng: np.random.Generator,
+        config: IkConfig = IkConfig(),
+        q_start: Sequence[float] | None = None,
+        apply: bool = False,
+    ) -> IkResult:
         """Joint positions of `IK_JOINTS` putting ``gripper_link`` at the target (4x4, world).
 
         Pure state: joints are reset, the physics is never stepped; the robot's joint state is
@@ -195,8 +218,9 @@ class Fetch:
         pos = T_target[:3, 3].tolist()
         quat_xyzw = Rotation.from_matrix(T_target[:3, :3]).as_quat().tolist()
         saved = self.save()
-        current = np.array([pb.getJointState(self.body, j, physicsClientId=self.client)[0]
-                            for j in self.movable])
+        current = np.array(
+            [pb.getJointState(self.body, j, physicsClientId=self.client)[0] for j in self.movable]
+        )
         # Frozen joints get their current value as both limits and a high damping.
         lower, upper = current - 1e-4, current + 1e-4
         damping = np.full(len(self.movable), config.frozen_damping)
@@ -214,11 +238,18 @@ class Fetch:
                 rest = current.copy()
                 rest[self._ik_slots] = self.joint_positions(IK_JOINTS)
                 sol = pb.calculateInverseKinematics(
-                    self.body, self.gripper_link, pos, quat_xyzw,
-                    lowerLimits=lower.tolist(), upperLimits=upper.tolist(),
-                    jointRanges=ranges.tolist(), restPoses=rest.tolist(),
-                    jointDamping=damping.tolist(), maxNumIterations=config.iterations_per_call,
-                    residualThreshold=1e-5, physicsClientId=self.client,
+                    self.body,
+                    self.gripper_link,
+                    pos,
+                    quat_xyzw,
+                    lowerLimits=lower.tolist(),
+                    upperLimits=upper.tolist(),
+                    jointRanges=ranges.tolist(),
+                    restPoses=rest.tolist(),
+                    jointDamping=damping.tolist(),
+                    maxNumIterations=config.iterations_per_call,
+                    residualThreshold=1e-5,
+                    physicsClientId=self.client,
                 )
                 q = np.clip(np.asarray(sol)[self._ik_slots], self.lower, self.upper)
                 self.set_joint_positions(IK_JOINTS, q)
@@ -234,8 +265,7 @@ class Fetch:
         if apply:
             self.set_joint_positions(IK_JOINTS, q_best)
         ok = bool(e_pos < config.tol_position_m and e_ang < config.tol_angle_rad)
-        return IkResult(q_best, float(e_pos), float(e_ang), ok, attempts,
-                        time.perf_counter() - t0)
+        return IkResult(q_best, float(e_pos), float(e_ang), ok, attempts, time.perf_counter() - t0)
 
     # ---- gripper -------------------------------------------------------------------------
     def gripper_opening_m(self) -> float:
@@ -251,9 +281,15 @@ class Fetch:
         """Position-control both fingers towards `finger_m` each with at most `force_n`."""
         v = float(np.clip(finger_m, 0.0, FINGER_MAX_M))
         for n in FINGER_JOINTS:
-            pb.setJointMotorControl2(self.body, self.joint_index[n], pb.POSITION_CONTROL,
-                                     targetPosition=v, force=force_n, maxVelocity=0.1,
-                                     physicsClientId=self.client)
+            pb.setJointMotorControl2(
+                self.body,
+                self.joint_index[n],
+                pb.POSITION_CONTROL,
+                targetPosition=v,
+                force=force_n,
+                maxVelocity=0.1,
+                physicsClientId=self.client,
+            )
 
     def open_gripper(self, force_n: float = 60.0, steps: int = 120) -> float:
         """Open the fingers with `force_n`, stepping the physics; returns the opening (m)."""
@@ -292,8 +328,15 @@ class Fetch:
         """Teleport the base to a planar pose (floor z = 0)."""
         self.set_T_world_base(make_T(rot_z(yaw_rad), [x_m, y_m, 0.0]))
 
-    def drive_base_to(self, x_m: float, y_m: float, yaw_rad: float, step_m: float = 0.05,
-                      step_rad: float = 0.1, on_step=None) -> None:
+    def drive_base_to(
+        self,
+        x_m: float,
+        y_m: float,
+        yaw_rad: float,
+        step_m: float = 0.05,
+        step_rad: float = 0.1,
+        on_step=None,
+    ) -> None:
         """Move the base to (x, y, yaw) by a turn-drive-turn path of small resets; calls
         ``on_step()`` after each reset (e.g. to render or check collisions)."""
         x0, y0, yaw0 = self.base_pose_xy_yaw()
@@ -310,8 +353,9 @@ class Fetch:
         if dist > 1e-6:
             yaw = turn(x0, y0, yaw, float(np.arctan2(y_m - y0, x_m - x0)))
             n = max(1, int(np.ceil(dist / step_m)))
-            waypoints.extend((x0 + (x_m - x0) * k / n, y0 + (y_m - y0) * k / n, yaw)
-                             for k in range(1, n + 1))
+            waypoints.extend(
+                (x0 + (x_m - x0) * k / n, y0 + (y_m - y0) * k / n, yaw) for k in range(1, n + 1)
+            )
         turn(x_m, y_m, yaw, yaw_rad)
         for wx, wy, wyaw in waypoints:
             self.set_base_pose(wx, wy, wyaw)
@@ -331,39 +375,47 @@ class Fetch:
         tilt_now = self.joint_positions(("head_tilt_joint",))[0]
         d = np.linalg.inv(T_tilt) @ np.append(np.asarray(target_world, float), 1.0)
         # positive tilt looks down (rotation about +y)
-        tilt = float(np.clip(tilt_now + np.arctan2(-d[2], np.hypot(d[0], d[1])),
-                             *self.limits["head_tilt_joint"]))
+        tilt = float(
+            np.clip(
+                tilt_now + np.arctan2(-d[2], np.hypot(d[0], d[1])), *self.limits["head_tilt_joint"]
+            )
+        )
         self.set_joint_positions(("head_tilt_joint",), (tilt,))
 
     def T_world_head_camera(self) -> np.ndarray:
         """4x4 pose of the head RGB optical frame (ROS optical axes = opencv axes)."""
         return get_T_world_link(self.body, self.head_camera_link, self.client)
 
-    def head_camera(self, width: int = 320, height: int = 240,
-                    fov_y_deg: float | None = None) -> PinholeCamera:
+    def head_camera(
+        self, width: int = 320, height: int = 240, fov_y_deg: float | None = None
+    ) -> PinholeCamera:
         """The head camera as a pinhole (default: the PrimeSense's field of view)."""
         from contacthandover.sim.cameras import FETCH_HEAD_FOV_Y_DEG
 
         fov = FETCH_HEAD_FOV_Y_DEG if fov_y_deg is None else fov_y_deg
-        return PinholeCamera(intrinsics_from_fov(width, height, fov), width, height,
-                             self.T_world_head_camera())
+        return PinholeCamera(
+            intrinsics_from_fov(width, height, fov), width, height, self.T_world_head_camera()
+        )
 
     # ---- collisions ----------------------------------------------------------------------
-    def closest_points(self, body: int, max_distance_m: float = 0.0,
-                       links: Sequence[int] | None = None) -> list[tuple[int, float]]:
+    def closest_points(
+        self, body: int, max_distance_m: float = 0.0, links: Sequence[int] | None = None
+    ) -> list[tuple[int, float]]:
         """(robot link index, signed distance m) pairs closer than `max_distance_m` to `body`
         (negative = penetration), from the current state without stepping."""
         pb.performCollisionDetection(physicsClientId=self.client)
         out = []
-        for link in (links if links is not None else range(-1, len(self.joint_index))):
-            pts = pb.getClosestPoints(self.body, body, max_distance_m, linkIndexA=link,
-                                      physicsClientId=self.client)
+        for link in links if links is not None else range(-1, len(self.joint_index)):
+            pts = pb.getClosestPoints(
+                self.body, body, max_distance_m, linkIndexA=link, physicsClientId=self.client
+            )
             if pts:
                 out.append((link, float(min(p[8] for p in pts))))
         return out
 
-    def in_collision(self, body: int, margin_m: float = 0.0,
-                     links: Sequence[int] | None = None) -> bool:
+    def in_collision(
+        self, body: int, margin_m: float = 0.0, links: Sequence[int] | None = None
+    ) -> bool:
         """Whether any robot link is within `margin_m` of `body` (touching counts)."""
         return any(d <= margin_m for _, d in self.closest_points(body, margin_m, links))
 

@@ -28,15 +28,19 @@ import numpy as np
 import pybullet as pb
 
 from contacthandover.human_model import HumanModel
-from contacthandover.sim._pb import aabb, get_T_world_link, link_index, load_urdf
-from contacthandover.sim._pb import set_T_world_base
+from contacthandover.sim._pb import aabb, get_T_world_link, link_index, load_urdf, set_T_world_base
 from contacthandover.transforms import apply, apply_rot, make_T, rot_z
 
 # Winter's segment mass fractions (of body mass) and length / landmark ratios (of height).
 WINTER_MASS_FRACTION = {"upper_arm": 0.028, "forearm": 0.016, "hand": 0.006}
 WINTER_LENGTH_RATIO = {"upper_arm": 0.186, "forearm": 0.146, "hand": 0.108}
-WINTER_HEIGHT_RATIO = {"shoulder": 0.818, "elbow": 0.630, "wrist": 0.485, "eye": 0.936,
-                       "hip": 0.530}
+WINTER_HEIGHT_RATIO = {
+    "shoulder": 0.818,
+    "elbow": 0.630,
+    "wrist": 0.485,
+    "eye": 0.936,
+    "hip": 0.530,
+}
 
 RIGHT_SHOULDER, RIGHT_ELBOW, RIGHT_WRIST = "link11", "link14", "link16"
 RIGHT_HAND_TIP, RIGHT_HIP, HEAD = "end_effector_link", "link29", "link10"
@@ -68,8 +72,15 @@ class FigureMeasurements:
 class HumanFigure:
     """The loaded figure in a client, standing on the floor (z = 0) at a planar pose."""
 
-    def __init__(self, client: int, urdf_path: Path, config: HumanConfig = HumanConfig(),
-                 x_m: float = 0.0, y_m: float = 0.0, facing_yaw_rad: float = 0.0):
+    def __init__(
+        self,
+        client: int,
+        urdf_path: Path,
+        config: HumanConfig = HumanConfig(),
+        x_m: float = 0.0,
+        y_m: float = 0.0,
+        facing_yaw_rad: float = 0.0,
+    ):
         """`facing_yaw_rad`: world yaw of the direction the person faces (0 = +x)."""
         if not 0.5 <= config.height_m <= 2.5:
             from contacthandover.errors import InputError
@@ -84,8 +95,9 @@ class HumanFigure:
         self.body = self._load(scale)
         self.measurements = self._measure(scale)
         # The figure's forward is -y in its base frame: base yaw = facing yaw + pi/2.
-        self.T_world_base = make_T(rot_z(facing_yaw_rad + np.pi / 2),
-                                   [x_m, y_m, self.measurements.base_z_m])
+        self.T_world_base = make_T(
+            rot_z(facing_yaw_rad + np.pi / 2), [x_m, y_m, self.measurements.base_z_m]
+        )
         set_T_world_base(self.body, self.T_world_base, client)
         self._hold_joints()
 
@@ -97,8 +109,14 @@ class HumanFigure:
     def _hold_joints(self) -> None:
         for j in range(pb.getNumJoints(self.body, physicsClientId=self.client)):
             if pb.getJointInfo(self.body, j, physicsClientId=self.client)[2] != pb.JOINT_FIXED:
-                pb.setJointMotorControl2(self.body, j, pb.POSITION_CONTROL, targetPosition=0.0,
-                                         force=1e4, physicsClientId=self.client)
+                pb.setJointMotorControl2(
+                    self.body,
+                    j,
+                    pb.POSITION_CONTROL,
+                    targetPosition=0.0,
+                    force=1e4,
+                    physicsClientId=self.client,
+                )
 
     def link(self, name: str) -> int:
         return link_index(self.body, name, self.client)
@@ -110,22 +128,35 @@ class HumanFigure:
         radius = pb.getCollisionShapeData(b, probe, physicsClientId=c)[0][3][0]
         lo, hi = aabb(b, probe, c)
         margin = float((hi - lo)[0] / 2 - radius)
-        links = [j for j in range(-1, pb.getNumJoints(b, physicsClientId=c))
-                 if pb.getCollisionShapeData(b, j, physicsClientId=c)]
+        links = [
+            j
+            for j in range(-1, pb.getNumJoints(b, physicsClientId=c))
+            if pb.getCollisionShapeData(b, j, physicsClientId=c)
+        ]
         boxes = [aabb(b, j, c) for j in links]
         floor = min(lo[2] for lo, _ in boxes) + margin
         top = max(hi[2] for _, hi in boxes) - margin
         head_lo, head_hi = aabb(b, self.link(HEAD), c)
         head_lo, head_hi = head_lo + margin, head_hi - margin
-        origin = {k: get_T_world_link(b, self.link(n), c)[:3, 3]
-                  for k, n in (("shoulder", RIGHT_SHOULDER), ("elbow", RIGHT_ELBOW),
-                               ("wrist", RIGHT_WRIST), ("hand_tip", RIGHT_HAND_TIP),
-                               ("hip", RIGHT_HIP))}
+        origin = {
+            k: get_T_world_link(b, self.link(n), c)[:3, 3]
+            for k, n in (
+                ("shoulder", RIGHT_SHOULDER),
+                ("elbow", RIGHT_ELBOW),
+                ("wrist", RIGHT_WRIST),
+                ("hand_tip", RIGHT_HAND_TIP),
+                ("hip", RIGHT_HIP),
+            )
+        }
         head_centre = 0.5 * (head_lo + head_hi)
         # front face of the head box along the facing direction (-y): its min y
         eye = np.array([head_centre[0], head_lo[1], head_centre[2]])
-        points = {**origin, "eye": eye, "head_top": np.array([*head_centre[:2], head_hi[2]]),
-                  "head_bottom": np.array([*head_centre[:2], head_lo[2]])}
+        points = {
+            **origin,
+            "eye": eye,
+            "head_top": np.array([*head_centre[:2], head_hi[2]]),
+            "head_bottom": np.array([*head_centre[:2], head_lo[2]]),
+        }
         # The base sits at -floor above the floor when the feet touch z = 0.
         return FigureMeasurements(scale, float(-floor), float(top - floor), points)
 
@@ -138,9 +169,14 @@ class HumanFigure:
         right = apply_rot(T, RIGHT_BASE[None])[0]
         floor_z = T[2, 3] - m.base_z_m
         return HumanModel(
-            T_world_base=T.copy(), height_m=m.height_m, mass_kg=mass,
-            shoulder_world=p["shoulder"], elbow_world=p["elbow"], wrist_world=p["wrist"],
-            hand_world=0.5 * (p["wrist"] + p["hand_tip"]), eye_world=p["eye"],
+            T_world_base=T.copy(),
+            height_m=m.height_m,
+            mass_kg=mass,
+            shoulder_world=p["shoulder"],
+            elbow_world=p["elbow"],
+            wrist_world=p["wrist"],
+            hand_world=0.5 * (p["wrist"] + p["hand_tip"]),
+            eye_world=p["eye"],
             waist_height_m=float(p["hip"][2] - floor_z),
             shoulder_height_m=float(p["shoulder"][2] - floor_z),
             upper_arm_m=float(np.linalg.norm(p["shoulder"] - p["elbow"])),
@@ -149,7 +185,8 @@ class HumanFigure:
             upper_arm_kg=WINTER_MASS_FRACTION["upper_arm"] * mass,
             forearm_kg=WINTER_MASS_FRACTION["forearm"] * mass,
             hand_kg=WINTER_MASS_FRACTION["hand"] * mass,
-            forward_world=forward, right_world=right,
+            forward_world=forward,
+            right_world=right,
         )
 
     def winter_comparison(self) -> dict[str, tuple[float, float]]:
@@ -158,9 +195,15 @@ class HumanFigure:
         H = m.height_m
         z = {k: float(v[2] + m.base_z_m) for k, v in m.points_base.items()}
         hm = self.model()
-        out = {k: (z[k], WINTER_HEIGHT_RATIO[k] * H) for k in ("shoulder", "elbow", "wrist",
-                                                                 "eye", "hip")}
-        out.update({"upper_arm": (hm.upper_arm_m, WINTER_LENGTH_RATIO["upper_arm"] * H),
-                    "forearm": (hm.forearm_m, WINTER_LENGTH_RATIO["forearm"] * H),
-                    "hand": (hm.hand_m, WINTER_LENGTH_RATIO["hand"] * H)})
+        out = {
+            k: (z[k], WINTER_HEIGHT_RATIO[k] * H)
+            for k in ("shoulder", "elbow", "wrist", "eye", "hip")
+        }
+        out.update(
+            {
+                "upper_arm": (hm.upper_arm_m, WINTER_LENGTH_RATIO["upper_arm"] * H),
+                "forearm": (hm.forearm_m, WINTER_LENGTH_RATIO["forearm"] * H),
+                "hand": (hm.hand_m, WINTER_LENGTH_RATIO["hand"] * H),
+            }
+        )
         return out

@@ -38,11 +38,12 @@ class DecompositionConfig:
     mcts_iterations: int = 50
     mcts_max_depth: int = 2
     mcts_nodes: int = 10
-    max_faces: int = 20000  # meshes above this are simplified before decomposition
+    max_faces: int = 2000  # meshes above this are decimated (quadric) before decomposition
+    preprocess_mode: str = "off"  # CoACD's manifold remeshing: "auto" is ~5x slower
     density_kg_m3: float = 1000.0
     min_mass_kg: float = 0.05
     max_mass_kg: float = 1.5
-    version: int = 1  # bump to invalidate the cache when these settings change
+    version: int = 2  # bump to invalidate the cache when these settings change
 
     def key(self) -> str:
         return hashlib.sha256(json.dumps(asdict(self), sort_keys=True).encode()).hexdigest()[:8]
@@ -119,9 +120,13 @@ def convex_decomposition(
         try:
             meta = json.loads(meta_path.read_text())
             return ConvexDecomposition(
-                tuple(_read_hulls_obj(obj_path)), meta["mass_kg"], meta["volume_m3"],
-                np.asarray(meta["com_mesh"]), np.asarray(meta["inertia_diag_kg_m2"]),
-                meta["seconds"], obj_path,
+                tuple(_read_hulls_obj(obj_path)),
+                meta["mass_kg"],
+                meta["volume_m3"],
+                np.asarray(meta["com_mesh"]),
+                np.asarray(meta["inertia_diag_kg_m2"]),
+                meta["seconds"],
+                obj_path,
             )
         except (json.JSONDecodeError, KeyError, IndexError, ValueError):
             log.warning("corrupt convex-decomposition cache %s; recomputing", obj_path)
@@ -133,18 +138,27 @@ def convex_decomposition(
     if len(work.faces) > config.max_faces:
         try:
             work = mesh.simplify_quadric_decimation(face_count=config.max_faces)
-        except Exception:  # noqa: BLE001 - optional dependency of trimesh; fall back
-            log.info("mesh simplification unavailable; decomposing the full mesh")
+        except Exception as exc:  # noqa: BLE001 - needs fast-simplification; fall back
+            log.warning(
+                "could not decimate %s (%s); decomposing all %d faces (slow)",
+                mesh_path.name,
+                exc,
+                len(mesh.faces),
+            )
     coacd.set_log_level("error")
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     parts = coacd.run_coacd(
         coacd.Mesh(np.asarray(work.vertices), np.asarray(work.faces)),
-        threshold=config.threshold, max_convex_hull=config.max_convex_hull,
-        preprocess_mode="auto", resolution=config.resolution,
-        mcts_iterations=config.mcts_iterations, mcts_max_depth=config.mcts_max_depth,
-        mcts_nodes=config.mcts_nodes, seed=0,
+        threshold=config.threshold,
+        max_convex_hull=config.max_convex_hull,
+        preprocess_mode=config.preprocess_mode,
+        resolution=config.resolution,
+        mcts_iterations=config.mcts_iterations,
+        mcts_max_depth=config.mcts_max_depth,
+        mcts_nodes=config.mcts_nodes,
+        seed=0,
     )
-    seconds = time.perf_counter() - t0
+    seconds, cpu_seconds = time.perf_counter() - t0, time.process_time() - c0
     hulls = [trimesh.Trimesh(v, f).convex_hull for v, f in parts]
     hull_volume = float(sum(h.volume for h in hulls))
     if mesh.is_watertight and mesh.volume > 0:
@@ -156,20 +170,42 @@ def convex_decomposition(
     # Inertia of the hull union at the chosen mass (diagonal in mesh axes; good enough for
     # a body that only rests and is grasped).
     ext = mesh.extents
-    inertia = mass / 12.0 * np.array(
-        [ext[1] ** 2 + ext[2] ** 2, ext[0] ** 2 + ext[2] ** 2, ext[0] ** 2 + ext[1] ** 2]
+    inertia = (
+        mass
+        / 12.0
+        * np.array(
+            [ext[1] ** 2 + ext[2] ** 2, ext[0] ** 2 + ext[2] ** 2, ext[0] ** 2 + ext[1] ** 2]
+        )
     )
     folder.mkdir(parents=True, exist_ok=True)
-    _write_hulls_obj(obj_path, [np.asarray(h.vertices) for h in hulls],
-                     [np.asarray(h.faces) for h in hulls])
-    meta = {"mesh": str(mesh_path), "hulls": len(hulls), "mass_kg": mass, "volume_m3": volume,
-            "com_mesh": com.tolist(), "inertia_diag_kg_m2": inertia.tolist(),
-            "seconds": seconds, "config": asdict(config)}
+    _write_hulls_obj(
+        obj_path, [np.asarray(h.vertices) for h in hulls], [np.asarray(h.faces) for h in hulls]
+    )
+    meta = {
+        "mesh": str(mesh_path),
+        "hulls": len(hulls),
+        "mass_kg": mass,
+        "volume_m3": volume,
+        "com_mesh": com.tolist(),
+        "inertia_diag_kg_m2": inertia.tolist(),
+        "seconds": seconds,
+        "cpu_seconds": cpu_seconds,
+        "faces_in": len(mesh.faces),
+        "faces_decomposed": len(work.faces),
+        "config": asdict(config),
+    }
     meta_path.write_text(json.dumps(meta, indent=1))
-    log.info("convex decomposition of %s: %d hulls in %.1f s (cached at %s)",
-             mesh_path.name, len(hulls), seconds, obj_path)
-    return ConvexDecomposition(tuple(np.asarray(h.vertices) for h in hulls), mass, volume,
-                               com, inertia, seconds, obj_path)
+    log.info(
+        "convex decomposition of %s: %d hulls in %.1f s (%.1f s CPU; cached at %s)",
+        mesh_path.name,
+        len(hulls),
+        seconds,
+        cpu_seconds,
+        obj_path,
+    )
+    return ConvexDecomposition(
+        tuple(np.asarray(h.vertices) for h in hulls), mass, volume, com, inertia, seconds, obj_path
+    )
 
 
 @dataclass(frozen=True)
@@ -206,7 +242,9 @@ def load_object(
             pb.GEOM_MESH, fileName=str(deco.cache_path), physicsClientId=client
         )
         visual = pb.createVisualShape(
-            pb.GEOM_MESH, fileName=str(asset.mesh_path), rgbaColor=OBJECT_RGBA,
+            pb.GEOM_MESH,
+            fileName=str(asset.mesh_path),
+            rgbaColor=OBJECT_RGBA,
             physicsClientId=client,
         )
     except pb.error as exc:
@@ -214,10 +252,14 @@ def load_object(
     if visual < 0 or collision < 0:
         raise AssetError(f"unreadable mesh {asset.mesh_path}: PyBullet could not load it")
     body = pb.createMultiBody(
-        baseMass=deco.mass_kg, baseCollisionShapeIndex=collision,
-        baseVisualShapeIndex=visual, basePosition=[0, 0, 0],
-        baseInertialFramePosition=deco.com_mesh.tolist(), physicsClientId=client,
+        baseMass=deco.mass_kg,
+        baseCollisionShapeIndex=collision,
+        baseVisualShapeIndex=visual,
+        basePosition=[0, 0, 0],
+        baseInertialFramePosition=deco.com_mesh.tolist(),
+        physicsClientId=client,
     )
-    pb.changeDynamics(body, -1, localInertiaDiagonal=deco.inertia_diag_kg_m2.tolist(),
-                      physicsClientId=client)
+    pb.changeDynamics(
+        body, -1, localInertiaDiagonal=deco.inertia_diag_kg_m2.tolist(), physicsClientId=client
+    )
     return LoadedObject(body, asset, np.eye(4), deco.mass_kg)

@@ -21,8 +21,11 @@ def _list(a: np.ndarray) -> list:
     return np.asarray(a, float).tolist()
 
 
-def scene_record(world: HandoverWorld, eye_camera: PinholeCamera | None = None,
-                 capture: list[PinholeCamera] | None = None) -> dict:
+def scene_record(
+    world: HandoverWorld,
+    eye_camera: PinholeCamera | None = None,
+    capture: list[PinholeCamera] | None = None,
+) -> dict:
     """The scene.json dictionary of `world` as it is now."""
     hm = world.human_model()
     eye_camera = eye_camera or world.eye_camera()
@@ -81,16 +84,16 @@ def contact_sheet(images: list[np.ndarray], columns: int = 4, gap: int = 4) -> n
     """Tile (H, W, 3) uint8 images row-major into one image with white gaps."""
     h, w = images[0].shape[:2]
     rows = int(np.ceil(len(images) / columns))
-    sheet = np.full((rows * h + (rows - 1) * gap, columns * w + (columns - 1) * gap, 3), 255,
-                    np.uint8)
+    sheet = np.full(
+        (rows * h + (rows - 1) * gap, columns * w + (columns - 1) * gap, 3), 255, np.uint8
+    )
     for i, img in enumerate(images):
         r, c = divmod(i, columns)
-        sheet[r * (h + gap):r * (h + gap) + h, c * (w + gap):c * (w + gap) + w] = img
+        sheet[r * (h + gap) : r * (h + gap) + h, c * (w + gap) : c * (w + gap) + w] = img
     return sheet
 
 
-def third_person_camera(world: HandoverWorld, width: int = 640, height: int = 480
-                        ) -> PinholeCamera:
+def third_person_camera(world: HandoverWorld, width: int = 640, height: int = 480) -> PinholeCamera:
     """An overview from the side: robot, table and receiver in one frame."""
     from contacthandover.sim.cameras import camera_looking_at
 
@@ -107,8 +110,7 @@ def write_scene(world: HandoverWorld, out_dir: Path) -> dict:
     out_dir.mkdir(parents=True, exist_ok=True)
     eye_cam = world.eye_camera(width=640, height=480)
     capture_cams = world.capture_cameras()
-    Image.fromarray(world.render(third_person_camera(world)).rgb).save(
-        out_dir / "third_person.png")
+    Image.fromarray(world.render(third_person_camera(world)).rgb).save(out_dir / "third_person.png")
     Image.fromarray(world.render(eye_cam).rgb).save(out_dir / "eye_view.png")
     Image.fromarray(world.head_camera_view(640, 480).rgb).save(out_dir / "head_camera.png")
     views = world.capture_views()

@@ -30,6 +30,7 @@ from contacthandover.errors import InputError
 from contacthandover.human_model import HumanModel
 from contacthandover.sim import cameras
 from contacthandover.sim._pb import body_aabb, get_T_world_base, set_T_world_base
+from contacthandover.sim.cameras import CaptureConfig, RenderConfig
 from contacthandover.sim.fetch import Fetch
 from contacthandover.sim.human import HumanConfig, HumanFigure
 from contacthandover.sim.objects import DecompositionConfig, LoadedObject, load_object
@@ -79,8 +80,13 @@ class HandoverWorld:
     """Build with ``HandoverWorld(object_name, seed)``; use as a context manager or call
     `close`. ``object_name=None`` builds the world without an object."""
 
-    def __init__(self, object_name: str | None = None, seed: int = 0,
-                 config: WorldConfig = WorldConfig(), gui: bool = False):
+    def __init__(
+        self,
+        object_name: str | None = None,
+        seed: int = 0,
+        config: WorldConfig = WorldConfig(),
+        gui: bool = False,
+    ):
         if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool):
             raise InputError(f"seed must be an integer, got {seed!r}")
         self.config = config
@@ -89,8 +95,7 @@ class HandoverWorld:
         human_urdf = assets.asset_path("human/human.urdf")
         self.client = pb.connect(pb.GUI if gui else pb.DIRECT)
         if self.client < 0:
-            raise InputError("could not start a PyBullet client (GUI needs a display; "
-                             "drop --gui)")
+            raise InputError("could not start a PyBullet client (GUI needs a display; drop --gui)")
         try:
             c = self.client
             pb.setGravity(0, 0, -9.81, physicsClientId=c)
@@ -103,8 +108,9 @@ class HandoverWorld:
             self.fetch.point_head(self.table_top_centre_world())
             self.fetch.hold_position()
             h = config.human
-            self.human = HumanFigure(c, human_urdf, h, x_m=-h.distance_behind_robot_m,
-                                     y_m=0.0, facing_yaw_rad=0.0)
+            self.human = HumanFigure(
+                c, human_urdf, h, x_m=-h.distance_behind_robot_m, y_m=0.0, facing_yaw_rad=0.0
+            )
             self.obj: LoadedObject | None = None
             self.placement: ObjectPlacement | None = None
             if self.asset is not None:
@@ -119,16 +125,22 @@ class HandoverWorld:
     def _make_floor(self) -> int:
         c = self.client
         col = pb.createCollisionShape(pb.GEOM_PLANE, physicsClientId=c)
-        vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=[6, 6, 0.005], rgbaColor=FLOOR_RGBA,
-                                   visualFramePosition=[0, 0, -0.005], physicsClientId=c)
+        vis = pb.createVisualShape(
+            pb.GEOM_BOX,
+            halfExtents=[6, 6, 0.005],
+            rgbaColor=FLOOR_RGBA,
+            visualFramePosition=[0, 0, -0.005],
+            physicsClientId=c,
+        )
         return pb.createMultiBody(0, col, vis, [0, 0, 0], physicsClientId=c)
 
     def _make_table(self) -> int:
         c, cfg = self.client, self.config
         half = [cfg.table_size_m[0] / 2, cfg.table_size_m[1] / 2, cfg.table_top_height_m / 2]
         col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half, physicsClientId=c)
-        vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=half, rgbaColor=TABLE_RGBA,
-                                   physicsClientId=c)
+        vis = pb.createVisualShape(
+            pb.GEOM_BOX, halfExtents=half, rgbaColor=TABLE_RGBA, physicsClientId=c
+        )
         x, y = cfg.table_centre_xy
         body = pb.createMultiBody(0, col, vis, [x, y, half[2]], physicsClientId=c)
         pb.changeDynamics(body, -1, lateralFriction=0.8, physicsClientId=c)
@@ -183,11 +195,18 @@ class HandoverWorld:
         lo, hi = body_aabb(obj.body, c)
         centre = 0.5 * (lo + hi)
         half = np.asarray(cfg.table_size_m) / 2
-        on_table = bool(abs(lo[2] - self.table_top_height_m) < 0.01
-                        and np.all(np.abs(centre[:2] - cfg.table_centre_xy) < half))
+        on_table = bool(
+            abs(lo[2] - self.table_top_height_m) < 0.01
+            and np.all(np.abs(centre[:2] - cfg.table_centre_xy) < half)
+        )
         if not (settled and on_table):
-            log.warning("object %s (seed %d) did not come to rest on the table (settled=%s, "
-                        "on_table=%s)", obj.asset.name, seed, settled, on_table)
+            log.warning(
+                "object %s (seed %d) did not come to rest on the table (settled=%s, on_table=%s)",
+                obj.asset.name,
+                seed,
+                settled,
+                on_table,
+            )
         self.placement = ObjectPlacement(int(seed), yaw, offset, settled, t, on_table)
         self.seed = int(seed)
         return self.placement
@@ -200,8 +219,10 @@ class HandoverWorld:
             pb.stepSimulation(physicsClientId=c)
             if i >= steps_min and i % 10 == 0:
                 v, w = pb.getBaseVelocity(body, physicsClientId=c)
-                if np.linalg.norm(v) < cfg.rest_speed_m_s and \
-                        np.linalg.norm(w) < cfg.rest_angular_rad_s:
+                if (
+                    np.linalg.norm(v) < cfg.rest_speed_m_s
+                    and np.linalg.norm(w) < cfg.rest_angular_rad_s
+                ):
                     pb.resetBaseVelocity(body, [0, 0, 0], [0, 0, 0], physicsClientId=c)
                     return True, i * cfg.timestep_s
         return False, steps_max * cfg.timestep_s
@@ -225,29 +246,34 @@ class HandoverWorld:
         saved = [(b, get_T_world_base(b, self.client)) for b in bodies]
         try:
             for k, (b, T) in enumerate(saved):
-                set_T_world_base(b, make_T(T[:3, :3], [100.0 + 10 * k, 0.0, -50.0]),
-                                 self.client)
+                set_T_world_base(b, make_T(T[:3, :3], [100.0 + 10 * k, 0.0, -50.0]), self.client)
             yield
         finally:
             for b, T in saved:
                 set_T_world_base(b, T, self.client)
 
     # ---- cameras -------------------------------------------------------------------------
-    def render(self, camera: PinholeCamera,
-               config: cameras.RenderConfig = cameras.RenderConfig()) -> RGBDView:
-        return cameras.render(self.client, camera, config)
+    def render(self, camera: PinholeCamera, config: RenderConfig | None = None) -> RGBDView:
+        return cameras.render(self.client, camera, config or RenderConfig())
 
-    def capture_cameras(self, config: cameras.CaptureConfig = cameras.CaptureConfig()
-                        ) -> list[PinholeCamera]:
+    def capture_cameras(self, config: CaptureConfig | None = None) -> list[PinholeCamera]:
         """The 16 capture cameras around the table centre, aimed at the object's centre (or
         the table-top centre without an object)."""
-        target = (self.object_centre_world() if self.obj is not None
-                  else self.table_top_centre_world())
-        return cameras.capture_cameras(self.table_top_centre_world(), self.table_top_height_m,
-                                       target, config)
+        target = (
+            self.object_centre_world() if self.obj is not None else self.table_top_centre_world()
+        )
+        return cameras.capture_cameras(
+            self.table_top_centre_world(),
+            self.table_top_height_m,
+            target,
+            config or CaptureConfig(),
+        )
 
-    def capture_views(self, config: cameras.CaptureConfig = cameras.CaptureConfig(),
-                      hide_robot_and_human: bool = True) -> list[RGBDView]:
+    def capture_views(
+        self,
+        config: CaptureConfig | None = None,
+        hide_robot_and_human: bool = True,
+    ) -> list[RGBDView]:
         """Render the 16 capture views (robot and human hidden by default: they stand
         inside the lower ring)."""
         cams = self.capture_cameras(config)
@@ -255,14 +281,23 @@ class HandoverWorld:
         with self.hidden(hide):
             return [self.render(cam) for cam in cams]
 
-    def eye_camera(self, target_world: np.ndarray | None = None, width: int = 320,
-                   height: int = 240, fov_y_deg: float = 60.0) -> PinholeCamera:
+    def eye_camera(
+        self,
+        target_world: np.ndarray | None = None,
+        width: int = 320,
+        height: int = 240,
+        fov_y_deg: float = 60.0,
+    ) -> PinholeCamera:
         """Camera at the human's eyes looking at `target_world` (default: the object)."""
         if target_world is None:
-            target_world = (self.object_centre_world() if self.obj is not None
-                            else self.table_top_centre_world())
-        return cameras.camera_looking_at(self.human_model().eye_world, target_world, width,
-                                         height, fov_y_deg)
+            target_world = (
+                self.object_centre_world()
+                if self.obj is not None
+                else self.table_top_centre_world()
+            )
+        return cameras.camera_looking_at(
+            self.human_model().eye_world, target_world, width, height, fov_y_deg
+        )
 
     def head_camera_view(self, width: int = 320, height: int = 240) -> RGBDView:
         return self.render(self.fetch.head_camera(width, height))

@@ -1,0 +1,141 @@
+"""The world: object pose per seed, resting on the table, ``T_world_obj`` against PyBullet's
+bounding box, concavities kept, several worlds at once, bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pybullet as pb
+import pytest
+import trimesh
+from scipy.spatial.transform import Rotation
+
+from contacthandover import assets
+from contacthandover.errors import AssetError, InputError, UnknownObjectError
+from contacthandover.sim._pb import body_aabb, load_urdf, set_T_world_base
+from contacthandover.sim.objects import convex_decomposition
+from contacthandover.sim.world import HandoverWorld
+from contacthandover.transforms import apply, make_T
+
+
+def test_object_rests_on_the_table(world):
+    p = world.placement
+    assert p.settled and p.on_table
+    lo, hi = world.object_aabb()
+    assert lo[2] == pytest.approx(world.table_top_height_m, abs=0.006)
+    v, w = pb.getBaseVelocity(world.obj.body, physicsClientId=world.client)
+    assert np.linalg.norm(v) < 1e-2 and np.linalg.norm(w) < 0.1
+    # stepping on does not move it
+    T0 = world.T_world_obj()
+    world.step(120)
+    np.testing.assert_allclose(world.T_world_obj()[:3, 3], T0[:3, 3], atol=2e-3)
+
+
+def test_pose_is_deterministic_per_seed(world):
+    a = world.place_object(5)
+    T5 = world.T_world_obj()
+    world.place_object(6)
+    T6 = world.T_world_obj()
+    b = world.place_object(5)
+    T5b = world.T_world_obj()
+    assert a.yaw_rad == b.yaw_rad and np.all(a.offset_xy_m == b.offset_xy_m)
+    np.testing.assert_allclose(T5b, T5, atol=1e-6)
+    assert (
+        np.linalg.norm(T5[:3, 3] - T6[:3, 3]) > 1e-3
+        or abs(np.arctan2(T5[1, 0], T5[0, 0]) - np.arctan2(T6[1, 0], T6[0, 0])) > 1e-2
+    )
+    # the drawn values follow the documented rule
+    rng = np.random.default_rng(5)
+    assert a.yaw_rad == rng.uniform(-np.pi, np.pi)
+    np.testing.assert_array_equal(a.offset_xy_m, rng.uniform(-0.04, 0.04, size=2))
+    world.place_object(0)
+
+
+def _mesh_vs_aabb(world, obj, tol):
+    """Place the object at rotations that keep PyBullet's AABB tight (multiples of 90 deg)
+    and compare with the mesh-file vertices mapped by T_world_obj."""
+    mesh = trimesh.load(str(obj.asset.mesh_path), force="mesh")
+    for euler in ([0, 0, 0], [90, 0, 90], [180, 90, 0]):
+        R = Rotation.from_euler("xyz", euler, degrees=True).as_matrix()
+        T_world_obj = make_T(R, [0.3, -1.0, 1.5])
+        set_T_world_base(obj.body, T_world_obj @ np.linalg.inv(obj.T_link_mesh), world.client)
+        np.testing.assert_allclose(obj.T_world_obj(world.client), T_world_obj, atol=1e-9)
+        v = apply(T_world_obj, mesh.vertices)
+        lo, hi = body_aabb(obj.body, world.client)
+        np.testing.assert_allclose(lo, v.min(0), atol=tol)
+        np.testing.assert_allclose(hi, v.max(0), atol=tol)
+
+
+def test_T_world_obj_matches_pybullet_aabb_contactdb(world):
+    # ContactDB: inertial frame at the centre of mass, not at the mesh origin
+    com = pb.getDynamicsInfo(world.obj.body, -1, physicsClientId=world.client)[3]
+    assert np.linalg.norm(com) > 1e-3
+    try:
+        _mesh_vs_aabb(world, world.obj, tol=0.006)  # hull slack + AABB margin
+    finally:
+        world.place_object(0)
+
+
+def test_T_world_obj_matches_pybullet_aabb_ycb():
+    with HandoverWorld("ycb:hammer", seed=3) as w:
+        assert w.placement.settled and w.placement.on_table
+        assert np.linalg.norm(w.obj.T_link_mesh[:3, 3]) > 0.01  # a real visual offset
+        _mesh_vs_aabb(w, w.obj, tol=0.008)  # VHACD hulls are looser than the mesh
+
+
+def test_mug_keeps_its_cavity():
+    asset = assets.resolve_object("mug")
+    deco = convex_decomposition(asset.mesh_path)
+    assert len(deco.hulls) > 3
+    c = pb.connect(pb.DIRECT)
+    try:
+        from contacthandover.sim.objects import load_object
+
+        obj = load_object(asset, c)
+        mesh = trimesh.load(str(asset.mesh_path), force="mesh")
+        # a ray down the mug's axis (inside the opening, at +z in the mesh file) must reach
+        # the floor of the cup, not stop at the rim as a single convex hull would
+        lo, hi = mesh.bounds
+        body_xy = np.array([0.0, 0.0])
+        hits = mesh.ray.intersects_location([[*body_xy, hi[2] + 0.05]], [[0, 0, -1]])[0]
+        bottom_inside = hits[:, 2].max()  # first surface the mesh itself shows from above
+        res = pb.rayTest([*body_xy, hi[2] + 0.05], [*body_xy, lo[2] - 0.05], physicsClientId=c)[0]
+        assert res[0] == obj.body
+        assert res[3][2] == pytest.approx(bottom_inside, abs=0.015)
+        assert res[3][2] < hi[2] - 0.05
+    finally:
+        pb.disconnect(c)
+
+
+def test_worlds_coexist(world):
+    with HandoverWorld(None) as other:
+        assert other.client != world.client
+        assert other.obj is None
+        other.fetch.set_base_pose(1.0, 1.0, 0.0)
+        assert world.fetch.T_world_base()[0, 3] == pytest.approx(0.0, abs=1e-9)
+    # closing the other world leaves this one working
+    assert world.T_world_obj().shape == (4, 4)
+
+
+def test_bad_input(tmp_path):
+    with pytest.raises(UnknownObjectError):
+        HandoverWorld("hand")
+    with pytest.raises(UnknownObjectError):
+        HandoverWorld("not_an_object")
+    with pytest.raises(InputError):
+        HandoverWorld("hammer", seed="3")
+    bad = tmp_path / "bad.urdf"
+    bad.write_text(
+        "<robot><link name='a'><visual><geometry><mesh filename='nope.obj'/></geometry></visual>"
+    )
+    c = pb.connect(pb.DIRECT)
+    try:
+        with pytest.raises(AssetError, match="bad.urdf"):
+            load_urdf(bad, c)
+        with pytest.raises(AssetError, match="missing"):
+            load_urdf(tmp_path / "absent.urdf", c)
+    finally:
+        pb.disconnect(c)
+    junk = tmp_path / "junk.stl"
+    junk.write_bytes(b"\x00" * 10)
+    with pytest.raises(AssetError, match="junk.stl"):
+        convex_decomposition(junk)
