@@ -7,6 +7,8 @@ transform so the metrics' frame handling is exercised too.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -231,3 +233,29 @@ def test_bad_inputs_raise_one_line_errors():
         m.reachability(np.zeros((2, 3)), human(), np.zeros((0, 3)))
     with pytest.raises(InputError):
         m.as_box("not a box")
+
+
+def test_score_handover_over_participant_maps():
+    """Three maps on one grid in front of the eye: one on the visible front face, one on
+    the back face (self-occluded), one empty (skipped). The grid's voxel centres sit half
+    a voxel behind the plate's front, at the camera-frame positions of `patch_cam`."""
+    view = render_rects([PLATE])
+    grid = GridFrame(make_T(np.eye(3), [-0.064, -0.064, 0.8]), VOXEL, 32)
+    front = np.zeros((32, 32, 32), int)
+    front[10:20, 12:18, 0] = 1  # k = 0: z = 0.8 + voxel/2
+    back = np.zeros_like(front)
+    back[10:20, 12:18, 12] = 1  # 5 cm behind the front face
+    labels = np.stack([front, back, np.zeros_like(front)])
+    eye = T_WORLD_CAM[:3, 3]
+    grip = to_world(np.array([[0.0, 0.0, 0.95]]))  # on the optical axis, behind the object
+    short = human(shoulder=eye, base=(eye[0], eye[1], 0.0))  # arm 0.6 m < 0.8 m away
+    s = m.score_handover(labels, grid, T_WORLD_CAM, view, OBJ, short, grip)
+    assert s.visibility_per_map == (1.0, 0.0)
+    assert s.reachability_per_map == (0.0, 0.0)
+    assert s.visibility == pytest.approx(0.5) and not s.success
+    long = dataclasses.replace(short, upper_arm_m=0.5, forearm_m=0.45)  # arm 1.0 m
+    s = m.score_handover(labels, grid, T_WORLD_CAM, view, OBJ, long, grip)
+    assert s.reachability_per_map == (1.0, 1.0)  # nearer the person than the gripper
+    far_grip = to_world(np.array([[0.0, 0.0, 0.7]]))  # gripper in front of the object
+    s = m.score_handover(labels, grid, T_WORLD_CAM, view, OBJ, long, far_grip)
+    assert s.reachability_per_map == (0.0, 0.0)

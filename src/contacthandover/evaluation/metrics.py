@@ -36,6 +36,7 @@ object that could hide one another (a mug's far wall is over 5 cm behind its nea
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
@@ -325,3 +326,44 @@ def episode_scores(
 def failed_scores() -> dict:
     """The scores of a failed episode (no grasp, dropped object, unreachable pose): 0."""
     return {"visibility": 0.0, "reachability": 0.0, "success": False}
+
+
+def score_handover(
+    labels: np.ndarray,
+    grid_obj: GridFrame,
+    T_world_obj: np.ndarray,
+    view: RGBDView,
+    object_body_id: int,
+    human: HumanModel,
+    gripper_points_world: np.ndarray,
+    closing_boxes: Sequence = (),
+    config: VisibilityConfig = VisibilityConfig(),
+) -> EpisodeScores:
+    """An episode's scores from the ground-truth participant maps at the realised pose.
+
+    ``labels`` (P, R, R, R): the object's participant maps (1 = contact; e.g.
+    ``ContactMaps.labels``) on the grid ``grid_obj`` (object/mesh frame, e.g.
+    ``ContactMaps.frame``); ``T_world_obj``: the object's pose at handover, realised by
+    physics; ``view``: the receiver's eye view rendered at that moment; ``human``: the
+    receiver; ``gripper_points_world`` (M, 3): points on the gripper; ``closing_boxes``: its
+    closing volumes in world coordinates. Maps without contact voxels are skipped (logged);
+    if all are empty, `InputError`.
+    """
+    labels = np.asarray(labels)
+    if labels.ndim == 3:
+        labels = labels[None]
+    vis, reach = [], []
+    for p, map_labels in enumerate(labels):
+        points = contact_points_world(map_labels, grid_obj, T_world_obj)
+        if len(points) == 0:
+            logging.getLogger(__name__).warning(
+                "participant map %d has no contact voxels; skipped", p
+            )
+            continue
+        vis.append(
+            visibility(points, view, object_body_id, grid_obj.voxel_size_m, closing_boxes, config)
+        )
+        reach.append(reachability(points, human, gripper_points_world))
+    if not vis:
+        raise InputError(f"none of the {len(labels)} participant maps has contact voxels")
+    return episode_scores(vis, reach)
