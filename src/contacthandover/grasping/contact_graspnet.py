@@ -106,20 +106,15 @@ class _Scale(nn.Module):
         pos_ctr: torch.Tensor,
         neighbours: torch.Tensor,
     ) -> torch.Tensor:
-        """x_src (N, C) or None, pos_src (N, 3), pos_ctr (M, 3), neighbours (M, K) -> (M, C')."""
+        """Literal evaluation (the reference for the fused path).
+
+        x_src (N, C) or None, pos_src (N, 3), pos_ctr (M, 3), neighbours (M, K) -> (M, C').
+        """
         m, k = neighbours.shape
-        blocks = list(self.conv.local_nn)
-        first = blocks[0][0]
-        rel = (pos_src[neighbours] - pos_ctr[:, None, :]).reshape(m * k, 3)
-        # first Linear on [x_j, rel] = W_x x_j (once per source point) + W_p rel + b
-        h = nn.functional.linear(rel, first.weight[:, self.in_features :], first.bias)
+        msg = (pos_src[neighbours] - pos_ctr[:, None, :]).reshape(m * k, 3)
         if x_src is not None:
-            hx = x_src @ first.weight[:, : self.in_features].T
-            h = h + hx[neighbours.reshape(-1)]
-        h = blocks[0][2](torch.relu_(h))
-        for block in blocks[1:]:
-            h = block(h)
-        return h.reshape(m, k, -1).amax(dim=1)
+            msg = torch.cat([x_src[neighbours.reshape(-1)], msg], dim=1)
+        return self.conv.local_nn(msg).reshape(m, k, -1).amax(dim=1)
 
 
 class _FeatureProp(nn.Module):
@@ -130,6 +125,143 @@ class _FeatureProp(nn.Module):
     def forward(self, x, pos, x_skip, pos_skip):
         up = ops.knn_interpolate(x, pos, pos_skip, k=3)
         return self.nn(torch.cat([up, x_skip], dim=1))
+
+
+# ----------------------------------------------------------------------------- fused inference
+@dataclass(frozen=True)
+class _FusedMLP:
+    """An eval-mode MLP of (Linear, ReLU, BN) blocks with each BN folded into the next Linear.
+
+    ``weights_t[i]`` (in, out) and ``biases[i]``; after the last Linear: ReLU, then the last
+    BN as ``scale``/``shift``. For a max over neighbours, rows of the last Linear are negated
+    where the BN scale is negative (``sign``), so that the max can be taken before ReLU and BN:
+    max_j s*relu(h_j) + t = s*relu(sign*max_j(sign*h_j)) + t.
+    """
+
+    weights_t: tuple[torch.Tensor, ...]
+    biases: tuple[torch.Tensor, ...]
+    sign: torch.Tensor
+    scale: torch.Tensor
+    shift: torch.Tensor
+
+    @staticmethod
+    def build(seq: nn.Sequential, for_max: bool) -> _FusedMLP:
+        ws, bs = [], []
+        s_prev = t_prev = None
+        for block in seq:
+            lin, bn = block[0], block[2]
+            w, b = lin.weight.double(), lin.bias.double()
+            if s_prev is not None:
+                b = b + w @ t_prev
+                w = w * s_prev[None, :]
+            s_prev = bn.weight.double() / torch.sqrt(bn.running_var.double() + bn.eps)
+            t_prev = bn.bias.double() - bn.running_mean.double() * s_prev
+            ws.append(w)
+            bs.append(b)
+        sign = torch.where(s_prev < 0, -1.0, 1.0).double() if for_max else torch.ones_like(s_prev)
+        ws[-1] = ws[-1] * sign[:, None]
+        bs[-1] = bs[-1] * sign
+
+        def f32(t: torch.Tensor) -> torch.Tensor:
+            return t.float().contiguous()
+
+        return _FusedMLP(
+            tuple(f32(w.T) for w in ws),
+            tuple(f32(b) for b in bs),
+            f32(sign),
+            f32(s_prev),
+            f32(t_prev),
+        )
+
+    def hidden(self, h: torch.Tensor, start: int = 0) -> torch.Tensor:
+        """Run layers start..last-1 (each Linear + ReLU) on h whose layer `start` is pending."""
+        for w, b in zip(self.weights_t[start:-1], self.biases[start:-1], strict=True):
+            h = torch.relu_(torch.addmm(b, h, w))
+        return h
+
+    def finish(self, pre: torch.Tensor) -> torch.Tensor:
+        """ReLU and BN of the last layer, on (sign-adjusted) pre-activations."""
+        return torch.relu_(pre * self.sign) * self.scale + self.shift
+
+    def __call__(self, x: torch.Tensor) -> torch.Tensor:
+        h = torch.relu_(torch.addmm(self.biases[0], x, self.weights_t[0]))
+        if len(self.weights_t) == 1:
+            return h * self.scale + self.shift
+        h = self.hidden(h, start=1)
+        return self.finish(torch.addmm(self.biases[-1], h, self.weights_t[-1]))
+
+
+class _Workspace:
+    """Reused scratch buffers: fresh multi-megabyte tensors cost page faults on every call."""
+
+    def __init__(self) -> None:
+        self._buffers: dict[str, torch.Tensor] = {}
+
+    def get(self, name: str, rows: int, cols: int) -> torch.Tensor:
+        need = rows * cols
+        buf = self._buffers.get(name)
+        if buf is None or buf.numel() < need:
+            buf = torch.empty(need)
+            self._buffers[name] = buf
+        return buf[:need].view(rows, cols)
+
+
+def _fused_scale(
+    mlp: _FusedMLP,
+    in_features: int,
+    x_src: torch.Tensor | None,
+    pos_src: torch.Tensor,
+    pos_ctr: torch.Tensor,
+    neighbours: torch.Tensor,
+    work: _Workspace,
+    chunk_rows: int = 8192,
+) -> torch.Tensor:
+    """`_Scale.forward` with BN folded, the first Linear split as W_x x_j (once per source
+    point) + W_p (pos_j - pos_i) + b, the max taken before the last ReLU/BN, and the edges
+    processed in chunks of about `chunk_rows` through reused buffers."""
+    m, k = neighbours.shape
+    w0, b0 = mlp.weights_t[0], mlp.biases[0]
+    per_source = None
+    if x_src is not None:
+        per_source = torch.addmm(b0, x_src, w0[:in_features])
+        w0 = w0[in_features:]
+    pre_max = torch.empty((m, mlp.weights_t[-1].shape[1]))
+    step = max(1, chunk_rows // k)
+    for c0 in range(0, m, step):
+        c1 = min(m, c0 + step)
+        flat = neighbours[c0:c1].reshape(-1)
+        rows = flat.shape[0]
+        rel = work.get("rel", rows, 3)
+        torch.index_select(pos_src, 0, flat, out=rel)
+        rel.view(c1 - c0, k, 3).sub_(pos_ctr[c0:c1, None, :])
+        h = work.get("h0", rows, w0.shape[1])
+        if per_source is None:
+            torch.mm(rel, w0, out=h).add_(b0)
+        else:
+            torch.index_select(per_source, 0, flat, out=h)
+            h.addmm_(rel, w0)
+        for layer, (w, b) in enumerate(zip(mlp.weights_t[1:], mlp.biases[1:], strict=True)):
+            h.relu_()
+            nxt = work.get(f"h{(layer + 1) % 2}", rows, w.shape[1])
+            torch.mm(h, w, out=nxt).add_(b)
+            h = nxt
+        torch.amax(h.view(c1 - c0, k, -1), dim=1, out=pre_max[c0:c1])
+    return mlp.finish(pre_max)
+
+
+def _fused_heads(heads: nn.ModuleList) -> tuple[torch.Tensor, torch.Tensor]:
+    """The four heads Conv1x1 -> BN -> Dropout -> Conv1x1 (no ReLU) are affine in eval mode:
+    one (131, 8) matrix and bias [logit, z1 (3), z2 (3), width]."""
+    ws, bs = [], []
+    for head in heads:
+        conv0, bn, _, conv1 = head
+        w0, b0 = conv0.weight[:, :, 0].double(), conv0.bias.double()
+        s = bn.weight.double() / torch.sqrt(bn.running_var.double() + bn.eps)
+        t = bn.bias.double() - bn.running_mean.double() * s
+        w1, b1 = conv1.weight[:, :, 0].double(), conv1.bias.double()
+        ws.append((w1 * s[None, :]) @ w0)
+        bs.append(w1 @ (s * b0 + t) + b1)
+    return torch.cat(ws).T.float().contiguous(), torch.cat(bs).float().contiguous()
 
 
 def _head(out_dim: int) -> nn.Sequential:
@@ -167,47 +299,83 @@ class ContactGraspNetModule(nn.Module):
         self.feat_prop = nn.ModuleList([_FeatureProp(ch) for ch in _FP_MLPS])
         self.multihead = nn.ModuleList([_head(d) for d in _HEAD_OUT])
 
-    def forward(self, points_centred: torch.Tensor, rng: np.random.Generator) -> RawOutput:
-        """points_centred (N, 3) float32, centred, in a random order -> RawOutput."""
+        self._fused: dict | None = None
+        self._workspace = _Workspace()
+
+    def fuse(self) -> None:
+        """Precompute the folded eval-mode parameters (call after loading the weights)."""
+        with torch.no_grad():
+            self._fused = {
+                "sa": [
+                    [_FusedMLP.build(sc.conv.local_nn, for_max=True) for sc in level]
+                    for level in self.set_abstract_msg
+                ],
+                "fp": [_FusedMLP.build(fp.nn, for_max=False) for fp in self.feat_prop],
+                "heads": _fused_heads(self.multihead),
+            }
+
+    def forward(
+        self, points_centred: torch.Tensor, rng: np.random.Generator, fused: bool = True
+    ) -> RawOutput:
+        """points_centred (N, 3) float32, centred, in a random order -> RawOutput.
+
+        `fused` uses the folded parameters of `fuse()`; False evaluates the modules literally
+        (same result up to float rounding; the reference the tests compare with).
+        """
         cfg = self.config
+        if fused and self._fused is None:
+            self.fuse()
         timings: dict[str, float] = {"fps": 0.0, "radius": 0.0, "sa_mlp": 0.0}
+        work = self._workspace
         pos, x = points_centred, None
         skips = []
         for level, n_centres in enumerate(cfg.centres):
             t0 = time.perf_counter()
-            centre_index = ops.farthest_point_sample(
-                pos, n_centres, int(rng.integers(pos.shape[0]))
-            )
-            pos_ctr = pos[centre_index]
-            t1 = time.perf_counter()
-            timings["fps"] += t1 - t0
+            start = int(rng.integers(pos.shape[0]))
+            pos_ctr = pos[ops.farthest_point_sample(pos, n_centres, start)]
+            timings["fps"] += time.perf_counter() - t0
             self_loop = torch.arange(n_centres)[:, None]  # source i -> centre i (PyG's loop)
             feats = []
-            for scale, radius in zip(self.set_abstract_msg[level], cfg.radii_m[level], strict=True):
+            for s_i, radius in enumerate(cfg.radii_m[level]):
                 t1 = time.perf_counter()
                 index, _ = ops.radius_neighbours(pos, pos_ctr, radius, cfg.max_neighbours)
                 neighbours = torch.where(index < 0, self_loop, index)  # pad with a member
                 neighbours = torch.cat([neighbours, self_loop], dim=1)
                 t2 = time.perf_counter()
-                feats.append(scale(x, pos, pos_ctr, neighbours))
-                t3 = time.perf_counter()
+                scale = self.set_abstract_msg[level][s_i]
+                if fused:
+                    mlp = self._fused["sa"][level][s_i]
+                    feats.append(
+                        _fused_scale(mlp, scale.in_features, x, pos, pos_ctr, neighbours, work)
+                    )
+                else:
+                    feats.append(scale(x, pos, pos_ctr, neighbours))
                 timings["radius"] += t2 - t1
-                timings["sa_mlp"] += t3 - t2
+                timings["sa_mlp"] += time.perf_counter() - t2
             pos, x = pos_ctr, torch.cat(feats, dim=1)
             skips.append((x, pos))
         t0 = time.perf_counter()
         (x1, pos1), (x2, pos2), (x3, pos3) = skips
-        f = self.feat_prop[0](x3, pos3, x3, pos3)
-        f = self.feat_prop[1](f, pos3, x2, pos2)
-        f = self.feat_prop[2](f, pos2, x1, pos1)
+        f = x3
+        for i, (x_skip, pos_src, pos_dst) in enumerate(
+            ((x3, pos3, pos3), (x2, pos3, pos2), (x1, pos2, pos1))
+        ):
+            up = ops.knn_interpolate(f, pos_src, pos_dst, k=3)
+            cat = torch.cat([up, x_skip], dim=1)
+            f = self._fused["fp"][i](cat) if fused else self.feat_prop[i].nn(cat)
         t1 = time.perf_counter()
         h = torch.cat([pos1, f], dim=1)  # (M, 131)
-        outs = []
-        for head in self.multihead:
-            conv0, bn, _, conv1 = head
-            z = bn(nn.functional.linear(h, conv0.weight[:, :, 0], conv0.bias))
-            outs.append(nn.functional.linear(z, conv1.weight[:, :, 0], conv1.bias))
-        logit, z1, z2, width = outs
+        if fused:
+            w, b = self._fused["heads"]
+            out = torch.addmm(b, h, w)
+            logit, z1, z2, width = out[:, :1], out[:, 1:4], out[:, 4:7], out[:, 7:]
+        else:
+            outs = []
+            for head in self.multihead:
+                conv0, bn, _, conv1 = head
+                z = bn(nn.functional.linear(h, conv0.weight[:, :, 0], conv0.bias))
+                outs.append(nn.functional.linear(z, conv1.weight[:, :, 0], conv1.bias))
+            logit, z1, z2, width = outs
         baseline = z1 / torch.linalg.norm(z1, dim=1, keepdim=True)
         z2 = z2 - (baseline * z2).sum(1, keepdim=True) * baseline
         approach = z2 / torch.linalg.norm(z2, dim=1, keepdim=True)
@@ -308,6 +476,8 @@ class ContactGraspNet:
             state = blob["state_dict"] if isinstance(blob, dict) and "state_dict" in blob else blob
             module = ContactGraspNetModule(config)
             module.load_state_dict(state, strict=True)
+            module.eval()
+            module.fuse()
         except Exception as exc:  # noqa: BLE001 - any failure here means a bad file
             reason = str(exc).splitlines()[0][:160] if str(exc) else type(exc).__name__
             raise CheckpointError(
