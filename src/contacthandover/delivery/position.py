@@ -134,8 +134,8 @@ def handover_position(
     i, j = np.unravel_index(int(np.argmin(flat)), grid.valid.shape)
     return HandoverPosition(
         position_world=arm.to_world(grid.hand_uz[i, j]),
-        shoulder_deg=float(np.rad2deg(grid.shoulder_rad[i, j])),
-        elbow_deg=float(np.rad2deg(grid.elbow_rad[i, j])),
+        shoulder_deg=round(float(np.rad2deg(grid.shoulder_rad[i, j])), 9),
+        elbow_deg=round(float(np.rad2deg(grid.elbow_rad[i, j])), 9),
         f_torque=float(grid.f_torque[i, j]),
         f_disp=float(grid.f_disp[i, j]),
         f_total=float(grid.f_total[i, j]),
