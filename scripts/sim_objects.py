@@ -46,6 +46,7 @@ def main() -> None:
                         "seed": seed,
                         "hulls": len(deco.hulls) if deco else None,
                         "decomposition_s": deco.seconds if deco else None,
+                        "decomposition_cpu_s": deco.cpu_seconds if deco else None,
                         "this_call_s": round(t_deco, 3),
                         "mass_kg": round(world.obj.mass_kg, 3),
                         "settled": p.settled,

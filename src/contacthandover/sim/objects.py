@@ -58,8 +58,9 @@ class ConvexDecomposition:
     volume_m3: float
     com_mesh: np.ndarray  # (3,) centre of mass, mesh frame
     inertia_diag_kg_m2: np.ndarray  # (3,) principal moments about the COM (mesh axes)
-    seconds: float  # time the decomposition took when it was computed
+    seconds: float  # wall time the decomposition took when it was computed
     cache_path: Path
+    cpu_seconds: float = float("nan")  # its CPU time (meaningful on a loaded machine)
 
 
 def file_sha256(path: Path) -> str:
@@ -127,6 +128,7 @@ def convex_decomposition(
                 np.asarray(meta["inertia_diag_kg_m2"]),
                 meta["seconds"],
                 obj_path,
+                meta.get("cpu_seconds", float("nan")),
             )
         except (json.JSONDecodeError, KeyError, IndexError, ValueError):
             log.warning("corrupt convex-decomposition cache %s; recomputing", obj_path)
@@ -204,7 +206,14 @@ def convex_decomposition(
         obj_path,
     )
     return ConvexDecomposition(
-        tuple(np.asarray(h.vertices) for h in hulls), mass, volume, com, inertia, seconds, obj_path
+        tuple(np.asarray(h.vertices) for h in hulls),
+        mass,
+        volume,
+        com,
+        inertia,
+        seconds,
+        obj_path,
+        cpu_seconds,
     )
 
 
