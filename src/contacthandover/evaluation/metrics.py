@@ -8,11 +8,12 @@ Definitions (ContactHandover, Wang et al. 2024, Sec. V):
 
 - **Visibility** of one participant map: the fraction of its contact voxels that the
   receiver sees. A voxel centre is *seen* when (1) it projects inside the eye camera's
-  image, in front of the camera; (2) some pixel within ``window_px`` of its projection shows
-  the object (segmentation == the object's body id, so a robot link or the table in front
-  of it hides it) at a rendered depth within the tolerance of the point's depth (so another
-  part of the object in front of it hides it too); and (3) it is not inside any closing
-  volume of the gripper (the space between the fingers counts as covered by the hand).
+  image, in front of the camera; (2) the pixel it falls in shows the object
+  (segmentation == the object's body id, so a robot link, the person's own arm or the
+  table in front of it hides it); (3) the object's rendered depth there matches the point's
+  depth within the tolerance below (so another part of the object in front of it hides it
+  too); and (4) it is not inside any closing volume of the gripper (the space between the
+  fingers counts as covered by the hand).
 - **Reachability** of one participant map: the fraction of contact voxels with
   ``d1 < l_arm`` and ``d2 < d2_gripper``, where d1 is the distance to the receiver's
   shoulder, l_arm the arm length, d2 the horizontal distance to the receiver's body axis
@@ -22,16 +23,21 @@ Definitions (ContactHandover, Wang et al. 2024, Sec. V):
 - Per episode: the median visibility and the median reachability over the object's
   participant maps; **success** when both exceed 0.5.
 
-Depth tolerance: a contact voxel's centre lies inside the object, up to half a voxel
-diagonal (0.87 voxel) behind the true surface, and further along the view ray on surfaces
-seen at a slant; the rendered depth also changes from pixel to pixel on a slanted surface
-(one pixel spans depth/focal metres, about 2 mm at 0.8 m for a 400 px focal length, times
-the slope), which matters because neighbouring pixels are searched. The depth buffer's own
-quantisation is negligible (micrometres at these ranges). ``VisibilityConfig`` therefore
-accepts a depth mismatch of ``depth_tol_voxels * voxel_size_m + depth_tol_abs_m +
-depth_tol_rel * depth``: with the defaults (1.5 voxels, 2 mm, 0.5 %) and a 3.4 mm voxel
-seen from 0.8 m, about 11 mm, still much thinner than the gap between two surfaces of an
-object that could hide one another (a mug's far wall is over 5 cm behind its near wall).
+Depth test: the rendered depth is interpolated (bilinearly, over the object's pixels only)
+at the point's exact sub-pixel projection, so the comparison is not blurred by where the
+pixel centre happens to hit a slanted surface. A surface voxel's centre lies inside the
+object, at most half a voxel diagonal (0.87 voxel) below the true surface, which along the
+view ray becomes 0.87 voxel / cos(incidence). The incidence is estimated from the rendered
+depth's own slope at that pixel (the smaller one-sided difference per image axis, so a
+depth jump at an occlusion edge does not widen the tolerance there). ``VisibilityConfig``
+accepts ``depth_tol_voxels * voxel_size_m * min(1 / cos, max_slope_factor) +
+depth_tol_abs_m``. With the defaults (1 voxel, 1 mm for rasterisation, factor capped at 8,
+i.e. faces up to 83 degrees from the view direction) a 3.4 mm voxel facing the eye gets
+4.4 mm, far thinner than the gap between two surfaces of an object that could hide one
+another; the depth buffer's quantisation (micrometres at these ranges) is negligible.
+On a TinyRenderer view of a box (tests/evaluation/test_metrics_render.py) no voxel farther
+than 2 voxels from a visible face counts as seen, and under 5 % of the voxels on visible
+faces are missed.
 """
 
 from __future__ import annotations
@@ -52,17 +58,11 @@ SUCCESS_THRESHOLD = 0.5
 
 @dataclass(frozen=True)
 class VisibilityConfig:
-    """Tolerances of the visibility test (see the module docstring for their reasoning).
+    """Tolerances of the visibility test (see the module docstring for their reasoning)."""
 
-    ``window_px``: a point counts as seen if any pixel within this many pixels (Chebyshev
-    radius) of its projection matches; 1 absorbs the sub-voxel offset of voxel centres at
-    silhouettes without letting a point see round an occluder wider than 3 pixels.
-    """
-
-    depth_tol_voxels: float = 1.5
-    depth_tol_abs_m: float = 0.002
-    depth_tol_rel: float = 0.005
-    window_px: int = 1
+    depth_tol_voxels: float = 1.0
+    depth_tol_abs_m: float = 0.001
+    max_slope_factor: float = 8.0
 
 
 @dataclass(frozen=True)
@@ -156,6 +156,46 @@ def inside_any_box(points_world: np.ndarray, boxes: Iterable) -> np.ndarray:
     return inside
 
 
+def _one_sided_slope(z: np.ndarray, axis: int) -> np.ndarray:
+    """(H, W) depth change (m per pixel) along ``axis``: the smaller of the backward and
+    forward differences, 0 where neither neighbour is valid (NaN marks invalid pixels)."""
+    d = np.abs(np.diff(z, axis=axis))
+    pad_back = [(0, 0), (0, 0)]
+    pad_back[axis] = (1, 0)
+    pad_fwd = [(0, 0), (0, 0)]
+    pad_fwd[axis] = (0, 1)
+    back = np.pad(d, pad_back, constant_values=np.nan)
+    fwd = np.pad(d, pad_fwd, constant_values=np.nan)
+    return np.nan_to_num(np.fmin(back, fwd), nan=0.0)
+
+
+def _interpolate_object_depth(
+    z_obj: np.ndarray, obj: np.ndarray, u: np.ndarray, v: np.ndarray
+) -> np.ndarray:
+    """Bilinear depth at sub-pixel positions (u, v) (pixel centres at integer + 0.5) from
+    the object pixels among the four nearest, weights renormalised; NaN if none is."""
+    h, w = obj.shape
+    x0 = np.floor(u - 0.5).astype(np.int64)
+    y0 = np.floor(v - 0.5).astype(np.int64)
+    fx, fy = u - 0.5 - x0, v - 0.5 - y0
+    num = np.zeros(len(u))
+    den = np.zeros(len(u))
+    for dx, dy, weight in (
+        (0, 0, (1 - fx) * (1 - fy)),
+        (1, 0, fx * (1 - fy)),
+        (0, 1, (1 - fx) * fy),
+        (1, 1, fx * fy),
+    ):
+        xx, yy = x0 + dx, y0 + dy
+        inb = (xx >= 0) & (xx < w) & (yy >= 0) & (yy < h)
+        xx, yy = np.clip(xx, 0, w - 1), np.clip(yy, 0, h - 1)
+        valid = inb & obj[yy, xx]
+        num += np.where(valid, weight * np.nan_to_num(z_obj[yy, xx]), 0.0)
+        den += np.where(valid, weight, 0.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(den > 0, num / den, np.nan)
+
+
 def visible_mask(
     points_world: np.ndarray,
     view: RGBDView,
@@ -182,34 +222,24 @@ def visible_mask(
             f"depth {depth.shape} / segmentation {seg.shape} do not match the camera's "
             f"{cam.height}x{cam.width} image"
         )
-    n = len(points)
-    seen = np.zeros(n, bool)
-    if n == 0:
+    seen = np.zeros(len(points), bool)
+    if len(points) == 0:
         return seen
+    obj = (seg == object_body_id) & np.isfinite(depth)
+    z_obj = np.where(obj, depth, np.nan)
+    slope_m_per_px = np.hypot(_one_sided_slope(z_obj, 1), _one_sided_slope(z_obj, 0))
+
     uv, z = cam.project(points)
-    u0 = np.floor(uv[:, 0])
-    v0 = np.floor(uv[:, 1])
-    ok = (z > 0) & np.isfinite(u0) & np.isfinite(v0)
-    ok &= (u0 >= 0) & (u0 < cam.width) & (v0 >= 0) & (v0 < cam.height)
+    ok = (z > 0) & np.all(np.isfinite(uv), axis=1)
+    ok &= (uv[:, 0] >= 0) & (uv[:, 0] < cam.width) & (uv[:, 1] >= 0) & (uv[:, 1] < cam.height)
     idx = np.nonzero(ok)[0]
-    u0 = u0[idx].astype(np.int64)
-    v0 = v0[idx].astype(np.int64)
-    zi = z[idx]
-    tol = (
-        config.depth_tol_voxels * voxel_size_m + config.depth_tol_abs_m + config.depth_tol_rel * zi
-    )
-    hit = np.zeros(len(idx), bool)
-    w = int(config.window_px)
-    for dv in range(-w, w + 1):
-        for du in range(-w, w + 1):
-            uu, vv = u0 + du, v0 + dv
-            inb = (uu >= 0) & (uu < cam.width) & (vv >= 0) & (vv < cam.height)
-            uu, vv = np.clip(uu, 0, cam.width - 1), np.clip(vv, 0, cam.height - 1)
-            d = depth[vv, uu]
-            match = inb & (seg[vv, uu] == object_body_id) & np.isfinite(d)
-            match &= np.abs(d - zi) <= tol
-            hit |= match
-    seen[idx] = hit
+    u, v, zi = uv[idx, 0], uv[idx, 1], z[idx]
+    uc, vc = np.floor(u).astype(np.int64), np.floor(v).astype(np.int64)
+    z_render = _interpolate_object_depth(z_obj, obj, u, v)
+    tan_incidence = slope_m_per_px[vc, uc] * cam.K[0, 0] / zi
+    factor = np.minimum(np.sqrt(1.0 + tan_incidence**2), config.max_slope_factor)
+    tol = config.depth_tol_voxels * voxel_size_m * factor + config.depth_tol_abs_m
+    seen[idx] = obj[vc, uc] & (np.abs(zi - z_render) <= tol)
     if len(closing_boxes):
         seen &= ~inside_any_box(points, closing_boxes)
     return seen
