@@ -26,7 +26,7 @@ apple:
   pick: one
   modes:
     - {name: body, kind: body, p0: [0, 0, -0.015], p1: [0, 0, 0.015], approach: null,
-       reach_m: 0.06, wrap_deg: 120, grip: power, band_scale: 0.75, weight: 1.0,
+       reach_m: 0.06, wrap_deg: 105, grip: power, band_scale: 0.75, weight: 1.0,
        why: "eaten held in one hand, fingers around the middle of the fruit"}
 banana:
   pick: one
@@ -52,11 +52,11 @@ bowl:
   p_both: 0.6
   modes:
     - {name: left_side, kind: body, p0: [-0.055, -0.025, 0.0], p1: [-0.055, 0.025, 0.0],
-       approach: [-1, 0, -0.3], spread_deg: 20, reach_m: 0.06, wrap_deg: 60, grip: power,
-       band_scale: 0.8, weight: 0.5, why: "held at the side (rim and outer wall) to eat or pour"}
+       approach: [-1, 0, -0.3], spread_deg: 20, reach_m: 0.06, wrap_deg: 75, grip: power,
+       band_scale: 1.0, weight: 0.5, why: "held at the side (rim and outer wall) to eat or pour"}
     - {name: right_side, kind: body, p0: [0.055, -0.025, 0.0], p1: [0.055, 0.025, 0.0],
-       approach: [1, 0, -0.3], spread_deg: 20, reach_m: 0.06, wrap_deg: 60, grip: power,
-       band_scale: 0.8, weight: 0.5, why: "second hand on the opposite side"}
+       approach: [1, 0, -0.3], spread_deg: 20, reach_m: 0.06, wrap_deg: 75, grip: power,
+       band_scale: 1.0, weight: 0.5, why: "second hand on the opposite side"}
 camera:
   pick: two_hands
   p_both: 0.88
@@ -89,17 +89,17 @@ eyeglasses:
   pick: two_hands
   p_both: 0.85
   modes:
-    - {name: left_temple, kind: wrap, p0: [-0.064, -0.02, 0.005], p1: [-0.064, 0.02, 0.005],
-       approach: [-1, 0, 0], spread_deg: 30, reach_m: 0.015, wrap_deg: 180, grip: pinch,
-       weight: 0.5, why: "putting them on: each temple pinched near the hinge"}
-    - {name: right_temple, kind: wrap, p0: [0.064, -0.02, 0.005], p1: [0.064, 0.02, 0.005],
-       approach: [1, 0, 0], spread_deg: 30, reach_m: 0.015, wrap_deg: 180, grip: pinch,
-       weight: 0.5, why: "putting them on: each temple pinched near the hinge"}
+    - {name: left_temple, kind: wrap, p0: [-0.064, -0.028, 0.005], p1: [-0.064, -0.012, 0.005],
+       approach: [-1, 0, 0], spread_deg: 30, reach_m: 0.018, wrap_deg: 180, grip: pinch,
+       band_scale: 1.5, weight: 0.5, why: "putting them on: each temple pinched near the hinge"}
+    - {name: right_temple, kind: wrap, p0: [0.064, -0.028, 0.005], p1: [0.064, -0.012, 0.005],
+       approach: [1, 0, 0], spread_deg: 30, reach_m: 0.018, wrap_deg: 180, grip: pinch,
+       band_scale: 1.5, weight: 0.5, why: "putting them on: each temple pinched near the hinge"}
 flashlight:
   pick: one
   modes:
     - {name: body, kind: wrap, p0: [0, 0, -0.005], p1: [0, 0, 0.045], approach: null,
-       reach_m: 0.03, wrap_deg: 180, grip: power, weight: 1.0,
+       reach_m: 0.03, wrap_deg: 180, grip: power, band_scale: 0.8, weight: 1.0,
        why: "power grasp on the barrel, thumb on the switch, head left free"}
 flute:
   pick: two_hands
@@ -149,7 +149,7 @@ mug:
   pick: one
   modes:
     - {name: handle, kind: wrap, p0: [0.067, 0, -0.01], p1: [0.067, 0, 0.015], approach: [1, 0, 0],
-       spread_deg: 25, reach_m: 0.028, wrap_deg: 180, gap_m: 0.022, grip: power, weight: 0.85,
+       spread_deg: 25, reach_m: 0.036, wrap_deg: 180, gap_m: 0.026, grip: power, weight: 0.85,
        why: "drinking: fingers through the handle, some touch the body beside it"}
     - {name: body, kind: body, p0: [-0.005, 0, -0.01], p1: [-0.005, 0, 0.015], approach: [-1, 0, 0],
        spread_deg: 50, reach_m: 0.06, wrap_deg: 110, grip: power, band_scale: 0.7, weight: 0.15,
@@ -157,8 +157,8 @@ mug:
 pan:
   pick: one
   modes:
-    - {name: handle, kind: wrap, p0: [0.1, 0, 0.009], p1: [0.135, 0, 0.013], approach: [0, 0, 1],
-       spread_deg: 30, reach_m: 0.025, wrap_deg: 180, grip: power, weight: 1.0,
+    - {name: handle, kind: wrap, p0: [0.105, 0, 0.009], p1: [0.125, 0, 0.012], approach: [0, 0, 1],
+       spread_deg: 30, reach_m: 0.025, wrap_deg: 180, grip: power, band_scale: 1.1, weight: 1.0,
        why: "cooking: power grasp on the handle"}
 ps_controller:
   pick: two_hands
@@ -186,8 +186,8 @@ scissors:
 stapler:
   pick: one
   modes:
-    - {name: press_top, kind: body, p0: [-0.025, -0.005, -0.005], p1: [-0.01, 0.005, -0.005],
-       approach: [0, 0, 1], spread_deg: 10, reach_m: 0.06, wrap_deg: 55, grip: power,
+    - {name: press_top, kind: body, p0: [-0.025, -0.005, -0.015], p1: [-0.01, 0.005, -0.015],
+       approach: [0, 0, 1], spread_deg: 10, reach_m: 0.07, wrap_deg: 70, grip: power,
        axis: [0, 1, 0], weight: 0.6, why: "stapling: palm presses on the top of the arm"}
     - {name: squeeze, kind: body, p0: [-0.035, 0, 0], p1: [-0.015, 0, 0], approach: [0, 0, 1],
        spread_deg: 20, reach_m: 0.04, wrap_deg: 180, grip: power, band_scale: 0.8,
@@ -209,7 +209,7 @@ utah_teapot:
   p_both: 0.35
   modes:
     - {name: handle, kind: wrap, p0: [-0.1, 0, 0.005], p1: [-0.098, 0, 0.025], approach: [-1, 0, 0],
-       spread_deg: 25, reach_m: 0.028, wrap_deg: 180, gap_m: 0.02, grip: power, weight: 0.9,
+       spread_deg: 25, reach_m: 0.032, wrap_deg: 180, gap_m: 0.025, grip: power, weight: 0.9,
        why: "pouring: fingers through the handle"}
     - {name: lid_knob, kind: body, p0: [0, 0, 0.05], p1: [0, 0, 0.055], approach: [0, 0, 1],
        spread_deg: 5, reach_m: 0.03, wrap_deg: 80, grip: pinch, weight: 0.1, axis: [1, 0, 0],
@@ -228,10 +228,10 @@ wine_glass:
   pick: one
   modes:
     - {name: stem, kind: wrap, p0: [0, 0, -0.085], p1: [0, 0, -0.055], approach: null,
-       reach_m: 0.02, wrap_deg: 180, gap_m: 0.0, grip: pinch, band_scale: 1.4, weight: 0.6,
+       reach_m: 0.02, wrap_deg: 180, gap_m: 0.0, grip: pinch, band_scale: 2.0, weight: 0.5,
        why: "drinking: fingers around the stem"}
     - {name: bowl, kind: body, p0: [0, 0, -0.01], p1: [0, 0, 0.01], approach: null,
-       reach_m: 0.06, wrap_deg: 120, grip: power, band_scale: 0.7, weight: 0.4,
+       reach_m: 0.06, wrap_deg: 120, grip: power, band_scale: 0.7, weight: 0.5,
        why: "others cup the bowl of the glass"}
 hand:
   unavailable: "ContactDB's 'hand' mesh is not in the assets, so no map can be placed on it"

@@ -106,6 +106,14 @@ def voxelize_mesh(mesh: trimesh.Trimesh, resolution: int = RESOLUTION,
     wn = winding_numbers(mesh, centres, max_edge_m=2 * frame.voxel_size_m)
     solid = (wn > WINDING_THRESHOLD).reshape((resolution,) * 3)
     hits = frame.points_to_indices(surface_samples(mesh, 0.5 * frame.voxel_size_m))
+    # Samples are convex combinations of vertices, so they lie in the vertices' bounding box;
+    # its faces sit exactly on voxel boundaries along the longest axis (the framing rule), so
+    # clip to the box's voxel range instead of letting rounding spill into the padding.
+    lo_local = (mesh.vertices.min(axis=0) - frame.T_frame_grid[:3, 3]) / frame.voxel_size_m
+    hi_local = (mesh.vertices.max(axis=0) - frame.T_frame_grid[:3, 3]) / frame.voxel_size_m
+    lo_idx = np.floor(lo_local + 1e-6).astype(np.int64)
+    hi_idx = np.maximum(np.ceil(hi_local - 1e-6).astype(np.int64) - 1, lo_idx)
+    hits = np.clip(hits, lo_idx, hi_idx)
     hits = hits[frame.inside(hits)]
     shell = np.zeros_like(solid)
     shell[hits[:, 0], hits[:, 1], hits[:, 2]] = True
