@@ -199,8 +199,7 @@ def load_checkpoint(path: Path) -> tuple[VoxNet, dict]:
     except Exception as exc:  # noqa: BLE001 - pickle/zip errors come in many types
         msg = str(exc).splitlines()[0][:120] if str(exc) else type(exc).__name__
         raise CheckpointError(
-            f"corrupt contact-model checkpoint {path} ({msg}); delete it and retrain or "
-            "reinstall"
+            f"corrupt contact-model checkpoint {path} ({msg}); delete it and retrain or reinstall"
         ) from exc
     if not isinstance(payload, dict) or not {"arch", "state_dict"} <= set(payload):
         raise CheckpointError(
