@@ -259,3 +259,9 @@ def test_score_handover_over_participant_maps():
     far_grip = to_world(np.array([[0.0, 0.0, 0.7]]))  # gripper in front of the object
     s = m.score_handover(labels, grid, T_WORLD_CAM, view, OBJ, long, far_grip)
     assert s.reachability_per_map == (0.0, 0.0)
+    sparse = m.score_handover(
+        m.contact_voxels(labels), grid, T_WORLD_CAM, view, OBJ, long, far_grip
+    )
+    assert sparse == s
+    with pytest.raises(InputError, match="no contact voxels|has contact voxels"):
+        m.score_handover(np.zeros_like(labels), grid, T_WORLD_CAM, view, OBJ, long, far_grip)

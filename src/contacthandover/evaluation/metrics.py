@@ -358,8 +358,32 @@ def failed_scores() -> dict:
     return {"visibility": 0.0, "reachability": 0.0, "success": False}
 
 
+@dataclass(frozen=True)
+class ContactVoxels:
+    """The contact voxels of P participant maps, in sparse form: ``ijk`` (K, 3) int grid
+    indices and ``counts`` (P,) voxels per map (``ijk`` is grouped by map, in map order).
+    Build it once per object with `contact_voxels` (the maps do not change across seeds and
+    methods) and pass it to `score_handover` instead of the dense labels."""
+
+    ijk: np.ndarray
+    counts: np.ndarray
+
+
+def contact_voxels(labels: np.ndarray, resolution: int | None = None) -> ContactVoxels:
+    """`ContactVoxels` of dense participant maps ``labels`` (P, R, R, R) or (R, R, R),
+    1 = contact."""
+    labels = np.asarray(labels)
+    if labels.ndim == 3:
+        labels = labels[None]
+    r = resolution or labels.shape[-1]
+    if labels.ndim != 4 or labels.shape[1:] != (r, r, r):
+        raise InputError(f"participant maps shape {labels.shape} != (P, {r}, {r}, {r})")
+    pijk = np.argwhere(labels == 1)  # sorted by map index first
+    return ContactVoxels(pijk[:, 1:], np.bincount(pijk[:, 0], minlength=len(labels)))
+
+
 def score_handover(
-    labels: np.ndarray,
+    labels: np.ndarray | ContactVoxels,
     grid_obj: GridFrame,
     T_world_obj: np.ndarray,
     view: RGBDView,
@@ -371,29 +395,37 @@ def score_handover(
 ) -> EpisodeScores:
     """An episode's scores from the ground-truth participant maps at the realised pose.
 
-    ``labels`` (P, R, R, R): the object's participant maps (1 = contact; e.g.
-    ``ContactMaps.labels``) on the grid ``grid_obj`` (object/mesh frame, e.g.
-    ``ContactMaps.frame``); ``T_world_obj``: the object's pose at handover, realised by
-    physics; ``view``: the receiver's eye view rendered at that moment; ``human``: the
-    receiver; ``gripper_points_world`` (M, 3): points on the gripper; ``closing_boxes``: its
-    closing volumes in world coordinates. Maps without contact voxels are skipped (logged);
-    if all are empty, `InputError`.
+    ``labels``: the object's participant maps (P, R, R, R) (1 = contact; e.g.
+    ``ContactMaps.labels``) or their `ContactVoxels` (faster when reused); ``grid_obj``:
+    their grid in the object (mesh) frame (e.g. ``ContactMaps.frame``); ``T_world_obj``:
+    the object's pose at handover, realised by physics; ``view``: the receiver's eye view
+    rendered at that moment; ``human``: the receiver; ``gripper_points_world`` (M, 3):
+    points on the gripper; ``closing_boxes``: its closing volumes in world coordinates.
+    Maps without contact voxels are skipped (logged); if all are empty, `InputError`.
     """
-    labels = np.asarray(labels)
-    if labels.ndim == 3:
-        labels = labels[None]
-    vis, reach = [], []
-    for p, map_labels in enumerate(labels):
-        points = contact_points_world(map_labels, grid_obj, T_world_obj)
-        if len(points) == 0:
-            logging.getLogger(__name__).warning(
-                "participant map %d has no contact voxels; skipped", p
-            )
-            continue
-        vis.append(
-            visibility(points, view, object_body_id, grid_obj.voxel_size_m, closing_boxes, config)
+    voxels = (
+        labels if isinstance(labels, ContactVoxels) else contact_voxels(labels, grid_obj.resolution)
+    )
+    counts = np.asarray(voxels.counts)
+    empty = np.nonzero(counts == 0)[0].tolist()
+    if empty:
+        logging.getLogger(__name__).warning(
+            "participant maps %s have no contact voxels; skipped", empty
         )
-        reach.append(reachability(points, human, gripper_points_world))
-    if not vis:
-        raise InputError(f"none of the {len(labels)} participant maps has contact voxels")
+    if counts.sum() == 0:
+        raise InputError(f"none of the {len(counts)} participant maps has contact voxels")
+    T = np.asarray(T_world_obj, float)
+    points = grid_obj.indices_to_points(voxels.ijk) @ T[:3, :3].T + T[:3, 3]
+    # one pass over all maps' points (the image-wide work is done once), then split
+    seen = visible_mask(points, view, object_body_id, grid_obj.voxel_size_m, closing_boxes, config)
+    reached = reachable_mask(
+        points,
+        human.shoulder_world,
+        human.arm_length_m,
+        np.asarray(human.T_world_base, float)[:2, 3],
+        gripper_points_world,
+    )
+    splits = np.cumsum(counts[counts > 0])[:-1]
+    vis = [float(x.mean()) for x in np.split(seen, splits)]
+    reach = [float(x.mean()) for x in np.split(reached, splits)]
     return episode_scores(vis, reach)
