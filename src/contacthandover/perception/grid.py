@@ -106,14 +106,15 @@ def surface_chamfer_voxels(solid_a: np.ndarray, solid_b: np.ndarray) -> float:
 
 def mesh_solid_in_grid(
     vertices_world: np.ndarray, faces: np.ndarray, frame: GridFrame, fill: bool = True,
-    samples_per_voxel_area: float = 12.0,
+    samples_per_voxel_area: float = 40.0,
 ) -> np.ndarray:
     """Ground-truth solid voxelization of a world-frame triangle mesh in `frame`'s grid.
 
     A voxel is solid when the mesh surface passes through it (dense surface samples, about
-    `samples_per_voxel_area` per voxel face area) or when it is enclosed by such voxels
-    (6-connected hole filling): the conservative "binvox" convention of ContactDB's solid
-    grids. Returns (R, R, R) bool.
+    `samples_per_voxel_area` per voxel face area, plus the vertices) or when it lies inside:
+    for a watertight mesh, its centre is inside the mesh (ray parity); otherwise it is enclosed
+    by surface voxels (6-connected hole filling). This is the conservative "binvox" convention
+    of ContactDB's solid grids. Returns (R, R, R) bool.
     """
     import trimesh
     from scipy import ndimage
@@ -121,8 +122,7 @@ def mesh_solid_in_grid(
     r = frame.resolution
     mesh = trimesh.Trimesh(np.asarray(vertices_world, float), np.asarray(faces), process=False)
     count = int(np.ceil(mesh.area / frame.voxel_size_m**2 * samples_per_voxel_area)) + 1000
-    rng = np.random.default_rng(0)
-    points = trimesh.sample.sample_surface(mesh, count, seed=rng)[0]
+    points = trimesh.sample.sample_surface(mesh, count, seed=np.random.default_rng(0))[0]
     points = np.concatenate([points, mesh.vertices])
     ijk = frame.points_to_indices(points)
     ijk = ijk[frame.inside(ijk)]
@@ -130,6 +130,8 @@ def mesh_solid_in_grid(
     solid[ijk[:, 0], ijk[:, 1], ijk[:, 2]] = True
     if fill:
         solid = ndimage.binary_fill_holes(solid)
+        if mesh.is_watertight:
+            solid |= mesh_centres_inside(mesh.vertices, mesh.faces, frame)
     return solid
 
 

@@ -60,8 +60,10 @@ class TsdfConfig:
     resolution: int = RESOLUTION
     pad_voxels: int = PAD_VOXELS
     truncation_voxels: float = 3.0
-    carve_tolerance_voxels: float = 0.5  # depth slack of the supported / carved tests
-    footprint_scale: float = 1.0  # footprint radius = scale x half the voxel's size in pixels
+    # Conservative tests (a voxel stays while the surface may pass anywhere through its cube):
+    # depth slack = half the cube's diagonal, footprint = the cube's circumscribed sphere.
+    carve_tolerance_voxels: float = 0.866  # depth slack of the supported / carved tests
+    footprint_scale: float = 1.732  # footprint radius = scale x half the voxel's size in px
     max_carving_views: int = 0  # >0 tolerates that many views wrongly seeing through a voxel
     min_object_pixels: int = 20  # views with fewer valid object pixels are skipped
     support_plane: bool = True  # cut the object's shadow below a fitted supporting plane

@@ -1,0 +1,92 @@
+"""``contacthandover perceive``: capture the 16 views, fuse the object's grid, take the head
+camera's partial cloud, and write them with pictures."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from contacthandover.commands.scene import Seed, parse_seed
+
+NAME = "perceive"
+
+
+def main(object: str, out: Path, seed: Seed = "0", points: int = 20000) -> int:
+    """Build the world, render the 16 capture views and fuse them into the object's 64^3 grid;
+    back-project the Fetch head camera's depth into the partial cloud. Writes into OUT:
+    scene.json, grid.npz (occupancy, surface, T_world_grid, voxel_size_m, surface points and
+    normals), cloud.npz (points_world, normals_world, object_mask), grid.png (surface voxels
+    next to a view of the object), cloud.png and capture_views.png.
+
+    Args:
+        object: object name: a ContactDB `use` object (mug, wine_glass, ...) or ycb:<name>.
+        out: output folder (created if missing).
+        seed: integer seed of the object's pose on the table.
+        points: number of points of the partial cloud (sub-sampled).
+    """
+    import json
+    import logging
+    import time
+
+    from PIL import Image
+
+    from contacthandover.errors import InputError
+    from contacthandover.perception.capture import capture_views, head_camera_view
+    from contacthandover.perception.figures import cloud_figure, grid_figure
+    from contacthandover.perception.pointcloud import CloudConfig, partial_cloud, table_workspace
+    from contacthandover.perception.tsdf import fuse_object
+    from contacthandover.runtime import seed_everything
+    from contacthandover.sim.scene import contact_sheet, scene_record, write_scene_json
+    from contacthandover.sim.world import HandoverWorld
+
+    log = logging.getLogger(__name__)
+    seed_value = parse_seed(seed)
+    if points < 1:
+        raise InputError(f"--points must be positive, got {points}")
+    rng = seed_everything(seed_value)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    with HandoverWorld(object, seed=seed_value) as world:
+        capture = capture_views(world)
+        t0 = time.perf_counter()
+        grid = fuse_object(capture.views, capture.object_id)
+        fuse_s = time.perf_counter() - t0
+        head = head_camera_view(world)
+        workspace = table_workspace(world.T_world_table, world.config.table_size_m)
+        cloud = partial_cloud(head, capture.object_id, rng, workspace,
+                              CloudConfig(n_points=points))
+        record = scene_record(world, capture=[v.camera for v in capture.views])
+        record["perception"] = {
+            "views_used": list(grid.views_used),
+            "views_skipped": list(grid.views_skipped),
+            "render_s": capture.seconds,
+            "fusion_s": fuse_s,
+            "voxel_size_m": grid.voxel_size_m,
+            "T_world_grid": grid.T_world_grid.tolist(),
+            "support_plane": None if grid.support_plane is None else grid.support_plane.tolist(),
+            "cloud_points": len(cloud.points_world),
+            "cloud_object_points": int(cloud.object_mask.sum()),
+            "cloud_camera": cloud.camera.to_json(),
+        }
+    write_scene_json(record, out / "scene.json")
+    grid.save_npz(out / "grid.npz")
+    cloud.save_npz(out / "cloud.npz")
+    # The picture's view: the high-ring view that sees most of the object.
+    centre_z = float(grid.points_world[:, 2].mean())
+    used = [capture.views[i] for i in grid.views_used]
+    high = [v for v in used if v.camera.T_world_camera[2, 3] > centre_z + 0.3] or used
+    shown = max(high, key=lambda v: int((v.segmentation == capture.object_id).sum()))
+    grid_figure(grid, shown, capture.object_id,
+                out / "grid.png", title=f"{object} (seed {seed_value}): fused grid")
+    cloud_figure(cloud, out / "cloud.png", title=f"{object} (seed {seed_value}): head camera "
+                 f"cloud, {len(cloud.points_world)} points, {int(cloud.object_mask.sum())} on "
+                 "the object")
+    Image.fromarray(contact_sheet([v.rgb for v in capture.views])).save(
+        out / "capture_views.png")
+    log.info("perceived %s (seed %d): %d solid voxels of %.2f mm, %d/%d views, renders %.2f s, "
+             "fusion %.2f s, cloud %d points; written to %s", object, seed_value,
+             int(grid.occupancy.sum()), 1000 * grid.voxel_size_m, len(grid.views_used),
+             len(capture.views), capture.seconds, fuse_s, len(cloud.points_world), out)
+    print(json.dumps({"out": str(out), "solid_voxels": int(grid.occupancy.sum()),
+                      "views_used": len(grid.views_used), "cloud_points":
+                      len(cloud.points_world)}))
+    return 0
