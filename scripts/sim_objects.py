@@ -61,11 +61,14 @@ def main() -> None:
             images.append(world.head_camera_view(320, 240).rgb)
     Image.fromarray(contact_sheet(images, columns=6)).save(out / "objects_head_camera.png")
     (out / "objects.json").write_text(json.dumps(rows, indent=1))
-    deco_s = [r["decomposition_s"] for r in rows if r["decomposition_s"] and r["seed"] == 0]
-    print(
-        f"decomposition seconds per object: median {np.median(deco_s):.2f}, "
-        f"max {np.max(deco_s):.2f} over {len(deco_s)} meshes"
-    )
+    for key in ("decomposition_s", "decomposition_cpu_s"):
+        vals = [r[key] for r in rows if r[key] is not None and r["seed"] == 0]
+        vals = [v for v in vals if np.isfinite(v)]
+        if vals:
+            print(
+                f"{key} per object (when first computed): median {np.median(vals):.2f}, "
+                f"max {np.max(vals):.2f} over {len(vals)} meshes"
+            )
     print(f"rested on the table: {sum(r['settled'] and r['on_table'] for r in rows)}/{len(rows)}")
 
 

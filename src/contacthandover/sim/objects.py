@@ -161,7 +161,22 @@ def convex_decomposition(
         seed=0,
     )
     seconds, cpu_seconds = time.perf_counter() - t0, time.process_time() - c0
-    hulls = [trimesh.Trimesh(v, f).convex_hull for v, f in parts]
+    hulls = []
+    for v, f in parts:
+        # CoACD can return slivers (< 4 distinct points, or flat): drop them
+        if len(np.unique(np.round(np.asarray(v), 7), axis=0)) < 4:
+            continue
+        try:
+            hull = trimesh.Trimesh(v, f).convex_hull
+        except Exception:  # noqa: BLE001 - qhull errors on degenerate input
+            continue
+        if hull.volume > 1e-9:
+            hulls.append(hull)
+    if not hulls:
+        raise AssetError(
+            f"convex decomposition of {mesh_path} produced no solid hull; "
+            "the mesh may be degenerate"
+        )
     hull_volume = float(sum(h.volume for h in hulls))
     if mesh.is_watertight and mesh.volume > 0:
         volume, com = float(mesh.volume), np.asarray(mesh.center_mass)
@@ -233,6 +248,9 @@ class LoadedObject:
 
 
 OBJECT_RGBA = (0.85, 0.45, 0.15, 1.0)
+# Contact parameters of every object: rolling/spinning resistance lets round objects (a
+# lying bulb, a flute) come to rest instead of rolling on for seconds.
+OBJECT_FRICTION = {"lateralFriction": 0.8, "rollingFriction": 1e-3, "spinningFriction": 1e-3}
 
 
 def load_object(
@@ -243,6 +261,7 @@ def load_object(
         body = load_urdf(asset.urdf_path, client, useFixedBase=False)
         T_link_mesh = np.asarray(asset.T_link_mesh, float)
         mass = float(pb.getDynamicsInfo(body, -1, physicsClientId=client)[0])
+        pb.changeDynamics(body, -1, physicsClientId=client, **OBJECT_FRICTION)
         return LoadedObject(body, asset, T_link_mesh, mass)
     deco = convex_decomposition(asset.mesh_path, config)
     try:
@@ -269,6 +288,10 @@ def load_object(
         physicsClientId=client,
     )
     pb.changeDynamics(
-        body, -1, localInertiaDiagonal=deco.inertia_diag_kg_m2.tolist(), physicsClientId=client
+        body,
+        -1,
+        localInertiaDiagonal=deco.inertia_diag_kg_m2.tolist(),
+        physicsClientId=client,
+        **OBJECT_FRICTION,
     )
     return LoadedObject(body, asset, np.eye(4), deco.mass_kg)

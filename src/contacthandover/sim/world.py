@@ -34,7 +34,7 @@ from contacthandover.sim.cameras import CaptureConfig, RenderConfig
 from contacthandover.sim.fetch import Fetch
 from contacthandover.sim.human import HumanConfig, HumanFigure
 from contacthandover.sim.objects import DecompositionConfig, LoadedObject, load_object
-from contacthandover.transforms import make_T, rot_z
+from contacthandover.transforms import angle_between_rotations, make_T, rot_z
 
 log = logging.getLogger(__name__)
 
@@ -192,13 +192,7 @@ class HandoverWorld:
         T[2, 3] += self.table_top_height_m + cfg.drop_clearance_m - lo[2]
         set_T_world_base(obj.body, T, c)
         settled, t = self._settle(obj.body)
-        lo, hi = body_aabb(obj.body, c)
-        centre = 0.5 * (lo + hi)
-        half = np.asarray(cfg.table_size_m) / 2
-        on_table = bool(
-            abs(lo[2] - self.table_top_height_m) < 0.01
-            and np.all(np.abs(centre[:2] - cfg.table_centre_xy) < half)
-        )
+        on_table = self.object_on_table()
         if not (settled and on_table):
             log.warning(
                 "object %s (seed %d) did not come to rest on the table (settled=%s, on_table=%s)",
@@ -211,20 +205,41 @@ class HandoverWorld:
         self.seed = int(seed)
         return self.placement
 
+    def object_on_table(self) -> bool:
+        """Whether the object touches the table top, not the floor, with its centre of mass
+        above the table (contact points, exact even for tilted compound shapes whose
+        PyBullet AABB is loose)."""
+        obj, c, cfg = self._require_object(), self.client, self.config
+        pb.performCollisionDetection(physicsClientId=c)
+        touch = pb.getContactPoints(obj.body, self.table, physicsClientId=c)
+        floor = pb.getClosestPoints(obj.body, self.floor, 0.005, physicsClientId=c)
+        top_contact = any(abs(p[6][2] - self.table_top_height_m) < 0.005 for p in touch)
+        com = pb.getBasePositionAndOrientation(obj.body, physicsClientId=c)[0]
+        half = np.asarray(cfg.table_size_m) / 2
+        above = bool(np.all(np.abs(np.asarray(com[:2]) - cfg.table_centre_xy) < half))
+        return bool(top_contact and not floor and above)
+
     def _settle(self, body: int) -> tuple[bool, float]:
+        """Step until the body's pose stops changing (speeds measured from the pose over
+        10-step windows: PyBullet's reported velocity of a body resting on several contacts
+        can stay non-zero while its pose does not move)."""
         cfg, c = self.config, self.client
         steps_min = int(round(cfg.settle_min_s / cfg.timestep_s))
         steps_max = int(round(cfg.settle_max_s / cfg.timestep_s))
+        window = 10
+        last = get_T_world_base(body, c)
         for i in range(1, steps_max + 1):
             pb.stepSimulation(physicsClientId=c)
-            if i >= steps_min and i % 10 == 0:
-                v, w = pb.getBaseVelocity(body, physicsClientId=c)
-                if (
-                    np.linalg.norm(v) < cfg.rest_speed_m_s
-                    and np.linalg.norm(w) < cfg.rest_angular_rad_s
-                ):
-                    pb.resetBaseVelocity(body, [0, 0, 0], [0, 0, 0], physicsClientId=c)
-                    return True, i * cfg.timestep_s
+            if i % window:
+                continue
+            now = get_T_world_base(body, c)
+            dt = window * cfg.timestep_s
+            speed = np.linalg.norm(now[:3, 3] - last[:3, 3]) / dt
+            turn = angle_between_rotations(last[:3, :3], now[:3, :3]) / dt
+            last = now
+            if i >= steps_min and speed < cfg.rest_speed_m_s and turn < cfg.rest_angular_rad_s:
+                pb.resetBaseVelocity(body, [0, 0, 0], [0, 0, 0], physicsClientId=c)
+                return True, i * cfg.timestep_s
         return False, steps_max * cfg.timestep_s
 
     # ---- people and robots ---------------------------------------------------------------
