@@ -29,8 +29,10 @@ def main() -> None:
     parser.add_argument("--no-cache", action="store_true")
     args = parser.parse_args()
     names = args.names or assets.benchmark_objects()
-    print("| object | maps | contact share median [p10, p90] | ignored | mean IoU | "
-          "two-hand: maps with >=2 clusters | build s |")
+    print(
+        "| object | maps | contact share median [p10, p90] | ignored | mean IoU | "
+        "two-hand: maps with >=2 clusters | build s |"
+    )
     print("|---|---|---|---|---|---|---|")
     medians, ious = [], []
     for name in names:
@@ -48,12 +50,16 @@ def main() -> None:
             two = f"{100 * np.mean(np.array(n) >= 2):.0f}% (p_both {grasps.p_both:.2f})"
         medians.append(np.median(share))
         ious.append(iou)
-        print(f"| {name} | {len(lab)} | {100 * np.median(share):.1f}% "
-              f"[{100 * np.percentile(share, 10):.1f}, {100 * np.percentile(share, 90):.1f}] | "
-              f"{100 * np.median(ignored):.1f}% | {iou:.2f} | {two} | {dt:.1f} |")
-    print(f"\nmedian across objects of the per-object median contact share: "
-          f"{100 * np.median(medians):.1f}%; mean IoU median {np.median(ious):.2f} "
-          f"(range {min(ious):.2f}-{max(ious):.2f}); source {maps.contact_source}")
+        print(
+            f"| {name} | {len(lab)} | {100 * np.median(share):.1f}% "
+            f"[{100 * np.percentile(share, 10):.1f}, {100 * np.percentile(share, 90):.1f}] | "
+            f"{100 * np.median(ignored):.1f}% | {iou:.2f} | {two} | {dt:.1f} |"
+        )
+    print(
+        f"\nmedian across objects of the per-object median contact share: "
+        f"{100 * np.median(medians):.1f}%; mean IoU median {np.median(ious):.2f} "
+        f"(range {min(ious):.2f}-{max(ious):.2f}); source {maps.contact_source}"
+    )
 
 
 if __name__ == "__main__":

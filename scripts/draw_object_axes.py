@@ -22,9 +22,11 @@ import trimesh  # noqa: E402
 
 from contacthandover import assets  # noqa: E402
 
-VIEWS = (("top (x right, y up), looking down -z", 0, 1, 2),
-         ("front (x right, z up), looking along +y", 0, 2, 1),
-         ("side (y right, z up), looking along -x", 1, 2, 0))
+VIEWS = (
+    ("top (x right, y up), looking down -z", 0, 1, 2),
+    ("front (x right, z up), looking along +y", 0, 2, 1),
+    ("side (y right, z up), looking along -x", 1, 2, 0),
+)
 AXIS_COLOURS = ("tab:red", "tab:green", "tab:blue")
 
 
@@ -43,19 +45,35 @@ def draw(name: str, out: Path, regions: bool) -> Path:
         sign = -1.0 if depth == 1 else 1.0  # front view: nearer = smaller y
         d = sign * points[:, depth]
         order = np.argsort(d)  # far first, near drawn last (on top)
-        ax.scatter(points[order, a] * 100, points[order, b] * 100, c=d[order], s=1.5,
-                   cmap="Greys", vmin=d.min(), vmax=d.max() + 0.3 * np.ptp(d))
+        ax.scatter(
+            points[order, a] * 100,
+            points[order, b] * 100,
+            c=d[order],
+            s=1.5,
+            cmap="Greys",
+            vmin=d.min(),
+            vmax=d.max() + 0.3 * np.ptp(d),
+        )
         for k, colour in enumerate(AXIS_COLOURS):
             tip = np.zeros(3)
             tip[k] = axis_len
             if tip[a] or tip[b]:
-                ax.annotate("", xy=(tip[a] * 100, tip[b] * 100), xytext=(0, 0),
-                            arrowprops=dict(arrowstyle="->", color=colour, lw=2))
+                ax.annotate(
+                    "",
+                    xy=(tip[a] * 100, tip[b] * 100),
+                    xytext=(0, 0),
+                    arrowprops=dict(arrowstyle="->", color=colour, lw=2),
+                )
                 ax.text(tip[a] * 100, tip[b] * 100, "xyz"[k], color=colour, fontsize=12)
         if overlay is not None:
             for i, pts in enumerate(overlay):
-                ax.scatter(pts[:, a] * 100, pts[:, b] * 100, s=4, alpha=0.5,
-                           color=plt.cm.spring(i / max(1, len(overlay) - 1)))
+                ax.scatter(
+                    pts[:, a] * 100,
+                    pts[:, b] * 100,
+                    s=4,
+                    alpha=0.5,
+                    color=plt.cm.spring(i / max(1, len(overlay) - 1)),
+                )
         ax.set_aspect("equal")
         ax.grid(True, alpha=0.4)
         ax.set_xlabel(f"{'xyz'[a]} (cm)")

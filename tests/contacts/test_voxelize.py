@@ -51,8 +51,7 @@ def test_box_volume_and_surface(box_mesh):
     assert np.prod(ext) * 0.99 < volume < np.prod(ext + 2 * p)
     # An axis-aligned box of n_x * n_y * n_z voxels exposes exactly 2(n_x n_y + ...) faces,
     # and its surface voxels are the box minus its interior.
-    n = np.array([vox.solid.any(axis=tuple(b for b in range(3) if b != a)).sum()
-                  for a in range(3)])
+    n = np.array([vox.solid.any(axis=tuple(b for b in range(3) if b != a)).sum() for a in range(3)])
     assert vox.solid.sum() == np.prod(n)
     assert exposed_faces(vox.solid) == 2 * (n[0] * n[1] + n[1] * n[2] + n[0] * n[2])
     assert vox.surface.sum() == np.prod(n) - np.prod(n - 2)
@@ -76,8 +75,7 @@ def test_sphere_volume_and_surface(sphere_mesh):
     # Exposed faces of a digitised sphere: area x mean L1 norm of the normal (3/2) / p^2, at
     # the effective radius of the digitised solid.
     r_eff = (3 * vox.solid.sum() * p**3 / (4 * np.pi)) ** (1 / 3)
-    assert exposed_faces(vox.solid) == pytest.approx(1.5 * 4 * np.pi * r_eff**2 / p**2,
-                                                     rel=0.05)
+    assert exposed_faces(vox.solid) == pytest.approx(1.5 * 4 * np.pi * r_eff**2 / p**2, rel=0.05)
     # Surface voxels: the one-voxel shell, between the shell volume bounds.
     shell = 4 * np.pi * r_eff**2 * p / p**3
     assert 0.8 * shell < vox.surface.sum() < 1.6 * shell

@@ -8,8 +8,13 @@ from pathlib import Path
 NAME = "contact-maps"
 
 
-def main(object: str | None = None, all: bool = False, contact_data: Path | None = None,
-         out: Path = Path("contact_maps"), no_cache: bool = False) -> int:
+def main(
+    object: str | None = None,
+    all: bool = False,
+    contact_data: Path | None = None,
+    out: Path = Path("contact_maps"),
+    no_cache: bool = False,
+) -> int:
     """Write ``maps.npz`` (labels (P,64,64,64) uint8, participants, T_obj_grid, voxel_size_m,
     contact_source) and a PNG sheet per object.
 
@@ -48,13 +53,24 @@ def main(object: str | None = None, all: bool = False, contact_data: Path | None
         maps.save_npz(folder / "maps.npz")
         draw_sheet(maps, folder / "maps.png")
         seconds = time.perf_counter() - t0
-        rows.append({"object": maps.object_name, "maps": int(len(maps.labels)),
-                     "contact_source": maps.contact_source, "seconds": round(seconds, 2)})
-        log.info("%s: %d maps (%s) in %.1f s -> %s", maps.object_name, len(maps.labels),
-                 maps.contact_source, seconds, folder)
+        rows.append(
+            {
+                "object": maps.object_name,
+                "maps": int(len(maps.labels)),
+                "contact_source": maps.contact_source,
+                "seconds": round(seconds, 2),
+            }
+        )
+        log.info(
+            "%s: %d maps (%s) in %.1f s -> %s",
+            maps.object_name,
+            len(maps.labels),
+            maps.contact_source,
+            seconds,
+            folder,
+        )
     out.mkdir(parents=True, exist_ok=True)
     (out / "contact_maps.json").write_text(json.dumps(rows, indent=1))
     for row in rows:
-        print(f"{row['object']}: {row['maps']} maps, {row['contact_source']}, "
-              f"{row['seconds']} s")
+        print(f"{row['object']}: {row['maps']} maps, {row['contact_source']}, {row['seconds']} s")
     return 0

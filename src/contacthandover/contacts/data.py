@@ -45,13 +45,35 @@ SIGMOID_HIGH = 0.95
 CONTACT_THRESHOLD = 0.4
 LABEL_NO_CONTACT, LABEL_CONTACT, LABEL_IGNORE = 0, 1, 2
 
-PLY_VERTEX_PROPERTIES = (("x", "double"), ("y", "double"), ("z", "double"),
-                         ("nx", "double"), ("ny", "double"), ("nz", "double"),
-                         ("red", "uchar"), ("green", "uchar"), ("blue", "uchar"))
-_PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2",
-              "int16": "i2", "ushort": "u2", "uint16": "u2", "int": "i4", "int32": "i4",
-              "uint": "u4", "uint32": "u4", "float": "f4", "float32": "f4", "double": "f8",
-              "float64": "f8"}
+PLY_VERTEX_PROPERTIES = (
+    ("x", "double"),
+    ("y", "double"),
+    ("z", "double"),
+    ("nx", "double"),
+    ("ny", "double"),
+    ("nz", "double"),
+    ("red", "uchar"),
+    ("green", "uchar"),
+    ("blue", "uchar"),
+)
+_PLY_TYPES = {
+    "char": "i1",
+    "int8": "i1",
+    "uchar": "u1",
+    "uint8": "u1",
+    "short": "i2",
+    "int16": "i2",
+    "ushort": "u2",
+    "uint16": "u2",
+    "int": "i4",
+    "int32": "i4",
+    "uint": "u4",
+    "uint32": "u4",
+    "float": "f4",
+    "float32": "f4",
+    "double": "f8",
+    "float64": "f8",
+}
 
 
 # ---------------------------------------------------------------------------------------
@@ -71,8 +93,9 @@ def contactdb_sigmoid(values: np.ndarray) -> np.ndarray:
         raise InputError("contact map has no observed value (all zero); the file is empty")
     lo, hi = float(values[observed].min()), float(values[observed].max())
     if hi <= lo:
-        raise InputError(f"contact map has one constant observed value ({lo:g}); no contrast "
-                         "to threshold")
+        raise InputError(
+            f"contact map has one constant observed value ({lo:g}); no contrast to threshold"
+        )
     logit_lo = np.log(SIGMOID_LOW / (1 - SIGMOID_LOW))
     logit_hi = np.log(SIGMOID_HIGH / (1 - SIGMOID_HIGH))
     k = (logit_hi - logit_lo) / (hi - lo)
@@ -104,8 +127,9 @@ def surface_labels_to_grid(vox: VoxelizedMesh, surface_labels: np.ndarray) -> np
     return grid
 
 
-def transfer_to_voxels(vox: VoxelizedMesh, points_obj: np.ndarray, processed: np.ndarray,
-                       radius_m: float | None = None) -> np.ndarray:
+def transfer_to_voxels(
+    vox: VoxelizedMesh, points_obj: np.ndarray, processed: np.ndarray, radius_m: float | None = None
+) -> np.ndarray:
     """Mean of processed point values within ``radius_m`` (default one voxel pitch) of each
     surface voxel centre -> (S,) float, NaN where no observed point is that close.
 
@@ -145,11 +169,12 @@ def read_contact_ply(path: Path) -> VertexMap:
     if not raw.startswith(b"ply") or end < 0:
         raise InputError(f"{path.name}: not a PLY file (no 'ply' magic / end_header)")
     header = raw[:end].decode("ascii", errors="replace").splitlines()
-    body = raw[end + len(b"end_header\n"):]
+    body = raw[end + len(b"end_header\n") :]
     fmt = next((ln.split()[1] for ln in header if ln.startswith("format")), None)
     if fmt != "binary_little_endian":
-        raise InputError(f"{path.name}: PLY format '{fmt}', expected binary_little_endian "
-                         "(as written by Open3D)")
+        raise InputError(
+            f"{path.name}: PLY format '{fmt}', expected binary_little_endian (as written by Open3D)"
+        )
     elements: list[tuple[str, int, list[list[str]]]] = []
     for ln in header:
         parts = ln.split()
@@ -166,8 +191,10 @@ def read_contact_ply(path: Path) -> VertexMap:
     names = [n for n, _ in props]
     for needed in ("red", "green", "blue"):
         if needed not in names:
-            raise InputError(f"{path.name}: PLY vertices have no '{needed}' colour; a ContactDB "
-                             "map stores contact in the colours (x y z nx ny nz red green blue)")
+            raise InputError(
+                f"{path.name}: PLY vertices have no '{needed}' colour; a ContactDB "
+                "map stores contact in the colours (x y z nx ny nz red green blue)"
+            )
     for needed in ("x", "y", "z"):
         if needed not in names:
             raise InputError(f"{path.name}: PLY vertices lack '{needed}'")
@@ -192,8 +219,7 @@ def read_contact_ply(path: Path) -> VertexMap:
             if len(eprops) != 1 or eprops[0][0] != "list":
                 raise InputError(f"{path.name}: face element must be one vertex_indices list")
             _, count_t, index_t, _ = eprops[0]
-            row = np.dtype([("n", "<" + _PLY_TYPES[count_t]),
-                            ("i", "<" + _PLY_TYPES[index_t], 3)])
+            row = np.dtype([("n", "<" + _PLY_TYPES[count_t]), ("i", "<" + _PLY_TYPES[index_t], 3)])
             size = row.itemsize * count
             if len(body) < offset + size:
                 raise InputError(f"{path.name}: file truncated inside the face data")
@@ -243,8 +269,9 @@ def read_contact_npy(path: Path) -> VoxelRows:
     except (ValueError, OSError) as exc:
         raise InputError(f"{path.name}: not a readable .npy array ({exc})") from exc
     if arr.ndim != 2 or arr.shape[1] != 7 or arr.shape[0] == 0:
-        raise InputError(f"{path.name}: shape {arr.shape}, expected (N, 7) rows "
-                         "x, y, z, c, X, Y, Z")
+        raise InputError(
+            f"{path.name}: shape {arr.shape}, expected (N, 7) rows x, y, z, c, X, Y, Z"
+        )
     arr = arr.astype(float)
     if not np.all(np.isfinite(arr)):
         raise InputError(f"{path.name}: non-finite entries")
@@ -265,8 +292,9 @@ def undo_translation(object_name: str) -> np.ndarray:
     table = json.loads(assets.asset_path("contactdb/undo_translation.json").read_text())
     key = f"contactdb+{object_name}"
     if key not in table:
-        raise UnknownObjectError(f"no undo translation for '{object_name}' in "
-                                 "contactdb/undo_translation.json")
+        raise UnknownObjectError(
+            f"no undo translation for '{object_name}' in contactdb/undo_translation.json"
+        )
     return np.asarray(table[key], dtype=float)
 
 
@@ -277,6 +305,7 @@ def _fit_distance(tree: cKDTree, points: np.ndarray) -> float:
 
 def _icp_register(points: np.ndarray, mesh: trimesh.Trimesh) -> tuple[np.ndarray, float]:
     """Best rigid 4x4 mapping points onto the mesh: PCA alignments refined by ICP."""
+
     def frame(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         c = p.mean(axis=0)
         _, _, vt = np.linalg.svd(p - c, full_matrices=False)
@@ -293,23 +322,33 @@ def _icp_register(points: np.ndarray, mesh: trimesh.Trimesh) -> tuple[np.ndarray
             T0 = np.eye(4)
             T0[:3, :3] = R
             T0[:3, 3] = cm - R @ cp
-            T, _, cost = trimesh.registration.icp(sample, mesh, initial=T0, max_iterations=40,
-                                                  scale=False)
+            T, _, cost = trimesh.registration.icp(
+                sample, mesh, initial=T0, max_iterations=40, scale=False
+            )
             if cost < best[1]:
                 best = (T, cost)
     return best
 
 
-def to_mesh_frame(points: np.ndarray, object_name: str, mesh: trimesh.Trimesh, source: str,
-                  tolerance_m: float, label: str) -> np.ndarray:
+def to_mesh_frame(
+    points: np.ndarray,
+    object_name: str,
+    mesh: trimesh.Trimesh,
+    source: str,
+    tolerance_m: float,
+    label: str,
+) -> np.ndarray:
     """(N, 3) points of a ContactDB file -> the mesh file's frame (see module doc).
 
     ``source`` is the asset source of ``mesh`` ("contactdb" or "ycb" stand-in). `InputError`
     when the points fit the mesh in none of the candidate frames (another object's file).
     """
     tree = cKDTree(surface_samples(mesh, tolerance_m / 3))
-    shift = undo_translation(object_name) if source == "contactdb" or object_name == "banana" \
+    shift = (
+        undo_translation(object_name)
+        if source == "contactdb" or object_name == "banana"
         else np.zeros(3)
+    )
     centred = points - shift
     if source == "contactdb":
         d_undo = _fit_distance(tree, centred)
@@ -317,20 +356,29 @@ def to_mesh_frame(points: np.ndarray, object_name: str, mesh: trimesh.Trimesh, s
             return centred
         d_raw = _fit_distance(tree, points)
         if d_raw <= tolerance_m:
-            log.info("%s: points already fit the centred mesh; undo translation not applied",
-                     label)
+            log.info("%s: points already fit the centred mesh; undo translation not applied", label)
             return points
-        raise InputError(f"{label}: points do not fit the '{object_name}' mesh (median "
-                         f"distance {1000 * min(d_undo, d_raw):.1f} mm); is it another object's "
-                         "file?")
+        raise InputError(
+            f"{label}: points do not fit the '{object_name}' mesh (median "
+            f"distance {1000 * min(d_undo, d_raw):.1f} mm); is it another object's "
+            "file?"
+        )
     T, _ = _icp_register(centred, mesh)
     moved = centred @ T[:3, :3].T + T[:3, 3]
     d = _fit_distance(tree, moved)
-    log.warning("%s: '%s' mesh is a %s stand-in; map registered to it by ICP (approximate, "
-                "median residual %.1f mm)", label, object_name, source, 1000 * d)
+    log.warning(
+        "%s: '%s' mesh is a %s stand-in; map registered to it by ICP (approximate, "
+        "median residual %.1f mm)",
+        label,
+        object_name,
+        source,
+        1000 * d,
+    )
     if d > 3 * tolerance_m:
-        raise InputError(f"{label}: could not register the map onto the {source} stand-in "
-                         f"mesh of '{object_name}' (residual {1000 * d:.1f} mm)")
+        raise InputError(
+            f"{label}: could not register the map onto the {source} stand-in "
+            f"mesh of '{object_name}' (residual {1000 * d:.1f} mm)"
+        )
     return moved
 
 
@@ -360,8 +408,9 @@ def _face_samples(vmap: VertexMap, spacing_m: float) -> tuple[np.ndarray, np.nda
     return np.concatenate(points_list), np.concatenate(values_list)
 
 
-def ply_map_to_labels(path: Path, object_name: str, mesh: trimesh.Trimesh, source: str,
-                      vox: VoxelizedMesh) -> np.ndarray:
+def ply_map_to_labels(
+    path: Path, object_name: str, mesh: trimesh.Trimesh, source: str, vox: VoxelizedMesh
+) -> np.ndarray:
     """A per-vertex PLY map -> (R, R, R) uint8 labels on ``vox`` (mesh frame)."""
     vmap = read_contact_ply(path)
     pitch = vox.frame.voxel_size_m
@@ -374,8 +423,9 @@ def ply_map_to_labels(path: Path, object_name: str, mesh: trimesh.Trimesh, sourc
     return _checked_grid(vox, labels_from_processed(voxel_values), path.name)
 
 
-def npy_map_to_labels(path: Path, object_name: str, mesh: trimesh.Trimesh, source: str,
-                      vox: VoxelizedMesh) -> np.ndarray:
+def npy_map_to_labels(
+    path: Path, object_name: str, mesh: trimesh.Trimesh, source: str, vox: VoxelizedMesh
+) -> np.ndarray:
     """A voxelized ``_solid.npy`` map -> (R, R, R) uint8 labels on ``vox`` (mesh frame)."""
     rows = read_contact_npy(path)
     observed = rows.values > 0
@@ -384,8 +434,7 @@ def npy_map_to_labels(path: Path, object_name: str, mesh: trimesh.Trimesh, sourc
     their_pitch = abs(rows.pitch_m())
     radius = max(vox.frame.voxel_size_m, their_pitch)
     processed = contactdb_sigmoid(rows.values)
-    pts = to_mesh_frame(rows.points[observed], object_name, mesh, source, 1.5 * radius,
-                        path.name)
+    pts = to_mesh_frame(rows.points[observed], object_name, mesh, source, 1.5 * radius, path.name)
     voxel_values = transfer_to_voxels(vox, pts, processed[observed], radius_m=radius)
     return _checked_grid(vox, labels_from_processed(voxel_values), path.name)
 
@@ -393,8 +442,10 @@ def npy_map_to_labels(path: Path, object_name: str, mesh: trimesh.Trimesh, sourc
 def _checked_grid(vox: VoxelizedMesh, surface_labels: np.ndarray, label: str) -> np.ndarray:
     observed = surface_labels != LABEL_IGNORE
     if observed.mean() < 0.2:
-        raise InputError(f"{label}: only {100 * observed.mean():.0f}% of the surface voxels "
-                         "received a value; the map does not cover this mesh")
+        raise InputError(
+            f"{label}: only {100 * observed.mean():.0f}% of the surface voxels "
+            "received a value; the map does not cover this mesh"
+        )
     return surface_labels_to_grid(vox, surface_labels)
 
 
@@ -432,21 +483,26 @@ def scan_contact_data(root: Path, intent: str = "use") -> dict[str, dict[int, Pa
             continue
         obj = obj.lower()
         if obj not in known:
-            raise UnknownObjectError(f"{path}: '{obj}' is not a ContactDB `{intent}` object "
-                                     f"({', '.join(sorted(known)[:5])}, ...); rename or remove "
-                                     "the file")
+            raise UnknownObjectError(
+                f"{path}: '{obj}' is not a ContactDB `{intent}` object "
+                f"({', '.join(sorted(known)[:5])}, ...); rename or remove "
+                "the file"
+            )
         per = found.setdefault(obj, {})
         if participant in per and per[participant].suffix.lower() == ".ply":
             continue
         per[participant] = path
     if not found:
-        raise InputError(f"--contact-data {root}: no ContactDB map found (expected "
-                         f"full<N>_{intent}/<object>.ply or full<N>_{intent}_<object>_solid.npy)")
+        raise InputError(
+            f"--contact-data {root}: no ContactDB map found (expected "
+            f"full<N>_{intent}/<object>.ply or full<N>_{intent}_<object>_solid.npy)"
+        )
     return found
 
 
-def map_file_to_labels(path: Path, object_name: str, mesh: trimesh.Trimesh, source: str,
-                       vox: VoxelizedMesh) -> np.ndarray:
+def map_file_to_labels(
+    path: Path, object_name: str, mesh: trimesh.Trimesh, source: str, vox: VoxelizedMesh
+) -> np.ndarray:
     """Either format -> (R, R, R) uint8 labels (by the file's suffix)."""
     if Path(path).suffix.lower() == ".ply":
         return ply_map_to_labels(path, object_name, mesh, source, vox)

@@ -59,20 +59,35 @@ class ContactMaps:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(path.name + f".tmp{os.getpid()}.npz")
-        np.savez_compressed(tmp, labels=self.labels, participants=self.participants,
-                            T_obj_grid=self.T_obj_grid, voxel_size_m=self.frame.voxel_size_m,
-                            contact_source=self.contact_source, solid=self.solid,
-                            surface=self.surface, object_name=self.object_name)
+        np.savez_compressed(
+            tmp,
+            labels=self.labels,
+            participants=self.participants,
+            T_obj_grid=self.T_obj_grid,
+            voxel_size_m=self.frame.voxel_size_m,
+            contact_source=self.contact_source,
+            solid=self.solid,
+            surface=self.surface,
+            object_name=self.object_name,
+        )
         os.replace(tmp, path)
         return path
 
     @staticmethod
     def load_npz(path: Path) -> ContactMaps:
         with np.load(path, allow_pickle=False) as z:
-            frame = GridFrame(z["T_obj_grid"].astype(float), float(z["voxel_size_m"]),
-                              int(z["labels"].shape[-1]))
-            return ContactMaps(str(z["object_name"]), z["labels"], z["participants"], frame,
-                               z["solid"], z["surface"], str(z["contact_source"]))
+            frame = GridFrame(
+                z["T_obj_grid"].astype(float), float(z["voxel_size_m"]), int(z["labels"].shape[-1])
+            )
+            return ContactMaps(
+                str(z["object_name"]),
+                z["labels"],
+                z["participants"],
+                frame,
+                z["solid"],
+                z["surface"],
+                str(z["contact_source"]),
+            )
 
 
 def load_mesh(object_name: str) -> tuple[trimesh.Trimesh, str, Path]:
@@ -82,8 +97,9 @@ def load_mesh(object_name: str) -> tuple[trimesh.Trimesh, str, Path]:
 
     missing = unavailable_objects()
     if object_name in missing:
-        raise UnknownObjectError(f"object '{object_name}' has no contact maps: "
-                                 f"{missing[object_name]}")
+        raise UnknownObjectError(
+            f"object '{object_name}' has no contact maps: {missing[object_name]}"
+        )
     asset = assets.resolve_object(object_name)
     mesh = trimesh.load(asset.mesh_path, force="mesh")
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
@@ -97,8 +113,10 @@ def use_participants(object_name: str) -> np.ndarray:
 
     table = assets.load_datapoints().get("use", {})
     if object_name not in table:
-        raise UnknownObjectError(f"'{object_name}' is not in datapoints.json (use); choose one "
-                                 f"of {', '.join(sorted(table))}")
+        raise UnknownObjectError(
+            f"'{object_name}' is not in datapoints.json (use); choose one "
+            f"of {', '.join(sorted(table))}"
+        )
     return np.asarray(sorted(int(p) for p in table[object_name]), dtype=np.int64)
 
 
@@ -127,24 +145,29 @@ def build_synthetic(object_name: str, vox: VoxelizedMesh) -> ContactMaps:
     participants = use_participants(object_name)
     _, values = synthetic_values(vox, object_name, participants)
     labels = np.stack([surface_labels_to_grid(vox, values_to_labels(v)) for v in values])
-    return ContactMaps(object_name, labels, participants, vox.frame, vox.solid, vox.surface,
-                       SOURCE_SYNTHETIC)
+    return ContactMaps(
+        object_name, labels, participants, vox.frame, vox.solid, vox.surface, SOURCE_SYNTHETIC
+    )
 
 
-def build_real(object_name: str, files: dict[int, Path], mesh: trimesh.Trimesh, source: str,
-               vox: VoxelizedMesh) -> ContactMaps:
+def build_real(
+    object_name: str, files: dict[int, Path], mesh: trimesh.Trimesh, source: str, vox: VoxelizedMesh
+) -> ContactMaps:
     """Maps from real ContactDB files (participant -> path) on the object's grid."""
     from contacthandover.contacts.data import map_file_to_labels
 
     participants = np.asarray(sorted(files), dtype=np.int64)
-    labels = np.stack([map_file_to_labels(files[int(p)], object_name, mesh, source, vox)
-                       for p in participants])
-    return ContactMaps(object_name, labels, participants, vox.frame, vox.solid, vox.surface,
-                       SOURCE_CONTACTDB)
+    labels = np.stack(
+        [map_file_to_labels(files[int(p)], object_name, mesh, source, vox) for p in participants]
+    )
+    return ContactMaps(
+        object_name, labels, participants, vox.frame, vox.solid, vox.surface, SOURCE_CONTACTDB
+    )
 
 
-def load_object_maps(object_name: str, contact_data: Path | None = None,
-                     cache: bool = True) -> ContactMaps:
+def load_object_maps(
+    object_name: str, contact_data: Path | None = None, cache: bool = True
+) -> ContactMaps:
     """The `use` contact maps of an object: real ones from ``contact_data`` (a ContactDB folder)
     when given, synthetic ones otherwise; cached on disk (see module doc)."""
     from contacthandover import assets
@@ -158,8 +181,10 @@ def load_object_maps(object_name: str, contact_data: Path | None = None,
 
         found = scan_contact_data(Path(contact_data))
         if object_name not in found:
-            raise InputError(f"--contact-data {contact_data}: no map of '{object_name}' (found "
-                             f"{', '.join(sorted(found))})")
+            raise InputError(
+                f"--contact-data {contact_data}: no map of '{object_name}' (found "
+                f"{', '.join(sorted(found))})"
+            )
         files = found[object_name]
     key = _cache_key(object_name, mesh_path, files)
     path = assets.cache_dir() / "contact_maps" / f"{object_name}-{key}.npz"
@@ -197,14 +222,18 @@ def draw_sheet(maps: ContactMaps, path: Path, n_single: int = 4) -> Path:
     freq = np.where(observed > 0, (lab == 1).sum(axis=0) / np.maximum(observed, 1), np.nan)
     views = (("top: x, y", 0, 1, 2, 1), ("front: x, z", 0, 2, 1, -1), ("side: y, z", 1, 2, 0, 1))
     n_cols = 3
-    fig, axes = plt.subplots(1 + int(np.ceil(n_single * 2 / n_cols)), n_cols,
-                             figsize=(4.2 * n_cols, 3.6 * (1 + np.ceil(n_single * 2 / n_cols))))
+    fig, axes = plt.subplots(
+        1 + int(np.ceil(n_single * 2 / n_cols)),
+        n_cols,
+        figsize=(4.2 * n_cols, 3.6 * (1 + np.ceil(n_single * 2 / n_cols))),
+    )
     axes = np.atleast_2d(axes)
     for col, (title, a, b, depth, sign) in enumerate(views):
         ax = axes[0, col]
         order = np.argsort(sign * pts[:, depth])
-        sc = ax.scatter(pts[order, a], pts[order, b], c=freq[order], cmap="inferno", s=4,
-                        vmin=0, vmax=1)
+        sc = ax.scatter(
+            pts[order, a], pts[order, b], c=freq[order], cmap="inferno", s=4, vmin=0, vmax=1
+        )
         ax.set_title(f"contact frequency ({title})", fontsize=9)
         ax.set_aspect("equal")
     fig.colorbar(sc, ax=axes[0, -1], fraction=0.046)
@@ -217,13 +246,17 @@ def draw_sheet(maps: ContactMaps, path: Path, n_single: int = 4) -> Path:
             order = np.argsort(sign * pts[:, depth])
             ax.scatter(pts[order, a], pts[order, b], c=colours[lab[m, order]], s=4)
             share = (lab[m] == 1).mean()
-            ax.set_title(f"participant {maps.participants[m]} ({title}), contact "
-                         f"{100 * share:.0f}%", fontsize=8)
+            ax.set_title(
+                f"participant {maps.participants[m]} ({title}), contact {100 * share:.0f}%",
+                fontsize=8,
+            )
             ax.set_aspect("equal")
-    for ax in flat[2 * len(picks):]:
+    for ax in flat[2 * len(picks) :]:
         ax.axis("off")
-    fig.suptitle(f"{maps.object_name}: {len(maps.labels)} maps, source {maps.contact_source} "
-                 "(cm, mesh frame)")
+    fig.suptitle(
+        f"{maps.object_name}: {len(maps.labels)} maps, source {maps.contact_source} "
+        "(cm, mesh frame)"
+    )
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -20,8 +20,7 @@ def mean_pairwise_iou(contact: np.ndarray) -> float:
     return float(iou.mean())
 
 
-def contact_clusters(contact_grid: np.ndarray, min_share: float = 0.05,
-                     min_voxels: int = 5) -> int:
+def contact_clusters(contact_grid: np.ndarray, min_share: float = 0.05, min_voxels: int = 5) -> int:
     """Number of 26-connected clusters of contact voxels holding at least ``min_share`` of the
     contacts (and ``min_voxels``), so isolated noise specks do not count."""
     labels, n = ndimage.label(np.asarray(contact_grid, bool), structure=np.ones((3, 3, 3)))

@@ -97,19 +97,28 @@ def _parse_mode(obj: str, raw: dict) -> GraspMode:
             a = a - axis * (a @ axis)
             approach = _unit(a)
         mode = GraspMode(
-            name=str(raw["name"]), kind=str(raw["kind"]), p0=p0, p1=p1, axis=axis,
-            approach=approach, spread_deg=float(raw.get("spread_deg", 180.0)),
-            reach_m=float(raw["reach_m"]), wrap_deg=float(raw["wrap_deg"]),
-            gap_m=float(raw.get("gap_m", 0.02)), grip=str(raw["grip"]),
+            name=str(raw["name"]),
+            kind=str(raw["kind"]),
+            p0=p0,
+            p1=p1,
+            axis=axis,
+            approach=approach,
+            spread_deg=float(raw.get("spread_deg", 180.0)),
+            reach_m=float(raw["reach_m"]),
+            wrap_deg=float(raw["wrap_deg"]),
+            gap_m=float(raw.get("gap_m", 0.02)),
+            grip=str(raw["grip"]),
             band_scale=float(raw.get("band_scale", 1.0)),
-            jitter_m=float(raw.get("jitter_m", 0.004)), weight=float(raw.get("weight", 1.0)),
+            jitter_m=float(raw.get("jitter_m", 0.004)),
+            weight=float(raw.get("weight", 1.0)),
             why=str(raw["why"]),
         )
     except (KeyError, TypeError, ValueError) as exc:
         raise AssetError(f"use_grasps.yaml: bad mode for '{obj}' ({exc!r})") from exc
     if mode.kind not in ("wrap", "body") or mode.grip not in ("power", "pinch"):
-        raise AssetError(f"use_grasps.yaml: '{obj}/{mode.name}' needs kind wrap|body and "
-                         "grip power|pinch")
+        raise AssetError(
+            f"use_grasps.yaml: '{obj}/{mode.name}' needs kind wrap|body and grip power|pinch"
+        )
     return mode
 
 
@@ -148,8 +157,9 @@ def object_grasps(name: str) -> ObjectGrasps:
     missing = unavailable_objects()
     if name in missing:
         raise UnknownObjectError(f"object '{name}' has no contact maps: {missing[name]}")
-    raise UnknownObjectError(f"object '{name}' is not a ContactDB `use` object; choose one of "
-                             f"{', '.join(sorted(table))}")
+    raise UnknownObjectError(
+        f"object '{name}' is not a ContactDB `use` object; choose one of {', '.join(sorted(table))}"
+    )
 
 
 def region_points(mode: GraspMode, n: int = 400) -> np.ndarray:
@@ -232,12 +242,16 @@ def _perpendicular(axis: np.ndarray, rng: np.random.Generator) -> np.ndarray:
 
 
 def _rotate_about(v: np.ndarray, axis: np.ndarray, angle: float) -> np.ndarray:
-    return (v * np.cos(angle) + np.cross(axis, v) * np.sin(angle)
-            + axis * (axis @ v) * (1 - np.cos(angle)))
+    return (
+        v * np.cos(angle)
+        + np.cross(axis, v) * np.sin(angle)
+        + axis * (axis @ v) * (1 - np.cos(angle))
+    )
 
 
-def hand_contact(geo: SurfaceGeometry, mode: GraspMode, hand: Hand,
-                 rng: np.random.Generator) -> np.ndarray:
+def hand_contact(
+    geo: SurfaceGeometry, mode: GraspMode, hand: Hand, rng: np.random.Generator
+) -> np.ndarray:
     """(S,) contact strength in [0, 1] of one hand holding by ``mode`` on the surface voxels."""
     pitch = geo.vox.frame.voxel_size_m
     axis = mode.axis
@@ -259,8 +273,15 @@ def hand_contact(geo: SurfaceGeometry, mode: GraspMode, hand: Hand,
     arc_half = 0.5 * (0.95 * hand.length_m if mode.grip == "power" else 0.09)
     arc = theta * np.maximum(r, pitch)
     max_theta = min(np.pi, np.deg2rad(mode.wrap_deg) * rng.uniform(0.9, 1.1))
-    margins = np.stack([0.5 * band - np.abs(s), mode.reach_m - r,
-                        (max_theta - theta) * np.maximum(r, pitch), arc_half - arc], axis=1)
+    margins = np.stack(
+        [
+            0.5 * band - np.abs(s),
+            mode.reach_m - r,
+            (max_theta - theta) * np.maximum(r, pitch),
+            arc_half - arc,
+        ],
+        axis=1,
+    )
     # Organic patch outlines: the edges wander by about a centimetre.
     margin = margins.min(axis=1) + 0.006 * _smooth_noise(geo.centres, rng, length_m=0.012)
     strength = 1.0 / (1.0 + np.exp(-margin / (0.5 * pitch)))
@@ -276,8 +297,16 @@ def hand_contact(geo: SurfaceGeometry, mode: GraspMode, hand: Hand,
     return strength
 
 
-def _reachable(geo: SurfaceGeometry, mode: GraspMode, centre: np.ndarray, axis: np.ndarray,
-               s: np.ndarray, radial: np.ndarray, r: np.ndarray, sel: np.ndarray) -> np.ndarray:
+def _reachable(
+    geo: SurfaceGeometry,
+    mode: GraspMode,
+    centre: np.ndarray,
+    axis: np.ndarray,
+    s: np.ndarray,
+    radial: np.ndarray,
+    r: np.ndarray,
+    sel: np.ndarray,
+) -> np.ndarray:
     """(sum(sel),) float 0/1: which candidate voxels the hand can get to (see module doc)."""
     pitch = geo.vox.frame.voxel_size_m
     v = geo.centres[sel]
@@ -304,8 +333,9 @@ def _reachable(geo: SurfaceGeometry, mode: GraspMode, centre: np.ndarray, axis: 
     return ok.astype(float)
 
 
-def _smooth_noise(points: np.ndarray, rng: np.random.Generator, length_m: float,
-                  n_waves: int = 24) -> np.ndarray:
+def _smooth_noise(
+    points: np.ndarray, rng: np.random.Generator, length_m: float, n_waves: int = 24
+) -> np.ndarray:
     """(N,) smooth random field of unit variance at (N, 3) points (random Fourier features,
     correlation length ``length_m``)."""
     waves = rng.normal(scale=1.0 / length_m, size=(n_waves, 3))
@@ -313,8 +343,9 @@ def _smooth_noise(points: np.ndarray, rng: np.random.Generator, length_m: float,
     return np.sqrt(2.0 / n_waves) * np.cos(points @ waves.T + phases).sum(axis=1)
 
 
-def participant_values(geo: SurfaceGeometry, grasps: ObjectGrasps, participant: int,
-                       object_name: str) -> np.ndarray:
+def participant_values(
+    geo: SurfaceGeometry, grasps: ObjectGrasps, participant: int, object_name: str
+) -> np.ndarray:
     """(S,) thermal-style contact values of one participant on the surface voxels, in (0, 1],
     0 marking unobserved voxels (the convention of ContactDB's textures)."""
     rng = participant_rng(object_name, participant)
@@ -344,8 +375,9 @@ def participant_values(geo: SurfaceGeometry, grasps: ObjectGrasps, participant: 
     return values
 
 
-def synthetic_values(vox: VoxelizedMesh, object_name: str,
-                     participants) -> tuple[SurfaceGeometry, np.ndarray]:
+def synthetic_values(
+    vox: VoxelizedMesh, object_name: str, participants
+) -> tuple[SurfaceGeometry, np.ndarray]:
     """Surface geometry and (P, S) values for every participant (see `participant_values`)."""
     geo = surface_geometry(vox)
     grasps = object_grasps(object_name)

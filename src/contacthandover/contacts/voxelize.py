@@ -54,8 +54,9 @@ def check_mesh(mesh: trimesh.Trimesh, name: str = "mesh") -> trimesh.Trimesh:
     return mesh
 
 
-def winding_numbers(mesh: trimesh.Trimesh, points: np.ndarray,
-                    max_edge_m: float | None = None) -> np.ndarray:
+def winding_numbers(
+    mesh: trimesh.Trimesh, points: np.ndarray, max_edge_m: float | None = None
+) -> np.ndarray:
     """(N,) generalized winding number of (N, 3) points w.r.t. the mesh (same frame); faces
     longer than ``max_edge_m`` are subdivided first (same surface, faster evaluation)."""
     import igl
@@ -87,14 +88,18 @@ def surface_samples(mesh: trimesh.Trimesh, spacing_m: float) -> np.ndarray:
         u = a[keep] / n
         v = b[keep] / n
         w = 1.0 - u - v
-        pts = (w[None, :, None] * sel[:, None, 0] + u[None, :, None] * sel[:, None, 1]
-               + v[None, :, None] * sel[:, None, 2])
+        pts = (
+            w[None, :, None] * sel[:, None, 0]
+            + u[None, :, None] * sel[:, None, 1]
+            + v[None, :, None] * sel[:, None, 2]
+        )
         out.append(pts.reshape(-1, 3))
     return np.concatenate(out)
 
 
-def voxelize_mesh(mesh: trimesh.Trimesh, resolution: int = RESOLUTION,
-                  name: str = "mesh") -> VoxelizedMesh:
+def voxelize_mesh(
+    mesh: trimesh.Trimesh, resolution: int = RESOLUTION, name: str = "mesh"
+) -> VoxelizedMesh:
     """Solid and surface voxels of ``mesh`` on the `frame_cube` grid of its vertices.
 
     Returns `VoxelizedMesh` with (R, R, R) bool arrays and the `GridFrame` whose
