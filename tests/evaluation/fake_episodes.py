@@ -18,6 +18,7 @@ import time
 
 import numpy as np
 
+from contacthandover.errors import CheckpointError
 from contacthandover.evaluation.metrics import episode_scores
 
 OBJECTS = ("obj_a", "obj_b", "obj_c", "obj_d", "obj_e", "obj_f")
@@ -61,6 +62,8 @@ def prepare(object_name: str, seed: int) -> dict:
         os._exit(7)
     if object_name == os.environ.get("FAKE_PREPARE_RAISES"):
         raise RuntimeError(f"no point cloud for {object_name}")
+    if object_name == os.environ.get("FAKE_CHECKPOINT_MISSING"):
+        raise CheckpointError("contact-model checkpoint missing: /nowhere/all.pt; train one")
     t0 = time.perf_counter()
     time.sleep(float(os.environ.get("FAKE_PREPARE_SLEEP_S", "0.02")))
     return {

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from contacthandover.errors import InputError
+from contacthandover.errors import CheckpointError, InputError
 from contacthandover.evaluation.benchmark import (
     BenchmarkIncomplete,
     load_episode_module,
@@ -221,6 +221,66 @@ def test_prepare_exception_becomes_failed_episodes(tmp_path, monkeypatch):
     assert all(r["success"] is False and "traceback" in r["bench"] for r in bad)
 
 
+def test_retry_errors_reruns_exceptions_only(tmp_path, monkeypatch):
+    monkeypatch.setenv("FAKE_PREPARE_RAISES", "obj_b")
+    run_benchmark(
+        "obj_b,obj_c",
+        "0",
+        "all",
+        out_dir=tmp_path,
+        executor="serial",
+        episode_module=FAKE,
+        progress=False,
+        write_report=False,
+    )
+    monkeypatch.delenv("FAKE_PREPARE_RAISES")  # "the bug is fixed"
+    s = run_benchmark(
+        "obj_b,obj_c",
+        "0",
+        "all",
+        out_dir=tmp_path,
+        executor="serial",
+        episode_module=FAKE,
+        progress=False,
+        write_report=False,
+    )
+    assert s.written == 0  # a plain resume keeps the errors
+    s = run_benchmark(
+        "obj_b,obj_c",
+        "0",
+        "all",
+        out_dir=tmp_path,
+        executor="serial",
+        episode_module=FAKE,
+        progress=False,
+        write_report=False,
+        retry_errors=True,
+    )
+    assert s.written == 5  # obj_b's five; obj_c/a4's honest failure is kept
+    records, _ = check_complete(tmp_path, ["obj_b", "obj_c"], [0])
+    assert len(records) == 10
+
+
+@pytest.mark.parametrize("executor", ["serial", "local"])
+def test_missing_checkpoint_stops_the_run(tmp_path, monkeypatch, executor):
+    monkeypatch.setenv("FAKE_CHECKPOINT_MISSING", "obj_a")
+    with pytest.raises(CheckpointError, match="checkpoint missing"):
+        run_benchmark(
+            "obj_a,obj_b",
+            "0",
+            "all",
+            out_dir=tmp_path,
+            workers=1,
+            executor=executor,
+            episode_module=FAKE,
+            progress=False,
+            write_report=False,
+        )
+    assert all(r["object"] != "obj_a" for r in read_episodes(tmp_path / "episodes.jsonl"))
+    status = json.loads((tmp_path / "run.json").read_text())["runs"][-1]["status"]
+    assert status.startswith("aborted: contact-model checkpoint missing")
+
+
 def test_dead_worker_is_reported_and_resumed(tmp_path, monkeypatch):
     monkeypatch.setenv("FAKE_CRASH_OBJECT", "obj_b")
     with pytest.raises(BenchmarkIncomplete, match="rerun the same command"):
@@ -286,11 +346,12 @@ def test_bad_configuration_gives_one_line_errors(tmp_path):
         run_benchmark("obj_a", "0", "ours", out_dir=tmp_path / "r", episode_module=str(other))
 
 
-def test_ray_executor_on_local_two_cpu_cluster(tmp_path):
+def test_ray_executor_on_local_two_cpu_cluster(tmp_path, monkeypatch):
     try:
         import ray
     except ImportError:
         pytest.skip("ray is not installed: pip install '.[ray]' to test --executor ray")
+    monkeypatch.setenv("FAKE_CHECKPOINT_MISSING", "obj_f")  # the workers inherit it
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
         objects = ["obj_a", "obj_c"]
@@ -308,6 +369,17 @@ def test_ray_executor_on_local_two_cpu_cluster(tmp_path):
         _, tokens = check_complete(tmp_path, objects, [0, 1])
         assert all(len(t) == 1 for t in tokens.values())
         assert ray.is_initialized()  # a cluster it did not start is left running
+        with pytest.raises(CheckpointError, match="checkpoint missing"):
+            run_benchmark(
+                "obj_f",
+                "0",
+                "all",
+                out_dir=tmp_path / "broken",
+                executor="ray",
+                episode_module=FAKE,
+                progress=False,
+                write_report=False,
+            )
     finally:
         ray.shutdown()
 

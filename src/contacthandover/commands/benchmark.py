@@ -18,6 +18,7 @@ def main(
     ray_address: str | None = None,
     episode_module: str = "contacthandover.pipeline",
     progress: bool = True,
+    retry_errors: bool = False,
 ) -> int:
     """Run the paper's Table I benchmark into OUT (episodes.jsonl, run.json, tables, plots).
 
@@ -39,8 +40,10 @@ def main(
             prepare(object_name, seed) and run_method(prepared, method) -> result dict; see
             contacthandover.evaluation.benchmark. Swap in your own pipeline here.
         progress: show a progress bar (episodes, failures, ETA) on stderr.
+        retry_errors: rerun the stored episodes that ended in an exception ('error: ...'
+            failures, e.g. after fixing a bug); honest failures (no grasp, dropped) are kept.
     """
-    from contacthandover.evaluation.benchmark import run_benchmark
+    from contacthandover.evaluation.benchmark import is_error, run_benchmark
     from contacthandover.evaluation.episodes import read_episodes
     from contacthandover.evaluation.report import method_rows, stage_timings
 
@@ -54,8 +57,10 @@ def main(
         episode_module=episode_module,
         ray_address=ray_address,
         progress=progress,
+        retry_errors=retry_errors,
     )
     records = read_episodes(out / "episodes.jsonl")
+    errors = sum(is_error(r) for r in records)
     print(
         f"{summary.written} episodes run in {summary.wall_s:.1f} s ({summary.done_before} "
         f"already on file, {summary.failures} failed); {len(records)} in {out}"
@@ -72,4 +77,10 @@ def main(
         for stage, med, n in stage_timings(records):
             print(f"  {stage:40s} {med:8.3f}  (n={n})")
         print(f"tables and plots: {out}/table.md, table.csv, per_object.csv, *.png")
+    if errors:
+        print(
+            f"{errors} episodes ended in an exception (their 'failure' and "
+            "'bench.traceback' in episodes.jsonl say where); after a fix, rerun with "
+            "--retry-errors"
+        )
     return 0

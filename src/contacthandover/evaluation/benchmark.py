@@ -24,6 +24,9 @@ already on file. An exception inside ``prepare`` or ``run_method`` becomes a fai
 episode (scores 0, ``failure`` = ``"error: ..."``, traceback tail in ``bench``); a worker
 that dies records nothing for its task, which the next run re-runs.
 
+A missing asset or checkpoint (`AssetError`, `CheckpointError` from ``prepare``) stops the
+run with its one-line message instead: every episode would fail the same way.
+
 **Executors**: ``local`` (default) a process pool started with the ``spawn`` method, one
 physics client per process; ``ray`` the same tasks as Ray tasks (``pip install .[ray]``;
 ``ray.init(address=...)`` or a local cluster of ``workers`` CPUs); ``serial`` everything in
@@ -55,7 +58,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
-from contacthandover.errors import ContactHandoverError, InputError
+from contacthandover.errors import AssetError, CheckpointError, ContactHandoverError, InputError
 from contacthandover.evaluation.episodes import (
     FILENAME,
     EpisodeWriter,
@@ -107,6 +110,7 @@ class BenchmarkSummary:
     written: int = 0
     failures: int = 0
     not_run: int = 0
+    errors_recorded: int = 0
     wall_s: float = 0.0
     errors: list[str] = field(default_factory=list)
 
@@ -175,6 +179,16 @@ def load_episode_module(spec: str):
 
 _MODULES: dict[str, Any] = {}
 
+# Raised by prepare, these mean the installation is broken (a missing asset or
+# checkpoint): the run stops with the one-line message instead of recording every
+# episode as failed.
+SETUP_ERRORS = (AssetError, CheckpointError)
+
+
+def _raise_if_setup_error(exc: BaseException | None) -> None:
+    if isinstance(exc, SETUP_ERRORS):
+        raise type(exc)(str(exc)) from None
+
 
 def _cached_module(spec: str):
     if spec not in _MODULES:
@@ -200,6 +214,8 @@ def run_task(spec: str, task: Task, emit: Callable[[dict], None]) -> int:
     t0 = time.perf_counter()
     try:
         prepared = module.prepare(task.object_name, task.seed)
+    except SETUP_ERRORS:
+        raise  # a broken installation: every episode would fail alike, so stop the run
     except Exception as exc:  # noqa: BLE001 - recorded as the episodes' failure
         prepare_s = time.perf_counter() - t0
         reason = f"error: prepare: {_one_line(exc)}"
@@ -330,6 +346,7 @@ class _LocalBackend:
         for fut in [f for f in self.futures if f.done()]:
             task_id = self.futures.pop(fut)
             exc = fut.exception()
+            _raise_if_setup_error(exc)
             done.append((task_id, None if exc is None else _one_line(exc)))
         return done
 
@@ -393,6 +410,7 @@ class _RayBackend:
                 self.ray.get(ref)
                 done.append((task_id, None))
             except Exception as exc:  # noqa: BLE001 - reported as episodes not run
+                _raise_if_setup_error(getattr(exc, "cause", None) or exc)
                 done.append((task_id, _one_line(exc)))
         return done
 
@@ -551,8 +569,13 @@ def run_benchmark(
     ray_address: str | None = None,
     progress: bool = True,
     write_report: bool = True,
+    retry_errors: bool = False,
 ) -> BenchmarkSummary:
     """Run (or resume) every (object, seed, method) episode into ``out_dir``.
+
+    ``retry_errors``: first drop the stored episodes whose failure is an exception
+    (``"error: ..."``, e.g. a bug fixed since) so they run again; honest method failures
+    (no grasp, dropped object, ...) are kept.
 
     Appends to ``out_dir/episodes.jsonl``, records the invocation in ``out_dir/run.json``,
     and (``write_report``) redraws the tables and plots from the episodes. ``workers``: 0
@@ -580,6 +603,8 @@ def run_benchmark(
             f"{store} holds episodes of episode module {', '.join(sorted(other))}, not {spec}; "
             "use another --out folder or the same --episode-module"
         )
+    if retry_errors:
+        existing = drop_error_episodes(store, existing)
     done = {episode_key(r) for r in existing}
     wanted = {(o, s, m) for o in object_names for s in seed_list for m in method_names}
     tasks = plan_tasks(object_names, seed_list, method_names, done)
@@ -647,12 +672,16 @@ def run_benchmark(
                     smoothing=0.1,
                 )
                 bar.set_postfix(failed=0)
-            _drive(backend, tasks, writer, summary, bar, wanted)
+            try:
+                _drive(backend, tasks, writer, summary, bar, wanted)
+            except SETUP_ERRORS as exc:
+                status = f"aborted: {exc}"
+                raise
         status = "complete" if not summary.not_run else "incomplete"
     finally:
         if previous_sigterm is not None:
             signal.signal(signal.SIGTERM, previous_sigterm)
-        aborted = status == "interrupted"
+        aborted = status != "complete" and status != "incomplete"
         if backend is not None:
             backend.close(abort=aborted)
         writer.close()
@@ -681,6 +710,26 @@ def run_benchmark(
             f"saved in {store}: rerun the same command to resume"
         )
     return summary
+
+
+def is_error(record: dict) -> bool:
+    """Whether an episode ended in an exception rather than an honest method failure."""
+    return str(record.get("failure") or "").startswith("error:")
+
+
+def drop_error_episodes(store: Path, records: list[dict]) -> list[dict]:
+    """Rewrite ``store`` without the episodes that ended in an exception (atomically: a
+    temporary file replaces it), so a rerun redoes them without duplicating keys."""
+    keep = [r for r in records if not is_error(r)]
+    if len(keep) == len(records):
+        return records
+    tmp = store.with_suffix(".jsonl.tmp")
+    tmp.unlink(missing_ok=True)  # a leftover of an interrupted rewrite
+    with EpisodeWriter(tmp) as writer:
+        writer.write_all(keep)
+    os.replace(tmp, store)
+    log.info("retrying %d episodes that ended in an error", len(records) - len(keep))
+    return keep
 
 
 def _raise_on_sigterm():
@@ -723,6 +772,7 @@ def _drive(
             received[task_id] += 1
             summary.written += 1
             summary.failures += record.get("failure") is not None
+            summary.errors_recorded += is_error(record)
             if bar is not None:
                 bar.update(1)
                 bar.set_postfix(failed=summary.failures, refresh=False)
