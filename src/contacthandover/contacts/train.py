@@ -174,8 +174,12 @@ def _rot_z(yaw: float) -> np.ndarray:
 
 
 def rotate_example(
-    ex: ObjectExample, labels_surface: np.ndarray, yaw_rad: float, margin_vox: float = 0.0
-) -> tuple[np.ndarray, np.ndarray, GridFrame]:
+    ex: ObjectExample,
+    labels_surface: np.ndarray,
+    yaw_rad: float,
+    margin_vox: float = 0.0,
+    with_labels: bool = True,
+) -> tuple[np.ndarray, np.ndarray | None, GridFrame]:
     """Yaw the object by ``yaw_rad`` about the mesh frame's z axis and re-frame.
 
     Returns (solid (R, R, R) bool, labels (R, R, R) uint8 with 2 off the new surface, frame
@@ -189,21 +193,39 @@ def rotate_example(
     R = _rot_z(yaw_rad)
     res = ex.solid.shape[0]
     src = ex.frame
-    pts = src.indices_to_points(np.argwhere(ex.solid)) @ R.T
-    half = 0.5 * src.voxel_size_m + margin_vox * src.voxel_size_m
-    lo, hi = pts.min(axis=0) - half, pts.max(axis=0) + half
+    if not np.allclose(src.T_frame_grid[:3, :3], np.eye(3)):
+        raise InputError("rotate_example needs a grid axis-aligned with the object frame")
+    vs = src.voxel_size_m
+    # The rotation is about z, so the footprint (xy) and the z range frame the new cube.
+    foot = np.argwhere(ex.solid.any(axis=2))
+    ks = np.flatnonzero(ex.solid.any(axis=(0, 1)))
+    foot_xy = ((foot + 0.5) * vs + src.T_frame_grid[:2, 3]) @ R[:2, :2].T
+    z = (ks[[0, -1]] + 0.5) * vs + src.T_frame_grid[2, 3]
+    half = (0.5 + margin_vox) * vs
+    lo = np.array([*foot_xy.min(axis=0), z[0]]) - half
+    hi = np.array([*foot_xy.max(axis=0), z[1]]) + half
     edge = float(np.max(hi - lo)) * res / (res - 2 * PAD_VOXELS)
     T = np.eye(4)
     T[:3, 3] = 0.5 * (lo + hi) - 0.5 * edge
     frame = GridFrame(T, edge / res, res)
-    centres = frame.centres().reshape(-1, 3)
-    back = src.points_to_indices(centres @ R)  # rotated frame -> mesh frame (R^-1 = R^T)
-    ok = src.inside(back)
-    solid = np.zeros(res**3, bool)
-    b = back[ok]
-    solid[ok] = ex.solid[b[:, 0], b[:, 1], b[:, 2]]
-    solid = solid.reshape((res,) * 3)
-    labels = transfer_labels(ex, labels_surface, R, solid, frame)
+    # Nearest-neighbour resampling, separable: source (i, j) depends on the new (i, j) only
+    # (rotated frame -> mesh frame is R^T), source k on the new k only.
+    axis = (np.arange(res) + 0.5) * frame.voxel_size_m
+    qx, qy = np.meshgrid(axis + T[0, 3], axis + T[1, 3], indexing="ij")
+    px = R[0, 0] * qx + R[1, 0] * qy
+    py = R[0, 1] * qx + R[1, 1] * qy
+    si = np.floor((px - src.T_frame_grid[0, 3]) / vs).astype(np.int64)
+    sj = np.floor((py - src.T_frame_grid[1, 3]) / vs).astype(np.int64)
+    sk = np.floor((axis + T[2, 3] - src.T_frame_grid[2, 3]) / vs).astype(np.int64)
+    ok_ij = (si >= 0) & (si < res) & (sj >= 0) & (sj < res)
+    ok_k = (sk >= 0) & (sk < res)
+    gathered = ex.solid[
+        np.clip(si, 0, res - 1)[:, :, None],
+        np.clip(sj, 0, res - 1)[:, :, None],
+        np.clip(sk, 0, res - 1)[None, None, :],
+    ]
+    solid = gathered & ok_ij[:, :, None] & ok_k[None, None, :]
+    labels = transfer_labels(ex, labels_surface, R, solid, frame) if with_labels else None
     return solid, labels, frame
 
 
@@ -262,7 +284,7 @@ def augment(
     margin = rng.uniform(-cfg.margin_jitter_vox, cfg.margin_jitter_vox) if tsdf else 0.0
     if not cfg.rotate and not tsdf:
         return ex.solid, ex.label_grid(p), ex.frame.voxel_size_m
-    solid, labels, frame = rotate_example(ex, ex.labels[p], yaw, margin)
+    solid, labels, frame = rotate_example(ex, ex.labels[p], yaw, margin, with_labels=not tsdf)
     if tsdf:
         solid = tsdf_defects(solid, rng, cfg)
         labels = transfer_labels(
@@ -357,19 +379,50 @@ def surface_metrics(pred: np.ndarray, labels: np.ndarray) -> dict[str, float]:
     }
 
 
-def evaluate_examples(
-    net: VoxNet, examples: Sequence[ObjectExample], threshold: float = 0.5
-) -> dict[str, dict[str, float]]:
-    """Per-object `surface_metrics` of the net on the (unrotated) solid voxelizations."""
+def surface_probabilities(net: VoxNet, examples: Sequence[ObjectExample]) -> list[np.ndarray]:
+    """(S,) contact probability at each example's surface voxels (unrotated solid input)."""
     net.eval()
-    out = {}
+    out = []
     with torch.no_grad():
         for ex in examples:
             x = torch.from_numpy(input_channels(ex.solid, ex.frame.voxel_size_m)[None])
             prob = torch.softmax(net(x), 1)[0, 1].numpy()
             i, j, k = ex.surface_ijk.T.astype(np.int64)
-            out[ex.name] = surface_metrics(prob[i, j, k] >= threshold, ex.labels)
+            out.append(prob[i, j, k])
     return out
+
+
+def evaluate_examples(
+    net: VoxNet,
+    examples: Sequence[ObjectExample],
+    threshold: float = 0.5,
+    probs: Sequence[np.ndarray] | None = None,
+) -> dict[str, dict[str, float]]:
+    """Per-object `surface_metrics` of the net on the (unrotated) solid voxelizations."""
+    probs = surface_probabilities(net, examples) if probs is None else probs
+    return {
+        ex.name: surface_metrics(p >= threshold, ex.labels)
+        for ex, p in zip(examples, probs, strict=True)
+    }
+
+
+THRESHOLDS = tuple(np.round(np.arange(0.3, 0.96, 0.05), 2))
+
+
+def calibrate_threshold(examples: Sequence[ObjectExample], probs: Sequence[np.ndarray]) -> float:
+    """The probability threshold (of `THRESHOLDS`) with the best mean majority-vote F1 on
+    ``examples`` (the class weights push probabilities up, so 0.5 over-predicts contact)."""
+    best, best_f1 = 0.5, -1.0
+    for t in THRESHOLDS:
+        f1 = np.mean(
+            [
+                f1_score(p >= t, majority_labels(ex.labels))
+                for ex, p in zip(examples, probs, strict=True)
+            ]
+        )
+        if f1 > best_f1 + 1e-9:
+            best, best_f1 = float(t), float(f1)
+    return best
 
 
 # ---------------------------------------------------------------------------------------
@@ -543,12 +596,25 @@ def _load_state(path: Path, net, opt, cfg: TrainConfig) -> tuple[int, list[dict]
 
 
 def _model_card(net, cfg, examples, eval_examples, history, wall, extra) -> dict:
-    train_metrics = evaluate_examples(net, examples)
-    held_metrics = evaluate_examples(net, eval_examples) if eval_examples else {}
+    train_probs = surface_probabilities(net, examples)
+    held_probs = surface_probabilities(net, eval_examples) if eval_examples else []
+    threshold = calibrate_threshold(examples, train_probs)
 
     def mean(d: dict, key: str) -> float | None:
         return float(np.mean([v[key] for v in d.values()])) if d else None
 
+    metrics: dict = {"threshold_calibrated": threshold}
+    for t_name, t in (("t050", 0.5), ("calibrated", threshold)):
+        tr = evaluate_examples(net, examples, t, train_probs)
+        he = evaluate_examples(net, eval_examples, t, held_probs) if eval_examples else {}
+        metrics[t_name] = {
+            "threshold": t,
+            "train_mean_error_best": mean(tr, "error_best"),
+            "train_mean_f1_majority": mean(tr, "f1_majority"),
+            "heldout_mean_error_best": mean(he, "error_best"),
+            "heldout_mean_f1_majority": mean(he, "f1_majority"),
+            "per_object": {**tr, **he},
+        }
     sources = sorted({ex.contact_source for ex in examples})
     return {
         "model": f"{ARCH_NAME} v{ARCH_VERSION}",
@@ -568,13 +634,8 @@ def _model_card(net, cfg, examples, eval_examples, history, wall, extra) -> dict
         "machine": platform.processor() or platform.machine(),
         "final_loss": history[-1]["loss"] if history else None,
         "loss_curve": [round(h["loss"], 5) for h in history],
-        "metrics": {
-            "train_mean_error_best": mean(train_metrics, "error_best"),
-            "train_mean_f1_majority": mean(train_metrics, "f1_majority"),
-            "heldout_mean_error_best": mean(held_metrics, "error_best"),
-            "heldout_mean_f1_majority": mean(held_metrics, "f1_majority"),
-            "per_object": {**train_metrics, **held_metrics},
-        },
+        "threshold": threshold,
+        "metrics": metrics,
         **extra,
     }
 
@@ -604,12 +665,23 @@ def card_markdown(card: dict) -> str:
         f"{card['threads']} thread(s), torch {card['torch']}",
         f"- wall time: {card['wall_time_s'] / 60:.1f} min; final loss {f(card['final_loss'])}",
         "",
-        "| objects | error, best participant | F1 vs majority |",
-        "|---|---|---|",
-        f"| training (mesh voxelization, unrotated) | {f(m['train_mean_error_best'])} | "
-        f"{f(m['train_mean_f1_majority'])} |",
-        f"| held out (mesh voxelization) | {f(m['heldout_mean_error_best'])} | "
-        f"{f(m['heldout_mean_f1_majority'])} |",
+        "Surface voxels, unrotated mesh voxelizations; error = share of misclassified",
+        "observed surface voxels for the best-matching participant map (ContactDB's metric),",
+        "F1 = contact voxels against the majority-vote map.",
+        "",
+        "| objects | threshold | error, best participant | F1 vs majority |",
+        "|---|---|---|---|",
+    ]
+    for key in ("t050", "calibrated"):
+        mm = m[key]
+        for part in ("train", "heldout"):
+            lines.append(
+                f"| {'training' if part == 'train' else 'held out'} | {mm['threshold']:.2f} | "
+                f"{f(mm[part + '_mean_error_best'])} | {f(mm[part + '_mean_f1_majority'])} |"
+            )
+    lines += [
+        "",
+        f"Threshold {card['threshold']:.2f} chosen for the best mean F1 on the training objects.",
         "",
         "Re-create: `contacthandover train-contacts --split "
         f"{card['split']} --epochs {card['epochs']} --seed {card['seed']} --out PATH`",

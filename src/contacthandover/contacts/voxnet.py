@@ -287,6 +287,11 @@ class ContactModel:
         self.card = dict(card or {})
         self.source = source
 
+    @property
+    def threshold(self) -> float:
+        """Contact threshold on the probability: the model card's calibrated one, else 0.5."""
+        return float(self.card.get("threshold", 0.5))
+
     @classmethod
     def from_pretrained(cls, split: str = "all") -> ContactModel:
         """The shipped model: ``split="all"`` (every object) or ``"heldout"`` (trained
@@ -316,7 +321,7 @@ class ContactModel:
         return self.predict_batch(occ[None], np.array([frame.voxel_size_m]))[0]
 
     def surface_contacts(
-        self, grid: Any, prob: np.ndarray | None = None, threshold: float = 0.5
+        self, grid: Any, prob: np.ndarray | None = None, threshold: float | None = None
     ) -> SurfaceContacts:
         """Contact probability at the grid's surface points, in the grid's parent frame
         (world for perception grids).
@@ -324,8 +329,11 @@ class ContactModel:
         Uses the grid's own surface points and normals when it carries them
         (``surface_points_world``/``surface_normals_world`` or ``points_world``/
         ``normals_world``), else the centres of its surface voxels with normals from the
-        occupancy gradient. ``prob`` is the `predict` output when already computed.
+        occupancy gradient. ``prob`` is the `predict` output when already computed;
+        ``threshold`` defaults to the model card's calibrated one (else 0.5).
         """
+        if threshold is None:
+            threshold = self.threshold
         from contacthandover.voxelgrid import surface_of
 
         occ, frame = _grid_parts(grid)

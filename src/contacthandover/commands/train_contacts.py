@@ -1,0 +1,72 @@
+"""``contacthandover train-contacts``: train the human-contact VoxNet on the `use` maps."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Literal
+
+NAME = "train-contacts"
+
+
+def main(
+    split: Literal["all", "heldout"] = "all",
+    out: Path = Path("runs/contacts/all.pt"),
+    epochs: int = 60,
+    seed: int = 0,
+    resume: bool = False,
+    batch_size: int = 2,
+    threads: int = 1,
+    contact_data: Path | None = None,
+) -> int:
+    """Train the contact model and write its weights, model card and loss curve.
+
+    ``OUT`` gets the weights; beside it ``OUT.json``/``OUT.md`` (model card: data source and
+    version, split, epochs, seed, wall time, metrics), ``<stem>_loss.png`` and ``OUT.state``
+    (the resumable training state, rewritten after every epoch).
+
+    Args:
+        split: "all" trains on every object with maps; "heldout" leaves mug, pan and
+            wine_glass out (ContactDB's test objects) and reports metrics on them.
+        out: weights file to write (e.g. src/contacthandover/contacts/checkpoints/all.pt).
+        epochs: passes over the training objects (one random participant map per object
+            each time it is drawn).
+        seed: seeds model initialisation, object order, participant choice, augmentation.
+        resume: continue from OUT.state if it exists (same settings required).
+        batch_size: objects per optimisation step.
+        threads: torch CPU threads (results are reproducible for a fixed count).
+        contact_data: folder of real ContactDB maps to train on instead of the synthetic ones.
+    """
+    import logging
+
+    from contacthandover.contacts import train as T
+    from contacthandover.errors import InputError
+
+    log = logging.getLogger(__name__)
+    if epochs < 1 or batch_size < 1 or threads < 1:
+        raise InputError("--epochs, --batch-size and --threads must be at least 1")
+    out = Path(out)
+    if out.suffix != ".pt":
+        raise InputError(f"--out must name a .pt weights file, got {out}")
+    train_names, held_names = T.split_objects(split, T.contact_objects())
+    examples = T.load_examples(train_names, contact_data)
+    held = T.load_examples(held_names, contact_data)
+    cfg = T.TrainConfig(
+        split=split, epochs=epochs, seed=seed, batch_size=batch_size, threads=threads
+    )
+    log.info(
+        "training on %d objects (%d held out), %d epochs -> %s",
+        len(examples), len(held), epochs, out,
+    )
+    result = T.train(examples, cfg, out=out, resume=resume, eval_examples=held)
+    m = result.card["metrics"]["calibrated"]
+    print(f"wrote {out} ({result.card['wall_time_s'] / 60:.1f} min)")
+    print(
+        f"threshold {m['threshold']:.2f}; train: error {m['train_mean_error_best']:.3f}, "
+        f"F1 {m['train_mean_f1_majority']:.3f}"
+    )
+    if held:
+        print(
+            f"held out: error {m['heldout_mean_error_best']:.3f}, "
+            f"F1 {m['heldout_mean_f1_majority']:.3f}"
+        )
+    return 0
