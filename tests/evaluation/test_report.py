@@ -101,6 +101,8 @@ def test_table_matches_hand_computation(run_dir):
     assert "| total | 3.000 | 7 |" in md  # median of 1, 2, 3, 4, 5, 6, 1
     assert "| benchmark: prepare (per object+seed) | 2.000 | 6 |" in md  # 6 (object, seed) pairs
     assert "| dropped object | 1 |" in md
+    assert "Ordering by success: this run ours > a1; paper ours > a1 (same)." in md
+    assert "a1 -50.0 (paper -5.5)" in md
     for name in ("methods.png", "success_heatmap.png"):
         assert paths[name].stat().st_size > 5000
 

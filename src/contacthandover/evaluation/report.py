@@ -176,6 +176,38 @@ def _cell(row: dict, metric: str) -> str:
     return f"{_pct(row[metric])}{ci}"
 
 
+def _ordering(values: dict[str, float]) -> str:
+    """``"a > b = c"``: keys by decreasing value, ties (within 0.05 pp) joined by "="."""
+    order = sorted(values, key=lambda k: -values[k])
+    text = order[0]
+    for prev, k in zip(order, order[1:], strict=False):
+        text += (" = " if abs(values[prev] - values[k]) < 5e-4 else " > ") + k
+    return text
+
+
+def comparison_lines(rows: list[dict]) -> list[str]:
+    """Markdown lines comparing with the paper: the methods ordered by success here and
+    there, and each method's success gap to ``ours`` (percentage points) here and there."""
+    by = {r["method"]: r for r in rows}
+    shared = [m for m in METHODS if m in by]
+    if len(shared) < 2:
+        return []
+    here = _ordering({m: by[m]["success"] for m in shared})
+    paper = _ordering({m: PAPER[m][2] for m in shared})
+    same = " (same)" if here == paper else ""
+    out = [f"Ordering by success: this run {here}; paper {paper}{same}."]
+    if "ours" in by:
+        gaps = []
+        for m in shared:
+            if m == "ours":
+                continue
+            g_here = 100 * (by[m]["success"] - by["ours"]["success"])
+            g_paper = 100 * (PAPER[m][2] - PAPER["ours"][2])
+            gaps.append(f"{m} {g_here:+.1f} (paper {g_paper:+.1f})")
+        out.append("Success gap to ours, percentage points: " + "; ".join(gaps) + ".")
+    return out
+
+
 def markdown(rows: list[dict], records: list[dict], title: str) -> str:
     """The ``table.md`` text."""
     sources = sorted({r["contact_source"] for r in rows})
@@ -202,6 +234,7 @@ def markdown(rows: list[dict], records: list[dict], title: str) -> str:
             f"| {_cell(row, 'success')} | {_pct(row['paper_success'])} | {row['episodes']} "
             f"| {row['failures']} | {row['contact_source']} |"
         )
+    lines += ["", *comparison_lines(rows)]
     lines += ["", "Methods: " + "; ".join(f"{m}: {METHOD_LABELS[m]}" for m in METHODS), ""]
     lines += [
         "Means are over all episodes of a method (objects x seeds, failed episodes count 0); "
