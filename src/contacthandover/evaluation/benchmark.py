@@ -573,6 +573,9 @@ def run_benchmark(
 ) -> BenchmarkSummary:
     """Run (or resume) every (object, seed, method) episode into ``out_dir``.
 
+    The local executor starts its workers with ``spawn``, so a script calling this must
+    guard its entry point with ``if __name__ == "__main__":`` (as for any spawn pool).
+
     ``retry_errors``: first drop the stored episodes whose failure is an exception
     (``"error: ..."``, e.g. a bug fixed since) so they run again; honest method failures
     (no grasp, dropped object, ...) are kept.
