@@ -1,0 +1,155 @@
+"""``contacthandover grasps``: Contact-GraspNet grasps on a partial point cloud.
+
+The cloud comes from a file (``--cloud PATH.npz`` with a ``points_world`` (N, 3) array, metres,
+z up) or from the simulated robot's head camera (``--object NAME --seed S``). Writes into OUT:
+``grasps.npz`` (the `Grasps` record of all 2,048 predictions, Panda frames, plus the cloud
+used; with --object also ``object_mask`` (N,) and ``contact_on_object`` (2048,)) and
+``grasps.png`` (the top grasps drawn on the cloud; with --object only grasps whose contact
+lies on the object, as the network also fires on bare, sparsely sampled table).
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Annotated
+
+import numpy as np
+import tyro
+
+NAME = "grasps"
+
+log = logging.getLogger(__name__)
+
+Seed = Annotated[str, tyro.conf.arg(metavar="INT")]
+
+
+def load_cloud_npz(path: Path) -> np.ndarray:
+    """The ``points_world`` (N, 3) array of an .npz file; `InputError` naming what is wrong."""
+    from contacthandover.errors import InputError
+
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"--cloud {path}: no such file")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            if "points_world" not in data.files:
+                raise InputError(
+                    f"--cloud {path} has no 'points_world' array (has: {', '.join(data.files)})"
+                )
+            points = np.asarray(data["points_world"], dtype=float)
+    except InputError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - any read failure is a bad input file
+        raise InputError(f"--cloud {path} is not a readable .npz file ({exc})") from None
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise InputError(f"--cloud {path}: points_world must be (N, 3), got {points.shape}")
+    return points
+
+
+def simulated_cloud(
+    object_name: str, seed: int, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
+    """The robot head camera's partial cloud (N, 3) (world, z up) of the table-top with the
+    object, and its (N,) object mask."""
+    from contacthandover.perception.pointcloud import partial_cloud, table_workspace
+    from contacthandover.sim.world import HandoverWorld
+
+    with HandoverWorld(object_name, seed=seed) as world:
+        view = world.head_camera_view(640, 480)
+        workspace = table_workspace(world.T_world_table, world.config.table_size_m)
+        cloud = partial_cloud(view, world.obj.body, rng, workspace)
+    return cloud.points_world, cloud.object_mask
+
+
+def contacts_on_mask(
+    contact_points_world: np.ndarray, points_world: np.ndarray, mask: np.ndarray
+) -> np.ndarray:
+    """(M,) bool: which contacts are (to 1e-6 m) points of the cloud flagged in `mask` (N,).
+    Contact-GraspNet's contacts are input points, so this is the segment filter of the
+    original inference ("filter grasps" by the object's segmentation)."""
+    from scipy.spatial import cKDTree
+
+    dist, index = cKDTree(points_world).query(contact_points_world)
+    return (dist < 1e-6) & np.asarray(mask, bool)[index]
+
+
+def main(
+    out: Path,
+    cloud: Path | None = None,
+    object: str | None = None,
+    seed: Seed = "0",
+    min_score: float = 0.23,
+    top: int = 20,
+    threads: int | None = None,
+) -> int:
+    """Predict 6-DoF grasps with the pretrained Contact-GraspNet; write grasps.npz and
+    grasps.png into OUT.
+
+    Args:
+        out: output folder (created if missing).
+        cloud: .npz file with a `points_world` (N, 3) array (metres, z up).
+        object: instead of --cloud: simulate the table-top with this object and use the robot's
+            head-camera partial cloud.
+        seed: integer seed (object pose, point sampling, network sampling).
+        min_score: grasp confidence threshold S for the candidates counted and drawn.
+        top: how many of the best grasps to draw.
+        threads: torch threads (default: the CPUs this process may use).
+    """
+    from contacthandover.commands.scene import parse_seed
+    from contacthandover.errors import InputError
+    from contacthandover.grasping.contact_graspnet import ContactGraspNet, ContactGraspNetConfig
+    from contacthandover.grasping.grasp_plot import draw_grasps_png
+    from contacthandover.runtime import seed_everything
+
+    if (cloud is None) == (object is None):
+        raise InputError("give exactly one of --cloud PATH.npz or --object NAME")
+    seed_value = parse_seed(seed)
+    rng = seed_everything(seed_value)
+    object_mask = None
+    if cloud is not None:
+        points_world = load_cloud_npz(cloud)
+        source = str(cloud)
+    else:
+        points_world, object_mask = simulated_cloud(object, seed_value, rng)
+        source = f"{object} (seed {seed_value}), head camera"
+    net = ContactGraspNet.from_pretrained(config=ContactGraspNetConfig(num_threads=threads))
+    grasps = net.predict(points_world, rng)
+    extra: dict[str, np.ndarray] = {}
+    shown, label = grasps, source
+    if object_mask is not None:
+        on_object = contacts_on_mask(grasps.contact_points_world, points_world, object_mask)
+        extra = {"object_mask": object_mask, "contact_on_object": on_object}
+        shown, label = grasps.subset(on_object), f"{source}, contacts on the object"
+    good = shown.filter(min_score)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(
+        out / "grasps.npz",
+        **grasps.to_npz_dict(),
+        points_world=points_world,
+        min_score=np.float64(min_score),
+        **extra,
+    )
+    draw_grasps_png(
+        points_world,
+        shown,
+        out / "grasps.png",
+        top_k=top,
+        min_score=min_score,
+        title=label,
+        rng=np.random.default_rng(seed_value),
+    )
+    t = net.last_timings_s
+    log.info(
+        "%d of %d grasps with S >= %.2f%s from %d points of %s in %.2f s; wrote %s",
+        len(good),
+        len(shown),
+        min_score,
+        " (on the object)" if object_mask is not None else "",
+        len(points_world),
+        source,
+        t.get("total", float("nan")),
+        out,
+    )
+    return 0
