@@ -14,6 +14,7 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
+import os
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -43,7 +44,8 @@ class DecompositionConfig:
     density_kg_m3: float = 1000.0
     min_mass_kg: float = 0.05
     max_mass_kg: float = 1.5
-    version: int = 2  # bump to invalidate the cache when these settings change
+    refit_tolerance_m: float = 0.002
+    version: int = 4  # bump to invalidate the cache when these settings change
 
     def key(self) -> str:
         return hashlib.sha256(json.dumps(asdict(self), sort_keys=True).encode()).hexdigest()[:8]
@@ -90,8 +92,14 @@ def _write_hulls_obj(path: Path, hulls: list[np.ndarray], faces: list[np.ndarray
         lines += [f"v {x:.7f} {y:.7f} {z:.7f}" for x, y, z in v]
         lines += [f"f {a + offset} {b + offset} {c + offset}" for a, b, c in f]
         offset += len(v)
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text("\n".join(lines) + "\n")
+    _atomic_write(path, "\n".join(lines) + "\n")
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    """Write via a per-process temporary file and rename, so that concurrent builders of the
+    same cache entry never leave a half-written file."""
+    tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(text)
     tmp.replace(path)
 
 
@@ -103,6 +111,26 @@ def _read_hulls_obj(path: Path) -> list[np.ndarray]:
         elif line.startswith("v "):
             hulls[-1].append([float(x) for x in line.split()[1:4]])
     return [np.asarray(h, float) for h in hulls]
+
+
+def _refit_to(hull_points: np.ndarray, mesh, tol_m: float = 0.002) -> np.ndarray:
+    """Tighten a hull computed on a decimated copy of a watertight `mesh`: keep the hull's
+    own points that are inside the real mesh (or within `tol_m` of it; those on CoACD's cut
+    planes are inside) and add the real mesh's vertices inside the hull, so the hull hugs
+    the real surface instead of the decimation's, which can bulge out by millimetres."""
+    import trimesh
+    from scipy.spatial import ConvexHull, QhullError
+
+    hull_points = np.asarray(hull_points, float)
+    try:
+        eq = ConvexHull(hull_points).equations  # n . x + d <= 0 inside
+    except (QhullError, ValueError):
+        return hull_points
+    vertices = np.asarray(mesh.vertices)
+    inside = np.all(vertices @ eq[:, :3].T + eq[:, 3] <= tol_m, axis=1)
+    depth = trimesh.proximity.signed_distance(mesh, hull_points)  # > 0 inside the mesh
+    points = np.vstack([hull_points[depth >= -tol_m], vertices[inside]])
+    return points if len(points) >= 4 else hull_points
 
 
 def convex_decomposition(
@@ -160,18 +188,20 @@ def convex_decomposition(
         mcts_nodes=config.mcts_nodes,
         seed=0,
     )
-    seconds, cpu_seconds = time.perf_counter() - t0, time.process_time() - c0
+    if work is not mesh and mesh.is_watertight:
+        parts = [(_refit_to(v, mesh, config.refit_tolerance_m), None) for v, _ in parts]
     hulls = []
-    for v, f in parts:
+    for v, _ in parts:
         # CoACD can return slivers (< 4 distinct points, or flat): drop them
         if len(np.unique(np.round(np.asarray(v), 7), axis=0)) < 4:
             continue
         try:
-            hull = trimesh.Trimesh(v, f).convex_hull
+            hull = trimesh.PointCloud(np.asarray(v)).convex_hull
         except Exception:  # noqa: BLE001 - qhull errors on degenerate input
             continue
         if hull.volume > 1e-9:
             hulls.append(hull)
+    seconds, cpu_seconds = time.perf_counter() - t0, time.process_time() - c0
     if not hulls:
         raise AssetError(
             f"convex decomposition of {mesh_path} produced no solid hull; "
@@ -211,7 +241,7 @@ def convex_decomposition(
         "faces_decomposed": len(work.faces),
         "config": asdict(config),
     }
-    meta_path.write_text(json.dumps(meta, indent=1))
+    _atomic_write(meta_path, json.dumps(meta, indent=1))
     log.info(
         "convex decomposition of %s: %d hulls in %.1f s (%.1f s CPU; cached at %s)",
         mesh_path.name,
