@@ -75,3 +75,34 @@ def test_scene_missing_assets(tmp_path, capsys, monkeypatch):
     assert cli_main(["scene", "--object", "mug", "--out", str(tmp_path / "x")]) == 2
     err = capsys.readouterr().err.strip()
     assert "CONTACTHANDOVER_ASSETS" in err and len(err.splitlines()) == 1
+
+
+def _broken_root(tmp_path, real_robots: bool):
+    """An assets folder whose files exist but are junk (optionally with the real robot and
+    figure folders linked in, so that only the object mesh is broken)."""
+    from contacthandover import assets
+
+    real = assets.assets_root()
+    root = tmp_path / "assets"
+    linked = ("fetch", "human") if real_robots else ()
+    for folder in linked:
+        root.mkdir(parents=True, exist_ok=True)
+        (root / folder).symlink_to(real / folder)
+    junk = (*assets.REQUIRED_FILES, "contactdb/meshes/mug/mug.stl", "contactdb/meshes/mug/mug.urdf")
+    for rel in junk:
+        if rel.split("/")[0] in linked:
+            continue
+        (root / rel).parent.mkdir(parents=True, exist_ok=True)
+        (root / rel).write_text("not a real file\n")
+    (root / "contactdb/use_object_names.txt").write_text("mug\n")
+    return root
+
+
+@pytest.mark.parametrize("real_robots, needle", [(False, "fetch_pybullet.urdf"), (True, "mug.stl")])
+def test_scene_unreadable_assets(tmp_path, capsys, monkeypatch, real_robots, needle):
+    root = _broken_root(tmp_path, real_robots)
+    monkeypatch.setenv("CONTACTHANDOVER_ASSETS", str(root))
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    assert cli_main(["scene", "--object", "mug", "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error:") and needle in err and len(err.splitlines()) == 1

@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import os
+import sys
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 
@@ -93,6 +95,8 @@ class HandoverWorld:
         self.asset = assets.resolve_object(object_name) if object_name is not None else None
         fetch_urdf = assets.asset_path("fetch/robots/fetch_pybullet.urdf")
         human_urdf = assets.asset_path("human/human.urdf")
+        if gui and sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
+            raise InputError("--gui needs a display (DISPLAY is not set); drop --gui")
         self.client = pb.connect(pb.GUI if gui else pb.DIRECT)
         if self.client < 0:
             raise InputError("could not start a PyBullet client (GUI needs a display; drop --gui)")
