@@ -33,7 +33,7 @@ from scipy import ndimage
 from contacthandover.contacts.voxelize import VoxelizedMesh
 from contacthandover.errors import AssetError, InputError, UnknownObjectError
 
-GENERATOR_VERSION = "synthetic-v1"
+GENERATOR_VERSION = "synthetic-v2"
 
 # Adult hand figures (metres): hand length wrist crease -> middle fingertip, palm breadth at
 # the knuckles, (mean, s.d.) for men and women (rounded anthropometric survey values).
@@ -256,7 +256,8 @@ def hand_contact(
     pitch = geo.vox.frame.voxel_size_m
     axis = mode.axis
     centre = mode.p0 + rng.random() * (mode.p1 - mode.p0)
-    centre = centre + rng.normal(scale=mode.jitter_m, size=3)
+    jitter = rng.normal(scale=mode.jitter_m, size=3)
+    centre = centre + jitter - 0.5 * axis * (jitter @ axis)
     if mode.approach is None:
         palm = _perpendicular(axis, rng)
     else:
@@ -312,17 +313,19 @@ def _reachable(
     v = geo.centres[sel]
     n_samples = 24
     if mode.kind == "wrap":
-        # From the axis point out to the voxel: solid first (the held part), then at most gap_m
-        # of empty space (fingers between parts), never solid again before the voxel.
+        # From the axis point out to the voxel: at most one stretch of solid (the held part,
+        # which the hand wraps even when the drawn centre falls just outside it) and at most
+        # gap_m of empty space (fingers between parts); a second solid stretch means the
+        # voxel is hidden behind another part (e.g. the inside of a mug behind its wall).
         q = centre + s[sel, None] * axis
         length = np.linalg.norm(v - q, axis=1)
         stop = np.clip(1.0 - 1.2 * pitch / np.maximum(length, 1e-9), 0.0, 1.0)
         t = np.linspace(0.0, 1.0, n_samples)[None, :] * stop[:, None]
         pts = q[:, None, :] + t[..., None] * (v - q)[:, None, :]
         occ = _solid_at(geo, pts)
-        monotone = np.all(occ[:, 1:] <= occ[:, :-1], axis=1)
+        solid_runs = occ[:, 0].astype(int) + (occ[:, 1:] & ~occ[:, :-1]).sum(axis=1)
         empty_len = (~occ).sum(axis=1) / n_samples * stop * length
-        ok = monotone & (empty_len <= mode.gap_m + pitch)
+        ok = (solid_runs <= 1) & (empty_len <= mode.gap_m + pitch)
     else:
         # The outermost surface: nothing solid radially outwards within 3 cm.
         out_dir = radial[sel] / np.maximum(r[sel, None], 1e-9)

@@ -149,7 +149,7 @@ mug:
   pick: one
   modes:
     - {name: handle, kind: wrap, p0: [0.067, 0, -0.01], p1: [0.067, 0, 0.015], approach: [1, 0, 0],
-       spread_deg: 25, reach_m: 0.036, wrap_deg: 180, gap_m: 0.026, grip: power, weight: 0.85,
+       spread_deg: 25, reach_m: 0.045, wrap_deg: 180, gap_m: 0.032, grip: power, weight: 0.85,
        why: "drinking: fingers through the handle, some touch the body beside it"}
     - {name: body, kind: body, p0: [-0.005, 0, -0.01], p1: [-0.005, 0, 0.015], approach: [-1, 0, 0],
        spread_deg: 50, reach_m: 0.06, wrap_deg: 110, grip: power, band_scale: 0.7, weight: 0.15,
@@ -209,7 +209,7 @@ utah_teapot:
   p_both: 0.35
   modes:
     - {name: handle, kind: wrap, p0: [-0.1, 0, 0.005], p1: [-0.098, 0, 0.025], approach: [-1, 0, 0],
-       spread_deg: 25, reach_m: 0.032, wrap_deg: 180, gap_m: 0.025, grip: power, weight: 0.9,
+       spread_deg: 25, reach_m: 0.045, wrap_deg: 180, gap_m: 0.035, grip: power, weight: 0.9,
        why: "pouring: fingers through the handle"}
     - {name: lid_knob, kind: body, p0: [0, 0, 0.05], p1: [0, 0, 0.055], approach: [0, 0, 1],
        spread_deg: 5, reach_m: 0.03, wrap_deg: 80, grip: pinch, weight: 0.1, axis: [1, 0, 0],
