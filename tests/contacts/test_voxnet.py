@@ -280,6 +280,8 @@ def test_resume_gives_the_same_weights_and_writes_card(tmp_path):
     for key in ("data_version", "contact_source", "wall_time_s", "seed", "metrics"):
         assert key in card
     assert (tmp_path / "a_loss.png").stat().st_size > 1000
+    model = ContactModel.from_checkpoint(tmp_path / "a.pt")  # weights_only load of the card
+    assert model.card["seed"] == 1 and 0.3 <= model.threshold <= 0.95
     assert (tmp_path / "a.md").is_file()
     # a state made with other settings is refused
     other = T.TrainConfig(**{**cfg.__dict__, "lr": 0.5})
@@ -321,6 +323,9 @@ def test_checkpoint_round_trip_and_bad_checkpoints(tmp_path):
     torch.save(dict(payload, state_dict=sd), tmp_path / "keys.pt")
     with pytest.raises(CheckpointError, match="does not match"):
         load_checkpoint(tmp_path / "keys.pt")
+    torch.save(dict(payload, card={"x": np.float64(1.0)}), tmp_path / "numpy.pt")
+    with pytest.raises(CheckpointError, match="weights_only"):
+        load_checkpoint(tmp_path / "numpy.pt")
     torch.save({"weights": 1}, tmp_path / "notours.pt")
     with pytest.raises(CheckpointError, match="not a contact-model"):
         load_checkpoint(tmp_path / "notours.pt")

@@ -175,14 +175,25 @@ def save_checkpoint(path: Path, model: VoxNet, card: dict | None = None) -> None
     """Weights + architecture description (+ the model card) in one torch file."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    import json
+
     payload = {
         "arch": {"name": ARCH_NAME, "version": ARCH_VERSION, "widths": list(model.widths)},
         "state_dict": {k: v.detach().clone() for k, v in model.state_dict().items()},
-        "card": card or {},
+        # plain JSON types only, so that torch.load(weights_only=True) accepts the file
+        "card": json.loads(json.dumps(card or {}, default=_json_default)),
     }
     tmp = path.with_name(path.name + ".tmp")
     torch.save(payload, tmp)
     tmp.replace(path)
+
+
+def _json_default(obj: Any) -> Any:
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    return str(obj)
 
 
 def load_checkpoint(path: Path) -> tuple[VoxNet, dict]:
@@ -194,8 +205,15 @@ def load_checkpoint(path: Path) -> tuple[VoxNet, dict]:
             f"contact-model checkpoint missing: {path}; train one with "
             "`contacthandover train-contacts` or reinstall the package"
         )
+    import pickle
+
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as exc:
+        raise CheckpointError(
+            f"contact-model checkpoint {path} holds objects other than tensors and plain "
+            "values (refused by torch.load(weights_only=True)); retrain or reinstall"
+        ) from exc
     except Exception as exc:  # noqa: BLE001 - pickle/zip errors come in many types
         msg = str(exc).splitlines()[0][:120] if str(exc) else type(exc).__name__
         raise CheckpointError(
