@@ -1,0 +1,324 @@
+"""Delivery motion with the object in hand: drive the base to the receiver, move the arm, settle.
+
+What is physical and what is not (read this before trusting a number):
+
+* **Base motion is kinematic.** The Fetch base is fixed in PyBullet (`Fetch` docstring) and is
+  moved by `Fetch.drive_base_to`: a turn-drive-turn path of small resets (5 cm, 0.1 rad).
+  Resetting the base teleports the gripper, which would leave the object behind, so after
+  each base reset the object is teleported with the gripper, keeping its pose relative to
+  ``gripper_link`` *as it was just before that reset*, and then ``steps_per_base_waypoint``
+  physics steps run with the fingers squeezing. Any slip during those steps persists (the
+  relative pose is re-read before every reset), so a weak grasp still loosens or drops; what
+  is not modelled is the inertia of the base's acceleration. No constraint is created.
+* **Arm motion is physical.** The final motion (`move_gripper_to`) solves IK from the delivery
+  base pose and drives the torso + arm joints along a joint-space straight line under position
+  control (high force), fingers closed with force, then settles for ``settle_steps``. The
+  object's pose at the handover (``T_world_obj``) is read from the simulation afterwards.
+* `ik_reachable` / `reachability_checker`: pure-state IK (no physics) from the delivery base
+  pose, robot state restored afterwards; the checker caches answers by pose.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from contacthandover.errors import InputError
+from contacthandover.sim._pb import set_T_world_base
+from contacthandover.sim.fetch import IK_JOINTS, IkConfig, IkResult
+from contacthandover.sim.grasp_execution import (
+    GraspExecutionConfig,
+    command_arm,
+    object_grip_state,
+)
+from contacthandover.transforms import angle_between_rotations, invert, make_T, rot_z
+
+DEFAULT_IK = IkConfig()
+
+
+@dataclass(frozen=True)
+class MotionConfig:
+    """Delivery motion settings (metres, radians, newtons, physics steps)."""
+
+    distance_to_human_m: float = 1.2  # robot base origin to the receiver's base, horizontal
+    base_step_m: float = 0.05
+    base_step_rad: float = 0.1
+    steps_per_base_waypoint: int = 3
+    joint_step_rad: float = 0.02  # joint-space waypoint spacing of the arm motion
+    steps_per_arm_waypoint: int = 2
+    settle_steps: int = 120
+    grip_force_n: float = 100.0
+    arm_force_n: float = 1000.0
+    reach_tol_m: float = 0.02  # realised vs target gripper pose, after settling
+    reach_tol_rad: float = float(np.deg2rad(5.0))
+    held_max_distance_m: float = 0.15  # object's centre within this of gripper_link
+    ik: IkConfig = field(default_factory=IkConfig)
+    grip: GraspExecutionConfig = field(default_factory=GraspExecutionConfig)
+
+
+@dataclass(frozen=True)
+class BaseMotion:
+    """Result of `drive_to_delivery`: base pose reached (4x4), whether the object is still in
+    hand, waypoints driven, waypoints at which robot or object touched the table, seconds."""
+
+    T_world_base: np.ndarray
+    object_held: bool
+    waypoints: int
+    table_contacts: int
+    seconds: float
+    reason: str = ""
+
+    def to_json(self) -> dict:
+        return {
+            "T_world_base": self.T_world_base.tolist(),
+            "object_held": self.object_held,
+            "waypoints": self.waypoints,
+            "table_contacts": self.table_contacts,
+            "seconds": self.seconds,
+            "reason": self.reason,
+        }
+
+
+@dataclass(frozen=True)
+class Delivery:
+    """The state after the arm motion: realised ``T_world_gripper`` and ``T_world_obj`` (4x4,
+    read from the simulation after settling), the target, the IK answer, the realised pose
+    error, whether the object is still held and the target reached; ``failure`` None or why."""
+
+    T_world_gripper: np.ndarray
+    T_world_obj: np.ndarray
+    T_world_gripper_target: np.ndarray | None
+    ik: IkResult | None
+    position_error_m: float
+    angle_error_rad: float
+    object_held: bool
+    reached: bool
+    failure: str | None
+    timings_s: dict
+
+    def to_json(self) -> dict:
+        ik = None
+        if self.ik is not None:
+            ik = {
+                "success": self.ik.success,
+                "position_error_m": self.ik.position_error_m,
+                "angle_error_rad": self.ik.angle_error_rad,
+                "joint_positions": self.ik.joint_positions.tolist(),
+            }
+        tgt = self.T_world_gripper_target
+        return {
+            "T_world_gripper": self.T_world_gripper.tolist(),
+            "T_world_obj": self.T_world_obj.tolist(),
+            "T_world_gripper_target": None if tgt is None else tgt.tolist(),
+            "ik": ik,
+            "position_error_m": self.position_error_m,
+            "angle_error_rad": self.angle_error_rad,
+            "object_held": self.object_held,
+            "reached": self.reached,
+            "failure": self.failure,
+            "timings_s": dict(self.timings_s),
+        }
+
+
+# ----------------------------------------------------------------------------- base
+def delivery_base_pose(world, distance_m: float | None = None) -> np.ndarray:
+    """4x4 ``T_world_base`` of the robot `distance_m` (default 1.2 m) in front of the receiver
+    along their forward direction, facing them (base +x towards the person), on the floor."""
+    d = MotionConfig().distance_to_human_m if distance_m is None else float(distance_m)
+    human = world.human_model()
+    fwd = np.asarray(human.forward_world, float).copy()
+    fwd[2] = 0.0
+    fwd /= np.linalg.norm(fwd)
+    xy = human.T_world_base[:2, 3] + d * fwd[:2]
+    yaw = float(np.arctan2(-fwd[1], -fwd[0]))
+    return make_T(rot_z(yaw), [xy[0], xy[1], 0.0])
+
+
+def _xy_yaw(T: np.ndarray) -> tuple[float, float, float]:
+    return float(T[0, 3]), float(T[1, 3]), float(np.arctan2(T[1, 0], T[0, 0]))
+
+
+def object_held(world, config: MotionConfig = MotionConfig()) -> tuple[bool, str]:
+    """Whether the object is between the fingers and near ``gripper_link`` (current state)."""
+    _, between, why = object_grip_state(world, config.grip)
+    centre = world.object_centre_world()
+    dist = float(np.linalg.norm(centre - world.fetch.T_world_gripper()[:3, 3]))
+    near = dist < config.held_max_distance_m
+    reasons = []
+    if not between:
+        reasons.append(why.split("; ")[-1])
+    if not near:
+        reasons.append(f"object centre {dist:.2f} m from the gripper")
+    return bool(between and near), "; ".join(reasons)
+
+
+def drive_to_delivery(
+    world, T_world_base_target: np.ndarray | None = None, config: MotionConfig = MotionConfig()
+) -> BaseMotion:
+    """Turn, drive and turn the base to `T_world_base_target` (default `delivery_base_pose`)
+    carrying the grasped object (see the module docstring for what is simulated)."""
+    t0 = time.perf_counter()
+    fetch, obj = world.fetch, world._require_object()
+    T_target = (
+        delivery_base_pose(world, config.distance_to_human_m)
+        if T_world_base_target is None
+        else np.asarray(T_world_base_target, float)
+    )
+    command_arm(fetch, fetch.joint_positions(IK_JOINTS), config.arm_force_n)
+    fetch.command_gripper(0.0, config.grip_force_n)
+    T_link_mesh_inv = invert(obj.T_link_mesh)
+    state = {"T_gripper_obj": invert(fetch.T_world_gripper()) @ world.T_world_obj()}
+    counts = {"waypoints": 0, "table": 0}
+
+    def carry() -> None:
+        T_world_obj = fetch.T_world_gripper() @ state["T_gripper_obj"]
+        set_T_world_base(obj.body, T_world_obj @ T_link_mesh_inv, world.client)
+        world.step(config.steps_per_base_waypoint)
+        state["T_gripper_obj"] = invert(fetch.T_world_gripper()) @ world.T_world_obj()
+        counts["waypoints"] += 1
+        if fetch.in_collision(world.table) or _touching(world, obj.body, world.table):
+            counts["table"] += 1
+
+    fetch.drive_base_to(*_xy_yaw(T_target), config.base_step_m, config.base_step_rad, carry)
+    world.step(config.settle_steps)
+    held, why = object_held(world, config)
+    return BaseMotion(
+        fetch.T_world_base(),
+        held,
+        counts["waypoints"],
+        counts["table"],
+        time.perf_counter() - t0,
+        why,
+    )
+
+
+def _touching(world, body_a: int, body_b: int) -> bool:
+    import pybullet as pb
+
+    return bool(pb.getClosestPoints(body_a, body_b, 0.0, physicsClientId=world.client))
+
+
+# ----------------------------------------------------------------------------- reachability
+def ik_reachable(
+    world,
+    T_world_gripper: np.ndarray,
+    T_world_base: np.ndarray,
+    config: IkConfig = DEFAULT_IK,
+    q_start: np.ndarray | None = None,
+    seed: int = 0,
+) -> IkResult:
+    """IK for ``gripper_link`` at `T_world_gripper` (4x4, world) with the base at
+    `T_world_base` (4x4), pure state (no physics), from `q_start` (default: the current
+    torso + arm joints) with restarts seeded by `seed`; the robot's state is restored."""
+    T = np.asarray(T_world_gripper, float)
+    if T.shape != (4, 4) or not np.isfinite(T).all():
+        raise InputError(f"T_world_gripper must be a finite 4x4 pose, got shape {T.shape}")
+    fetch = world.fetch
+    saved = fetch.save()
+    try:
+        fetch.set_T_world_base(np.asarray(T_world_base, float))
+        return fetch.solve_ik(T, np.random.default_rng(seed), config, q_start=q_start)
+    finally:
+        fetch.restore(saved)
+
+
+def reachability_checker(
+    world, T_world_base: np.ndarray, config: IkConfig = DEFAULT_IK
+) -> Callable[[np.ndarray], IkResult]:
+    """``reachable(T_world_gripper) -> IkResult`` from the delivery base pose, IK started from
+    the arm configuration at the time of this call (so answers do not depend on call order),
+    cached by the pose rounded to 1e-6."""
+    q0 = world.fetch.joint_positions(IK_JOINTS)
+    cache: dict[bytes, IkResult] = {}
+
+    def reachable(T_world_gripper: np.ndarray) -> IkResult:
+        key = np.round(np.asarray(T_world_gripper, float), 6).tobytes()
+        if key not in cache:
+            cache[key] = ik_reachable(world, T_world_gripper, T_world_base, config, q_start=q0)
+        return cache[key]
+
+    reachable.cache = cache  # type: ignore[attr-defined]
+    return reachable
+
+
+# ----------------------------------------------------------------------------- arm
+def _settled_delivery(world, target, ik, t_start, timings, config, failure=None) -> Delivery:
+    fetch = world.fetch
+    T_g, T_o = fetch.T_world_gripper(), world.T_world_obj()
+    held, why = object_held(world, config)
+    if target is not None:
+        e_pos = float(np.linalg.norm(T_g[:3, 3] - target[:3, 3]))
+        e_ang = angle_between_rotations(T_g[:3, :3], target[:3, :3])
+    else:
+        e_pos = e_ang = 0.0
+    reached = bool(failure is None and e_pos < config.reach_tol_m and e_ang < config.reach_tol_rad)
+    if failure is None and not reached:
+        failure = f"realised pose {e_pos * 100:.1f} cm, {np.rad2deg(e_ang):.1f} deg off the target"
+    if failure is None and not held:
+        failure = f"object not held: {why}"
+    timings["total"] = time.perf_counter() - t_start
+    return Delivery(T_g, T_o, target, ik, e_pos, e_ang, held, reached, failure, timings)
+
+
+def move_gripper_to(
+    world,
+    T_world_gripper: np.ndarray,
+    config: MotionConfig = MotionConfig(),
+    rng: np.random.Generator | None = None,
+) -> Delivery:
+    """Move ``gripper_link`` to `T_world_gripper` (4x4, world) from the current base pose,
+    holding the object (physics on), and settle. An unreachable target is a recorded failure
+    (``reached=False``, the arm not moved), never an exception."""
+    t0 = time.perf_counter()
+    fetch = world.fetch
+    target = np.asarray(T_world_gripper, float)
+    if target.shape != (4, 4) or not np.isfinite(target).all():
+        raise InputError(f"T_world_gripper must be a finite 4x4 pose, got shape {target.shape}")
+    rng = rng if rng is not None else np.random.default_rng(0)
+    timings: dict[str, float] = {}
+    q0 = fetch.joint_positions(IK_JOINTS)
+    ik = fetch.solve_ik(target, rng, config.ik, q_start=q0)
+    timings["ik"] = time.perf_counter() - t0
+    if not ik.success:
+        command_arm(fetch, q0, config.arm_force_n)
+        world.step(config.settle_steps)
+        why = (
+            f"handover pose unreachable (IK error {ik.position_error_m * 100:.1f} cm, "
+            f"{np.rad2deg(ik.angle_error_rad):.0f} deg)"
+        )
+        return _settled_delivery(world, target, ik, t0, timings, config, failure=why)
+    t1 = time.perf_counter()
+    q1 = ik.joint_positions
+    n = max(1, int(np.ceil(np.max(np.abs(q1 - q0)) / config.joint_step_rad)))
+    for k in range(1, n + 1):
+        command_arm(fetch, q0 + (q1 - q0) * k / n, config.arm_force_n)
+        fetch.command_gripper(0.0, config.grip_force_n)
+        world.step(config.steps_per_arm_waypoint)
+    world.step(config.settle_steps)
+    timings["physics"] = time.perf_counter() - t1
+    return _settled_delivery(world, target, ik, t0, timings, config)
+
+
+def keep_post_grasp_pose(
+    world, T_world_base: np.ndarray | None = None, config: MotionConfig = MotionConfig()
+) -> Delivery:
+    """Ablation A4: the arm keeps its post-grasp joint configuration (so the end effector keeps
+    its pose relative to the base); drives to `T_world_base` first when given and the base is
+    not there yet; then settles and reports like `move_gripper_to` (no target)."""
+    t0 = time.perf_counter()
+    fetch = world.fetch
+    timings: dict[str, float] = {}
+    if T_world_base is not None:
+        T = np.asarray(T_world_base, float)
+        if np.linalg.norm(fetch.T_world_base()[:3, 3] - T[:3, 3]) > 1e-4 or (
+            angle_between_rotations(fetch.T_world_base()[:3, :3], T[:3, :3]) > 1e-4
+        ):
+            moved = drive_to_delivery(world, T, config)
+            timings["base"] = moved.seconds
+    command_arm(fetch, fetch.joint_positions(IK_JOINTS), config.arm_force_n)
+    fetch.command_gripper(0.0, config.grip_force_n)
+    world.step(config.settle_steps)
+    return _settled_delivery(world, None, None, t0, timings, config)
