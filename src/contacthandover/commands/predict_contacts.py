@@ -1,0 +1,190 @@
+"""``contacthandover predict-contacts``: perceive an object and predict where people touch it
+to use it."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Literal
+
+from contacthandover.commands.scene import Seed, parse_seed
+
+NAME = "predict-contacts"
+
+
+def main(
+    object: str,
+    out: Path,
+    seed: Seed = "0",
+    model: Literal["all", "heldout"] = "all",
+    checkpoint: Path | None = None,
+) -> int:
+    """Build the world, fuse the 16 views into the object's grid, run the contact model, and
+    write into OUT: scene.json (with a "contacts" entry), contacts.npz (``prob`` (64,64,64)
+    contact probability, ``T_world_grid``, ``voxel_size_m``, ``points_world`` (N,3) surface
+    points, ``normals_world``, ``prob_points`` (N,), ``is_contact``, ``threshold``) and
+    contacts.png (the object coloured by predicted contact probability next to the
+    ground-truth contact frequency across participants, when the object has maps).
+
+    Args:
+        object: object name: a ContactDB `use` object (mug, wine_glass, ...) or ycb:<name>.
+        out: output folder (created if missing).
+        seed: integer seed of the object's pose on the table.
+        model: shipped model: "all" (trained on every object) or "heldout" (without mug,
+            pan and wine_glass).
+        checkpoint: a .pt file from train-contacts to use instead of the shipped model.
+    """
+    import json
+    import logging
+
+    import numpy as np
+
+    from contacthandover.contacts.evaluate import transfer_to_truth
+    from contacthandover.contacts.train import surface_metrics
+    from contacthandover.contacts.voxnet import ContactModel
+    from contacthandover.errors import ContactHandoverError
+    from contacthandover.perception.capture import capture_views
+    from contacthandover.perception.tsdf import fuse_object
+    from contacthandover.runtime import seed_everything
+    from contacthandover.sim.scene import scene_record, write_scene_json
+    from contacthandover.sim.world import HandoverWorld
+
+    log = logging.getLogger(__name__)
+    seed_value = parse_seed(seed)
+    seed_everything(seed_value)
+    out = Path(out)
+    net = (
+        ContactModel.from_checkpoint(checkpoint)
+        if checkpoint is not None
+        else ContactModel.from_pretrained(model)
+    )
+    with HandoverWorld(object, seed=seed_value) as world:
+        capture = capture_views(world)
+        grid = fuse_object(capture.views, capture.object_id)
+        record = scene_record(world, capture=[v.camera for v in capture.views])
+        T_world_obj = world.T_world_obj()
+        name = world.asset.name if world.asset is not None else object
+    prob = net.predict(grid)
+    sc = net.surface_contacts(grid, prob)
+
+    truth, truth_note = None, ""
+    try:
+        from contacthandover.contacts.maps import load_object_maps
+        from contacthandover.contacts.train import example_from_maps
+
+        truth = example_from_maps(load_object_maps(name))
+    except ContactHandoverError as exc:
+        truth_note = str(exc)
+        log.info("no ground-truth maps for %s: %s", name, exc)
+
+    info = {
+        "model": str(checkpoint) if checkpoint is not None else model,
+        "model_data_version": net.card.get("data_version"),
+        "threshold": sc.threshold,
+        "surface_points": len(sc.points_world),
+        "contact_points": int(sc.is_contact.sum()),
+        "predicted_contact_share": float(sc.is_contact.mean()) if len(sc.is_contact) else 0.0,
+        "ground_truth": None,
+    }
+    if truth is not None:
+        p_truth, dist = transfer_to_truth(prob, grid, truth, T_world_obj)
+        m = surface_metrics(p_truth >= sc.threshold, truth.labels)
+        info["ground_truth"] = {
+            "contact_source": truth.contact_source,
+            "participants": len(truth.participants),
+            "match_dist_vox": dist,
+            **m,
+        }
+    else:
+        info["ground_truth_note"] = truth_note
+    record["contacts"] = info
+    out.mkdir(parents=True, exist_ok=True)
+    write_scene_json(record, out / "scene.json")
+    np.savez_compressed(
+        out / "contacts.npz",
+        prob=prob.astype(np.float32),
+        T_world_grid=grid.T_world_grid,
+        voxel_size_m=np.float64(grid.voxel_size_m),
+        points_world=sc.points_world,
+        normals_world=sc.normals_world,
+        prob_points=sc.prob_points,
+        is_contact=sc.is_contact,
+        threshold=np.float64(sc.threshold),
+        contact_source=truth.contact_source if truth is not None else "none",
+    )
+    contacts_figure(
+        sc.points_world,
+        sc.prob_points,
+        truth,
+        T_world_obj,
+        out / "contacts.png",
+        title=f"{name} (seed {seed_value}), model {info['model']}",
+    )
+    print(
+        json.dumps(
+            {
+                "out": str(out),
+                **{k: v for k, v in info.items() if k != "ground_truth"},
+                "ground_truth": info["ground_truth"],
+            }
+        )
+    )
+    return 0
+
+
+def contacts_figure(points_world, prob_points, truth, T_world_obj, path: Path, title: str):
+    """PNG: predicted contact probability on the fused surface points (top row) and the
+    ground-truth contact frequency across participants on the map's surface voxels (bottom
+    row, when ``truth`` is given), each from two sides; world frame, cm."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    rows = [("predicted contact probability", points_world, prob_points)]
+    if truth is not None:
+        lab = truth.labels
+        obs = (lab != 2).sum(0)
+        freq = np.where(obs > 0, (lab == 1).sum(0) / np.maximum(obs, 1), np.nan)
+        pts = truth.frame.reframed(T_world_obj).indices_to_points(truth.surface_ijk)
+        rows.append(
+            (
+                f"ground truth: contact frequency ({truth.contact_source}, "
+                f"{len(truth.participants)} maps)",
+                pts,
+                freq,
+            )
+        )
+    centre = 0.5 * (points_world.min(0) + points_world.max(0))
+    half = 0.5 * float(np.max(points_world.max(0) - points_world.min(0))) * 100 + 0.5
+    fig = plt.figure(figsize=(9, 4.2 * len(rows)), dpi=90)
+    for r, (label, pts, val) in enumerate(rows):
+        p = (pts - centre) * 100
+        for c, azim in enumerate((-60, 120)):
+            ax = fig.add_subplot(len(rows), 2, 2 * r + c + 1, projection="3d")
+            sc = ax.scatter(
+                p[:, 0],
+                p[:, 1],
+                p[:, 2],
+                c=val,
+                cmap="inferno",
+                vmin=0,
+                vmax=1,
+                s=4,
+                depthshade=False,
+            )
+            ax.view_init(elev=30, azim=azim)
+            for setter in (ax.set_xlim, ax.set_ylim, ax.set_zlim):
+                setter(-half, half)
+            ax.set_box_aspect((1, 1, 1))
+            ax.set_xlabel("x cm")
+            ax.set_ylabel("y cm")
+            ax.set_zlabel("z cm")
+            ax.set_title(f"{label}, azimuth {azim} deg", fontsize=9)
+        fig.colorbar(sc, ax=fig.axes[-2:], shrink=0.6)
+    if truth is None:
+        fig.text(0.5, 0.02, "no ground-truth maps for this object", ha="center")
+    fig.suptitle(title)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
