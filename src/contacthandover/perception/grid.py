@@ -105,33 +105,29 @@ def surface_chamfer_voxels(solid_a: np.ndarray, solid_b: np.ndarray) -> float:
 
 
 def mesh_solid_in_grid(
-    vertices_world: np.ndarray, faces: np.ndarray, frame: GridFrame, fill: bool = True,
-    samples_per_voxel_area: float = 40.0,
+    vertices_world: np.ndarray, faces: np.ndarray, frame: GridFrame
 ) -> np.ndarray:
-    """Ground-truth solid voxelization of a world-frame triangle mesh in `frame`'s grid.
-
-    A voxel is solid when the mesh surface passes through it (dense surface samples, about
-    `samples_per_voxel_area` per voxel face area, plus the vertices) or when it lies inside:
-    for a watertight mesh, its centre is inside the mesh (ray parity); otherwise it is enclosed
-    by surface voxels (6-connected hole filling). This is the conservative "binvox" convention
-    of ContactDB's solid grids. Returns (R, R, R) bool.
-    """
+    """Ground-truth solid voxelization of a world-frame triangle mesh in `frame`'s grid, by
+    the training grids' convention (`contacthandover.contacts.voxelize`): a voxel is solid when
+    the generalized winding number of its centre exceeds 0.5 or the surface passes through it
+    (surface samples at most half a voxel apart). Returns (R, R, R) bool."""
     import trimesh
-    from scipy import ndimage
+
+    from contacthandover.contacts.voxelize import (
+        WINDING_THRESHOLD,
+        check_mesh,
+        surface_samples,
+        winding_numbers,
+    )
 
     r = frame.resolution
-    mesh = trimesh.Trimesh(np.asarray(vertices_world, float), np.asarray(faces), process=False)
-    count = int(np.ceil(mesh.area / frame.voxel_size_m**2 * samples_per_voxel_area)) + 1000
-    points = trimesh.sample.sample_surface(mesh, count, seed=np.random.default_rng(0))[0]
-    points = np.concatenate([points, mesh.vertices])
-    ijk = frame.points_to_indices(points)
+    mesh = check_mesh(trimesh.Trimesh(np.asarray(vertices_world, float), np.asarray(faces),
+                                      process=False))
+    wn = winding_numbers(mesh, frame.centres().reshape(-1, 3), max_edge_m=2 * frame.voxel_size_m)
+    solid = (wn > WINDING_THRESHOLD).reshape(r, r, r)
+    ijk = frame.points_to_indices(surface_samples(mesh, 0.5 * frame.voxel_size_m))
     ijk = ijk[frame.inside(ijk)]
-    solid = np.zeros((r, r, r), bool)
     solid[ijk[:, 0], ijk[:, 1], ijk[:, 2]] = True
-    if fill:
-        solid = ndimage.binary_fill_holes(solid)
-        if mesh.is_watertight:
-            solid |= mesh_centres_inside(mesh.vertices, mesh.faces, frame)
     return solid
 
 

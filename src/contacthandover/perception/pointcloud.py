@@ -16,7 +16,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy import ndimage
 
 from contacthandover.camera_model import PinholeCamera, RGBDView
 from contacthandover.errors import InputError
@@ -134,11 +133,22 @@ def depth_normals_camera(camera: PinholeCamera, depth_m: np.ndarray, ratio: floa
     ok = valid & ok_u & ok_v
     n = np.where(ok[..., None], n / np.maximum(np.linalg.norm(n, axis=-1, keepdims=True),
                                                1e-12), 0.0)
-    n = np.stack([ndimage.uniform_filter(n[..., i], size=3, mode="constant") for i in range(3)],
-                 axis=-1)
-    norm = np.linalg.norm(n, axis=-1)
+    # Average over the 3x3 neighbours on the same surface (depth within the ratio).
+    z = np.where(valid, P[..., 2], np.nan)
+    H, W = z.shape
+    zp = np.pad(z, 1, constant_values=np.nan)
+    npad = np.pad(n, ((1, 1), (1, 1), (0, 0)))
+    okp = np.pad(ok, 1)
+    acc = np.zeros_like(n)
+    for dv in range(3):
+        for du in range(3):
+            zn = zp[dv : dv + H, du : du + W]
+            with np.errstate(invalid="ignore"):
+                same = okp[dv : dv + H, du : du + W] & (np.abs(zn - z) <= ratio * z)
+            acc += np.where(same[..., None], npad[dv : dv + H, du : du + W], 0.0)
+    norm = np.linalg.norm(acc, axis=-1)
     ok &= norm > 1e-6
-    n = n / np.maximum(norm, 1e-12)[..., None]
+    n = acc / np.maximum(norm, 1e-12)[..., None]
     with np.errstate(invalid="ignore"):
         facing_away = np.sum(n * np.nan_to_num(P), axis=-1) > 0
     n[facing_away] *= -1.0
