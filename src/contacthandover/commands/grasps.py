@@ -94,7 +94,7 @@ def main(
         seed: integer seed (object pose, point sampling, network sampling).
         min_score: grasp confidence threshold S for the candidates counted and drawn.
         top: how many of the best grasps to draw.
-        threads: torch threads (default: the CPUs this process may use).
+        threads: torch threads (default: torch's setting, at most the CPUs this process may use).
     """
     from contacthandover.commands.scene import parse_seed
     from contacthandover.errors import InputError

@@ -47,7 +47,8 @@ class ContactGraspNetConfig:
 
     num_points: points fed to the network (subsampled or padded by resampling to this).
     min_points: fewer valid points than this is an InputError.
-    num_threads: torch threads during `predict`; None = the CPUs this process may use.
+    num_threads: torch threads during `predict`; None = torch's current setting, capped at the
+        CPUs this process may use (so a worker pool that set 1 thread per process is obeyed).
     """
 
     num_points: int = 20000
@@ -523,7 +524,8 @@ class ContactGraspNet:
         t0 = time.perf_counter()
         pts, mean = self.prepare_cloud(points_world, rng)
         x = torch.from_numpy((pts - mean).astype(np.float32))
-        with _torch_threads(cfg.num_threads or available_cpus()), torch.inference_mode():
+        threads = cfg.num_threads or min(torch.get_num_threads(), available_cpus())
+        with _torch_threads(threads), torch.inference_mode():
             raw = self.module(x, rng)
         w = raw.width_signed_m.double().numpy()
         w_pose = np.clip(w, -cfg.max_width_m, cfg.max_width_m)

@@ -79,54 +79,66 @@ def radius_neighbours(
     within a row and padded with -1, and ``count`` (M,) int64.
 
     Speed: a centre that already has `max_neighbours` hits among the first P source points has
-    its answer, so the search runs on growing index prefixes (P = `first_prefix`, x4, ..., N;
-    straight to N when few centres would fill up), each time only for the centres not yet full.
-    Each pass is a sorted-grid search (numpy): cell size `radius`, 9 contiguous runs of 3 cells.
+    its answer, so the search runs on index prefixes: all centres on the first `first_prefix`
+    points, then each unfinished centre on the prefix (x2 steps up to N) its first hit rate
+    says should fill it, and on N if that was not enough. Each pass is a sorted-grid search
+    (numpy): cell size `radius`, 9 contiguous runs of 3 cells per centre.
     """
     src = np.ascontiguousarray(source.detach().cpu().numpy())
     ctr = np.ascontiguousarray(centres.detach().cpu().numpy())
     n, m, k = src.shape[0], ctr.shape[0], max_neighbours
     index = np.full((m, k), -1, dtype=np.int64)
     count = np.zeros(m, dtype=np.int64)
-    todo = np.arange(m)
+    # pass 1 on a short prefix; then each unfinished centre goes to the shortest later prefix
+    # (x2 steps up to N) at which its pass-1 hit rate predicts max_neighbours hits with margin
     prefix = min(n, max(int(first_prefix), 1))
-    while todo.size:
-        idx_p, cnt_p = _radius_grid(src[:prefix], ctr[todo], radius, k)
-        done = cnt_p >= k if prefix < n else np.ones(todo.size, dtype=bool)
-        index[todo[done]] = idx_p[done]
-        count[todo[done]] = cnt_p[done]
-        left = ~done
-        nxt = min(n, prefix * 4)
-        if nxt < n and np.mean(cnt_p[left] * (nxt / prefix) >= 1.2 * k) < 0.2:
-            nxt = n  # few would fill up at the next prefix: one last full pass
-        todo, prefix = todo[left], nxt
+    idx_p, cnt_p = _radius_grid(src[:prefix], ctr, radius, k)
+    done = cnt_p >= k if prefix < n else np.ones(m, dtype=bool)
+    index[done], count[done] = idx_p[done], cnt_p[done]
+    todo = np.nonzero(~done)[0]
+    need = np.minimum(n, prefix * 1.5 * k / np.maximum(cnt_p[todo], 0.5))
+    steps = sorted({min(n, prefix * 2**i) for i in range(1, 24)})
+    for step in steps:
+        group = todo[need <= step] if step < n else todo
+        if group.size == 0:
+            continue
+        idx_p, cnt_p = _radius_grid(src[:step], ctr[group], radius, k)
+        ok = cnt_p >= k if step < n else np.ones(group.size, dtype=bool)
+        index[group[ok]], count[group[ok]] = idx_p[ok], cnt_p[ok]
+        finished = np.isin(todo, group[ok])
+        todo, need = todo[~finished], np.maximum(need[~finished], step + 1)
+        if todo.size == 0:
+            break
     return torch.from_numpy(index), torch.from_numpy(count)
 
 
 def _radius_grid(
-    source: np.ndarray, centres: np.ndarray, radius: float, k: int
+    source: np.ndarray, centres: np.ndarray, radius: float, k: int, split: int = 1
 ) -> tuple[np.ndarray, np.ndarray]:
-    """`radius_neighbours` for one source set, on a sorted grid of cell size `radius`."""
+    """`radius_neighbours` for one source set, on a sorted grid of cell size radius / split:
+    a centre's hits lie in the (2 split + 1)³ cells around its own, i.e. in (2 split + 1)²
+    (x, y) columns, each a contiguous run of key-sorted points over 2 split + 1 cells in z."""
     n, m = source.shape[0], centres.shape[0]
     index = np.full((m, k), -1, dtype=np.int64)
     if n == 0 or m == 0:
         return index, np.zeros(m, dtype=np.int64)
     r = np.float32(radius)
+    cell_m = np.float32(radius / split)
     lo = np.minimum(source.min(0), centres.min(0))
-    # integer cells with a one-cell margin, so neighbour cells never leave the grid
-    cell_src = np.floor((source - lo) / r).astype(np.int64) + 1
-    cell_ctr = np.floor((centres - lo) / r).astype(np.int64) + 1
-    dims = np.maximum(cell_src.max(0), cell_ctr.max(0)) + 2
+    # integer cells with a margin of `split` cells, so neighbour cells never leave the grid
+    cell_src = np.floor((source - lo) / cell_m).astype(np.int64) + split
+    cell_ctr = np.floor((centres - lo) / cell_m).astype(np.int64) + split
+    dims = np.maximum(cell_src.max(0), cell_ctr.max(0)) + 2 * split + 1
     stride = np.array([dims[1] * dims[2], dims[2], 1], dtype=np.int64)
     key_src = cell_src @ stride
     order = np.argsort(key_src, kind="stable")
     key_sorted = key_src[order]
     sx, sy, sz = (np.ascontiguousarray(source[order, a]) for a in range(3))
-    # the 3 cells along z of each of the 9 (x, y) columns are one contiguous run of key_sorted
-    column = np.array([dx * stride[0] + dy * stride[1] for dx in (-1, 0, 1) for dy in (-1, 0, 1)])
-    query = (cell_ctr @ stride)[:, None] + column[None, :]  # (M, 9)
-    start = np.searchsorted(key_sorted, query - 1, side="left")
-    stop = np.searchsorted(key_sorted, query + 1, side="right")
+    span = range(-split, split + 1)
+    column = np.array([dx * stride[0] + dy * stride[1] for dx in span for dy in span])
+    query = (cell_ctr @ stride)[:, None] + column[None, :]  # (M, (2 split + 1)²)
+    start = np.searchsorted(key_sorted, query - split, side="left")
+    stop = np.searchsorted(key_sorted, query + split, side="right")
     run = (stop - start).ravel()
     total = int(run.sum())
     if total == 0:
