@@ -83,8 +83,9 @@ def run_object(name: str, seed: int, repeats: int) -> dict:
 
 def _git_revision() -> str:
     try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                              text=True, check=True).stdout.strip()
+        return subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True
+        ).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
 
@@ -141,24 +142,36 @@ def main(argv: list[str] | None = None) -> int:
     from contacthandover.runtime import setup_logging
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--objects", nargs="*", default=None,
-                        help="object names (default: all benchmark objects)")
+    parser.add_argument(
+        "--objects", nargs="*", default=None, help="object names (default: all benchmark objects)"
+    )
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--repeats", type=int, default=3,
-                        help="capture + fusion repetitions per object for the timing")
+    parser.add_argument(
+        "--repeats",
+        type=int,
+        default=3,
+        help="capture + fusion repetitions per object for the timing",
+    )
     parser.add_argument("--out", type=Path, default=Path("runs/bench_perception"))
     args = parser.parse_args(argv)
     setup_logging("WARNING")
     names = args.objects or list(assets.benchmark_objects())
-    meta = {"seed": args.seed, "repeats": args.repeats, "git": _git_revision(),
-            "cpu_count": os.cpu_count(),
-            "load_average": [round(x, 2) for x in os.getloadavg()]}
+    meta = {
+        "seed": args.seed,
+        "repeats": args.repeats,
+        "git": _git_revision(),
+        "cpu_count": os.cpu_count(),
+        "load_average": [round(x, 2) for x in os.getloadavg()],
+    }
     rows = []
     for name in names:
         row = run_object(name, args.seed, args.repeats)
-        print(f"{name:14s} IoU {row['iou']:.3f}  IoU(centres) {row['iou_centres']:.3f}  "
-              f"Chamfer {row['chamfer_vox']:.2f} vox  renders {row['render_s']:.2f} s  "
-              f"fusion {row['fuse_s']:.2f} s", flush=True)
+        print(
+            f"{name:14s} IoU {row['iou']:.3f}  IoU(centres) {row['iou_centres']:.3f}  "
+            f"Chamfer {row['chamfer_vox']:.2f} vox  renders {row['render_s']:.2f} s  "
+            f"fusion {row['fuse_s']:.2f} s",
+            flush=True,
+        )
         rows.append(row)
     write_report(rows, args.out, meta)
     return 0

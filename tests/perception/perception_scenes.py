@@ -15,8 +15,9 @@ OBJECT_ID = 7
 TABLE_ID = 1
 
 
-def ring_cameras(target: np.ndarray, width: int = 160, height: int = 120, fov_y_deg: float = 18.0
-                 ) -> list[PinholeCamera]:
+def ring_cameras(
+    target: np.ndarray, width: int = 160, height: int = 120, fov_y_deg: float = 18.0
+) -> list[PinholeCamera]:
     """16 cameras like the capture rings (8 low at 0.6 m, 5 cm up; 8 high at 0.3 m, 0.9 m up)
     around the origin, looking at `target`; small images with a narrow field of view keep
     the pixel size on the object near the real capture's."""
@@ -25,8 +26,14 @@ def ring_cameras(target: np.ndarray, width: int = 160, height: int = 120, fov_y_
         for k in range(8):
             az = 2 * np.pi * k / 8 + 0.1
             eye = np.array([radius * np.cos(az), radius * np.sin(az), height_m])
-            cams.append(PinholeCamera(intrinsics_from_fov(width, height, fov_y_deg), width,
-                                      height, look_at(eye, target)))
+            cams.append(
+                PinholeCamera(
+                    intrinsics_from_fov(width, height, fov_y_deg),
+                    width,
+                    height,
+                    look_at(eye, target),
+                )
+            )
     return cams
 
 

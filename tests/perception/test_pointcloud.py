@@ -29,12 +29,15 @@ FLOOR_ID = 2
 @pytest.fixture(scope="module")
 def head_view():
     """A head-camera-like view: 1 m from the table, 45 deg down, floor 0.7 m below the top."""
-    cam = PinholeCamera(intrinsics_from_fov(240, 180, 45.0), 240, 180,
-                        look_at(np.array([-0.7, 0.0, 0.7]), np.zeros(3)))
+    cam = PinholeCamera(
+        intrinsics_from_fov(240, 180, 45.0),
+        240,
+        180,
+        look_at(np.array([-0.7, 0.0, 0.7]), np.zeros(3)),
+    )
     sphere = trimesh.creation.icosphere(4, RADIUS).apply_translation(CENTRE)
     floor = trimesh.creation.box(extents=(4, 4, 0.01)).apply_translation((0, 0, -0.705))
-    return render_meshes([(OBJECT_ID, sphere), (TABLE_ID, table_mesh()), (FLOOR_ID, floor)],
-                         cam)
+    return render_meshes([(OBJECT_ID, sphere), (TABLE_ID, table_mesh()), (FLOOR_ID, floor)], cam)
 
 
 WORKSPACE = table_workspace(make_T(), (0.5, 0.8))
@@ -75,20 +78,24 @@ def test_workspace_crop_removes_the_floor(head_view, rng):
 
 
 def test_subsampling_is_seeded(head_view):
-    a = partial_cloud(head_view, OBJECT_ID, np.random.default_rng(1), WORKSPACE,
-                      CloudConfig(n_points=3000))
-    b = partial_cloud(head_view, OBJECT_ID, np.random.default_rng(1), WORKSPACE,
-                      CloudConfig(n_points=3000))
-    c = partial_cloud(head_view, OBJECT_ID, np.random.default_rng(2), WORKSPACE,
-                      CloudConfig(n_points=3000))
+    a = partial_cloud(
+        head_view, OBJECT_ID, np.random.default_rng(1), WORKSPACE, CloudConfig(n_points=3000)
+    )
+    b = partial_cloud(
+        head_view, OBJECT_ID, np.random.default_rng(1), WORKSPACE, CloudConfig(n_points=3000)
+    )
+    c = partial_cloud(
+        head_view, OBJECT_ID, np.random.default_rng(2), WORKSPACE, CloudConfig(n_points=3000)
+    )
     assert np.array_equal(a.points_world, b.points_world)
     assert not np.array_equal(a.points_world, c.points_world)
     assert len(np.unique(a.pixels_vu, axis=0)) == 3000  # no pixel twice
     # Uniform: the object's share of the cloud is its share of the valid pixels.
     share = a.object_mask.mean()
     assert share == pytest.approx(a.object_mask.sum() / 3000)
-    full = partial_cloud(head_view, OBJECT_ID, np.random.default_rng(1), WORKSPACE,
-                         CloudConfig(n_points=10**6))
+    full = partial_cloud(
+        head_view, OBJECT_ID, np.random.default_rng(1), WORKSPACE, CloudConfig(n_points=10**6)
+    )
     assert share == pytest.approx(full.object_mask.mean(), abs=0.03)
 
 
@@ -96,8 +103,13 @@ def test_bad_depth_is_ignored(head_view, rng):
     depth = head_view.depth_m.copy()
     pick = rng.choice(depth.size, size=depth.size // 10, replace=False)
     depth.ravel()[pick] = rng.choice([np.nan, 0.0, -2.0, np.inf], size=len(pick))
-    cloud = partial_cloud(dataclasses.replace(head_view, depth_m=depth), OBJECT_ID, rng,
-                          WORKSPACE, CloudConfig(n_points=10**6))
+    cloud = partial_cloud(
+        dataclasses.replace(head_view, depth_m=depth),
+        OBJECT_ID,
+        rng,
+        WORKSPACE,
+        CloudConfig(n_points=10**6),
+    )
     assert np.all(np.isfinite(cloud.points_world)) and np.all(np.isfinite(cloud.normals_world))
     v, u = cloud.pixels_vu.T
     assert np.all(np.isfinite(depth[v, u]) & (depth[v, u] > 0))
@@ -110,5 +122,4 @@ def test_empty_workspace_is_a_clear_error(head_view, rng):
     with pytest.raises(InputError, match="valid depth points in the workspace"):
         partial_cloud(head_view, OBJECT_ID, rng, far)
     with pytest.raises(InputError, match="does not match"):
-        partial_cloud(dataclasses.replace(head_view, depth_m=head_view.depth_m[1:]), OBJECT_ID,
-                      rng)
+        partial_cloud(dataclasses.replace(head_view, depth_m=head_view.depth_m[1:]), OBJECT_ID, rng)

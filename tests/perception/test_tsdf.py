@@ -69,8 +69,10 @@ def test_framing_rule(box_views, sphere_grid):
     box's bounding box, edge = largest extent x 64 / 58, world axes."""
     g = fuse_object(box_views, OBJECT_ID)
     pts = np.concatenate(
-        [backproject_world(v, np.isfinite(v.depth_m) & (v.segmentation == OBJECT_ID))
-         for v in box_views]
+        [
+            backproject_world(v, np.isfinite(v.depth_m) & (v.segmentation == OBJECT_ID))
+            for v in box_views
+        ]
     )
     expected = frame_cube(pts)
     assert np.allclose(g.T_world_grid, expected.T_frame_grid)
@@ -119,7 +121,8 @@ def test_views_without_the_object_are_skipped_and_counted(sphere_views, sphere_g
     for i in blank:  # a segmentation failure: the object's pixels labelled as background
         v = views[i]
         views[i] = dataclasses.replace(
-            v, segmentation=np.where(v.segmentation == OBJECT_ID, -1, v.segmentation))
+            v, segmentation=np.where(v.segmentation == OBJECT_ID, -1, v.segmentation)
+        )
     g = fuse_object(views, OBJECT_ID)
     assert g.views_skipped == tuple(blank)
     assert g.views_used == tuple(i for i in range(16) if i not in blank)
@@ -164,8 +167,7 @@ def test_fit_support_plane_recovers_a_tilted_plane(rng):
     assert np.allclose(plane[:3], n_true, atol=1e-6)
     assert plane[3] == pytest.approx(-0.3, abs=1e-6)
     # A plane with the object on both sides is no support.
-    assert fit_support_plane(pts, np.r_[obj, pts[:50] - 0.05 * n_true], 1e-3, 200, 200,
-                             rng) is None
+    assert fit_support_plane(pts, np.r_[obj, pts[:50] - 0.05 * n_true], 1e-3, 200, 200, rng) is None
 
 
 def test_window_reduce_matches_brute_force(rng):

@@ -52,8 +52,7 @@ def main(object: str, out: Path, seed: Seed = "0", points: int = 20000) -> int:
         fuse_s = time.perf_counter() - t0
         head = head_camera_view(world)
         workspace = table_workspace(world.T_world_table, world.config.table_size_m)
-        cloud = partial_cloud(head, capture.object_id, rng, workspace,
-                              CloudConfig(n_points=points))
+        cloud = partial_cloud(head, capture.object_id, rng, workspace, CloudConfig(n_points=points))
         record = scene_record(world, capture=[v.camera for v in capture.views])
         record["perception"] = {
             "views_used": list(grid.views_used),
@@ -75,18 +74,43 @@ def main(object: str, out: Path, seed: Seed = "0", points: int = 20000) -> int:
     used = [capture.views[i] for i in grid.views_used]
     high = [v for v in used if v.camera.T_world_camera[2, 3] > centre_z + 0.3] or used
     shown = max(high, key=lambda v: int((v.segmentation == capture.object_id).sum()))
-    grid_figure(grid, shown, capture.object_id,
-                out / "grid.png", title=f"{object} (seed {seed_value}): fused grid")
-    cloud_figure(cloud, out / "cloud.png", title=f"{object} (seed {seed_value}): head camera "
-                 f"cloud, {len(cloud.points_world)} points, {int(cloud.object_mask.sum())} on "
-                 "the object")
-    Image.fromarray(contact_sheet([v.rgb for v in capture.views])).save(
-        out / "capture_views.png")
-    log.info("perceived %s (seed %d): %d solid voxels of %.2f mm, %d/%d views, renders %.2f s, "
-             "fusion %.2f s, cloud %d points; written to %s", object, seed_value,
-             int(grid.occupancy.sum()), 1000 * grid.voxel_size_m, len(grid.views_used),
-             len(capture.views), capture.seconds, fuse_s, len(cloud.points_world), out)
-    print(json.dumps({"out": str(out), "solid_voxels": int(grid.occupancy.sum()),
-                      "views_used": len(grid.views_used), "cloud_points":
-                      len(cloud.points_world)}))
+    grid_figure(
+        grid,
+        shown,
+        capture.object_id,
+        out / "grid.png",
+        title=f"{object} (seed {seed_value}): fused grid",
+    )
+    cloud_figure(
+        cloud,
+        out / "cloud.png",
+        title=f"{object} (seed {seed_value}): head camera "
+        f"cloud, {len(cloud.points_world)} points, {int(cloud.object_mask.sum())} on "
+        "the object",
+    )
+    Image.fromarray(contact_sheet([v.rgb for v in capture.views])).save(out / "capture_views.png")
+    log.info(
+        "perceived %s (seed %d): %d solid voxels of %.2f mm, %d/%d views, renders %.2f s, "
+        "fusion %.2f s, cloud %d points; written to %s",
+        object,
+        seed_value,
+        int(grid.occupancy.sum()),
+        1000 * grid.voxel_size_m,
+        len(grid.views_used),
+        len(capture.views),
+        capture.seconds,
+        fuse_s,
+        len(cloud.points_world),
+        out,
+    )
+    print(
+        json.dumps(
+            {
+                "out": str(out),
+                "solid_voxels": int(grid.occupancy.sum()),
+                "views_used": len(grid.views_used),
+                "cloud_points": len(cloud.points_world),
+            }
+        )
+    )
     return 0

@@ -25,10 +25,17 @@ def _default_rings() -> tuple[CaptureConfig, ...]:
     from contacthandover.sim.cameras import CaptureConfig
 
     return (
-        CaptureConfig(radius_m=0.6, ring_heights_m=(0.05,), n_per_ring=8, width=320,
-                      height=240, fov_y_deg=35.0),
-        CaptureConfig(radius_m=0.3, ring_heights_m=(0.9,), n_per_ring=8, width=320,
-                      height=240, fov_y_deg=35.0),
+        CaptureConfig(
+            radius_m=0.6,
+            ring_heights_m=(0.05,),
+            n_per_ring=8,
+            width=320,
+            height=240,
+            fov_y_deg=35.0,
+        ),
+        CaptureConfig(
+            radius_m=0.3, ring_heights_m=(0.9,), n_per_ring=8, width=320, height=240, fov_y_deg=35.0
+        ),
     )
 
 

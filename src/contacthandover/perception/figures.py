@@ -33,12 +33,15 @@ def _crop(view: RGBDView, mask: np.ndarray, pad: int = 12) -> np.ndarray:
     if len(v) == 0:
         return view.rgb
     h, w = mask.shape
-    return view.rgb[max(0, v.min() - pad) : min(h, v.max() + pad + 1),
-                    max(0, u.min() - pad) : min(w, u.max() + pad + 1)]
+    return view.rgb[
+        max(0, v.min() - pad) : min(h, v.max() + pad + 1),
+        max(0, u.min() - pad) : min(w, u.max() + pad + 1),
+    ]
 
 
-def grid_figure(grid: ObjectGrid, view: RGBDView, object_id: int, path: Path,
-                title: str = "") -> Path:
+def grid_figure(
+    grid: ObjectGrid, view: RGBDView, object_id: int, path: Path, title: str = ""
+) -> Path:
     """Save a PNG: the object in `view` (cropped), the surface voxels seen from the same
     direction (shaded by height), and the same voxels coloured by their outward normal."""
     import matplotlib
@@ -55,20 +58,35 @@ def grid_figure(grid: ObjectGrid, view: RGBDView, object_id: int, path: Path,
     ax.axis("off")
     size = max(1.0, 4000.0 / max(len(pts), 1))
     for k, (label, colours) in enumerate(
-        [("surface voxels (height)", plt.cm.viridis((pts[:, 2] - pts[:, 2].min())
-                                                    / max(np.ptp(pts[:, 2]), 1e-9))),
-         ("outward normals (RGB = (n + 1) / 2)", 0.5 * (grid.normals_world + 1.0))]
+        [
+            (
+                "surface voxels (height)",
+                plt.cm.viridis((pts[:, 2] - pts[:, 2].min()) / max(np.ptp(pts[:, 2]), 1e-9)),
+            ),
+            ("outward normals (RGB = (n + 1) / 2)", 0.5 * (grid.normals_world + 1.0)),
+        ]
     ):
         ax = fig.add_subplot(1, 3, k + 2, projection="3d")
-        ax.scatter(pts[:, 0], pts[:, 1], pts[:, 2], c=colours, s=size, depthshade=False,
-                   marker="s", linewidths=0)
+        ax.scatter(
+            pts[:, 0],
+            pts[:, 1],
+            pts[:, 2],
+            c=colours,
+            s=size,
+            depthshade=False,
+            marker="s",
+            linewidths=0,
+        )
         _equal_axes(ax, pts)
         ax.view_init(elev=elev, azim=azim)
         ax.set_title(label)
         ax.set_xlabel("x (m)")
         ax.set_ylabel("y (m)")
-    fig.suptitle(title or f"fused grid: {int(grid.occupancy.sum())} solid voxels, "
-                 f"{len(pts)} surface, voxel {1000 * grid.voxel_size_m:.2f} mm")
+    fig.suptitle(
+        title
+        or f"fused grid: {int(grid.occupancy.sum())} solid voxels, "
+        f"{len(pts)} surface, voxel {1000 * grid.voxel_size_m:.2f} mm"
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
@@ -86,16 +104,18 @@ def cloud_figure(cloud: PartialCloud, path: Path, title: str = "") -> Path:
     p, m = cloud.points_world, cloud.object_mask
     elev, azim = _viewpoint(cloud.camera.T_world_camera[:3, 3], p.mean(axis=0))
     fig = plt.figure(figsize=(12, 6))
-    for k, (e, a, label) in enumerate([(elev, azim, "from the camera's side"),
-                                       (89.0, -90.0, "top view")]):
+    for k, (e, a, label) in enumerate(
+        [(elev, azim, "from the camera's side"), (89.0, -90.0, "top view")]
+    ):
         ax = fig.add_subplot(1, 2, k + 1, projection="3d")
         ax.scatter(*p[~m].T, s=0.3, c="0.55", depthshade=False, linewidths=0)
         ax.scatter(*p[m].T, s=1.5, c="tab:orange", depthshade=False, linewidths=0)
         if np.any(m):
             idx = np.flatnonzero(m)[:: max(1, int(m.sum()) // 150)]
             length = 0.1 * float(np.max(np.ptp(p[m], axis=0)) + 1e-3)
-            ax.quiver(*p[idx].T, *(cloud.normals_world[idx] * length).T, color="tab:blue",
-                      linewidths=0.5)
+            ax.quiver(
+                *p[idx].T, *(cloud.normals_world[idx] * length).T, color="tab:blue", linewidths=0.5
+            )
         _equal_axes(ax, p)
         ax.view_init(elev=e, azim=a)
         ax.set_title(label)

@@ -121,8 +121,9 @@ def mesh_solid_in_grid(
     )
 
     r = frame.resolution
-    mesh = check_mesh(trimesh.Trimesh(np.asarray(vertices_world, float), np.asarray(faces),
-                                      process=False))
+    mesh = check_mesh(
+        trimesh.Trimesh(np.asarray(vertices_world, float), np.asarray(faces), process=False)
+    )
     wn = winding_numbers(mesh, frame.centres().reshape(-1, 3), max_edge_m=2 * frame.voxel_size_m)
     solid = (wn > WINDING_THRESHOLD).reshape(r, r, r)
     ijk = frame.points_to_indices(surface_samples(mesh, 0.5 * frame.voxel_size_m))

@@ -46,8 +46,11 @@ class WorkspaceBox:
 
 
 def table_workspace(
-    T_world_table: np.ndarray, size_xy_m: tuple[float, float], margin_m: float = 0.02,
-    below_m: float = 0.02, above_m: float = 0.40,
+    T_world_table: np.ndarray,
+    size_xy_m: tuple[float, float],
+    margin_m: float = 0.02,
+    below_m: float = 0.02,
+    above_m: float = 0.40,
 ) -> WorkspaceBox:
     """The box over a table: its top (pose ``T_world_table`` at the top's centre, world-aligned
     axes, size (x, y) m) grown by `margin_m` sideways, from `below_m` under the top to
@@ -74,14 +77,19 @@ class PartialCloud:
 
     def save_npz(self, path: Path) -> None:
         np.savez_compressed(
-            path, points_world=self.points_world, normals_world=self.normals_world,
-            object_mask=self.object_mask, pixels_vu=self.pixels_vu,
-            T_world_camera=self.camera.T_world_camera, K=self.camera.K,
+            path,
+            points_world=self.points_world,
+            normals_world=self.normals_world,
+            object_mask=self.object_mask,
+            pixels_vu=self.pixels_vu,
+            T_world_camera=self.camera.T_world_camera,
+            K=self.camera.K,
         )
 
 
-def organised_points_camera(camera: PinholeCamera, depth_m: np.ndarray) -> tuple[np.ndarray,
-                                                                                   np.ndarray]:
+def organised_points_camera(
+    camera: PinholeCamera, depth_m: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """(H, W, 3) camera-frame points of every pixel (NaN where the depth is invalid) and the
     (H, W) validity mask."""
     depth = np.asarray(depth_m, float)
@@ -94,8 +102,9 @@ def organised_points_camera(camera: PinholeCamera, depth_m: np.ndarray) -> tuple
     return np.stack([x, y, z], axis=-1), valid
 
 
-def _difference(P: np.ndarray, valid: np.ndarray, axis: int, ratio: float) -> tuple[np.ndarray,
-                                                                                    np.ndarray]:
+def _difference(
+    P: np.ndarray, valid: np.ndarray, axis: int, ratio: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Tangent along image `axis` (0 rows, 1 columns): central difference, else the one-sided
     difference on the side without a depth discontinuity. Returns (H, W, 3) and (H, W) ok."""
     z = P[..., 2]
@@ -122,8 +131,9 @@ def _difference(P: np.ndarray, valid: np.ndarray, axis: int, ratio: float) -> tu
     return np.where(ok[..., None], t, 0.0), ok
 
 
-def depth_normals_camera(camera: PinholeCamera, depth_m: np.ndarray, ratio: float = 0.02
-                         ) -> tuple[np.ndarray, np.ndarray]:
+def depth_normals_camera(
+    camera: PinholeCamera, depth_m: np.ndarray, ratio: float = 0.02
+) -> tuple[np.ndarray, np.ndarray]:
     """(H, W, 3) unit normals in the camera frame, facing the camera, and (H, W) bool where
     they are defined (see the module docstring)."""
     P, valid = organised_points_camera(camera, depth_m)
@@ -131,8 +141,9 @@ def depth_normals_camera(camera: PinholeCamera, depth_m: np.ndarray, ratio: floa
     t_v, ok_v = _difference(P, valid, 0, ratio)
     n = np.cross(t_u, t_v)
     ok = valid & ok_u & ok_v
-    n = np.where(ok[..., None], n / np.maximum(np.linalg.norm(n, axis=-1, keepdims=True),
-                                               1e-12), 0.0)
+    n = np.where(
+        ok[..., None], n / np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-12), 0.0
+    )
     # Average over the 3x3 neighbours on the same surface (depth within the ratio).
     z = np.where(valid, P[..., 2], np.nan)
     H, W = z.shape
@@ -156,8 +167,11 @@ def depth_normals_camera(camera: PinholeCamera, depth_m: np.ndarray, ratio: floa
 
 
 def partial_cloud(
-    view: RGBDView, object_id: int, rng: np.random.Generator,
-    workspace: WorkspaceBox | None = None, config: CloudConfig = CloudConfig(),
+    view: RGBDView,
+    object_id: int,
+    rng: np.random.Generator,
+    workspace: WorkspaceBox | None = None,
+    config: CloudConfig = CloudConfig(),
 ) -> PartialCloud:
     """Back-project `view` into world points inside `workspace` (all valid pixels if None),
     with normals and the object mask (segmentation == `object_id`), and sub-sample uniformly
@@ -165,8 +179,10 @@ def partial_cloud(
     `InputError` if fewer than `config.min_points` valid points remain."""
     cam = view.camera
     if np.shape(view.depth_m) != (cam.height, cam.width):
-        raise InputError(f"depth image {np.shape(view.depth_m)} does not match the camera's "
-                         f"{(cam.height, cam.width)}")
+        raise InputError(
+            f"depth image {np.shape(view.depth_m)} does not match the camera's "
+            f"{(cam.height, cam.width)}"
+        )
     normals_cam, ok = depth_normals_camera(cam, view.depth_m, config.discontinuity_ratio)
     P, _ = organised_points_camera(cam, view.depth_m)
     v, u = np.nonzero(ok)
@@ -189,7 +205,10 @@ def partial_cloud(
         pick = np.arange(n)
     seg = np.asarray(view.segmentation)
     return PartialCloud(
-        points_world=points[pick], normals_world=normals[pick],
+        points_world=points[pick],
+        normals_world=normals[pick],
         object_mask=seg[v[pick], u[pick]] == int(object_id),
-        pixels_vu=np.stack([v[pick], u[pick]], axis=1), camera=cam, n_before_subsampling=n,
+        pixels_vu=np.stack([v[pick], u[pick]], axis=1),
+        camera=cam,
+        n_before_subsampling=n,
     )

@@ -39,9 +39,7 @@ def _intersector(mesh: trimesh.Trimesh):
         return RayMeshIntersector(mesh)
 
 
-def render_meshes(
-    meshes: Sequence[tuple[int, trimesh.Trimesh]], camera: PinholeCamera
-) -> RGBDView:
+def render_meshes(meshes: Sequence[tuple[int, trimesh.Trimesh]], camera: PinholeCamera) -> RGBDView:
     """Render ``(body_id, mesh_world)`` pairs (world-frame meshes) from `camera`.
 
     Returns an `RGBDView`: depth (H, W) metres along the optical axis (inf on background),

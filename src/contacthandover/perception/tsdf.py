@@ -116,8 +116,12 @@ def _prepare(views: Sequence[RGBDView], object_id: int, config: TsdfConfig):
 
 
 def fit_support_plane(
-    points: np.ndarray, object_points: np.ndarray, tolerance_m: float, min_inliers: int,
-    iterations: int, rng: np.random.Generator,
+    points: np.ndarray,
+    object_points: np.ndarray,
+    tolerance_m: float,
+    min_inliers: int,
+    iterations: int,
+    rng: np.random.Generator,
 ) -> np.ndarray | None:
     """RANSAC plane through (N, 3) non-object points that has the (M, 3) object points on one
     side (99 %). Returns (4,) ``(n, d)``, ``n`` unit towards the object, or None."""
@@ -216,14 +220,17 @@ def _view_maps(vd: _ViewData, voxel_size_m: float, footprint_scale: float) -> _M
     depth = np.asarray(vd.view.depth_m, np.float32)
     H, W = depth.shape
     d_obj = np.where(vd.object_valid, depth, np.float32(np.inf))
-    d_reach = np.where(vd.valid, depth, np.where(vd.background, np.inf, -np.inf)).astype(
-        np.float32
-    )
+    d_reach = np.where(vd.valid, depth, np.where(vd.background, np.inf, -np.inf)).astype(np.float32)
     r = _footprint_radius(vd, voxel_size_m, footprint_scale)
     return _Maps(
-        T_cw=invert(vd.view.camera.T_world_camera), K=np.asarray(vd.view.camera.K, float),
-        W=W, H=H, depth=depth.ravel(), object_valid=vd.object_valid.ravel(),
-        d_reach=d_reach.ravel(), obj_min=_window_reduce(d_obj, r, np.inf, np.minimum).ravel(),
+        T_cw=invert(vd.view.camera.T_world_camera),
+        K=np.asarray(vd.view.camera.K, float),
+        W=W,
+        H=H,
+        depth=depth.ravel(),
+        object_valid=vd.object_valid.ravel(),
+        d_reach=d_reach.ravel(),
+        obj_min=_window_reduce(d_obj, r, np.inf, np.minimum).ravel(),
         reach_max=_window_reduce(d_reach, r, -np.inf, np.maximum).ravel(),
     )
 
@@ -268,7 +275,9 @@ def _voxel_centres_T(frame: GridFrame) -> np.ndarray:
 
 
 def fuse_object(
-    views: Sequence[RGBDView], object_id: int, config: TsdfConfig = TsdfConfig(),
+    views: Sequence[RGBDView],
+    object_id: int,
+    config: TsdfConfig = TsdfConfig(),
     rng: np.random.Generator | None = None,
 ) -> ObjectGrid:
     """Fuse RGB-D views (depth, segmentation, cameras) into the grid of body `object_id`.
@@ -289,11 +298,13 @@ def fuse_object(
             "and that the cameras look at the object"
         )
     if skipped:
-        log.info("fusion skipped %d of %d views without the object: %s", len(skipped),
-                 len(views), skipped)
-    object_points = np.concatenate(
-        [backproject_world(vd.view, vd.object_valid) for vd in used]
-    )
+        log.info(
+            "fusion skipped %d of %d views without the object: %s",
+            len(skipped),
+            len(views),
+            skipped,
+        )
+    object_points = np.concatenate([backproject_world(vd.view, vd.object_valid) for vd in used])
     frame = frame_cube(object_points, config.resolution, config.pad_voxels)
     s = frame.voxel_size_m
     tol, trunc = config.carve_tolerance_voxels * s, config.truncation_voxels * s
@@ -357,9 +368,15 @@ def fuse_object(
     normals_grid = _surface_normals(tsdf, occupancy, ijk)
     normals_world = normals_grid @ frame.T_frame_grid[:3, :3].T
     return ObjectGrid(
-        occupancy=occupancy, surface=surface, frame=frame, surface_ijk=ijk,
-        points_world=frame.indices_to_points(ijk), normals_world=normals_world, tsdf=tsdf,
-        views_used=tuple(vd.index for vd in used), views_skipped=tuple(skipped),
+        occupancy=occupancy,
+        surface=surface,
+        frame=frame,
+        surface_ijk=ijk,
+        points_world=frame.indices_to_points(ijk),
+        normals_world=normals_world,
+        tsdf=tsdf,
+        views_used=tuple(vd.index for vd in used),
+        views_skipped=tuple(skipped),
         support_plane=plane,
     )
 
