@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from PIL import Image
 
+from contacthandover import assets
 from contacthandover.cli import main as cli_main
 from contacthandover.commands.grasps import contacts_on_mask
+from contacthandover.errors import AssetError
 from contacthandover.grasping.contact_graspnet import sample_scene_paths
 
 
@@ -51,3 +54,21 @@ def test_contacts_on_mask_uses_exact_cloud_points():
     mask[[2, 5]] = True
     contacts = np.stack([pts[2], pts[3], pts[5] + 1e-3, pts[5]])
     assert contacts_on_mask(contacts, pts, mask).tolist() == [True, False, False, True]
+
+
+@pytest.mark.sim
+def test_grasps_command_on_simulated_head_camera_cloud(tmp_path):
+    try:
+        assets.assets_root()
+    except AssetError as exc:
+        pytest.skip(f"assets not available: {exc}")
+    out = tmp_path / "mug"
+    assert cli_main(["grasps", "--object", "mug", "--seed", "0", "--out", str(out)]) == 0
+    with np.load(out / "grasps.npz") as g:
+        on = g["contact_on_object"]
+        assert g["object_mask"].shape == (len(g["points_world"]),) and g["object_mask"].any()
+        # candidates on the mug exist, and their contacts are mug points above the table top
+        good = on & (g["scores"] >= 0.23)
+        assert good.sum() >= 10
+        assert (g["contact_points_world"][good, 2] > 0.735).all()
+    assert (out / "grasps.png").stat().st_size > 20_000

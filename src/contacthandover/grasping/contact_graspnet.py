@@ -315,10 +315,12 @@ class ContactGraspNetModule(nn.Module):
                 "heads": _fused_heads(self.multihead),
             }
 
+    @torch.inference_mode()
     def forward(
         self, points_centred: torch.Tensor, rng: np.random.Generator, fused: bool = True
     ) -> RawOutput:
-        """points_centred (N, 3) float32, centred, in a random order -> RawOutput.
+        """points_centred (N, 3) float32, centred, in a random order -> RawOutput (inference
+        only: runs in ``torch.inference_mode``).
 
         `fused` uses the folded parameters of `fuse()`; False evaluates the modules literally
         (same result up to float rounding; the reference the tests compare with).
