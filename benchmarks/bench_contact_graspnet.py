@@ -31,7 +31,7 @@ def main() -> None:
     )
 
     path = sample_scene_paths()[args.scene]
-    scene = np.load(path, allow_pickle=True)
+    scene = np.load(path, allow_pickle=False)  # arr_0, arr_3 are plain arrays
     cloud = scene["arr_0"][0].astype(float) + scene["arr_3"]
     net = ContactGraspNet.from_pretrained(config=ContactGraspNetConfig(num_threads=args.threads))
     net.predict(cloud, np.random.default_rng(0))  # warm-up

@@ -14,7 +14,7 @@ from contacthandover.grasping.contact_graspnet import sample_scene_paths
 
 
 def _scene_cloud_npz(tmp_path):
-    data = np.load(sample_scene_paths()[0], allow_pickle=True)
+    data = np.load(sample_scene_paths()[0], allow_pickle=False)
     path = tmp_path / "cloud.npz"
     np.savez(path, points_world=data["arr_0"][0].astype(float) + data["arr_3"])
     return path
