@@ -60,7 +60,10 @@ class GraspExecutionConfig:
     pregrasp_backoff_m: float = 0.10
     lift_m: float = 0.15
     carry_m: float = 0.20  # horizontal arm carry towards the robot after the lift
-    open_margin_m: float = 0.02  # open to grasp width + this (clamped to the finger range)
+    # approach opening: max(width + open_margin_m, min_open_m), clamped to the finger range;
+    # 0.08 m = the Panda's full opening, the state Contact-GraspNet's grasps approach in
+    open_margin_m: float = 0.02
+    min_open_m: float = 0.08
     table_margin_m: float = 0.003  # gripper boxes closer than this to the table: skip
     off_table_m: float = 0.02  # success: lowest object point above table top + this
     contact_distance_m: float = 0.003  # finger "touches" the object within this
@@ -394,7 +397,9 @@ def execute_ranked_grasps(
             if not (np.isfinite(T).all() and np.isfinite(width)):
                 record("invalid", "pose or width is not finite")
                 continue
-            open_w = float(min(width + config.open_margin_m, geometry.max_width_m))
+            open_w = float(
+                min(max(width + config.open_margin_m, config.min_open_m), geometry.max_width_m)
+            )
             T_pre = pregrasp_pose(T, config.pregrasp_backoff_m)
             t1 = time.perf_counter()
             hit = [
