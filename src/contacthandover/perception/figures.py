@@ -103,20 +103,29 @@ def cloud_figure(cloud: PartialCloud, path: Path, title: str = "") -> Path:
 
     p, m = cloud.points_world, cloud.object_mask
     elev, azim = _viewpoint(cloud.camera.T_world_camera[:3, 3], p.mean(axis=0))
-    fig = plt.figure(figsize=(12, 6))
-    for k, (e, a, label) in enumerate(
-        [(elev, azim, "from the camera's side"), (89.0, -90.0, "top view")]
-    ):
-        ax = fig.add_subplot(1, 2, k + 1, projection="3d")
-        ax.scatter(*p[~m].T, s=0.3, c="0.55", depthshade=False, linewidths=0)
-        ax.scatter(*p[m].T, s=1.5, c="tab:orange", depthshade=False, linewidths=0)
-        if np.any(m):
-            idx = np.flatnonzero(m)[:: max(1, int(m.sum()) // 150)]
-            length = 0.1 * float(np.max(np.ptp(p[m], axis=0)) + 1e-3)
+    fig = plt.figure(figsize=(18, 6))
+    panels = [
+        (elev, azim, "from the camera's side", False),
+        (89.0, -90.0, "top view", False),
+        (elev, azim, "object and its normals (zoom)", True),
+    ]
+    for k, (e, a, label, zoom) in enumerate(panels):
+        ax = fig.add_subplot(1, 3, k + 1, projection="3d")
+        if zoom and np.any(m):
+            lo, hi = p[m].min(axis=0) - 0.02, p[m].max(axis=0) + 0.02
+            near = ~m & np.all((p >= lo) & (p <= hi), axis=1)
+            ax.scatter(*p[near].T, s=2, c="0.55", depthshade=False, linewidths=0)
+            ax.scatter(*p[m].T, s=4, c="tab:orange", depthshade=False, linewidths=0)
+            idx = np.flatnonzero(m)[:: max(1, int(m.sum()) // 300)]
+            length = 0.08 * float(np.max(np.ptp(p[m], axis=0)) + 1e-3)
             ax.quiver(
-                *p[idx].T, *(cloud.normals_world[idx] * length).T, color="tab:blue", linewidths=0.5
+                *p[idx].T, *(cloud.normals_world[idx] * length).T, color="tab:blue", linewidths=0.6
             )
-        _equal_axes(ax, p)
+            _equal_axes(ax, np.concatenate([p[m], p[near]]))
+        else:
+            ax.scatter(*p[~m].T, s=0.3, c="0.55", depthshade=False, linewidths=0)
+            ax.scatter(*p[m].T, s=1.5, c="tab:orange", depthshade=False, linewidths=0)
+            _equal_axes(ax, p)
         ax.view_init(elev=e, azim=a)
         ax.set_title(label)
         ax.set_xlabel("x (m)")

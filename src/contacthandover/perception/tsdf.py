@@ -70,8 +70,8 @@ class TsdfConfig:
     plane_tolerance_voxels: float = 0.5  # voxel centres this far below the plane stay solid
     plane_search_margin: float = 0.25  # non-object points within the cube grown by this share
     min_plane_inliers: int = 200
-    ransac_iterations: int = 200
-    max_plane_points: int = 20000
+    ransac_iterations: int = 100
+    max_plane_points: int = 5000
 
 
 @dataclass(frozen=True)
@@ -160,7 +160,9 @@ def _support_plane(used, frame: GridFrame, object_points, config, rng):
     hi = lo + (1 + 2 * config.plane_search_margin) * edge
     pts = []
     for vd in used:
-        p = backproject_world(vd.view, vd.valid & ~vd.object_valid)
+        sparse = np.zeros_like(vd.valid)
+        sparse[::3, ::3] = True  # every 9th pixel is plenty for a plane
+        p = backproject_world(vd.view, sparse & vd.valid & ~vd.object_valid)
         pts.append(p[np.all((p >= lo) & (p <= hi), axis=1)])
     pts = np.concatenate(pts)
     if len(pts) > config.max_plane_points:
