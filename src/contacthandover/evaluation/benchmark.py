@@ -36,6 +36,7 @@ this process (debugging, profiling).
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import hashlib
 import importlib
 import importlib.util
@@ -98,6 +99,27 @@ class Task:
     object_name: str
     seed: int
     methods: tuple[str, ...]
+    episode_dir: str | None = None  # per-(object, seed) folder for pictures and arrays
+
+
+def episode_dir_name(object_name: str, seed: int) -> str:
+    """Folder name of one (object, seed) under ``DIR/episodes`` (``ycb:hammer``, 0 ->
+    ``ycb-hammer_s0``)."""
+    return f"{object_name.replace(':', '-')}_s{int(seed)}"
+
+
+def _prepare(module, task: Task):
+    """``module.prepare``, handing it the task's episode folder when it takes ``out_dir``."""
+    import inspect
+
+    if task.episode_dir is not None:
+        try:
+            accepts = "out_dir" in inspect.signature(module.prepare).parameters
+        except (TypeError, ValueError):
+            accepts = False
+        if accepts:
+            return module.prepare(task.object_name, task.seed, out_dir=Path(task.episode_dir))
+    return module.prepare(task.object_name, task.seed)
 
 
 @dataclass
@@ -213,7 +235,7 @@ def run_task(spec: str, task: Task, emit: Callable[[dict], None]) -> int:
     bench = {"episode_module": spec, "worker_pid": os.getpid(), "host": socket.gethostname()}
     t0 = time.perf_counter()
     try:
-        prepared = module.prepare(task.object_name, task.seed)
+        prepared = _prepare(module, task)
     except SETUP_ERRORS:
         raise  # a broken installation: every episode would fail alike, so stop the run
     except Exception as exc:  # noqa: BLE001 - recorded as the episodes' failure
@@ -610,7 +632,12 @@ def run_benchmark(
         existing = drop_error_episodes(store, existing)
     done = {episode_key(r) for r in existing}
     wanted = {(o, s, m) for o in object_names for s in seed_list for m in method_names}
-    tasks = plan_tasks(object_names, seed_list, method_names, done)
+    tasks = [
+        dataclasses.replace(
+            t, episode_dir=str(out_dir / "episodes" / episode_dir_name(t.object_name, t.seed))
+        )
+        for t in plan_tasks(object_names, seed_list, method_names, done)
+    ]
     summary = BenchmarkSummary(out_dir, len(wanted), len(wanted & done))
 
     config = {

@@ -208,6 +208,34 @@ class PosedBoxes:
     centre_world: np.ndarray
     half_extents_m: np.ndarray
 
+    def world_boxes(self, m: int = 0) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Grasp `m`'s boxes as ``(T_world_box (4, 4), half_extents_m (3,))`` pairs."""
+        out = []
+        for b in range(self.R_world_box.shape[1]):
+            T = np.eye(4)
+            T[:3, :3], T[:3, 3] = self.R_world_box[m, b], self.centre_world[m, b]
+            out.append((T, self.half_extents_m[m, b].copy()))
+        return out
+
+    def surface_points(self, m: int = 0, per_edge: int = 6) -> np.ndarray:
+        """(B * 6 * per_edge^2, 3) points on the faces of grasp `m`'s boxes, world metres."""
+        t = np.linspace(-1.0, 1.0, per_edge)
+        a, b = np.meshgrid(t, t, indexing="ij")
+        a, b = a.ravel(), b.ravel()
+        faces = []
+        for axis in range(3):
+            u, v = [k for k in range(3) if k != axis]
+            for sign in (-1.0, 1.0):
+                f = np.zeros((a.size, 3))
+                f[:, axis], f[:, u], f[:, v] = sign, a, b
+                faces.append(f)
+        unit = np.concatenate(faces)  # on the surface of the cube [-1, 1]^3
+        pts = [
+            (unit * self.half_extents_m[m, k]) @ self.R_world_box[m, k].T + self.centre_world[m, k]
+            for k in range(self.R_world_box.shape[1])
+        ]
+        return np.concatenate(pts)
+
 
 def _check_poses(T_world_gripper: np.ndarray, widths_m: np.ndarray) -> tuple[np.ndarray, ...]:
     T = np.asarray(T_world_gripper, dtype=float)
