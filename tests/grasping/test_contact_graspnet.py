@@ -24,7 +24,8 @@ from contacthandover.grasping.contact_graspnet import (
 
 @pytest.fixture(scope="module")
 def net() -> ContactGraspNet:
-    return ContactGraspNet.from_pretrained()
+    # one thread: the test machine is shared, and OpenMP threads that wait on busy cores spin
+    return ContactGraspNet.from_pretrained(config=ContactGraspNetConfig(num_threads=1))
 
 
 def _scene(index: int) -> tuple[np.ndarray, np.ndarray]:
@@ -60,9 +61,12 @@ def test_sample_scene_agrees_with_ground_truth_contacts(net):
 def test_fused_inference_equals_literal_modules(net):
     cloud, _ = _scene(1)
     x = torch.from_numpy((cloud - cloud.mean(0)).astype(np.float32))
+    torch_threads = torch.get_num_threads()
+    torch.set_num_threads(1)
     with torch.inference_mode():
         fast = net.module(x, np.random.default_rng(3), fused=True)
         slow = net.module(x, np.random.default_rng(3), fused=False)
+    torch.set_num_threads(torch_threads)
     assert torch.equal(fast.points, slow.points)
     s_fast, s_slow = torch.sigmoid(fast.score_logit), torch.sigmoid(slow.score_logit)
     assert torch.allclose(s_fast, s_slow, atol=1e-4)

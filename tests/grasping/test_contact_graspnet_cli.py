@@ -22,7 +22,8 @@ def _scene_cloud_npz(tmp_path):
 
 def test_grasps_command_writes_npz_and_png(tmp_path, capsys):
     out = tmp_path / "run"
-    assert cli_main(["grasps", "--cloud", str(_scene_cloud_npz(tmp_path)), "--out", str(out)]) == 0
+    args = ["grasps", "--cloud", str(_scene_cloud_npz(tmp_path)), "--out", str(out)]
+    assert cli_main([*args, "--threads", "1"]) == 0
     with np.load(out / "grasps.npz") as g:
         assert g["T_world_grasp"].shape == (2048, 4, 4)
         assert g["scores"].shape == g["widths_m"].shape == (2048,)
@@ -63,7 +64,8 @@ def test_grasps_command_on_simulated_head_camera_cloud(tmp_path):
     except AssetError as exc:
         pytest.skip(f"assets not available: {exc}")
     out = tmp_path / "mug"
-    assert cli_main(["grasps", "--object", "mug", "--seed", "0", "--out", str(out)]) == 0
+    args = ["grasps", "--object", "mug", "--seed", "0", "--out", str(out), "--threads", "1"]
+    assert cli_main(args) == 0
     with np.load(out / "grasps.npz") as g:
         on = g["contact_on_object"]
         assert g["object_mask"].shape == (len(g["points_world"]),) and g["object_mask"].any()
