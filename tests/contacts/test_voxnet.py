@@ -377,3 +377,25 @@ def test_occupancy_normals_of_a_sphere_are_radial():
     radial = c[surf] / np.linalg.norm(c[surf], axis=1, keepdims=True)
     cos = np.sum(n[surf] * radial, axis=1)
     assert np.median(cos) > 0.99 and cos.min() > 0.9
+
+
+def test_commands_refuse_bad_options(tmp_path, capsys):
+    from contacthandover import cli
+
+    assert cli.main(["train-contacts", "--out", str(tmp_path / "w.txt")]) == 2
+    assert "must name a .pt" in capsys.readouterr().err
+    assert cli.main(["train-contacts", "--epochs", "0", "--out", str(tmp_path / "w.pt")]) == 2
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a checkpoint")
+    code = cli.main(
+        [
+            "predict-contacts",
+            "--object",
+            "mug",
+            "--out",
+            str(tmp_path / "o"),
+            "--checkpoint",
+            str(bad),
+        ]
+    )
+    assert code == 2 and "corrupt" in capsys.readouterr().err

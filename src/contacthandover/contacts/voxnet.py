@@ -210,6 +210,11 @@ def load_checkpoint(path: Path) -> tuple[VoxNet, dict]:
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as exc:
+        if "Unsupported global" not in str(exc):
+            raise CheckpointError(
+                f"corrupt contact-model checkpoint {path} (not a torch file); delete it and "
+                "retrain or reinstall"
+            ) from exc
         raise CheckpointError(
             f"contact-model checkpoint {path} holds objects other than tensors and plain "
             "values (refused by torch.load(weights_only=True)); retrain or reinstall"
