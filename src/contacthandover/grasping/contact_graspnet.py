@@ -123,7 +123,10 @@ class _FeatureProp(nn.Module):
         super().__init__()
         self.nn = _mlp(channels)
 
-    def forward(self, x, pos, x_skip, pos_skip):
+    def forward(
+        self, x: torch.Tensor, pos: torch.Tensor, x_skip: torch.Tensor, pos_skip: torch.Tensor
+    ) -> torch.Tensor:
+        """Features x (N, C) at pos (N, 3) interpolated to pos_skip (M, 3), joined to x_skip."""
         up = ops.knn_interpolate(x, pos, pos_skip, k=3)
         return self.nn(torch.cat([up, x_skip], dim=1))
 
@@ -363,9 +366,11 @@ class ContactGraspNetModule(nn.Module):
         for i, (x_skip, pos_src, pos_dst) in enumerate(
             ((x3, pos3, pos3), (x2, pos3, pos2), (x1, pos2, pos1))
         ):
-            up = ops.knn_interpolate(f, pos_src, pos_dst, k=3)
-            cat = torch.cat([up, x_skip], dim=1)
-            f = self._fused["fp"][i](cat) if fused else self.feat_prop[i].nn(cat)
+            if fused:
+                up = ops.knn_interpolate(f, pos_src, pos_dst, k=3)
+                f = self._fused["fp"][i](torch.cat([up, x_skip], dim=1))
+            else:
+                f = self.feat_prop[i](f, pos_src, x_skip, pos_dst)
         t1 = time.perf_counter()
         h = torch.cat([pos1, f], dim=1)  # (M, 131)
         if fused:
