@@ -85,6 +85,9 @@ def test_all_failing_and_empty_inputs_are_recorded(grasp_world):
     _reset(world, state)
     T_obj0 = world.T_world_obj()
     q0 = world.fetch.joint_positions()
+    from contacthandover.sim.grasp_execution import GraspExecutionConfig, object_grip_state
+
+    assert object_grip_state(world, GraspExecutionConfig())[:2] == (False, False)  # at rest
     far = [make_T(rot_z(a), [3.0 + a, 1.0, 1.0]) for a in (0.0, 0.5, 1.0)]
     res = execute_ranked_grasps(world, np.stack(far), np.full(3, 0.05), max_attempts=2)
     assert not res.success and res.executed_index is None and res.T_obj_gripper is None

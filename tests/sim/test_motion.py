@@ -68,6 +68,7 @@ def test_deliver_holding_the_object(grasped):
     target = _target(base)
     d = move_gripper_to(world, target)
     assert d.reached and d.object_held and d.failure is None, d.failure
+    assert not d.touches_human
     # independent reading of the simulator: gripper at the target, object where the grasp
     # (its pose relative to the gripper after the carry) puts it
     T_g = world.fetch.T_world_gripper()

@@ -319,25 +319,20 @@ def object_grip_state(
     lo, _ = body_aabb(obj.body, c)
     off = bool(lo[2] > world.table_top_height_m + config.off_table_m)
     pb.performCollisionDetection(physicsClientId=c)
-    touching = []
+    touching, near_points = [], []
     for link in fetch.links_named(FINGER_LINKS):
-        pts = pb.getClosestPoints(
-            fetch.body, obj.body, config.contact_distance_m, linkIndexA=link, physicsClientId=c
-        )
-        touching.append(bool(pts))
+        pts = pb.getClosestPoints(fetch.body, obj.body, 0.05, linkIndexA=link, physicsClientId=c)
+        touching.append(any(q[8] <= config.contact_distance_m for q in pts))
+        near_points.extend(q[6] for q in pts)  # closest points on the object
     between = all(touching)
-    if not between and any(touching):
-        # one finger touches: still between the fingers if it overlaps the closing volume
+    if not between and any(touching) and near_points:
+        # one finger touches: still between the fingers if the object's points closest to
+        # the fingers lie in the closing volume
+        from contacthandover.grasping.gripper import points_in_boxes
+
         w = fetch.gripper_opening_m() if width_m is None else width_m
         box = pose_closing_volumes(fetch.T_world_gripper()[None], np.array([w]))
-        pts = pb.getClosestPoints(
-            fetch.body, obj.body, 0.05, linkIndexA=fetch.gripper_link, physicsClientId=c
-        )
-        if pts:
-            from contacthandover.grasping.gripper import points_in_boxes
-
-            p = np.array([q[6] for q in pts])  # points on the object
-            between = bool(points_in_boxes(p, box).any())
+        between = bool(points_in_boxes(np.array(near_points), box).any())
     why = []
     if not off:
         why.append(f"lowest point {lo[2] - world.table_top_height_m:+.3f} m from the table top")

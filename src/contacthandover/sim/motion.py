@@ -98,6 +98,7 @@ class Delivery:
     reached: bool
     failure: str | None
     timings_s: dict
+    touches_human: bool = False  # robot or object in contact with the receiver's body
 
     def to_json(self) -> dict:
         ik = None
@@ -120,6 +121,7 @@ class Delivery:
             "reached": self.reached,
             "failure": self.failure,
             "timings_s": dict(self.timings_s),
+            "touches_human": self.touches_human,
         }
 
 
@@ -259,8 +261,10 @@ def _settled_delivery(world, target, ik, t_start, timings, config, failure=None)
         failure = f"realised pose {e_pos * 100:.1f} cm, {np.rad2deg(e_ang):.1f} deg off the target"
     if failure is None and not held:
         failure = f"object not held: {why}"
+    human = world.human.body
+    touches = fetch.in_collision(human) or _touching(world, world.obj.body, human)
     timings["total"] = time.perf_counter() - t_start
-    return Delivery(T_g, T_o, target, ik, e_pos, e_ang, held, reached, failure, timings)
+    return Delivery(T_g, T_o, target, ik, e_pos, e_ang, held, reached, failure, timings, touches)
 
 
 def move_gripper_to(
