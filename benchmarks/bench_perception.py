@@ -48,13 +48,15 @@ def run_object(name: str, seed: int, repeats: int) -> dict:
     t0 = time.perf_counter()
     with HandoverWorld(name, seed=seed) as world:
         build_s = time.perf_counter() - t0
-        render_s, fuse_s = [], []
+        render_s, fuse_s, cpu_s = [], [], []
         for _ in range(max(1, repeats)):
+            c0 = time.process_time()
             cap = capture_views(world)
             t1 = time.perf_counter()
             grid = fuse_object(cap.views, cap.object_id)
             fuse_s.append(time.perf_counter() - t1)
             render_s.append(cap.seconds)
+            cpu_s.append(time.process_time() - c0)
         T_world_obj = world.T_world_obj()
         settled = bool(world.placement.settled and world.placement.on_table)
     mesh = trimesh.load(assets.resolve_object(name).mesh_path, force="mesh")
@@ -77,6 +79,7 @@ def run_object(name: str, seed: int, repeats: int) -> dict:
         "render_s": statistics.median(render_s),
         "fuse_s": statistics.median(fuse_s),
         "capture_fuse_s": statistics.median(total),
+        "capture_fuse_cpu_s": statistics.median(cpu_s),
         "build_s": build_s,
     }
 
@@ -108,6 +111,7 @@ def write_report(rows: list[dict], out: Path, meta: dict) -> dict:
         "median_render_s": float(np.median([r["render_s"] for r in rows])),
         "median_fuse_s": float(np.median([r["fuse_s"] for r in rows])),
         "median_capture_fuse_s": float(np.median([r["capture_fuse_s"] for r in rows])),
+        "median_capture_fuse_cpu_s": float(np.median([r["capture_fuse_cpu_s"] for r in rows])),
         **meta,
     }
     lines = [
@@ -128,7 +132,8 @@ def write_report(rows: list[dict], out: Path, meta: dict) -> dict:
         f"median IoU vs centres-inside {summary['median_iou_centres']:.3f}; median Chamfer "
         f"{summary['median_chamfer_vox']:.2f} voxels",
         f"median time: 16 renders {summary['median_render_s']:.2f} s + fusion "
-        f"{summary['median_fuse_s']:.2f} s = {summary['median_capture_fuse_s']:.2f} s "
+        f"{summary['median_fuse_s']:.2f} s = {summary['median_capture_fuse_s']:.2f} s wall, "
+        f"{summary['median_capture_fuse_cpu_s']:.2f} s CPU time of this process "
         f"({meta['cpu_count']} CPUs, load average at start {meta['load_average']})",
     ]
     (out / "perception.md").write_text("\n".join(lines) + "\n")
