@@ -3,8 +3,10 @@
 Vectorised numpy (no Open3D): 64^3 voxels x 16 views is 4 M projections, a fraction of a
 second, and it keeps the install free of Open3D's large wheel and its ``libusb`` system
 dependency. Per view every voxel centre is projected into the image and compared with the
-depth of the pixels its footprint covers (a (2r+1)^2 window, r from the voxel's projected
-size):
+depth of the pixel centres around the projection (a 2r x 2r window, r >= 1 the radius of
+the voxel cube's circumscribed sphere in pixels, rounded), with a depth slack `tol` of half
+the cube's diagonal: the tests are conservative, a voxel survives while the surface could
+pass anywhere through its cube, which is how the training grids are voxelized:
 
 * **supported**: some *object* pixel of the footprint sees a surface at or in front of the
   voxel (``z_voxel + tol >= depth``): the voxel may be inside the object;
