@@ -2,9 +2,11 @@
 
 For each grasp in the given order (at most ``max_attempts`` tried):
 
-1. **Table check (pure geometry):** the gripper boxes (`grasping.gripper`, opened to the
-   grasp width + margin) at the grasp and the pre-grasp pose against the table box
-   (separating-axis test). Colliding grasps are skipped without counting as an attempt.
+1. **Table check (pure geometry):** the gripper boxes (`grasping.gripper`, at the approach
+   opening) at the grasp and the pre-grasp pose against the table box (separating-axis
+   test). A colliding grasp is backed off along its approach (up to 2.5 cm, the contact
+   staying between the pads; Fetch fingers are longer than the Panda's, so flat objects need
+   it) and skipped, without counting as an attempt, if it still collides.
 2. **IK (pure state):** arm + torso IK (`Fetch.solve_ik`) to the pre-grasp pose (backed off
    ``pregrasp_backoff_m`` along the approach axis, gripper_link +x) and to the grasp pose;
    then every robot link against the table at both configurations, and against the object at
@@ -65,6 +67,11 @@ class GraspExecutionConfig:
     open_margin_m: float = 0.02
     min_open_m: float = 0.08
     table_margin_m: float = 0.003  # gripper boxes closer than this to the table: skip
+    # a grasp whose gripper hits the table is first backed off along its approach in steps
+    # of table_backoff_step_m, up to table_backoff_max_m (the contact stays between the pads:
+    # 0.025 m from the pads' middle leaves it 5 mm from the tips)
+    table_backoff_max_m: float = 0.025
+    table_backoff_step_m: float = 0.005
     off_table_m: float = 0.02  # success: lowest object point above table top + this
     contact_distance_m: float = 0.003  # finger "touches" the object within this
     grip_force_n: float = 100.0  # per finger
@@ -96,6 +103,7 @@ class GraspAttempt:
     ik_position_error_m: float | None = None
     ik_angle_error_rad: float | None = None
     finger_opening_m: float | None = None
+    depth_shift_m: float = 0.0  # how far the grasp was backed off to clear the table
 
     def to_json(self) -> dict:
         return {k: v for k, v in self.__dict__.items()}
@@ -190,6 +198,26 @@ def gripper_hits_table(
         )
         for b in range(boxes.centre_world.shape[1])
     )
+
+
+def _clear_of_table(world, T, open_w, config, geometry) -> tuple[np.ndarray, float, str]:
+    """(pose, back-off m, "") for the first back-off along the approach at which neither the
+    grasp nor its pre-grasp gripper boxes touch the table, or (T, 0, "grasp"/"pre-grasp")."""
+    n = int(round(config.table_backoff_max_m / config.table_backoff_step_m))
+    first = ""
+    for k in range(n + 1):
+        shift = k * config.table_backoff_step_m
+        T_k = pregrasp_pose(T, shift)
+        for name, P in (
+            ("grasp", T_k),
+            ("pre-grasp", pregrasp_pose(T_k, config.pregrasp_backoff_m)),
+        ):
+            if gripper_hits_table(world, P, open_w, config.table_margin_m, geometry):
+                first = first or name
+                break
+        else:
+            return T_k, shift, ""
+    return T, 0.0, first
 
 
 def pregrasp_pose(T_world_gripper: np.ndarray, backoff_m: float) -> np.ndarray:
@@ -395,23 +423,24 @@ def execute_ranked_grasps(
             open_w = float(
                 min(max(width + config.open_margin_m, config.min_open_m), geometry.max_width_m)
             )
-            T_pre = pregrasp_pose(T, config.pregrasp_backoff_m)
             t1 = time.perf_counter()
-            hit = [
-                gripper_hits_table(world, P, open_w, config.table_margin_m, geometry)
-                for P in (T, T_pre)
-            ]
+            T, shift, where = _clear_of_table(world, T, open_w, config, geometry)
             timings["checks"] += time.perf_counter() - t1
-            if any(hit):
-                where = "grasp" if hit[0] else "pre-grasp"
-                record("skipped_table", f"gripper boxes hit the table at the {where} pose")
+            if where:
+                record(
+                    "skipped_table",
+                    f"gripper boxes hit the table at the {where} pose "
+                    f"(also when backed off by up to {config.table_backoff_max_m * 100:.1f} cm)",
+                )
                 continue
+            T_pre = pregrasp_pose(T, config.pregrasp_backoff_m)
             tried += 1
             t1 = time.perf_counter()
             ik_pre = fetch.solve_ik(T_pre, rng, config.ik)
             ik_g = fetch.solve_ik(T, rng, config.ik, q_start=ik_pre.joint_positions)
             timings["ik"] += time.perf_counter() - t1
             ik_kw = dict(
+                depth_shift_m=shift,
                 ik_position_error_m=max(ik_pre.position_error_m, ik_g.position_error_m),
                 ik_angle_error_rad=max(ik_pre.angle_error_rad, ik_g.angle_error_rad),
             )
