@@ -11,11 +11,12 @@ NAME = "train-contacts"
 def main(
     split: Literal["all", "heldout"] = "all",
     out: Path = Path("runs/contacts/all.pt"),
-    epochs: int = 60,
+    epochs: int = 120,
     seed: int = 0,
     resume: bool = False,
     batch_size: int = 2,
     threads: int = 1,
+    widths: tuple[int, int, int, int] = (16, 24, 48, 64),
     contact_data: Path | None = None,
 ) -> int:
     """Train the contact model and write its weights, model card and loss curve.
@@ -34,6 +35,7 @@ def main(
         resume: continue from OUT.state if it exists (same settings required).
         batch_size: objects per optimisation step.
         threads: torch CPU threads (results are reproducible for a fixed count).
+        widths: channels c1..c4 (c1: stem and head, 32^3; c2: 32^3; c3: 16^3; c4: 8^3, 4^3).
         contact_data: folder of real ContactDB maps to train on instead of the synthetic ones.
     """
     import logging
@@ -42,8 +44,8 @@ def main(
     from contacthandover.errors import InputError
 
     log = logging.getLogger(__name__)
-    if epochs < 1 or batch_size < 1 or threads < 1:
-        raise InputError("--epochs, --batch-size and --threads must be at least 1")
+    if epochs < 1 or batch_size < 1 or threads < 1 or min(widths) < 1:
+        raise InputError("--epochs, --batch-size, --threads and --widths must be at least 1")
     out = Path(out)
     if out.suffix != ".pt":
         raise InputError(f"--out must name a .pt weights file, got {out}")
@@ -51,11 +53,19 @@ def main(
     examples = T.load_examples(train_names, contact_data)
     held = T.load_examples(held_names, contact_data)
     cfg = T.TrainConfig(
-        split=split, epochs=epochs, seed=seed, batch_size=batch_size, threads=threads
+        split=split,
+        epochs=epochs,
+        seed=seed,
+        batch_size=batch_size,
+        threads=threads,
+        widths=tuple(int(w) for w in widths),
     )
     log.info(
         "training on %d objects (%d held out), %d epochs -> %s",
-        len(examples), len(held), epochs, out,
+        len(examples),
+        len(held),
+        epochs,
+        out,
     )
     result = T.train(examples, cfg, out=out, resume=resume, eval_examples=held)
     m = result.card["metrics"]["calibrated"]

@@ -684,7 +684,9 @@ def card_markdown(card: dict) -> str:
         f"Threshold {card['threshold']:.2f} chosen for the best mean F1 on the training objects.",
         "",
         "Re-create: `contacthandover train-contacts --split "
-        f"{card['split']} --epochs {card['epochs']} --seed {card['seed']} --out PATH`",
+        f"{card['split']} --epochs {card['epochs']} --seed {card['seed']} --widths "
+        f"{' '.join(map(str, card['widths']))} --batch-size {card['config']['batch_size']} "
+        f"--threads {card['threads']} --out PATH`",
         "",
     ]
     return "\n".join(lines)
