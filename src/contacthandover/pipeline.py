@@ -41,6 +41,7 @@ from contacthandover.delivery.orientation import (
 from contacthandover.delivery.position import PositionConfig, handover_position
 from contacthandover.errors import ContactHandoverError, InputError
 from contacthandover.grasping.cluster import ClusterConfig, largest_contact_cluster
+from contacthandover.grasping.grasps import contacts_on_mask
 from contacthandover.grasping.rerank import RerankConfig, rank_from_scores, rerank_grasps
 from contacthandover.perception.tsdf import TsdfConfig, fuse_object
 
@@ -195,7 +196,12 @@ def prepare(
             workspace = table_workspace(world.T_world_table, world.config.table_size_m)
             cloud = partial_cloud(head_camera_view(world), world.obj.body, rng, workspace)
         with timer("grasp_net"):
-            grasps = _grasp_net().predict(cloud.points_world, rng).filter(config.min_grasp_score)
+            predicted = _grasp_net().predict(cloud.points_world, rng)
+            # the segment filter of Contact-GraspNet's inference: contacts on the object only
+            on_object = contacts_on_mask(
+                predicted.contact_points_world, cloud.points_world, cloud.object_mask
+            )
+            grasps = predicted.subset(np.nonzero(on_object)[0]).filter(config.min_grasp_score)
         with timer("rerank"):
             T_world_gripper = panda_to_fetch(grasps.T_world_grasp)
             combined = rerank_grasps(grasps, cluster, T_world_gripper, config.rerank)

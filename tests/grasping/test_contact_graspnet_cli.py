@@ -8,9 +8,9 @@ from PIL import Image
 
 from contacthandover import assets
 from contacthandover.cli import main as cli_main
-from contacthandover.commands.grasps import contacts_on_mask
 from contacthandover.errors import AssetError
 from contacthandover.grasping.contact_graspnet import sample_scene_paths
+from contacthandover.grasping.grasps import contacts_on_mask
 
 
 def _scene_cloud_npz(tmp_path):

@@ -62,18 +62,6 @@ def simulated_cloud(
     return cloud.points_world, cloud.object_mask
 
 
-def contacts_on_mask(
-    contact_points_world: np.ndarray, points_world: np.ndarray, mask: np.ndarray
-) -> np.ndarray:
-    """(M,) bool: which contacts are (to 1e-6 m) points of the cloud flagged in `mask` (N,).
-    Contact-GraspNet's contacts are input points, so this is the segment filter of the
-    original inference ("filter grasps" by the object's segmentation)."""
-    from scipy.spatial import cKDTree
-
-    dist, index = cKDTree(points_world).query(contact_points_world)
-    return (dist < 1e-6) & np.asarray(mask, bool)[index]
-
-
 def main(
     out: Path,
     cloud: Path | None = None,
@@ -118,6 +106,8 @@ def main(
     extra: dict[str, np.ndarray] = {}
     shown, label = grasps, source
     if object_mask is not None:
+        from contacthandover.grasping.grasps import contacts_on_mask
+
         on_object = contacts_on_mask(grasps.contact_points_world, points_world, object_mask)
         extra = {"object_mask": object_mask, "contact_on_object": on_object}
         shown, label = grasps.subset(on_object), f"{source}, contacts on the object"

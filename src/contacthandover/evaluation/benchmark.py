@@ -295,9 +295,15 @@ def _watch_parent(parent_pid: int) -> None:
             os._exit(3)  # the benchmark process is gone: do not linger as an orphan
 
 
-def _init_worker(result_queue, parent_pid: int) -> None:
+def _init_worker(result_queue, parent_pid: int, threads: int = 1) -> None:
     global _WORKER_QUEUE
     _WORKER_QUEUE = result_queue
+    try:  # one pool of workers shares the cores: spinning OpenMP threads would fight
+        import torch
+
+        torch.set_num_threads(max(1, int(threads)))
+    except ImportError:  # pragma: no cover - torch is a dependency
+        pass
     threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True).start()
 
 
@@ -346,7 +352,7 @@ class _LocalBackend:
             max_workers=workers,
             mp_context=ctx,
             initializer=_init_worker,
-            initargs=(self.queue, os.getpid()),
+            initargs=(self.queue, os.getpid(), max(1, (os.cpu_count() or 1) // workers)),
         )
         self.futures: dict[Any, int] = {}
 

@@ -44,3 +44,15 @@ class Grasps:
             "widths_m": self.widths_m,
             "contact_points_world": self.contact_points_world,
         }
+
+
+def contacts_on_mask(
+    contact_points_world: np.ndarray, points_world: np.ndarray, mask: np.ndarray
+) -> np.ndarray:
+    """(M,) bool: which contacts are (to 1e-6 m) points of the cloud flagged in `mask` (N,).
+    Contact-GraspNet's contacts are input points, so this is the segment filter of the
+    original inference ("filter grasps" by the object's segmentation)."""
+    from scipy.spatial import cKDTree
+
+    dist, index = cKDTree(points_world).query(contact_points_world)
+    return (dist < 1e-6) & np.asarray(mask, bool)[index]
