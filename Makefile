@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 OUT ?= runs/demo
 
-.PHONY: setup demo test bench lint format clean
+.PHONY: setup browser demo test bench lint format clean
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -22,7 +22,14 @@ setup: $(STAMP)
 demo: setup
 	$(BIN)/contacthandover demo --out $(OUT)
 
-test: setup
+# headless Chromium for the report's browser test; skipped (the test says why) where apt fails
+browser:
+	@command -v chromium >/dev/null 2>&1 && command -v chromedriver >/dev/null 2>&1 || \
+	  (DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium chromium-driver >/dev/null 2>&1 || \
+	   (apt-get update -q >/dev/null 2>&1 && DEBIAN_FRONTEND=noninteractive apt-get install -y -q \
+	    chromium chromium-driver >/dev/null 2>&1) || echo "chromium not installed: browser test will skip")
+
+test: setup browser
 	$(BIN)/python -m pytest -q
 
 bench: setup

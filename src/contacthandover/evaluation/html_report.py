@@ -80,7 +80,9 @@ def _num(x, fmt: str = "{:.3f}") -> str:
     return "–" if x is None else fmt.format(x)
 
 
-def _source_badge(source: str | None, scored_against: str | None = None) -> str:
+def _source_badge(
+    source: str | None, scored_against: str | None = None, short: bool = False
+) -> str:
     source = source or "unknown"
     parts = []
     for s in source.split("+"):
@@ -88,8 +90,14 @@ def _source_badge(source: str | None, scored_against: str | None = None) -> str:
         parts.append(
             f'<span class="badge {cls}" title="{_e(SOURCE_TEXT.get(s, s))}">{_e(s)}</span>'
         )
-    if scored_against == "predicted_cluster" or source == "predicted":
-        parts.append(f'<span class="badge predicted">{_e(PREDICTED_NOTE)}</span>')
+    scored = str(scored_against or "").split("+")
+    if "predicted_cluster" in scored or source == "predicted":
+        text = "vs predicted cluster" if short else PREDICTED_NOTE
+        if len(scored) > 1:
+            text = "objects without maps: " + text
+        parts.append(
+            f'<span class="badge predicted" title="{_e(PREDICTED_NOTE)}">{_e(text)}</span>'
+        )
     return " ".join(parts)
 
 
@@ -266,9 +274,10 @@ def _results_table(rows: list[dict], caption: str) -> str:
             ci = f' <span class="ci">[{_pct(lo)}, {_pct(hi)}]</span>' if _pct(lo) != "–" else ""
             cells.append(f"<td>{_pct(r.get(m))}{ci}</td>")
             cells.append(f'<td class="paper">{_pct(r.get(f"paper_{m}"))}</td>')
-        cells.append(f"<td>{_e(str(r.get('episodes', '')))}</td>")
-        cells.append(f"<td>{_e(str(r.get('failures', '')))}</td>")
-        badge = _source_badge(r.get("contact_source"), r.get("scored_against"))
+        for k in ("episodes", "failures"):
+            v = r.get(k)
+            cells.append(f"<td>{int(v) if isinstance(v, (int, float)) and v == v else ''}</td>")
+        badge = _source_badge(r.get("contact_source"), r.get("scored_against"), short=True)
         cells.append(f'<td class="text">{badge}</td>')
         cls = ' class="ours"' if r["method"] == "ours" else ""
         body.append(f"<tr{cls}>{''.join(cells)}</tr>")
@@ -535,8 +544,8 @@ def _benchmark_rows(run_dir: Path, records: list[dict]) -> list[dict]:
                     row[k] = float(v) if v != "" else float("nan")
                 except (TypeError, ValueError):
                     pass
-        if "predicted_cluster" in scored.get(row["method"], ()):
-            row["scored_against"] = "predicted_cluster"
+        if not row.get("scored_against"):  # a table.csv from before that column
+            row["scored_against"] = "+".join(sorted(scored.get(row["method"], ())))
     return rows
 
 
@@ -557,10 +566,9 @@ def build_report(
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
         raise InputError(f"{run_dir} is not a folder; pass a handover or benchmark --out folder")
+    if max_3d is not None and max_3d < 0:
+        raise InputError(f"max_3d must be >= 0 (0: no 3D view); got {max_3d}")
     report_dir = run_dir / "report"
-    (report_dir / "assets").mkdir(parents=True, exist_ok=True)
-    for name in ("report.css", "viewer.js"):
-        shutil.copy2(ASSETS / name, report_dir / "assets" / name)
     images = _Images(report_dir)
     is_benchmark = (run_dir / FILENAME).is_file()
     if is_benchmark:
@@ -583,13 +591,20 @@ def build_report(
             "folder (episodes.jsonl); run `contacthandover handover --out DIR` or "
             "`contacthandover benchmark --out DIR` first"
         )
+    (report_dir / "assets").mkdir(parents=True, exist_ok=True)
+    for name in ("report.css", "viewer.js"):
+        shutil.copy2(ASSETS / name, report_dir / "assets" / name)
     n_obj = len({c.object for c in cards})
     n_seed = len({c.seed for c in cards})
     methods = _order({m for c in cards for m in c.results})
     n_fail = sum(r.get("failure") is not None for r in records)
-    predicted = any(
-        r.get("scored_against") == "predicted_cluster" or r.get("contact_source") == "predicted"
-        for r in records
+    predicted = sorted(
+        {
+            str(r["object"])
+            for r in records
+            if r.get("scored_against") == "predicted_cluster"
+            or r.get("contact_source") == "predicted"
+        }
     )
     title = f"ContactHandover {kind}: {run_dir.name}"
     sub = (
@@ -600,7 +615,7 @@ def build_report(
     if run_json.is_file():
         try:
             last = (json.loads(run_json.read_text()).get("runs") or [{}])[-1]
-            rev = (last.get("git") or {}).get("revision") or (last.get("git") or {}).get("commit")
+            rev = (last.get("git") or {}).get("commit")
             sub += f" · status {last.get('status')}"
             if last.get("wall_s") is not None:
                 sub += f" · wall {last['wall_s'] / 60:.1f} min"
@@ -613,9 +628,10 @@ def build_report(
     ]
     if predicted:
         body.append(
-            '<div class="warning"><b>No ground truth for these objects:</b> visibility, '
-            f"reachability and success are {PREDICTED_NOTE} (the contacts the model predicted, "
-            "carried to the handover pose), not against human contact maps.</div>"
+            f'<div class="warning"><b>No ground truth for {_e(", ".join(predicted))}:</b> '
+            f"their visibility, reachability and success are {PREDICTED_NOTE} (the contacts "
+            "the model predicted, carried to the handover pose), not against human contact "
+            "maps.</div>"
         )
     caption = (
         "Percent: this run's mean (95 % interval across seeds in brackets) beside the paper's "
@@ -640,9 +656,8 @@ def build_report(
                 figs.append(_figure(rel.as_posix(), cap))
         plots = f'<div class="plots">{"".join(figs)}</div>'
     body.append(
-        f'<section><h2>Results</h2><div class="row"><div class="grow panel">{table_html}'
-        f"{_timings_table(stages)}</div>"
-        f"{f'<div class=fixed>{plots}</div>' if plots else ''}</div></section>"
+        f'<section><h2>Results</h2><div class="panel">{table_html}{_timings_table(stages)}</div>'
+        f"{f'<div class=panel style=margin-top:14px>{plots}</div>' if plots else ''}</section>"
     )
     limit = max_3d if max_3d is not None else (5 if not is_benchmark else 1)
     views_html, scripts = _scene_views(_choose_3d(cards, limit), report_dir, contact_data)

@@ -61,7 +61,10 @@ TABLE_COLUMNS = [
     "paper_visibility",
     "paper_reachability",
     "paper_success",
+    "scored_against",
 ]
+# what a row's metrics are computed against when an object has no ground-truth maps (YCB)
+PREDICTED_LABEL = "metrics against the predicted contact cluster, no ground truth"
 
 
 def _method_order(methods: set[str]) -> list[str]:
@@ -112,6 +115,8 @@ def method_rows(records: list[dict]) -> list[dict]:
             {str(r.get("contact_source")) for r in recs if r.get("contact_source") is not None}
         )
         row["contact_source"] = "+".join(sources) if sources else "unknown"
+        scored = sorted({str(r["scored_against"]) for r in recs if r.get("scored_against")})
+        row["scored_against"] = "+".join(scored) if scored else "unknown"
         paper = PAPER.get(method, (np.nan, np.nan, np.nan))
         for metric, value in zip(METRICS, paper, strict=True):
             row[f"paper_{metric}"] = value
@@ -208,6 +213,19 @@ def comparison_lines(rows: list[dict]) -> list[str]:
     return out
 
 
+def _predicted(row: dict) -> bool:
+    return "predicted_cluster" in str(row.get("scored_against", "")).split("+")
+
+
+def _predicted_note(row: dict) -> str:
+    """The label of a row scored (wholly or partly) against the predicted cluster."""
+    if not _predicted(row):
+        return ""
+    if row.get("scored_against") == "predicted_cluster":
+        return f" ({PREDICTED_LABEL})"
+    return " (objects without maps: metrics against the predicted contact cluster)"
+
+
 def markdown(rows: list[dict], records: list[dict], title: str) -> str:
     """The ``table.md`` text."""
     sources = sorted({r["contact_source"] for r in rows})
@@ -220,6 +238,15 @@ def markdown(rows: list[dict], records: list[dict], title: str) -> str:
         f"{sum(r['failures'] for r in rows)} failed (scored 0). Contact source of the "
         f"evaluated participant maps: **{', '.join(sources)}**.",
         "",
+        *(
+            [
+                f"**Rows marked 'predicted': {PREDICTED_LABEL}** (the objects have no human "
+                "contact maps; the predicted cluster is carried to the handover pose).",
+                "",
+            ]
+            if any(_predicted(row) for row in rows)
+            else []
+        ),
         "Percent; this run's value with its 95 % interval across seeds in brackets, then "
         "the paper's Table I figure (27 objects).",
         "",
@@ -232,7 +259,8 @@ def markdown(rows: list[dict], records: list[dict], title: str) -> str:
             f"| {row['method']} | {_cell(row, 'visibility')} | {_pct(row['paper_visibility'])} "
             f"| {_cell(row, 'reachability')} | {_pct(row['paper_reachability'])} "
             f"| {_cell(row, 'success')} | {_pct(row['paper_success'])} | {row['episodes']} "
-            f"| {row['failures']} | {row['contact_source']} |"
+            f"| {row['failures']} | {row['contact_source']}"
+            f"{_predicted_note(row)} |"
         )
     lines += ["", *comparison_lines(rows)]
     lines += ["", "Methods: " + "; ".join(f"{m}: {METHOD_LABELS[m]}" for m in METHODS), ""]
