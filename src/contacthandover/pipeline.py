@@ -72,7 +72,7 @@ class PipelineConfig:
 
     min_grasp_score: float = 0.23
     contact_model: str = "all"  # shipped checkpoint: "all" or "heldout"
-    contact_threshold: float = 0.5
+    contact_threshold: float | None = None  # None: the contact model card's calibrated one
     contact_data: Path | None = None  # folder of real ContactDB maps; None: synthetic
     tsdf: TsdfConfig = field(default_factory=TsdfConfig)
     cluster: ClusterConfig = field(default_factory=ClusterConfig)
@@ -189,8 +189,9 @@ def prepare(
             prob = model.predict(grid)
             surface = model.surface_contacts(grid, prob, config.contact_threshold)
         with timer("cluster"):
+            cluster_config = dataclasses.replace(config.cluster, threshold=surface.threshold)
             cluster = largest_contact_cluster(
-                surface.points_world, surface.normals_world, surface.prob_points, config.cluster
+                surface.points_world, surface.normals_world, surface.prob_points, cluster_config
             )
         with timer("cloud"):
             workspace = table_workspace(world.T_world_table, world.config.table_size_m)
