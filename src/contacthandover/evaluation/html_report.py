@@ -186,9 +186,9 @@ class _Images:
 
 
 def grasp_picture(folder: Path, result: dict, path: Path, max_points: int = 2500) -> Path | None:
-    """The executed grasp at the object's resting pose: the fused surface (grey, predicted
-    contact probability in red), the largest predicted cluster (purple) and the gripper's
-    palm and finger boxes (black edges). None when the folder lacks the arrays."""
+    """The executed grasp at the object's resting pose: the fused surface (grey), the largest
+    predicted cluster (purple) and the gripper's palm and finger boxes (black edges). None
+    when the folder lacks the arrays."""
     grasp = result.get("grasp") or {}
     k = grasp.get("executed_index")
     files = [folder / "contacts.npz", folder / f"grasps_{result['method']}.npz"]
@@ -202,7 +202,7 @@ def grasp_picture(folder: Path, result: dict, path: Path, max_points: int = 2500
     from contacthandover.grasping.gripper import pose_gripper_boxes
 
     with np.load(files[0]) as c:
-        pts, prob = np.asarray(c["points_world"]), np.asarray(c["prob_points"])
+        pts = np.asarray(c["points_world"])
     with np.load(files[1]) as g:
         T = np.asarray(g["T_world_gripper"][k], float)
         width = float(g["widths_m"][k])
@@ -212,14 +212,13 @@ def grasp_picture(folder: Path, result: dict, path: Path, max_points: int = 2500
             cluster = np.asarray(cl["points_world"])
     rng = np.random.default_rng(0)
     if len(pts) > max_points:
-        keep = rng.choice(len(pts), max_points, replace=False)
-        pts, prob = pts[keep], prob[keep]
+        pts = pts[rng.choice(len(pts), max_points, replace=False)]
     boxes = pose_gripper_boxes(T[None], [width])
     fig = plt.figure(figsize=(3.6, 3.4), dpi=90)
     ax = fig.add_subplot(projection="3d")
-    ax.scatter(*pts.T, c=prob, cmap="Reds", vmin=-0.3, vmax=1, s=2, depthshade=False)
+    ax.scatter(*pts.T, c="#9aa0aa", alpha=0.35, s=2, depthshade=False)
     if len(cluster):
-        ax.scatter(*cluster.T, c="#be28dc", s=8, depthshade=False)
+        ax.scatter(*cluster.T, c="#be28dc", s=9, depthshade=False, zorder=5)
     corners = np.array([[i, j, m] for i in (-1, 1) for j in (-1, 1) for m in (-1, 1)], float)
     edges = [
         (a, b) for a in range(8) for b in range(a + 1, 8) if np.sum(corners[a] != corners[b]) == 1
