@@ -60,6 +60,7 @@ class GraspExecutionConfig:
 
     max_attempts: int = 10
     pregrasp_backoff_m: float = 0.10
+    pregrasp_fallback_backoffs_m: tuple[float, ...] = (0.06,)  # tried if the first is out of reach
     lift_m: float = 0.15
     carry_m: float = 0.20  # horizontal arm carry towards the robot after the lift
     # approach opening: max(width + open_margin_m, min_open_m), clamped to the finger range;
@@ -437,6 +438,15 @@ def execute_ranked_grasps(
             tried += 1
             t1 = time.perf_counter()
             ik_pre = fetch.solve_ik(T_pre, rng, config.ik)
+            for backoff in config.pregrasp_fallback_backoffs_m:
+                if ik_pre.success:
+                    break
+                # a shorter back-off when the far pre-grasp is out of reach (and clear)
+                T_short = pregrasp_pose(T, backoff)
+                if not gripper_hits_table(world, T_short, open_w, config.table_margin_m, geometry):
+                    ik_short = fetch.solve_ik(T_short, rng, config.ik)
+                    if ik_short.success:
+                        T_pre, ik_pre = T_short, ik_short
             ik_g = fetch.solve_ik(T, rng, config.ik, q_start=ik_pre.joint_positions)
             timings["ik"] += time.perf_counter() - t1
             ik_kw = dict(
