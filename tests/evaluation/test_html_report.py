@@ -50,7 +50,7 @@ def test_handover_report(tmp_path):
     assert page.count('<article class="card"') == 1
     for name in ("ours_third_person.png", "ours_eye_view.png", "ours_eye_contacts.png"):
         assert (run / "report" / "img" / "mug_s0" / name).is_file()
-    assert (run / "report" / "img" / "mug_s0" / "ours_grasp.png").is_file()
+    assert (run / "report" / "img" / "mug_s0" / "grasp_1.png").is_file()  # ours' and a4's
     assert 'loading="lazy"' in page
     # a 3D view only for the method that reached a handover pose (a4 failed)
     scenes = run / "report" / "scenes"

@@ -142,7 +142,7 @@ def test_handover_report_in_chromium(browser, tmp_path):
     rows = table.find_elements("css selector", "tr")
     assert len(rows) == 3  # header, ours, a4
     assert "82.0" in rows[1].text and "71.7" in rows[1].text
-    # contacts.png, ours' third-person / eye / eye-contacts / grasp, a4's grasp (it failed later)
+    # contacts.png, ours' third-person / eye / eye-contacts / grasp, a4's (same) grasp
     assert _check_images(browser) == 6
     # the viewer mounted, WebGL drew the scene: read back the canvas, then look at the screen
     assert browser.execute_script("return (window.CH_VIEWERS || []).length") == 1

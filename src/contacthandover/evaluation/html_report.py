@@ -361,8 +361,10 @@ def _method_block(card: Card, method: str, images: _Images, root: str, grasp_pic
     if folder is not None:
         for name in ("third_person", "eye_view", "eye_contacts"):
             pics[name] = images.add(folder / f"{method}_{name}.png", card)
-        if grasp_pics:
-            out = images.report_dir / "img" / card.id / f"{method}_grasp.png"
+        k = (r.get("grasp") or {}).get("executed_index")
+        if grasp_pics and k is not None:
+            # the methods of an (object, seed) share the candidates: one picture per grasp
+            out = images.report_dir / "img" / card.id / f"grasp_{int(k)}.png"
             npz = folder / f"grasps_{method}.npz"
             fresh = out.is_file() and npz.is_file() and out.stat().st_mtime >= npz.stat().st_mtime
             try:
