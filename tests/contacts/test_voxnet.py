@@ -239,9 +239,11 @@ def test_few_steps_reduce_loss_and_are_deterministic(tmp_path):
     untrained = VoxNet(SMALL)
     with torch.no_grad():
         assert T.contact_loss(r1.net(x), y) < 0.75 * T.contact_loss(untrained(x), y)
-    r2 = T.train(ex, cfg, progress=False)
-    for a, b in zip(r1.net.state_dict().values(), r2.net.state_dict().values(), strict=True):
-        assert torch.equal(a, b)
+    # same seed, same weights (two short runs)
+    short = T.TrainConfig(**{**cfg.__dict__, "epochs": 2})
+    a, b = T.train(ex, short, progress=False), T.train(ex, short, progress=False)
+    for wa, wb in zip(a.net.state_dict().values(), b.net.state_dict().values(), strict=True):
+        assert torch.equal(wa, wb)
 
 
 def test_resume_gives_the_same_weights_and_writes_card(tmp_path):

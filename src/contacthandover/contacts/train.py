@@ -26,6 +26,7 @@ import math
 import platform
 import time
 from collections.abc import Callable, Sequence
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -468,9 +469,21 @@ def _config_json(cfg: TrainConfig) -> dict:
     return d
 
 
-def set_determinism(cfg: TrainConfig) -> None:
-    torch.set_num_threads(cfg.threads)
+@contextmanager
+def deterministic_torch(threads: int):
+    """Fixed thread count and deterministic kernels inside, the previous settings after."""
+    old = (
+        torch.get_num_threads(),
+        torch.are_deterministic_algorithms_enabled(),
+        torch.is_deterministic_algorithms_warn_only_enabled(),
+    )
+    torch.set_num_threads(threads)
     torch.use_deterministic_algorithms(True, warn_only=True)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(old[0])
+        torch.use_deterministic_algorithms(old[1], warn_only=old[2])
 
 
 @dataclass
@@ -495,11 +508,15 @@ def train(
     (``out.state``) and, at the end, the weights (``out``), the model card (``.json`` and
     ``.md``) and the loss curve (``_loss.png``). ``resume`` continues from ``out.state``.
     Deterministic per ``cfg.seed`` (and thread count), whether resumed or not."""
+    with deterministic_torch(cfg.threads):
+        return _train(examples, cfg, out, resume, eval_examples, progress, extra_card, on_epoch)
+
+
+def _train(examples, cfg, out, resume, eval_examples, progress, extra_card, on_epoch):
     from tqdm import tqdm
 
     if not examples:
         raise InputError("no training objects; check the split and the contact maps")
-    set_determinism(cfg)
     torch.manual_seed(cfg.seed)
     net = VoxNet(cfg.widths)
     opt = torch.optim.AdamW(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
