@@ -525,8 +525,20 @@ def _train(examples, cfg, out, resume, eval_examples, progress, extra_card, on_e
     history: list[dict] = []
     start_epoch, wall_before = 0, 0.0
     if resume and out is not None and state_path(out).is_file():
-        start_epoch, history, wall_before = _load_state(state_path(out), net, opt, cfg)
+        start_epoch, history, wall_before, planned = _load_state(state_path(out), net, opt, cfg)
         log.info("resuming from %s at epoch %d", state_path(out), start_epoch)
+        if planned != cfg.epochs:
+            # allowed (e.g. to finish sooner on a busy machine) but recorded: the learning
+            # rate schedule then differs from an uninterrupted run of cfg.epochs
+            log.warning("resuming a run planned for %d epochs with %d", planned, cfg.epochs)
+            extra_card = {
+                **(extra_card or {}),
+                "resumed_with_changed_epochs": {
+                    "planned": planned,
+                    "at_epoch": start_epoch,
+                    "now": cfg.epochs,
+                },
+            }
     t_start = time.perf_counter()
     bar = tqdm(
         range(start_epoch, cfg.epochs),
@@ -589,7 +601,7 @@ def _save_state(path: Path, net, opt, cfg: TrainConfig, epoch: int, history, wal
     tmp.replace(path)
 
 
-def _load_state(path: Path, net, opt, cfg: TrainConfig) -> tuple[int, list[dict], float]:
+def _load_state(path: Path, net, opt, cfg: TrainConfig) -> tuple[int, list[dict], float, int]:
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
         saved_cfg = json.loads(payload["config"])
@@ -609,7 +621,12 @@ def _load_state(path: Path, net, opt, cfg: TrainConfig) -> tuple[int, list[dict]
         opt.load_state_dict(payload["optimizer"])
     except (KeyError, RuntimeError, ValueError) as exc:
         raise CheckpointError(f"cannot resume from {path}: {str(exc)[:120]}") from exc
-    return int(payload["epoch"]), json.loads(payload["history"]), float(payload["wall_s"])
+    return (
+        int(payload["epoch"]),
+        json.loads(payload["history"]),
+        float(payload["wall_s"]),
+        int(saved_cfg["epochs"]),
+    )
 
 
 def _model_card(net, cfg, examples, eval_examples, history, wall, extra) -> dict:
