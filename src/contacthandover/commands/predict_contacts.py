@@ -118,6 +118,7 @@ def main(
         T_world_obj,
         out / "contacts.png",
         title=f"{name} (seed {seed_value}), model {info['model']}",
+        threshold=sc.threshold,
     )
     print(
         json.dumps(
@@ -131,7 +132,9 @@ def main(
     return 0
 
 
-def contacts_figure(points_world, prob_points, truth, T_world_obj, path: Path, title: str):
+def contacts_figure(
+    points_world, prob_points, truth, T_world_obj, path: Path, title: str, threshold: float = 0.5
+):
     """PNG: predicted contact probability on the fused surface points (top row) and the
     ground-truth contact frequency across participants on the map's surface voxels (bottom
     row, when ``truth`` is given), each from two sides; world frame, cm."""
@@ -141,7 +144,9 @@ def contacts_figure(points_world, prob_points, truth, T_world_obj, path: Path, t
     import matplotlib.pyplot as plt
     import numpy as np
 
-    rows = [("predicted contact probability", points_world, prob_points)]
+    rows = [
+        (f"predicted contact probability (contact >= {threshold:.2f})", points_world, prob_points)
+    ]
     if truth is not None:
         lab = truth.labels
         obs = (lab != 2).sum(0)
@@ -149,8 +154,7 @@ def contacts_figure(points_world, prob_points, truth, T_world_obj, path: Path, t
         pts = truth.frame.reframed(T_world_obj).indices_to_points(truth.surface_ijk)
         rows.append(
             (
-                f"ground truth: contact frequency ({truth.contact_source}, "
-                f"{len(truth.participants)} maps)",
+                f"truth: contact frequency, {len(truth.participants)} {truth.contact_source} maps",
                 pts,
                 freq,
             )
@@ -180,7 +184,7 @@ def contacts_figure(points_world, prob_points, truth, T_world_obj, path: Path, t
             ax.set_xlabel("x cm")
             ax.set_ylabel("y cm")
             ax.set_zlabel("z cm")
-            ax.set_title(f"{label}, azimuth {azim} deg", fontsize=9)
+            ax.set_title(f"{label}\nazimuth {azim} deg", fontsize=9)
         fig.colorbar(sc, ax=fig.axes[-2:], shrink=0.6)
     if truth is None:
         fig.text(0.5, 0.02, "no ground-truth maps for this object", ha="center")
