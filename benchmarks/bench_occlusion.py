@@ -1,6 +1,6 @@
 """Median time of the occlusion O(g) for M grasps x N contact points (Fetch gripper boxes).
 
-.venv/bin/python scripts/benchmarks/bench_occlusion.py --grasps 300 --points 3000
+.venv/bin/python benchmarks/bench_occlusion.py --grasps 300 --points 3000
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Fetch IK benchmark: success rate and time per solve on (a) FK of random joint
 configurations (reachable by construction) and (b) top-down grasp poses over the table.
-Usage: python scripts/bench_ik.py [--n 200] [--seed 0]"""
+Usage: python benchmarks/bench_ik.py [--n 200] [--seed 0]"""
 
 from __future__ import annotations
 

@@ -1,6 +1,6 @@
 """Speed of `score_handover` on a realistic load: 50 participant maps of ~1500 contact
 voxels each on a 64^3 grid, a 320x240 eye view (synthetic box render). Prints the median
-over repeats. Usage: .venv/bin/python scripts/benchmarks/metrics_speed.py"""
+over repeats. Usage: .venv/bin/python benchmarks/metrics_speed.py"""
 
 from __future__ import annotations
 

@@ -1,7 +1,7 @@
 """Wall and CPU time of grasp execution (per attempt, by part) and of the delivery motion,
 medians over repeats from the same saved state, with a hand-made top-down grasp.
 
-    .venv/bin/python scripts/benchmarks/grasp_motion_speed.py --objects mug,ycb:mustard_bottle
+    .venv/bin/python benchmarks/grasp_motion_speed.py --objects mug,ycb:mustard_bottle
 """
 
 from __future__ import annotations

@@ -5,7 +5,7 @@ the fake episode module (tests/evaluation/fake_episodes.py, sleeps set to 0) wit
 executor, three times each, and prints the median wall time, the per-episode overhead and
 the time to redraw the tables and plots. Usage:
 
-    .venv/bin/python scripts/benchmarks/benchmark_overhead.py [--executors serial,local,ray]
+    .venv/bin/python benchmarks/benchmark_overhead.py [--executors serial,local,ray]
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from pathlib import Path
 from contacthandover.evaluation.benchmark import run_benchmark
 from contacthandover.evaluation.report import write_report
 
-FAKE = str(Path(__file__).resolve().parents[2] / "tests/evaluation/fake_episodes.py")
+FAKE = str(Path(__file__).resolve().parents[1] / "tests/evaluation/fake_episodes.py")
 
 
 def main() -> None:

@@ -1,7 +1,7 @@
 """Median time of one VoxNet forward+backward (training step) and one forward (inference)
 on this machine's CPU, for several widths and batch sizes.
 
-    .venv/bin/python scripts/benchmarks/voxnet_speed.py [--widths 8,16,32,48 ...] [--reps 5]
+    .venv/bin/python benchmarks/voxnet_speed.py [--widths 8,16,32,48 ...] [--reps 5]
 """
 
 from __future__ import annotations

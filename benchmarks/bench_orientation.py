@@ -1,6 +1,6 @@
 """Time of the handover orientation search with a fake IK that sleeps 20 ms a call.
 
-    .venv/bin/python scripts/benchmarks/bench_orientation.py
+    .venv/bin/python benchmarks/bench_orientation.py
 
 Fake reachability: the Fetch (base at the origin, facing +y toward the receiver) reaches a
 gripper pose iff the approach axis (gripper x) points away from the robot (y component above
