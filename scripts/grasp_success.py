@@ -146,8 +146,8 @@ def main() -> None:
             if line:
                 r = json.loads(line)
                 done.add((r["object"], r["seed"]))
-    for name in objects:
-        for seed in seeds:
+    for seed in seeds:  # seed-major: an interrupted run still covers every object
+        for name in objects:
             if (name, seed) in done:
                 continue
             t0 = time.perf_counter()

@@ -83,7 +83,7 @@ class GraspExecutionConfig:
     object_spinning_friction: float = 0.01
     solver_iterations: int = 150
     waypoint_m: float = 0.01  # Cartesian waypoint spacing of approach, lift, carry
-    steps_per_waypoint: int = 4
+    steps_per_waypoint: int = 8  # 1 cm per 8 steps of 1/240 s: 0.3 m/s
     settle_steps: int = 60  # physics steps at the end of each motion and after the carry
     close_steps: int = 360
     ik: IkConfig = field(default_factory=IkConfig)
