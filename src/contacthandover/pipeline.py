@@ -57,6 +57,7 @@ class MethodSpec:
     orientation: str
 
 
+RANKINGS = ("combined", "score")
 METHODS: dict[str, MethodSpec] = {
     "ours": MethodSpec("combined", "contacts"),
     "a1": MethodSpec("score", "contacts"),
@@ -130,6 +131,8 @@ class Prepared:
     timings_s: dict[str, float]
     out_dir: Path | None = None
     scene: dict = field(default_factory=dict)
+    # grasp ranking -> (GraspExecution, BaseMotion, pybullet state id, first method)
+    carried: dict[str, tuple] = field(default_factory=dict)
 
     def close(self) -> None:
         self.world.close()
@@ -284,15 +287,29 @@ def run_method(prepared: Prepared, method: str) -> dict:
         if len(prepared.grasps) == 0:
             result["grasp"] = {"S": None, "O": None, "C": None, "success": False, "attempts": []}
             return _failed(result, f"no grasp with S >= {cfg.min_grasp_score}")
-        with timer("grasp_execution"):
-            execution = execute_ranked_grasps(
-                world,
-                prepared.T_world_gripper,
-                prepared.grasps.widths_m,
-                ranking.order,
-                max_attempts=cfg.max_grasp_attempts,
-                rng=rng,
-            )
+        carried = prepared.carried.get(spec.grasp_ranking)
+        if carried is None:
+            # the grasp and the drive depend only on the grasp ranking: methods sharing a
+            # ranking share this phase (its rng comes from the seed and the ranking)
+            grasp_rng = np.random.default_rng([prepared.seed, RANKINGS.index(spec.grasp_ranking)])
+            with timer("grasp_execution"):
+                execution = execute_ranked_grasps(
+                    world,
+                    prepared.T_world_gripper,
+                    prepared.grasps.widths_m,
+                    ranking.order,
+                    max_attempts=cfg.max_grasp_attempts,
+                    rng=grasp_rng,
+                )
+            moved = None
+            if execution.success:
+                with timer("base_motion"):
+                    moved = motion.drive_to_delivery(world, motion.delivery_base_pose(world))
+            state = pb.saveState(physicsClientId=world.client)
+            carried = prepared.carried[spec.grasp_ranking] = (execution, moved, state, method)
+        else:
+            pb.restoreState(carried[2], physicsClientId=world.client)
+        execution, moved, _, first_method = carried
         k = execution.executed_index
         result["grasp"] = {
             "ranking": spec.grasp_ranking,
@@ -302,6 +319,7 @@ def run_method(prepared: Prepared, method: str) -> dict:
             "executed_index": k,
             "success": bool(execution.success),
             "attempts": execution.attempts_json(),
+            "shared_with": None if first_method == method else first_method,
         }
         if not execution.success:
             return _failed(result, f"grasp failed: {execution.failure}")
@@ -310,9 +328,7 @@ def run_method(prepared: Prepared, method: str) -> dict:
 
         # ---- phase 2: delivery ---------------------------------------------------------
         human = world.human_model()
-        with timer("base_motion"):
-            base_pose = motion.delivery_base_pose(world)
-            moved = motion.drive_to_delivery(world, base_pose)
+        base_pose = moved.T_world_base
         if not moved.object_held:
             return _failed(result, "object dropped while driving to the receiver")
         with timer("position"):
