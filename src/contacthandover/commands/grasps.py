@@ -62,17 +62,112 @@ def simulated_cloud(
     return cloud.points_world, cloud.object_mask
 
 
+def contact_guided_grasp(
+    object_name: str, seed: int, method: str, out: Path, top: int = 20
+) -> dict:
+    """Phase 1 of the pipeline for one object: perception, contacts, Contact-GraspNet,
+    re-ranking by `method` ("ours": C, "a1": S) and execution in the simulator. Writes
+    scene.json, contacts.npz/.png, cluster.npz, grasps.npz (one row per candidate with
+    S >= 0.23: S, O, C, T_world_grasp, T_world_gripper, widths_m, rank), grasp.json and the
+    PNGs grasps.png (top grasps coloured by the ranking score) and executed_grasp.png."""
+    import json
+
+    from PIL import Image
+
+    from contacthandover import pipeline
+    from contacthandover.errors import InputError
+    from contacthandover.grasping.grasp_plot import draw_grasps_png
+    from contacthandover.sim.cameras import camera_looking_at
+    from contacthandover.sim.grasp_execution import execute_ranked_grasps
+
+    if method not in ("ours", "a1"):
+        raise InputError(f"--method must be ours or a1, got {method!r}")
+    spec = pipeline.method_spec(method)
+    out = Path(out)
+    prepared = pipeline.prepare(object_name, seed, out_dir=out)
+    try:
+        ranking = prepared.rankings[spec.grasp_ranking]
+        grasps = prepared.grasps
+        np.savez_compressed(
+            out / "grasps.npz",
+            S=ranking.S,
+            O=ranking.O,
+            C=ranking.C,
+            T_world_grasp=grasps.T_world_grasp,
+            T_world_gripper=prepared.T_world_gripper,
+            widths_m=grasps.widths_m,
+            contact_points_world=grasps.contact_points_world,
+            rank=ranking.rank,
+        )
+        record = {
+            "object": object_name,
+            "seed": seed,
+            "method": method,
+            "contact_source": prepared.contact_source,
+            "n_candidates": len(grasps),
+            "cluster": prepared.cluster.to_json(),
+        }
+        if len(grasps) == 0:
+            record.update(
+                success=False,
+                executed_index=None,
+                attempts=[],
+                failure="no grasp with S >= 0.23 on the object",
+            )
+        else:
+            execution = execute_ranked_grasps(
+                prepared.world,
+                prepared.T_world_gripper,
+                grasps.widths_m,
+                ranking.order,
+                max_attempts=prepared.config.max_grasp_attempts,
+                rng=np.random.default_rng([seed, pipeline.RANKINGS.index(spec.grasp_ranking)]),
+            )
+            k = execution.executed_index
+            record.update(
+                success=bool(execution.success),
+                executed_index=k,
+                attempts=execution.attempts_json(),
+                failure=execution.failure,
+                S=None if k is None else float(ranking.S[k]),
+                O=None if k is None else float(ranking.O[k]),
+                C=None if k is None else float(ranking.C[k]),
+            )
+            world = prepared.world
+            T_g = world.fetch.T_world_gripper()
+            cam = camera_looking_at(
+                T_g[:3, 3] + np.array([0.35, -0.45, 0.25]), T_g[:3, 3], 640, 480, 50.0
+            )
+            Image.fromarray(world.render(cam).rgb[..., :3]).save(out / "executed_grasp.png")
+            draw_grasps_png(
+                prepared.grid.points_world,
+                grasps,
+                out / "grasps.png",
+                top_k=top,
+                title=f"{object_name} (seed {seed}), ranked by {'C' if method == 'ours' else 'S'}",
+                values=ranking.C if method == "ours" else ranking.S,
+                value_name="C = 0.5 S - 0.5 O" if method == "ours" else "S",
+                rng=np.random.default_rng(seed),
+            )
+        (out / "grasp.json").write_text(json.dumps(record, indent=1) + "\n")
+    finally:
+        prepared.close()
+    return record
+
+
 def main(
     out: Path,
     cloud: Path | None = None,
     object: str | None = None,
     seed: Seed = "0",
+    method: str | None = None,
     min_score: float = 0.23,
     top: int = 20,
     threads: int | None = None,
 ) -> int:
     """Predict 6-DoF grasps with the pretrained Contact-GraspNet; write grasps.npz and
-    grasps.png into OUT.
+    grasps.png into OUT. With --object and --method, run the whole contact-guided grasping
+    phase (contacts, re-ranking, execution in the simulator) and write its files too.
 
     Args:
         out: output folder (created if missing).
@@ -80,6 +175,9 @@ def main(
         object: instead of --cloud: simulate the table-top with this object and use the robot's
             head-camera partial cloud.
         seed: integer seed (object pose, point sampling, network sampling).
+        method: with --object: ours (rank by C = 0.5 S - 0.5 O) or a1 (by S): re-rank and
+            execute the grasp; writes grasps.npz (candidates S >= 0.23 with S, O, C, rank),
+            cluster.npz, grasp.json, scene.json and PNGs.
         min_score: grasp confidence threshold S for the candidates counted and drawn.
         top: how many of the best grasps to draw.
         threads: torch threads (default: torch's setting, at most the CPUs this process may use).
@@ -94,6 +192,22 @@ def main(
         raise InputError("give exactly one of --cloud PATH.npz or --object NAME")
     seed_value = parse_seed(seed)
     rng = seed_everything(seed_value)
+    if method is not None:
+        if object is None:
+            raise InputError("--method needs --object (the grasp is executed in the simulator)")
+        record = contact_guided_grasp(object, seed_value, method, Path(out), top)
+        log.info(
+            "%s seed %d %s: grasp %s (executed row %s, S %s, O %s); wrote %s",
+            object,
+            seed_value,
+            method,
+            "succeeded" if record["success"] else "failed",
+            record["executed_index"],
+            record.get("S"),
+            record.get("O"),
+            out,
+        )
+        return 0
     object_mask = None
     if cloud is not None:
         points_world = load_cloud_npz(cloud)

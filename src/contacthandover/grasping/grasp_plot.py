@@ -37,10 +37,14 @@ def draw_grasps_png(
     title: str = "",
     max_points: int = 6000,
     rng: np.random.Generator | None = None,
+    values: np.ndarray | None = None,
+    value_name: str = "S",
 ) -> Path:
     """Write a PNG of `grasps` over the cloud (N, 3) (world, metres): the whole cloud from above
     with every grasp's contact point coloured by S, and the `top_k` best grasps with
-    S >= `min_score` as Panda skeletons in a 3D and a side view zoomed on them."""
+    S >= `min_score` as Panda skeletons in a 3D and a side view zoomed on them. With `values`
+    (M,) (e.g. the re-ranking score C) the grasps are ranked and coloured by those instead,
+    on their own range, and `value_name` labels them."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -50,8 +54,14 @@ def draw_grasps_png(
     rng = rng or np.random.default_rng(0)
     pts = np.asarray(points_world, float)
     pts = pts[np.isfinite(pts).all(1)]
-    order = np.argsort(-grasps.scores)[:top_k]
-    order = order[grasps.scores[order] >= min_score]
+    key = grasps.scores if values is None else np.asarray(values, float)
+    lo, hi = (
+        (0.0, 1.0) if values is None else (float(key.min(initial=0)), float(key.max(initial=1)))
+    )
+    hi = hi if hi > lo else lo + 1.0
+    norm = matplotlib.colors.Normalize(lo, hi)
+    order = np.argsort(-key, kind="stable")
+    order = order[grasps.scores[order] >= min_score][:top_k]
     cmap = matplotlib.colormaps["viridis"]
     fig = plt.figure(figsize=(16, 5.6), dpi=100)
     ax_all = fig.add_subplot(1, 3, 1)
@@ -69,9 +79,9 @@ def draw_grasps_png(
         vmax=sub[:, 2].max(),
     )
     c_all = grasps.contact_points_world
-    ax_all.scatter(c_all[:, 0], c_all[:, 1], s=6, c=grasps.scores, cmap=cmap, vmin=0, vmax=1)
+    ax_all.scatter(c_all[:, 0], c_all[:, 1], s=6, c=key, cmap=cmap, norm=norm)
     ax_all.set_aspect("equal")
-    ax_all.set_title("from above: cloud (grey by height), contacts (colour: S)")
+    ax_all.set_title(f"from above: cloud (grey by height), contacts (colour: {value_name})")
     # zoom on the best grasps: 3D view and side view (x-z)
     if len(order):
         centre = np.median(grasps.contact_points_world[order], axis=0)
@@ -84,7 +94,7 @@ def draw_grasps_png(
     ax3.scatter(near[:, 0], near[:, 1], near[:, 2], s=0.8, color="0.45", alpha=0.6)
     ax_side.scatter(near[:, 0], near[:, 2], s=0.8, color="0.45", alpha=0.6)
     for i in order[::-1]:  # best drawn last (on top)
-        color = cmap(float(np.clip(grasps.scores[i], 0, 1)))
+        color = cmap(float(norm(key[i])))
         for seg in panda_skeleton(grasps.T_world_grasp[i], float(grasps.widths_m[i])):
             ax3.plot(seg[:, 0], seg[:, 1], seg[:, 2], color=color, lw=1.6)
             ax_side.plot(seg[:, 0], seg[:, 2], color=color, lw=1.2)
@@ -96,7 +106,7 @@ def draw_grasps_png(
     ax3.set_zlim(centre[2] - half, centre[2] + half)
     ax3.set_box_aspect((1, 1, 1))
     ax3.view_init(elev=30, azim=-60)
-    ax3.set_title(f"best {len(order)} grasps (Panda, colour: S; red: contact)")
+    ax3.set_title(f"best {len(order)} grasps by {value_name} (Panda; red: contact)")
     ax_side.set_xlim(centre[0] - half, centre[0] + half)
     ax_side.set_ylim(centre[2] - half, centre[2] + half)
     ax_side.set_aspect("equal")
@@ -109,8 +119,8 @@ def draw_grasps_png(
     ax_side.set_ylabel("z (m)")
     n_good = int((grasps.scores >= min_score).sum())
     fig.suptitle(f"{title}: {n_good} of {len(grasps)} grasps with S >= {min_score:.2f}")
-    sm = cm.ScalarMappable(cmap=cmap, norm=matplotlib.colors.Normalize(0, 1))
-    fig.colorbar(sm, ax=ax_side, shrink=0.7, label="score S")
+    sm = cm.ScalarMappable(cmap=cmap, norm=norm)
+    fig.colorbar(sm, ax=ax_side, shrink=0.7, label=value_name)
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
