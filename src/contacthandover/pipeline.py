@@ -67,6 +67,16 @@ METHODS: dict[str, MethodSpec] = {
 }
 
 
+CONTACT_DATA_ENV = "CONTACTHANDOVER_CONTACT_DATA"
+
+
+def _env_path(name: str) -> Path | None:
+    import os
+
+    value = os.environ.get(name)
+    return Path(value) if value else None
+
+
 @dataclass(frozen=True)
 class PipelineConfig:
     """Every stage's settings; the CLI shows them all."""
@@ -74,7 +84,8 @@ class PipelineConfig:
     min_grasp_score: float = 0.23
     contact_model: str = "all"  # shipped checkpoint: "all" or "heldout"
     contact_threshold: float | None = None  # None: the contact model card's calibrated one
-    contact_data: Path | None = None  # folder of real ContactDB maps; None: synthetic
+    # folder of real ContactDB maps (default: $CONTACTHANDOVER_CONTACT_DATA); None: synthetic
+    contact_data: Path | None = field(default_factory=lambda: _env_path(CONTACT_DATA_ENV))
     tsdf: TsdfConfig = field(default_factory=TsdfConfig)
     cluster: ClusterConfig = field(default_factory=ClusterConfig)
     rerank: RerankConfig = field(default_factory=RerankConfig)

@@ -19,6 +19,7 @@ def main(
     episode_module: str = "contacthandover.pipeline",
     progress: bool = True,
     retry_errors: bool = False,
+    contact_data: Path | None = None,
 ) -> int:
     """Run the paper's Table I benchmark into OUT (episodes.jsonl, run.json, tables, plots).
 
@@ -42,11 +43,22 @@ def main(
         progress: show a progress bar (episodes, failures, ETA) on stderr.
         retry_errors: rerun the stored episodes that ended in an exception ('error: ...'
             failures, e.g. after fixing a bug); honest failures (no grasp, dropped) are kept.
+        contact_data: folder of real ContactDB `use` maps (PLY/NPY) for the ground truth;
+            default: the synthetic maps. Passed to the workers as
+            $CONTACTHANDOVER_CONTACT_DATA, which the default pipeline reads.
     """
     from contacthandover.evaluation.benchmark import is_error, run_benchmark
     from contacthandover.evaluation.episodes import read_episodes
     from contacthandover.evaluation.report import method_rows, stage_timings
 
+    if contact_data is not None:
+        import os
+
+        from contacthandover.errors import InputError
+
+        if not Path(contact_data).is_dir():
+            raise InputError(f"--contact-data {contact_data}: no such folder")
+        os.environ["CONTACTHANDOVER_CONTACT_DATA"] = str(Path(contact_data).resolve())
     summary = run_benchmark(
         objects,
         seeds,

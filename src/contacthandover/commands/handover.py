@@ -41,9 +41,10 @@ def main(
     seed_value = parse_seed(seed)
     pipeline.method_spec(method)
     seed_everything(seed_value)
+    defaults = pipeline.PipelineConfig()
     config = dataclasses.replace(
-        pipeline.PipelineConfig(),
-        contact_data=contact_data,
+        defaults,
+        contact_data=contact_data if contact_data is not None else defaults.contact_data,
         contact_model=contact_model,
         position=PositionConfig(alpha=alpha),
     )
