@@ -16,7 +16,7 @@ def main(
     resume: bool = False,
     batch_size: int = 2,
     threads: int = 1,
-    widths: tuple[int, int, int, int] = (16, 24, 48, 64),
+    widths: tuple[int, int, int, int] = (16, 24, 48, 64),  # = voxnet.DEFAULT_WIDTHS
     contact_data: Path | None = None,
 ) -> int:
     """Train the contact model and write its weights, model card and loss curve.

@@ -6,7 +6,8 @@ voxel-centre coordinates normalised to [-1, 1] along x, y, z of the grid, and a 
 scale channel = grid edge length / `SCALE_REFERENCE_M` (so the network knows the object's
 metric size: a 0.3 m edge gives 1.0).
 
-**Network** (`VoxNet`, widths ``(c1, c2, c3, c4)``, default (8, 16, 32, 48)):
+**Network** (`VoxNet`, widths ``(c1, c2, c3, c4)``, default (16, 24, 48, 64): 486,994
+parameters):
 
 ====================  =====================================  =========
 stage                 layers                                 out shape
@@ -51,7 +52,7 @@ log = logging.getLogger(__name__)
 
 ARCH_NAME = "contacthandover-voxnet-unet"
 ARCH_VERSION = 1
-DEFAULT_WIDTHS = (8, 16, 32, 48)
+DEFAULT_WIDTHS = (16, 24, 48, 64)
 IN_CHANNELS = 5
 SCALE_REFERENCE_M = 0.3
 CHECKPOINT_DIR = Path(__file__).resolve().parent / "checkpoints"
