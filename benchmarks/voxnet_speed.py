@@ -1,7 +1,7 @@
 """Median time of one VoxNet forward+backward (training step) and one forward (inference)
 on this machine's CPU, for several widths and batch sizes.
 
-    .venv/bin/python benchmarks/voxnet_speed.py [--widths 8,16,32,48 ...] [--reps 5]
+    .venv/bin/python benchmarks/voxnet_speed.py [--widths 16,24,48,64 ...] [--reps 5]
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from contacthandover.contacts.voxnet import VoxNet, parameter_count
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--widths", nargs="+", default=["8,16,32,48"])
+    ap.add_argument("--widths", nargs="+", default=["16,24,48,64"])
     ap.add_argument("--batches", default="1,2,4")
     ap.add_argument("--reps", type=int, default=5)
     args = ap.parse_args()
