@@ -37,6 +37,17 @@ CONTACTDB_UNAVAILABLE = {
 }
 
 
+def file_sha256(path: Path) -> str:
+    """Hex sha256 of a file's bytes (read in 1 MiB chunks)."""
+    import hashlib
+
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
 def cache_dir() -> Path:
     """The user cache folder for downloaded assets and derived files (convex decompositions)."""
     base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")

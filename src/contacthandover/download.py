@@ -8,7 +8,6 @@ edits that were made by hand, and verified like the rest.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import logging
 import re
@@ -19,6 +18,7 @@ import urllib.request
 from pathlib import Path
 
 from contacthandover.assets import cache_dir
+from contacthandover.assets import file_sha256 as sha256_of
 from contacthandover.errors import AssetError
 
 log = logging.getLogger(__name__)
@@ -31,14 +31,6 @@ def load_manifest() -> dict:
         return json.loads(MANIFEST.read_text())
     except (OSError, json.JSONDecodeError) as exc:
         raise AssetError(f"asset manifest unreadable ({MANIFEST}): {exc}") from exc
-
-
-def sha256_of(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def derive_fetch_pybullet_urdf(fetch_urdf: str) -> str:

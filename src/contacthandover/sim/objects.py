@@ -23,6 +23,7 @@ import numpy as np
 import pybullet as pb
 
 from contacthandover import assets
+from contacthandover.assets import file_sha256
 from contacthandover.errors import AssetError
 from contacthandover.sim._pb import get_T_world_base, load_urdf
 
@@ -63,14 +64,6 @@ class ConvexDecomposition:
     seconds: float  # wall time the decomposition took when it was computed
     cache_path: Path
     cpu_seconds: float = float("nan")  # its CPU time (meaningful on a loaded machine)
-
-
-def file_sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def _load_mesh(path: Path):
