@@ -123,3 +123,18 @@ def test_rerank_grasps_prefers_unoccluding_grasp():
     assert not re.occlusion_defined and re.order.tolist() == [0, 1]
     with pytest.raises(InputError):
         rerank_grasps(grasps, cluster, T[:1])
+
+
+def test_rerank_with_no_grasps_is_empty_not_a_crash():
+    """No candidate above the score threshold: empty scores and order, no exception."""
+    from contacthandover.grasping.cluster import largest_contact_cluster
+    from contacthandover.grasping.grasps import Grasps
+    from contacthandover.grasping.rerank import rerank_grasps
+
+    rng = np.random.default_rng(0)
+    p = rng.normal(size=(50, 3)) * 0.01
+    n = p / np.linalg.norm(p, axis=1, keepdims=True)
+    cluster = largest_contact_cluster(p, n, np.ones(50))
+    none = Grasps(np.zeros((0, 4, 4)), np.zeros(0), np.zeros(0), np.zeros((0, 3)))
+    res = rerank_grasps(none, cluster, np.zeros((0, 4, 4)))
+    assert res.S.shape == res.O.shape == res.order.shape == (0,)

@@ -251,7 +251,11 @@ def _check_poses(T_world_gripper: np.ndarray, widths_m: np.ndarray) -> tuple[np.
     return T, w
 
 
-def _pose_boxes(T: np.ndarray, boxes_per_grasp: list[list[Box]]) -> PosedBoxes:
+def _pose_boxes(T: np.ndarray, boxes_per_grasp: list[list[Box]], n_boxes: int) -> PosedBoxes:
+    if len(boxes_per_grasp) == 0:  # no grasps: empty (0, B, ...) arrays
+        return PosedBoxes(
+            np.zeros((0, n_boxes, 3, 3)), np.zeros((0, n_boxes, 3)), np.zeros((0, n_boxes, 3))
+        )
     T_box = np.array([[b.T_frame_box for b in bs] for bs in boxes_per_grasp])  # (M, B, 4, 4)
     half = np.array([[b.half_extents_m for b in bs] for bs in boxes_per_grasp])
     T_world_box = np.einsum("mij,mbjk->mbik", T, T_box)
@@ -266,7 +270,7 @@ def pose_gripper_boxes(
     (clamped to the finger range)."""
     T, w = _check_poses(T_world_gripper, widths_m)
     g = geometry or fetch_gripper_geometry()
-    return _pose_boxes(T, [g.boxes_in_gripper(float(wi)) for wi in w])
+    return _pose_boxes(T, [g.boxes_in_gripper(float(wi)) for wi in w], len(PART_NAMES))
 
 
 def pose_closing_volumes(
@@ -275,7 +279,7 @@ def pose_closing_volumes(
     """The between-the-fingers box (B = 1) for M gripper poses and widths, world frame."""
     T, w = _check_poses(T_world_gripper, widths_m)
     g = geometry or fetch_gripper_geometry()
-    return _pose_boxes(T, [[g.closing_box_in_gripper(float(wi))] for wi in w])
+    return _pose_boxes(T, [[g.closing_box_in_gripper(float(wi))] for wi in w], 1)
 
 
 def points_in_boxes(points_world: np.ndarray, boxes: PosedBoxes) -> np.ndarray:
