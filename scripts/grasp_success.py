@@ -101,8 +101,8 @@ def write_table(out: Path) -> str:
     rows = [json.loads(x) for x in (out / "episodes.jsonl").read_text().splitlines() if x]
     lines = [
         "| method | episodes | grasp success | mean O executed (successful) | "
-        "mean O first-ranked | mean attempts | contact sources |",
-        "|---|---|---|---|---|---|---|",
+        "mean O first-ranked | mean attempts | no grasp / stage error | contact sources |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     csv = ["method,episodes,success_rate,mean_O_executed,mean_O_first_ranked,mean_attempts"]
     for method in ("ours", "a1"):
@@ -113,12 +113,13 @@ def write_table(out: Path) -> str:
         o = [x["O"] for x in r if x["success"] and x["O"] is not None]
         o1 = [x["O_first_ranked"] for x in r if x.get("O_first_ranked") is not None]
         att = np.mean([sum(a["outcome"] != "skipped_table" for a in x["attempts"]) for x in r])
-        src = sorted({x["contact_source"] for x in r})
+        src = sorted({str(x["contact_source"]) for x in r})
+        n_none = sum(not x["attempts"] for x in r)
         mo = float(np.mean(o)) if o else float("nan")
         mo1 = float(np.mean(o1)) if o1 else float("nan")
         lines.append(
             f"| {method} | {len(r)} | {succ * 100:.1f} % | {mo:.3f} | {mo1:.3f} | "
-            f"{att:.2f} | {', '.join(src)} |"
+            f"{att:.2f} | {n_none} | {', '.join(src)} |"
         )
         csv.append(f"{method},{len(r)},{succ:.4f},{mo:.4f},{mo1:.4f},{att:.3f}")
     pairs = sorted({(x["object"], x["seed"]) for x in rows})
@@ -153,7 +154,10 @@ def main() -> None:
             t0 = time.perf_counter()
             try:
                 rows = run_pair(name, seed, args.max_attempts)
-            except ContactHandoverError as exc:
+            except Exception as exc:  # noqa: BLE001 - record any stage's crash, go on
+                if not isinstance(exc, ContactHandoverError):
+                    log.exception("%s seed %d crashed", name, seed)
+                why = f"{type(exc).__name__}: {exc}"
                 rows = [
                     {
                         "object": name,
@@ -165,7 +169,7 @@ def main() -> None:
                         "S": None,
                         "attempts": [],
                         "contact_source": None,
-                        "failure": f"stage error: {exc}",
+                        "failure": f"stage error: {why}",
                     }
                     for m in ("ours", "a1")
                 ]
