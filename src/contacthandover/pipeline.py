@@ -263,12 +263,41 @@ def _failed(result: dict, reason: str) -> dict:
     return result
 
 
+def execute_grasp(prepared: Prepared, ranking_name: str):
+    """Execute the grasp candidates in the order of ranking `ranking_name` ("combined" or
+    "score") from the world's current state; the rng comes from the seed and the ranking, so
+    every caller of the same ranking executes the same grasps. Returns the `GraspExecution`."""
+    from contacthandover.sim.grasp_execution import execute_ranked_grasps
+
+    return execute_ranked_grasps(
+        prepared.world,
+        prepared.T_world_gripper,
+        prepared.grasps.widths_m,
+        prepared.rankings[ranking_name].order,
+        max_attempts=prepared.config.max_grasp_attempts,
+        rng=np.random.default_rng([prepared.seed, RANKINGS.index(ranking_name)]),
+    )
+
+
+def grasp_record(ranking, execution) -> dict:
+    """The JSON record of an executed grasp: S, O, C of the executed row (None if none),
+    its index, success and every attempt."""
+    k = execution.executed_index
+    return {
+        "S": None if k is None else float(ranking.S[k]),
+        "O": None if k is None else float(ranking.O[k]),
+        "C": None if k is None else float(ranking.C[k]),
+        "executed_index": k,
+        "success": bool(execution.success),
+        "attempts": execution.attempts_json(),
+    }
+
+
 def run_method(prepared: Prepared, method: str) -> dict:
     """One handover with `method` from the shared state; returns the result.json dict."""
     import pybullet as pb
 
     from contacthandover.sim import motion
-    from contacthandover.sim.grasp_execution import execute_ranked_grasps
 
     spec = method_spec(method)
     cfg = prepared.config
@@ -302,16 +331,8 @@ def run_method(prepared: Prepared, method: str) -> dict:
         if carried is None:
             # the grasp and the drive depend only on the grasp ranking: methods sharing a
             # ranking share this phase (its rng comes from the seed and the ranking)
-            grasp_rng = np.random.default_rng([prepared.seed, RANKINGS.index(spec.grasp_ranking)])
             with timer("grasp_execution"):
-                execution = execute_ranked_grasps(
-                    world,
-                    prepared.T_world_gripper,
-                    prepared.grasps.widths_m,
-                    ranking.order,
-                    max_attempts=cfg.max_grasp_attempts,
-                    rng=grasp_rng,
-                )
+                execution = execute_grasp(prepared, spec.grasp_ranking)
             moved = None
             if execution.success:
                 with timer("base_motion"):
@@ -321,15 +342,9 @@ def run_method(prepared: Prepared, method: str) -> dict:
         else:
             pb.restoreState(carried[2], physicsClientId=world.client)
         execution, moved, _, first_method = carried
-        k = execution.executed_index
         result["grasp"] = {
             "ranking": spec.grasp_ranking,
-            "S": None if k is None else float(ranking.S[k]),
-            "O": None if k is None else float(ranking.O[k]),
-            "C": None if k is None else float(ranking.C[k]),
-            "executed_index": k,
-            "success": bool(execution.success),
-            "attempts": execution.attempts_json(),
+            **grasp_record(ranking, execution),
             "shared_with": None if first_method == method else first_method,
         }
         if not execution.success:

@@ -78,7 +78,6 @@ def contact_guided_grasp(
     from contacthandover.errors import InputError
     from contacthandover.grasping.grasp_plot import draw_grasps_png
     from contacthandover.sim.cameras import camera_looking_at
-    from contacthandover.sim.grasp_execution import execute_ranked_grasps
 
     if method not in ("ours", "a1"):
         raise InputError(f"--method must be ours or a1, got {method!r}")
@@ -115,24 +114,8 @@ def contact_guided_grasp(
                 failure="no grasp with S >= 0.23 on the object",
             )
         else:
-            execution = execute_ranked_grasps(
-                prepared.world,
-                prepared.T_world_gripper,
-                grasps.widths_m,
-                ranking.order,
-                max_attempts=prepared.config.max_grasp_attempts,
-                rng=np.random.default_rng([seed, pipeline.RANKINGS.index(spec.grasp_ranking)]),
-            )
-            k = execution.executed_index
-            record.update(
-                success=bool(execution.success),
-                executed_index=k,
-                attempts=execution.attempts_json(),
-                failure=execution.failure,
-                S=None if k is None else float(ranking.S[k]),
-                O=None if k is None else float(ranking.O[k]),
-                C=None if k is None else float(ranking.C[k]),
-            )
+            execution = pipeline.execute_grasp(prepared, spec.grasp_ranking)
+            record.update(pipeline.grasp_record(ranking, execution), failure=execution.failure)
             world = prepared.world
             T_g = world.fetch.T_world_gripper()
             cam = camera_looking_at(
