@@ -11,8 +11,8 @@ import time
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from contacthandover.grasping.gripper import fetch_gripper_geometry
 from contacthandover.grasping.rerank import occlusion
+from contacthandover.robot.gripper import fetch_gripper_geometry
 from contacthandover.transforms import make_T
 
 

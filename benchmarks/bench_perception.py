@@ -34,7 +34,6 @@ def run_object(name: str, seed: int, repeats: int) -> dict:
     import trimesh
 
     from contacthandover import assets
-    from contacthandover.perception.capture import capture_views
     from contacthandover.perception.grid import (
         iou,
         mesh_centres_inside,
@@ -42,6 +41,7 @@ def run_object(name: str, seed: int, repeats: int) -> dict:
         surface_chamfer_voxels,
     )
     from contacthandover.perception.tsdf import fuse_object
+    from contacthandover.sim.capture import capture_views
     from contacthandover.sim.world import HandoverWorld
     from contacthandover.transforms import apply
 

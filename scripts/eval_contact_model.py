@@ -15,9 +15,9 @@ import logging
 from dataclasses import asdict
 from pathlib import Path
 
-from contacthandover.contacts.evaluate import evaluate, summary_table
 from contacthandover.contacts.train import HELDOUT_OBJECTS, load_examples
 from contacthandover.contacts.voxnet import ContactModel
+from contacthandover.evaluation.contact_model import evaluate, summary_table
 from contacthandover.runtime import setup_logging
 
 

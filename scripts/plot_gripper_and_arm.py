@@ -21,11 +21,11 @@ import numpy as np  # noqa: E402
 
 from contacthandover.delivery.arm import PlanarArm  # noqa: E402
 from contacthandover.delivery.position import evaluate_grid, handover_position  # noqa: E402
-from contacthandover.grasping.gripper import (  # noqa: E402
+from contacthandover.human_model import HumanModel  # noqa: E402
+from contacthandover.robot.gripper import (  # noqa: E402
     fetch_gripper_geometry,
     gripper_meshes_in_gripper,
 )
-from contacthandover.human_model import HumanModel  # noqa: E402
 
 
 def _rect(ax, box, i, j, color):

@@ -129,6 +129,7 @@ class Prepared:
     config: PipelineConfig
     world: Any
     state_id: int
+    capture_cameras: tuple  # the PinholeCameras whose views the fusion was handed
     grid: Any
     contact_prob: np.ndarray
     surface_contacts: Any
@@ -179,11 +180,9 @@ def prepare(
     object_name: str, seed: int, config: PipelineConfig | None = None, out_dir: Path | None = None
 ) -> Prepared:
     """Build the world for (object, seed) and run the shared stages; see the module doc."""
-    import pybullet as pb
-
     from contacthandover.grasping.frames import panda_to_fetch
-    from contacthandover.perception.capture import capture_views, head_camera_view
     from contacthandover.perception.pointcloud import partial_cloud, table_workspace
+    from contacthandover.sim.capture import capture_views, head_camera_view
     from contacthandover.sim.world import HandoverWorld
 
     config = config or PipelineConfig()
@@ -221,15 +220,16 @@ def prepare(
             T_world_gripper = panda_to_fetch(grasps.T_world_grasp)
             combined = rerank_grasps(grasps, cluster, T_world_gripper, config.rerank)
             by_score = rank_from_scores(
-                combined.S, combined.O, dataclasses.replace(config.rerank, method="a1")
+                combined.S, combined.O, dataclasses.replace(config.rerank, rank_by="score")
             )
-        state_id = pb.saveState(physicsClientId=world.client)
+        state_id = world.save_state()
         prepared = Prepared(
             object_name=object_name,
             seed=int(seed),
             config=config,
             world=world,
             state_id=state_id,
+            capture_cameras=capture.cameras,
             grid=grid,
             contact_prob=prob,
             surface_contacts=surface,
@@ -295,8 +295,6 @@ def grasp_record(ranking, execution) -> dict:
 
 def run_method(prepared: Prepared, method: str) -> dict:
     """One handover with `method` from the shared state; returns the result.json dict."""
-    import pybullet as pb
-
     from contacthandover.sim import motion
 
     spec = method_spec(method)
@@ -304,7 +302,7 @@ def run_method(prepared: Prepared, method: str) -> dict:
     world = prepared.world
     timer = _Timer()
     t_start = time.perf_counter()
-    pb.restoreState(prepared.state_id, physicsClientId=world.client)
+    world.restore_state(prepared.state_id)
     rng = np.random.default_rng([prepared.seed, list(METHODS).index(method)])
     ranking = prepared.rankings[spec.grasp_ranking]
     result: dict = {
@@ -337,10 +335,10 @@ def run_method(prepared: Prepared, method: str) -> dict:
             if execution.success:
                 with timer("base_motion"):
                     moved = motion.drive_to_delivery(world, motion.delivery_base_pose(world))
-            state = pb.saveState(physicsClientId=world.client)
+            state = world.save_state()
             carried = prepared.carried[spec.grasp_ranking] = (execution, moved, state, method)
         else:
-            pb.restoreState(carried[2], physicsClientId=world.client)
+            world.restore_state(carried[2])
         execution, moved, _, first_method = carried
         result["grasp"] = {
             "ranking": spec.grasp_ranking,
@@ -429,7 +427,7 @@ def score_episode(prepared: Prepared, T_world_obj: np.ndarray, T_world_gripper: 
     """Visibility, reachability and success at the realised handover state, against the
     ground-truth maps (or, without maps, the predicted contact cluster, labelled so)."""
     from contacthandover.evaluation.metrics import score_handover
-    from contacthandover.grasping.gripper import pose_closing_volumes, pose_gripper_boxes
+    from contacthandover.robot.gripper import pose_closing_volumes, pose_gripper_boxes
 
     world = prepared.world
     human = world.human_model()
@@ -473,7 +471,7 @@ def save_pictures(prepared: Prepared, method: str, T_world_obj: np.ndarray) -> d
 
     from contacthandover.evaluation.metrics import inside_any_box, visible_mask
     from contacthandover.evaluation.pictures import eye_contacts_image
-    from contacthandover.grasping.gripper import pose_closing_volumes
+    from contacthandover.robot.gripper import pose_closing_volumes
     from contacthandover.sim.scene import third_person_camera
 
     world = prepared.world

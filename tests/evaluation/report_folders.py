@@ -12,7 +12,7 @@ import numpy as np
 from PIL import Image, ImageDraw
 
 from contacthandover.evaluation.benchmark import episode_dir_name
-from contacthandover.grasping.gripper import pose_closing_volumes
+from contacthandover.robot.gripper import pose_closing_volumes
 from contacthandover.transforms import make_T
 
 HUMAN = {

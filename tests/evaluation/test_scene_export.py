@@ -18,7 +18,7 @@ from report_folders import (
 from contacthandover.assets import resolve_object
 from contacthandover.errors import InputError
 from contacthandover.evaluation.scene_export import T_YUP_ZUP, export_glb
-from contacthandover.grasping.gripper import fetch_gripper_geometry
+from contacthandover.robot.gripper import fetch_gripper_geometry
 
 
 def _world(scene: trimesh.Scene, name: str) -> np.ndarray:

@@ -9,7 +9,6 @@ from contacthandover.errors import InputError
 from contacthandover.grasping.cluster import ClusterConfig, largest_contact_cluster
 from contacthandover.grasping.grasps import Grasps
 from contacthandover.grasping.rerank import (
-    A1_RERANK,
     RerankConfig,
     combined_score,
     rank_from_scores,
@@ -85,15 +84,15 @@ def test_rerank_formula_and_orders():
     # hand-computed C = 0.5 S - 0.5 O
     np.testing.assert_allclose(r.C, [0.05, 0.40, 0.20, 0.15])
     assert r.order.tolist() == [1, 2, 3, 0] and r.rank.tolist() == [3, 0, 1, 2]
-    a1 = rank_from_scores(S, O, A1_RERANK)
+    a1 = rank_from_scores(S, O, RerankConfig(rank_by="score"))
     assert a1.order.tolist() == [0, 1, 2, 3]
     np.testing.assert_allclose(a1.C, r.C)  # C is reported the same way under a1
-    lam = rank_from_scores(S, O, RerankConfig(lambda_weight=0.9))
+    lam = rank_from_scores(S, O, RerankConfig(lam=0.9))
     np.testing.assert_allclose(lam.C, 0.9 * S - 0.1 * O)
     assert lam.order.tolist() == [0, 1, 2, 3]  # C = 0.73, 0.72, 0.44, 0.27
     np.testing.assert_allclose(combined_score(S, O, 1.0), S)
     with pytest.raises(InputError):
-        RerankConfig(method="best")
+        RerankConfig(rank_by="best")
 
 
 def test_rerank_ties_broken_by_score():
@@ -117,7 +116,7 @@ def test_rerank_grasps_prefers_unoccluding_grasp():
     r = rerank_grasps(grasps, cluster, T)
     assert r.O[0] == 1.0 and r.O[1] == 0.0
     assert r.order.tolist() == [1, 0]
-    assert rerank_grasps(grasps, cluster, T, A1_RERANK).order.tolist() == [0, 1]
+    assert rerank_grasps(grasps, cluster, T, RerankConfig(rank_by="score")).order.tolist() == [0, 1]
     empty = largest_contact_cluster(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0))
     re = rerank_grasps(grasps, empty, T)
     assert not re.occlusion_defined and re.order.tolist() == [0, 1]

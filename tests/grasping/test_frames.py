@@ -16,7 +16,7 @@ def geometry():
         assets.assets_root()
     except AssetError as exc:
         pytest.skip(f"assets not available: {exc}")
-    from contacthandover.grasping.gripper import fetch_gripper_geometry
+    from contacthandover.robot.gripper import fetch_gripper_geometry
 
     return fetch_gripper_geometry()
 
@@ -24,7 +24,7 @@ def geometry():
 def test_contacts_between_pads(geometry):
     from contacthandover.grasping.contact_graspnet import grasp_poses
     from contacthandover.grasping.frames import finger_pad_x_range_m, panda_to_fetch
-    from contacthandover.grasping.gripper import points_in_boxes, pose_closing_volumes
+    from contacthandover.robot.gripper import points_in_boxes, pose_closing_volumes
     from contacthandover.transforms import invert
 
     rng = np.random.default_rng(0)

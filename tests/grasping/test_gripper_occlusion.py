@@ -7,7 +7,8 @@ import pytest
 import trimesh
 
 from contacthandover.errors import InputError
-from contacthandover.grasping.gripper import (
+from contacthandover.grasping.rerank import RerankConfig, occlusion
+from contacthandover.robot.gripper import (
     PosedBoxes,
     fetch_gripper_geometry,
     gripper_meshes_in_gripper,
@@ -16,7 +17,6 @@ from contacthandover.grasping.gripper import (
     pose_gripper_boxes,
     rays_hit_boxes,
 )
-from contacthandover.grasping.rerank import RerankConfig, occlusion
 from contacthandover.transforms import make_T
 
 

@@ -78,23 +78,41 @@ def test_linearise_depth_inverts_the_projection():
 
 
 def test_capture_rings(world):
-    cams = world.capture_cameras()
+    from contacthandover.sim.capture import CaptureSetup, capture_cameras, capture_views
+
+    setup = CaptureSetup()
+    cams = capture_cameras(world, setup)
     assert len(cams) == 16
     centre = world.table_top_centre_world()
-    target = world.object_centre_world()
-    heights = sorted({round(c.T_world_camera[2, 3] - world.table_top_height_m, 6) for c in cams})
-    assert heights == [0.0, 1.0]
+    target = centre + np.array([0.0, 0.0, setup.aim_height_m])
+    rings = {}
     for cam in cams:
         p = cam.T_world_camera[:3, 3]
-        assert np.hypot(*(p[:2] - centre[:2])) == pytest.approx(0.6)
+        dz = round(p[2] - world.table_top_height_m, 6)
+        rings.setdefault(dz, set()).add(round(float(np.hypot(*(p[:2] - centre[:2]))), 6))
         uv, z = cam.project(target[None])
         np.testing.assert_allclose(uv[0], [cam.width / 2, cam.height / 2], atol=1e-6)
-    views = world.capture_views()
-    for v in views:  # the object is seen by every view, and the robot is hidden
+    assert rings == {0.05: {0.6}, 0.9: {0.3}}
+    capture = capture_views(world, setup)
+    assert [c.to_json() for c in capture.cameras] == [c.to_json() for c in cams]
+    for v in capture.views:  # the object is seen by every view, and the robot is hidden
         assert (v.segmentation == world.obj.body).sum() > 50
         assert not (v.segmentation == world.fetch.body).any()
     # hiding restored the robot
     assert world.fetch.T_world_base()[2, 3] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_save_and_restore_state(world):
+    T0 = world.T_world_obj()
+    state = world.save_state()
+    from contacthandover.sim._pb import set_T_world_base
+
+    moved = T0.copy()
+    moved[2, 3] += 0.3
+    set_T_world_base(world.obj.body, moved @ np.linalg.inv(world.obj.T_link_mesh), world.client)
+    assert world.T_world_obj()[2, 3] == pytest.approx(T0[2, 3] + 0.3, abs=1e-6)
+    world.restore_state(state)
+    np.testing.assert_allclose(world.T_world_obj(), T0, atol=1e-9)
 
 
 def test_eye_camera(world):

@@ -13,7 +13,8 @@ NAME = "perceive"
 def main(object: str, out: Path, seed: Seed = "0", points: int = 20000) -> int:
     """Build the world, render the 16 capture views and fuse them into the object's 64^3 grid;
     back-project the Fetch head camera's depth into the partial cloud. Writes into OUT:
-    scene.json, grid.npz (occupancy, surface, T_world_grid, voxel_size_m, surface points and
+    scene.json, capture.json (the 16 cameras handed to the fusion: T_world_camera, K, width,
+    height), grid.npz (occupancy, surface, T_world_grid, voxel_size_m, surface points and
     normals), cloud.npz (points_world, normals_world, object_mask), grid.png (surface voxels
     next to a view of the object), cloud.png and capture_views.png.
 
@@ -30,11 +31,11 @@ def main(object: str, out: Path, seed: Seed = "0", points: int = 20000) -> int:
     from PIL import Image
 
     from contacthandover.errors import InputError
-    from contacthandover.perception.capture import capture_views, head_camera_view
     from contacthandover.perception.figures import cloud_figure, grid_figure
     from contacthandover.perception.pointcloud import CloudConfig, partial_cloud, table_workspace
     from contacthandover.perception.tsdf import fuse_object
     from contacthandover.runtime import seed_everything
+    from contacthandover.sim.capture import capture_views, head_camera_view
     from contacthandover.sim.scene import contact_sheet, scene_record, write_scene_json
     from contacthandover.sim.world import HandoverWorld
 
@@ -53,7 +54,7 @@ def main(object: str, out: Path, seed: Seed = "0", points: int = 20000) -> int:
         head = head_camera_view(world)
         workspace = table_workspace(world.T_world_table, world.config.table_size_m)
         cloud = partial_cloud(head, capture.object_id, rng, workspace, CloudConfig(n_points=points))
-        record = scene_record(world, capture=[v.camera for v in capture.views])
+        record = scene_record(world, capture=capture.cameras)
         record["perception"] = {
             "views_used": list(grid.views_used),
             "views_skipped": list(grid.views_skipped),
@@ -67,6 +68,7 @@ def main(object: str, out: Path, seed: Seed = "0", points: int = 20000) -> int:
             "cloud_camera": cloud.camera.to_json(),
         }
     write_scene_json(record, out / "scene.json")
+    write_scene_json(capture.to_json(), out / "capture.json")
     grid.save_npz(out / "grid.npz")
     cloud.save_npz(out / "cloud.npz")
     # The picture's view: the high-ring view that sees most of the object.

@@ -38,13 +38,13 @@ def main(
 
     import numpy as np
 
-    from contacthandover.contacts.evaluate import transfer_to_truth
     from contacthandover.contacts.train import surface_metrics
     from contacthandover.contacts.voxnet import ContactModel
     from contacthandover.errors import ContactHandoverError
-    from contacthandover.perception.capture import capture_views
+    from contacthandover.evaluation.contact_model import transfer_to_truth
     from contacthandover.perception.tsdf import fuse_object
     from contacthandover.runtime import seed_everything
+    from contacthandover.sim.capture import capture_views
     from contacthandover.sim.scene import scene_record, write_scene_json
     from contacthandover.sim.world import HandoverWorld
 
@@ -60,7 +60,7 @@ def main(
     with HandoverWorld(object, seed=seed_value) as world:
         capture = capture_views(world)
         grid = fuse_object(capture.views, capture.object_id)
-        record = scene_record(world, capture=[v.camera for v in capture.views])
+        record = scene_record(world, capture=capture.cameras)
         T_world_obj = world.T_world_obj()
         name = world.asset.name if world.asset is not None else object
     prob = net.predict(grid)

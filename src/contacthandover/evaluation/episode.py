@@ -2,7 +2,9 @@
 
 Layout of ``DIR`` for (object, seed) and one or more methods::
 
-    scene.json                the world after preparation (as `contacthandover scene` writes)
+    scene.json                the world after preparation (as `contacthandover scene` writes);
+                              its capture cameras are the ones the fusion used
+    capture.json              the camera list handed to the fusion (T_world_camera, K, size)
     contacts.npz              predicted contact probability grid and surface points
     cluster.npz               the largest predicted contact cluster (points, normals)
     grasps_<method>.npz       candidates (S >= threshold): S, O, C, T_world_grasp, rank
@@ -41,11 +43,14 @@ def write_json(path: Path, record: dict) -> Path:
 
 def write_shared(prepared, out_dir: Path) -> None:
     """The (object, seed) artefacts every method shares: scene.json, contacts, cluster."""
+    from contacthandover.sim.capture import capture_record
     from contacthandover.sim.scene import scene_record, write_scene_json
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    write_scene_json(scene_record(prepared.world), out_dir / "scene.json")
+    cams = tuple(prepared.capture_cameras)
+    write_scene_json(scene_record(prepared.world, capture=cams), out_dir / "scene.json")
+    write_json(out_dir / "capture.json", capture_record(cams))
     sc = prepared.surface_contacts
     np.savez_compressed(
         out_dir / "contacts.npz",

@@ -199,7 +199,7 @@ def grasp_picture(folder: Path, result: dict, path: Path, max_points: int = 2500
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from contacthandover.grasping.gripper import pose_gripper_boxes
+    from contacthandover.robot.gripper import pose_gripper_boxes
 
     with np.load(files[0]) as c:
         pts = np.asarray(c["points_world"])

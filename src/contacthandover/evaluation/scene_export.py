@@ -138,7 +138,7 @@ def build_scene(episode_dir: Path, method: str, contact_data: Path | None = None
     import trimesh
 
     from contacthandover.evaluation.metrics import inside_any_box
-    from contacthandover.grasping.gripper import pose_closing_volumes, pose_gripper_boxes
+    from contacthandover.robot.gripper import pose_closing_volumes, pose_gripper_boxes
 
     episode_dir = Path(episode_dir)
     result = _load_json(result_path(episode_dir, method))

@@ -2,7 +2,7 @@
 
 Panda grasp frame: z = approach, x = closing (baseline), origin at the gripper base; the
 fingertip contacts lie ``PANDA_DEPTH_M`` = 0.1034 m along z. Fetch ``gripper_link``: x = approach,
-fingers close along y, origin between the fingers (`gripper.py`). The rotation maps
+fingers close along y, origin between the fingers (`robot/gripper.py`). The rotation maps
 Fetch x -> Panda z, Fetch y -> Panda x and Fetch z -> Panda y (a cyclic permutation, det +1).
 
 Depth: the Panda contact point (0, 0, 0.1034) in the grasp frame is put at the Fetch finger
@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from contacthandover.errors import InputError
-from contacthandover.grasping.gripper import FetchGripperGeometry, fetch_gripper_geometry
+from contacthandover.robot.gripper import FetchGripperGeometry, fetch_gripper_geometry
 
 PANDA_DEPTH_M = 0.1034  # Panda gripper base to the fingertip contact point, along z
 R_PANDA_FETCH = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])  # columns: Fetch axes

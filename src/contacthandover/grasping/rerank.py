@@ -1,8 +1,9 @@
 """Occlusion of the contact cluster by the gripper, and contact-guided re-ranking of grasps.
 
 ``O(g)``: the fraction of ``C_pred``'s points whose ray along the outward surface normal hits
-the Fetch gripper (palm and fingers as boxes, `gripper.py`) posed at grasp g and opened to its
-width. ``C(g) = λ S(g) − (1 − λ) O(g)``; method ``"ours"`` ranks by C, ``"a1"`` by S alone.
+the Fetch gripper (palm and fingers as boxes, `robot/gripper.py`) posed at grasp g and opened to its
+width. ``C(g) = λ S(g) − (1 − λ) O(g)``; ``rank_by="combined"`` orders grasps by C,
+``"score"`` by S alone (the stage knows no method names: `methods.py` maps them to these).
 
 The occlusion works on Fetch ``gripper_link`` poses (x approach, y closing). Contact-GraspNet
 grasps come in the Panda convention (z approach, x closing), so callers pass the Fetch poses
@@ -13,13 +14,14 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
+from typing import Literal, get_args
 
 import numpy as np
 
 from contacthandover.errors import InputError
 from contacthandover.grasping.cluster import ContactCluster
 from contacthandover.grasping.grasps import Grasps
-from contacthandover.grasping.gripper import (
+from contacthandover.robot.gripper import (
     FetchGripperGeometry,
     pose_gripper_boxes,
     rays_hit_boxes,
@@ -27,29 +29,27 @@ from contacthandover.grasping.gripper import (
 
 log = logging.getLogger(__name__)
 
-METHODS = ("ours", "a1")
+RankBy = Literal["combined", "score"]
+RANK_BY: tuple[str, ...] = get_args(RankBy)
 
 
 @dataclass(frozen=True)
 class RerankConfig:
-    """``lambda_weight`` λ in C = λ S − (1 − λ) O; ``method`` "ours" (rank by C) or "a1" (by S);
-    ``ray_max_m``: rays longer than this do not count as blocked (inf: any distance);
+    """``lam`` λ in C = λ S − (1 − λ) O; ``rank_by`` "combined" (order by C) or "score" (by S
+    alone); ``ray_max_m``: rays longer than this do not count as blocked (inf: any distance);
     ``ray_start_offset_m``: rays start this far out along the normal, so that a finger resting
     on the surface still covers the point while the point's own voxel does not."""
 
-    lambda_weight: float = 0.5
-    method: str = "ours"
+    lam: float = 0.5
+    rank_by: RankBy = "combined"
     ray_max_m: float = np.inf
     ray_start_offset_m: float = 0.0
 
     def __post_init__(self) -> None:
-        if not 0.0 <= self.lambda_weight <= 1.0:
-            raise InputError(f"rerank lambda_weight {self.lambda_weight} must lie in [0, 1]")
-        if self.method not in METHODS:
-            raise InputError(f"unknown rerank method '{self.method}'; use one of {METHODS}")
-
-
-A1_RERANK = RerankConfig(method="a1")
+        if not 0.0 <= self.lam <= 1.0:
+            raise InputError(f"rerank lam {self.lam} must lie in [0, 1]")
+        if self.rank_by not in RANK_BY:
+            raise InputError(f"unknown rerank rank_by '{self.rank_by}'; use one of {RANK_BY}")
 
 
 def occlusion(
@@ -80,15 +80,15 @@ def occlusion(
     return blocked.mean(1), blocked
 
 
-def combined_score(S: np.ndarray, O: np.ndarray, lambda_weight: float) -> np.ndarray:
+def combined_score(S: np.ndarray, O: np.ndarray, lam: float) -> np.ndarray:
     """C = λ S − (1 − λ) O, elementwise."""
-    return lambda_weight * np.asarray(S, float) - (1.0 - lambda_weight) * np.asarray(O, float)
+    return lam * np.asarray(S, float) - (1.0 - lam) * np.asarray(O, float)
 
 
 @dataclass(frozen=True)
 class RerankResult:
     """Per grasp (input order): ``S``, ``O``, ``C`` (M,); ``order`` (M,) input indices best
-    first under ``method``; ``rank`` (M,) int, 0 = tried first; ``occlusion_defined`` False
+    first under ``rank_by``; ``rank`` (M,) int, 0 = tried first; ``occlusion_defined`` False
     when the cluster was empty (O then 0)."""
 
     S: np.ndarray
@@ -96,15 +96,15 @@ class RerankResult:
     C: np.ndarray
     order: np.ndarray
     rank: np.ndarray
-    method: str
-    lambda_weight: float
+    rank_by: str
+    lam: float
     occlusion_defined: bool
 
     def to_json(self) -> dict:
         top = int(self.order[0]) if len(self.order) else None
         return {
-            "method": self.method,
-            "lambda": self.lambda_weight,
+            "rank_by": self.rank_by,
+            "lambda": self.lam,
             "n_grasps": int(len(self.S)),
             "occlusion_defined": self.occlusion_defined,
             "first_index": top,
@@ -118,18 +118,18 @@ class RerankResult:
 
 
 def rank_from_scores(S: np.ndarray, O: np.ndarray, config: RerankConfig) -> RerankResult:
-    """Order grasps by C (``ours``) or by S (``a1``), ties (to 1e-12) broken by S, then by
-    input index."""
+    """Order grasps by C (``rank_by="combined"``) or by S (``"score"``), ties (to 1e-12)
+    broken by S, then by input index."""
     S = np.asarray(S, float).reshape(-1)
     O = np.asarray(O, float).reshape(-1)
     if S.shape != O.shape:
         raise InputError(f"{S.shape[0]} scores but {O.shape[0]} occlusion values")
-    C = combined_score(S, O, config.lambda_weight)
-    key = np.round(C if config.method == "ours" else S, 12)  # float-equal C values tie
+    C = combined_score(S, O, config.lam)
+    key = np.round(C if config.rank_by == "combined" else S, 12)  # float-equal C values tie
     order = np.lexsort((np.arange(len(S)), -S, -key))
     rank = np.empty(len(S), dtype=np.int64)
     rank[order] = np.arange(len(S))
-    return RerankResult(S, O, C, order, rank, config.method, config.lambda_weight, True)
+    return RerankResult(S, O, C, order, rank, config.rank_by, config.lam, True)
 
 
 def rerank_grasps(
@@ -150,7 +150,5 @@ def rerank_grasps(
     res = rank_from_scores(grasps.scores, O, config)
     if len(cluster) == 0:
         log.warning("empty contact cluster (%s): O set to 0, ranking by S", cluster.fallback)
-        res = RerankResult(
-            res.S, res.O, res.C, res.order, res.rank, res.method, res.lambda_weight, False
-        )
+        res = RerankResult(res.S, res.O, res.C, res.order, res.rank, res.rank_by, res.lam, False)
     return res

@@ -2,7 +2,7 @@
 
 For each grasp in the given order (at most ``max_attempts`` tried):
 
-1. **Table check (pure geometry):** the gripper boxes (`grasping.gripper`, at the approach
+1. **Table check (pure geometry):** the gripper boxes (`robot.gripper`, at the approach
    opening) at the grasp and the pre-grasp pose against the table box (separating-axis
    test). A colliding grasp is backed off along its approach (up to 2.5 cm, the contact
    staying between the pads; Fetch fingers are longer than the Panda's, so flat objects need
@@ -39,7 +39,7 @@ import numpy as np
 import pybullet as pb
 
 from contacthandover.errors import InputError
-from contacthandover.grasping.gripper import (
+from contacthandover.robot.gripper import (
     FetchGripperGeometry,
     fetch_gripper_geometry,
     pose_closing_volumes,
@@ -357,7 +357,7 @@ def object_grip_state(
     if not between and any(touching) and near_points:
         # one finger touches: still between the fingers if the object's points closest to
         # the fingers lie in the closing volume
-        from contacthandover.grasping.gripper import points_in_boxes
+        from contacthandover.robot.gripper import points_in_boxes
 
         w = fetch.gripper_opening_m() if width_m is None else width_m
         box = pose_closing_volumes(fetch.T_world_gripper()[None], np.array([w]))

@@ -24,12 +24,16 @@ def _list(a: np.ndarray) -> list:
 def scene_record(
     world: HandoverWorld,
     eye_camera: PinholeCamera | None = None,
-    capture: list[PinholeCamera] | None = None,
+    capture: list[PinholeCamera] | tuple[PinholeCamera, ...] | None = None,
 ) -> dict:
-    """The scene.json dictionary of `world` as it is now."""
+    """The scene.json dictionary of `world` as it is now; ``capture``: the cameras the fusion
+    used (default: `sim.capture.capture_cameras` of the default `CaptureSetup`)."""
     hm = world.human_model()
     eye_camera = eye_camera or world.eye_camera()
-    capture = capture if capture is not None else world.capture_cameras()
+    if capture is None:
+        from contacthandover.sim.capture import capture_cameras
+
+        capture = capture_cameras(world)
     placement = world.placement
     rec = {
         "version": SCENE_JSON_VERSION,
@@ -109,12 +113,15 @@ def write_scene(world: HandoverWorld, out_dir: Path) -> dict:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     eye_cam = world.eye_camera(width=640, height=480)
-    capture_cams = world.capture_cameras()
+    from contacthandover.sim.capture import capture_views
+
     Image.fromarray(world.render(third_person_camera(world)).rgb).save(out_dir / "third_person.png")
     Image.fromarray(world.render(eye_cam).rgb).save(out_dir / "eye_view.png")
     Image.fromarray(world.head_camera_view(640, 480).rgb).save(out_dir / "head_camera.png")
-    views = world.capture_views()
-    Image.fromarray(contact_sheet([v.rgb for v in views])).save(out_dir / "capture_views.png")
-    record = scene_record(world, eye_camera=eye_cam, capture=capture_cams)
+    capture = capture_views(world)
+    Image.fromarray(contact_sheet([v.rgb for v in capture.views])).save(
+        out_dir / "capture_views.png"
+    )
+    record = scene_record(world, eye_camera=eye_cam, capture=capture.cameras)
     write_scene_json(record, out_dir / "scene.json")
     return record

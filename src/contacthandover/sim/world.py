@@ -32,7 +32,7 @@ from contacthandover.errors import InputError
 from contacthandover.human_model import HumanModel
 from contacthandover.sim import cameras
 from contacthandover.sim._pb import body_aabb, get_T_world_base, set_T_world_base
-from contacthandover.sim.cameras import CaptureConfig, RenderConfig
+from contacthandover.sim.cameras import RenderConfig
 from contacthandover.sim.fetch import Fetch
 from contacthandover.sim.human import HumanConfig, HumanFigure
 from contacthandover.sim.objects import DecompositionConfig, LoadedObject, load_object
@@ -254,6 +254,15 @@ class HandoverWorld:
     def T_world_robot_base(self) -> np.ndarray:
         return self.fetch.T_world_base()
 
+    def save_state(self) -> int:
+        """Snapshot the physics state (bodies, joints, velocities, contacts) in memory; returns
+        its id for `restore_state`. Lives as long as this world's client."""
+        return int(pb.saveState(physicsClientId=self.client))
+
+    def restore_state(self, state_id: int) -> None:
+        """Return the physics to the snapshot `state_id` taken by `save_state`."""
+        pb.restoreState(int(state_id), physicsClientId=self.client)
+
     def step(self, n: int = 1) -> None:
         for _ in range(n):
             pb.stepSimulation(physicsClientId=self.client)
@@ -274,31 +283,6 @@ class HandoverWorld:
     # ---- cameras -------------------------------------------------------------------------
     def render(self, camera: PinholeCamera, config: RenderConfig | None = None) -> RGBDView:
         return cameras.render(self.client, camera, config or RenderConfig())
-
-    def capture_cameras(self, config: CaptureConfig | None = None) -> list[PinholeCamera]:
-        """The 16 capture cameras around the table centre, aimed at the object's centre (or
-        the table-top centre without an object)."""
-        target = (
-            self.object_centre_world() if self.obj is not None else self.table_top_centre_world()
-        )
-        return cameras.capture_cameras(
-            self.table_top_centre_world(),
-            self.table_top_height_m,
-            target,
-            config or CaptureConfig(),
-        )
-
-    def capture_views(
-        self,
-        config: CaptureConfig | None = None,
-        hide_robot_and_human: bool = True,
-    ) -> list[RGBDView]:
-        """Render the 16 capture views (robot and human hidden by default: they stand
-        inside the lower ring)."""
-        cams = self.capture_cameras(config)
-        hide = [self.fetch.body, self.human.body] if hide_robot_and_human else []
-        with self.hidden(hide):
-            return [self.render(cam) for cam in cams]
 
     def eye_camera(
         self,

@@ -36,7 +36,7 @@ def mug_mesh_world(mug_world):
 
 @pytest.fixture(scope="module")
 def capture(mug_world):
-    from contacthandover.perception.capture import capture_views
+    from contacthandover.sim.capture import capture_views
 
     return capture_views(mug_world)
 
@@ -78,8 +78,8 @@ def test_mug_grid_matches_the_posed_mesh(capture, mug_mesh_world):
 
 
 def test_head_camera_cloud_lies_on_the_scene(mug_world, mug_mesh_world, capture):
-    from contacthandover.perception.capture import head_camera_view
     from contacthandover.perception.pointcloud import partial_cloud, table_workspace
+    from contacthandover.sim.capture import head_camera_view
 
     view = head_camera_view(mug_world)
     ws = table_workspace(mug_world.T_world_table, mug_world.config.table_size_m)
@@ -107,6 +107,7 @@ def test_perceive_command_writes_its_files(tmp_path):
     )
     for name in (
         "scene.json",
+        "capture.json",
         "grid.npz",
         "cloud.npz",
         "grid.png",
@@ -124,6 +125,14 @@ def test_perceive_command_writes_its_files(tmp_path):
     scene = json.loads((out / "scene.json").read_text())
     assert scene["object"] == "mug" and len(scene["cameras"]["capture"]) == 16
     assert scene["perception"]["views_used"] == list(range(16))
+    # one capture definition: scene.json records the cameras the fusion was handed
+    capture = json.loads((out / "capture.json").read_text())
+    assert len(capture["cameras"]) == 16
+    assert scene["cameras"]["capture"] == capture["cameras"]
+    for cam in capture["cameras"]:
+        assert {"T_world_camera", "K", "width", "height"} <= set(cam)
+        assert np.asarray(cam["T_world_camera"]).shape == (4, 4)
+        assert np.asarray(cam["K"]).shape == (3, 3)
 
 
 def test_perceive_unknown_object_is_one_line_error(tmp_path, capsys):

@@ -7,6 +7,10 @@ contact voxels against the majority-vote map. For a fused grid (world frame, fra
 what the cameras saw) the ground-truth surface voxels are placed in the world with the
 object's true pose and each takes the prediction of the nearest fused surface voxel, so
 both inputs are scored on the same voxels.
+
+Lives in `evaluation/` (not `contacts/`): the fused-grid rows need the simulator, which no
+stage touches; `sim.capture.capture_object` renders the views and hands back the true pose,
+and this module fuses and scores (`scripts/eval_contact_model.py` drives it).
 """
 
 from __future__ import annotations
@@ -94,15 +98,12 @@ def tsdf_row(
     model: ContactModel, ex: ObjectExample, object_name: str, seed: int, threshold: float
 ) -> EvalRow:
     """Metrics with perception's fused grid of the simulated object (seed = its pose)."""
-    from contacthandover.perception.capture import capture_views
     from contacthandover.perception.tsdf import fuse_object
-    from contacthandover.sim.world import HandoverWorld
+    from contacthandover.sim.capture import capture_object
 
     t0 = time.perf_counter()
-    with HandoverWorld(object_name, seed=seed) as world:
-        capture = capture_views(world)
-        grid = fuse_object(capture.views, capture.object_id)
-        T_world_obj = world.T_world_obj()
+    capture, T_world_obj = capture_object(object_name, seed)
+    grid = fuse_object(capture.views, capture.object_id)
     prob = model.predict(grid)
     p, dist = transfer_to_truth(prob, grid, ex, T_world_obj)
     m = surface_metrics(p >= threshold, ex.labels)
