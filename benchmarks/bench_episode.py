@@ -40,7 +40,7 @@ def main() -> None:
             try:
                 for method in args.methods.split(","):
                     t1 = time.perf_counter()
-                    result = pipeline.run_method(prepared, method)
+                    result = pipeline.run_method(prepared, method).to_json()
                     method_s.append(time.perf_counter() - t1)
                     for key, value in result["timings_s"].items():
                         if not key.startswith("shared_") and key != "total":

@@ -16,13 +16,13 @@ OUT/table.md and OUT/table.csv are rewritten from that file at the end.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import logging
 import time
 from pathlib import Path
 
 import numpy as np
-import pybullet as pb
 
 from contacthandover import assets
 from contacthandover.errors import ContactHandoverError
@@ -65,8 +65,8 @@ def run_pair(name: str, seed: int, max_attempts: int) -> list[dict]:
                 )
             return rows
         for method, key in (("ours", "combined"), ("a1", "score")):
-            ranking = prepared.rankings[key]
-            pb.restoreState(prepared.state_id, physicsClientId=world.client)
+            ranking = prepared.ranking(dataclasses.replace(prepared.config.rerank, rank_by=key))
+            world.restore_state(prepared.state_id)
             world.fetch.hold_position()
             t1 = time.perf_counter()
             ex = execute_ranked_grasps(

@@ -1,23 +1,20 @@
 """The two phases end to end: contact-guided grasping, then delivery, then the metrics.
 
-`prepare(object, seed)` builds the world and runs everything the methods share (perception,
-contact prediction, contact clustering, grasp prediction, occlusion); `run_method(prepared,
-method)` restores the world to its state after preparation and runs one handover. This is the
-episode module the benchmark calls (`contacthandover.evaluation.benchmark.EpisodeModule`).
+`prepare(object, seed, config)` builds the world and runs everything the methods share
+(perception, contact prediction, contact clustering, grasp prediction, occlusion);
+`run_method(prepared, method)` restores the world to its state after preparation and runs
+one handover with the method's config. This is the episode module the benchmark calls
+(`contacthandover.evaluation.benchmark.EpisodeModule`).
 
-Methods (the paper's Table I), each a `MethodSpec`:
+A method is a config variant (`contacthandover.methods`): this module reads only config
+switches (``rerank.rank_by``, ``orientation.mode``, ...), never a method's name. An episode
+is a sequence of small steps (`_grasp_phase`, `_position_step`, `_orientation_step`,
+`_delivery_step`, `_metrics_step`); a step that cannot go on raises `EpisodeFailed` with the
+one-line reason. A new orientation mode is one entry in `ORIENTATION_STEPS`.
 
-=====  ======================  =========================================
-name   grasp ranking           delivery orientation
-=====  ======================  =========================================
-ours   C = λ S − (1 − λ) O     contact cluster facing the receiver's eyes
-a1     S                       contact cluster facing the receiver's eyes
-a2     C                       random reachable orientation (seeded)
-a3     S                       random reachable orientation (seeded)
-a4     S                       none: the post-grasp pose relative to the base
-=====  ======================  =========================================
-
-All methods hand over at the ergonomic position (a4 only drives the base to the same place).
+Methods that share the grasp phase's settings (``rerank``, ``grasp``, ``motion``) share the
+executed grasp and the drive to the receiver (restored from a saved state); their results
+say which method they share with.
 """
 
 from __future__ import annotations
@@ -25,80 +22,52 @@ from __future__ import annotations
 import dataclasses
 import logging
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from contacthandover import methods
+from contacthandover.config import PipelineConfig, config_sha256
 from contacthandover.contacts.voxnet import ContactModel
 from contacthandover.delivery.orientation import (
-    OrientationConfig,
+    OrientationResult,
     choose_orientation,
     random_reachable_orientation,
     to_object_frame,
 )
-from contacthandover.delivery.position import PositionConfig, handover_position
-from contacthandover.errors import ContactHandoverError, InputError
-from contacthandover.grasping.cluster import ClusterConfig, largest_contact_cluster
+from contacthandover.delivery.position import handover_position
+from contacthandover.errors import ContactHandoverError
+from contacthandover.evaluation.result import EpisodeResult
+from contacthandover.grasping.cluster import largest_contact_cluster
 from contacthandover.grasping.grasps import contacts_on_mask
-from contacthandover.grasping.rerank import RerankConfig, rank_from_scores, rerank_grasps
-from contacthandover.perception.tsdf import TsdfConfig, fuse_object
+from contacthandover.grasping.rerank import (
+    RANK_BY,
+    RerankConfig,
+    RerankResult,
+    rank_from_scores,
+    rerank_grasps,
+)
+from contacthandover.perception.tsdf import fuse_object
+from contacthandover.transforms import apply
+
+if TYPE_CHECKING:
+    from contacthandover.camera_model import PinholeCamera
+    from contacthandover.contacts.maps import ContactMaps
+    from contacthandover.contacts.voxnet import SurfaceContacts
+    from contacthandover.grasping.cluster import ContactCluster
+    from contacthandover.grasping.contact_graspnet import ContactGraspNet
+    from contacthandover.grasping.grasps import Grasps
+    from contacthandover.perception.grid import ObjectGrid
+    from contacthandover.sim.grasp_execution import GraspExecution
+    from contacthandover.sim.motion import BaseMotion, Delivery
+    from contacthandover.sim.world import HandoverWorld
 
 log = logging.getLogger(__name__)
 
-
-@dataclass(frozen=True)
-class MethodSpec:
-    """How a method ranks grasps (``"combined"`` C or ``"score"`` S) and orients the object
-    (``"contacts"`` toward the eyes, ``"random"`` reachable, ``"keep"`` post-grasp pose)."""
-
-    grasp_ranking: str
-    orientation: str
-
-
-RANKINGS = ("combined", "score")
-METHODS: dict[str, MethodSpec] = {
-    "ours": MethodSpec("combined", "contacts"),
-    "a1": MethodSpec("score", "contacts"),
-    "a2": MethodSpec("combined", "random"),
-    "a3": MethodSpec("score", "random"),
-    "a4": MethodSpec("score", "keep"),
-}
-
-
-CONTACT_DATA_ENV = "CONTACTHANDOVER_CONTACT_DATA"
-
-
-def _env_path(name: str) -> Path | None:
-    import os
-
-    value = os.environ.get(name)
-    return Path(value) if value else None
-
-
-@dataclass(frozen=True)
-class PipelineConfig:
-    """Every stage's settings; the CLI shows them all."""
-
-    min_grasp_score: float = 0.23
-    contact_model: str = "all"  # shipped checkpoint: "all" or "heldout"
-    contact_threshold: float | None = None  # None: the contact model card's calibrated one
-    # folder of real ContactDB maps (default: $CONTACTHANDOVER_CONTACT_DATA); None: synthetic
-    contact_data: Path | None = field(default_factory=lambda: _env_path(CONTACT_DATA_ENV))
-    tsdf: TsdfConfig = field(default_factory=TsdfConfig)
-    cluster: ClusterConfig = field(default_factory=ClusterConfig)
-    rerank: RerankConfig = field(default_factory=RerankConfig)
-    position: PositionConfig = field(default_factory=PositionConfig)
-    orientation: OrientationConfig = field(default_factory=OrientationConfig)
-    max_grasp_attempts: int = 10
-    save_pictures: bool = True
-
-
-def method_spec(method: str) -> MethodSpec:
-    if method not in METHODS:
-        raise InputError(f"unknown method '{method}'; use one of {', '.join(METHODS)}")
-    return METHODS[method]
+__all__ = ["PipelineConfig", "Prepared", "prepare", "release", "run_method", "EpisodeFailed"]
 
 
 class _Timer:
@@ -120,6 +89,18 @@ class _Timer:
         return _Span()
 
 
+@dataclass(frozen=True)
+class CarriedGrasp:
+    """The grasp phase of one grasp-phase setting, shared by the methods that have it: the
+    execution, the drive to the receiver (None when the grasp failed), the saved physics
+    state after it, and the first method that ran it."""
+
+    execution: GraspExecution
+    moved: BaseMotion | None
+    state_id: int
+    first_method: str
+
+
 @dataclass
 class Prepared:
     """What the methods of one (object, seed) share. Holds a live world (physics client)."""
@@ -127,53 +108,74 @@ class Prepared:
     object_name: str
     seed: int
     config: PipelineConfig
-    world: Any
+    world: HandoverWorld
     state_id: int
-    capture_cameras: tuple  # the PinholeCameras whose views the fusion was handed
-    grid: Any
+    capture_cameras: tuple[PinholeCamera, ...]  # the cameras whose views the fusion was handed
+    grid: ObjectGrid
     contact_prob: np.ndarray
-    surface_contacts: Any
-    cluster: Any
-    grasps: Any  # Contact-GraspNet candidates with S >= min_grasp_score (Panda frames)
+    surface_contacts: SurfaceContacts
+    cluster: ContactCluster
+    grasps: Grasps  # Contact-GraspNet candidates with S >= min_score (Panda frames)
     T_world_gripper: np.ndarray  # the same grasps as Fetch gripper_link poses (M, 4, 4)
-    rankings: dict[str, Any]  # "combined" / "score" -> RerankResult
+    rankings: dict[RerankConfig, RerankResult]  # by the rerank settings that produced them
     T_world_obj_rest: np.ndarray
-    ground_truth: Any  # ContactMaps, or None without maps (YCB)
+    ground_truth: ContactMaps | None  # None without maps (YCB)
     contact_source: str
     timings_s: dict[str, float]
     out_dir: Path | None = None
     scene: dict = field(default_factory=dict)
-    # grasp ranking -> (GraspExecution, BaseMotion, pybullet state id, first method)
-    carried: dict[str, tuple] = field(default_factory=dict)
+    carried: dict[tuple, CarriedGrasp] = field(default_factory=dict)
 
     def close(self) -> None:
         self.world.close()
 
+    def ranking(self, rerank: RerankConfig) -> RerankResult:
+        """The grasp ranking under ``rerank`` (cached; the occlusion O is reused when only
+        ``lam`` or ``rank_by`` differ from a ranking already computed)."""
+        if rerank not in self.rankings:
+            same_rays = next(
+                (
+                    r
+                    for cfg, r in self.rankings.items()
+                    if (cfg.ray_max_m, cfg.ray_start_offset_m)
+                    == (rerank.ray_max_m, rerank.ray_start_offset_m)
+                ),
+                None,
+            )
+            if same_rays is not None:
+                res = rank_from_scores(same_rays.S, same_rays.O, rerank)
+                if not same_rays.occlusion_defined:
+                    res = dataclasses.replace(res, occlusion_defined=False)
+            else:
+                res = rerank_grasps(self.grasps, self.cluster, self.T_world_gripper, rerank)
+            self.rankings[rerank] = res
+        return self.rankings[rerank]
 
-_MODELS: dict[str, Any] = {}
+
+_MODELS: dict[Any, Any] = {}
 
 
 def _contact_model(split: str) -> ContactModel:
-    if split not in _MODELS:
-        _MODELS[split] = ContactModel.from_pretrained(split)
-    return _MODELS[split]
+    if ("contacts", split) not in _MODELS:
+        _MODELS[("contacts", split)] = ContactModel.from_pretrained(split)
+    return _MODELS[("contacts", split)]
 
 
-def _grasp_net():
+def _grasp_net(config) -> ContactGraspNet:
     from contacthandover.grasping.contact_graspnet import ContactGraspNet
 
-    if "cgn" not in _MODELS:
-        _MODELS["cgn"] = ContactGraspNet.from_pretrained()
-    return _MODELS["cgn"]
+    if ("cgn", config) not in _MODELS:
+        _MODELS[("cgn", config)] = ContactGraspNet.from_pretrained(config=config)
+    return _MODELS[("cgn", config)]
 
 
-def _ground_truth(object_name: str, config: PipelineConfig):
+def _ground_truth(object_name: str, config: PipelineConfig) -> ContactMaps | None:
     """The object's participant maps, or None for objects without maps (YCB tools)."""
     from contacthandover.contacts.maps import load_object_maps
 
     if object_name.startswith("ycb:"):
         return None
-    return load_object_maps(object_name, contact_data=config.contact_data)
+    return load_object_maps(object_name, contact_data=config.contacts.data)
 
 
 def prepare(
@@ -189,39 +191,50 @@ def prepare(
     timer = _Timer()
     rng = np.random.default_rng(seed)
     with timer("world"):
-        world = HandoverWorld(object_name, seed)
+        world = HandoverWorld(object_name, seed, config=config.world)
     try:
         with timer("ground_truth"):
             gt = _ground_truth(object_name, config)
         with timer("capture"):
-            capture = capture_views(world)
+            capture = capture_views(world, config.capture)
         with timer("fusion"):
             grid = fuse_object(capture.views, capture.object_id, config.tsdf, rng)
         with timer("contacts"):
-            model = _contact_model(config.contact_model)
+            model = _contact_model(config.contacts.model)
             prob = model.predict(grid)
-            surface = model.surface_contacts(grid, prob, config.contact_threshold)
+            surface = model.surface_contacts(grid, prob, config.contacts.threshold)
         with timer("cluster"):
-            cluster_config = dataclasses.replace(config.cluster, threshold=surface.threshold)
             cluster = largest_contact_cluster(
-                surface.points_world, surface.normals_world, surface.prob_points, cluster_config
+                surface.points_world,
+                surface.normals_world,
+                surface.prob_points,
+                config.cluster,
+                default_threshold=surface.threshold,
             )
         with timer("cloud"):
             workspace = table_workspace(world.T_world_table, world.config.table_size_m)
-            cloud = partial_cloud(head_camera_view(world), world.obj.body, rng, workspace)
+            head = head_camera_view(world)
+            cloud = partial_cloud(head, world.obj.body, rng, workspace, config.cloud)
         with timer("grasp_net"):
-            predicted = _grasp_net().predict(cloud.points_world, rng)
+            predicted = _grasp_net(config.grasp_net).predict(cloud.points_world, rng)
             # the segment filter of Contact-GraspNet's inference: contacts on the object only
             on_object = contacts_on_mask(
                 predicted.contact_points_world, cloud.points_world, cloud.object_mask
             )
-            grasps = predicted.subset(np.nonzero(on_object)[0]).filter(config.min_grasp_score)
+            grasps = predicted.subset(np.nonzero(on_object)[0]).filter(
+                config.grasp_filter.min_score
+            )
         with timer("rerank"):
             T_world_gripper = panda_to_fetch(grasps.T_world_grasp)
-            combined = rerank_grasps(grasps, cluster, T_world_gripper, config.rerank)
-            by_score = rank_from_scores(
-                combined.S, combined.O, dataclasses.replace(config.rerank, rank_by="score")
-            )
+            first = rerank_grasps(grasps, cluster, T_world_gripper, config.rerank)
+            rankings = {config.rerank: first}
+            for rank_by in RANK_BY:  # both orders from the one occlusion computation
+                other = dataclasses.replace(config.rerank, rank_by=rank_by)
+                if other not in rankings:
+                    res = rank_from_scores(first.S, first.O, other)
+                    if not first.occlusion_defined:
+                        res = dataclasses.replace(res, occlusion_defined=False)
+                    rankings[other] = res
         state_id = world.save_state()
         prepared = Prepared(
             object_name=object_name,
@@ -236,7 +249,7 @@ def prepare(
             cluster=cluster,
             grasps=grasps,
             T_world_gripper=T_world_gripper,
-            rankings={"combined": combined, "score": by_score},
+            rankings=rankings,
             T_world_obj_rest=world.T_world_obj(),
             ground_truth=gt,
             contact_source=gt.contact_source if gt is not None else "predicted",
@@ -258,28 +271,24 @@ def release(prepared: Prepared) -> None:
     prepared.close()
 
 
-def _failed(result: dict, reason: str) -> dict:
-    result.update(visibility=0.0, reachability=0.0, success=False, failure=reason)
-    return result
-
-
-def execute_grasp(prepared: Prepared, ranking_name: str):
-    """Execute the grasp candidates in the order of ranking `ranking_name` ("combined" or
-    "score") from the world's current state; the rng comes from the seed and the ranking, so
-    every caller of the same ranking executes the same grasps. Returns the `GraspExecution`."""
+def execute_grasp(prepared: Prepared, config: PipelineConfig | None = None) -> GraspExecution:
+    """Execute the grasp candidates in the order of ``config.rerank`` (default: the prepared
+    config) from the world's current state; the rng comes from the seed and the ranking
+    (``rank_by``), so every caller of the same ranking executes the same grasps."""
     from contacthandover.sim.grasp_execution import execute_ranked_grasps
 
+    config = config if config is not None else prepared.config
     return execute_ranked_grasps(
         prepared.world,
         prepared.T_world_gripper,
         prepared.grasps.widths_m,
-        prepared.rankings[ranking_name].order,
-        max_attempts=prepared.config.max_grasp_attempts,
-        rng=np.random.default_rng([prepared.seed, RANKINGS.index(ranking_name)]),
+        prepared.ranking(config.rerank).order,
+        config=config.grasp,
+        rng=np.random.default_rng([prepared.seed, RANK_BY.index(config.rerank.rank_by)]),
     )
 
 
-def grasp_record(ranking, execution) -> dict:
+def grasp_record(ranking: RerankResult, execution: GraspExecution) -> dict:
     """The JSON record of an executed grasp: S, O, C of the executed row (None if none),
     its index, success and every attempt."""
     k = execution.executed_index
@@ -293,142 +302,238 @@ def grasp_record(ranking, execution) -> dict:
     }
 
 
-def run_method(prepared: Prepared, method: str) -> dict:
-    """One handover with `method` from the shared state; returns the result.json dict."""
+# ---------------------------------------------------------------- one episode, step by step
+
+
+class EpisodeFailed(ContactHandoverError):
+    """A step of the episode cannot go on; the message is the episode's ``failure``."""
+
+
+@dataclass
+class Episode:
+    """The state one `run_method` call passes from step to step. ``fields`` collects the
+    `EpisodeResult` fields as the steps produce them; the result is built once from it."""
+
+    prepared: Prepared
+    method: str
+    config: PipelineConfig
+    rng: np.random.Generator
+    timer: _Timer
+    fields: dict[str, Any]
+    ranking: RerankResult | None = None
+    carried: CarriedGrasp | None = None
+    position: Any = None
+    orientation: OrientationResult | None = None
+    delivered: Delivery | None = None
+
+    @property
+    def world(self) -> HandoverWorld:
+        return self.prepared.world
+
+
+def _grasp_phase_key(cfg: PipelineConfig) -> tuple:
+    """What the grasp and the drive depend on: methods with equal keys share them."""
+    return (cfg.rerank, cfg.grasp, cfg.motion)
+
+
+def _grasp_phase(ep: Episode) -> None:
+    """Phase 1: execute the ranked grasps, then drive to the receiver (or restore both from
+    an earlier method with the same grasp-phase settings)."""
     from contacthandover.sim import motion
 
-    spec = method_spec(method)
-    cfg = prepared.config
-    world = prepared.world
-    timer = _Timer()
-    t_start = time.perf_counter()
-    world.restore_state(prepared.state_id)
-    rng = np.random.default_rng([prepared.seed, list(METHODS).index(method)])
-    ranking = prepared.rankings[spec.grasp_ranking]
-    result: dict = {
-        "object": prepared.object_name,
-        "seed": prepared.seed,
-        "method": method,
-        "contact_source": prepared.contact_source,
-        "grasp": None,
-        "handover": None,
-        "robot_T_world_base_at_handover": None,
-        "T_world_obj_at_handover": None,
-        "visibility": None,
-        "reachability": None,
-        "success": None,
-        "failure": None,
-        "cluster": prepared.cluster.to_json(),
+    prepared, cfg = ep.prepared, ep.config
+    ep.ranking = prepared.ranking(cfg.rerank)
+    if len(prepared.grasps) == 0:
+        ep.fields["grasp"] = {"S": None, "O": None, "C": None, "success": False, "attempts": []}
+        raise EpisodeFailed(f"no grasp with S >= {cfg.grasp_filter.min_score}")
+    key = _grasp_phase_key(cfg)
+    carried = prepared.carried.get(key)
+    if carried is None:
+        with ep.timer("grasp_execution"):
+            execution = execute_grasp(prepared, cfg)
+        moved = None
+        if execution.success:
+            with ep.timer("base_motion"):
+                target = motion.delivery_base_pose(ep.world, cfg.motion.distance_to_human_m)
+                moved = motion.drive_to_delivery(ep.world, target, cfg.motion)
+        carried = CarriedGrasp(execution, moved, ep.world.save_state(), ep.method)
+        prepared.carried[key] = carried
+    else:
+        ep.world.restore_state(carried.state_id)
+    ep.carried = carried
+    ep.fields["grasp"] = {
+        "ranking": cfg.rerank.rank_by,
+        **grasp_record(ep.ranking, carried.execution),
+        "shared_with": None if carried.first_method == ep.method else carried.first_method,
     }
+    if not carried.execution.success:
+        raise EpisodeFailed(f"grasp failed: {carried.execution.failure}")
+    if not carried.moved.object_held:
+        raise EpisodeFailed("object dropped while driving to the receiver")
+
+
+def _position_step(ep: Episode) -> None:
+    """The ergonomic handover point (every method hands over there)."""
+    human = ep.world.human_model()
+    with ep.timer("position"):
+        ep.position = handover_position(human, float(ep.world.obj.mass_kg), ep.config.position)
+    ep.fields["handover"] = {"alpha": ep.config.position.alpha, **ep.position.to_json()}
+
+
+def _cluster_obj(ep: Episode) -> np.ndarray:
+    return to_object_frame(ep.prepared.T_world_obj_rest, ep.prepared.cluster.points_world)
+
+
+def _orient_contacts(ep: Episode, reachable) -> OrientationResult:
+    return choose_orientation(
+        ep.position.position_world,
+        ep.carried.execution.T_obj_gripper,
+        _cluster_obj(ep),
+        ep.world.human_model().eye_world,
+        reachable,
+        ep.config.orientation,
+    )
+
+
+def _orient_random(ep: Episode, reachable) -> OrientationResult:
+    return random_reachable_orientation(
+        ep.position.position_world,
+        ep.carried.execution.T_obj_gripper,
+        reachable,
+        ep.rng,
+        ep.config.orientation,
+        cluster_points_obj=_cluster_obj(ep),
+        eye_world=ep.world.human_model().eye_world,
+    )
+
+
+# orientation.mode -> how the delivery orientation is chosen; None: keep the post-grasp pose
+ORIENTATION_STEPS: dict[str, Callable[[Episode, Any], OrientationResult] | None] = {
+    "contacts": _orient_contacts,
+    "random": _orient_random,
+    "keep": None,
+}
+
+
+def _orientation_step(ep: Episode) -> None:
+    """The delivery orientation of ``orientation.mode`` (none for "keep")."""
+    from contacthandover.sim import motion
+
+    mode = ep.config.orientation.mode
+    choose = ORIENTATION_STEPS[mode]
+    if choose is None:
+        return
+    reachable = motion.reachability_checker(ep.world, ep.carried.moved.T_world_base)
+    with ep.timer("orientation"):
+        ep.orientation = orientation = choose(ep, reachable)
+    handover = ep.fields["handover"]
+    handover["orientation"] = orientation.to_json()
+    handover["orientation_candidates"] = int(sum(orientation.n_candidates.values()))
+    handover["orientation_reachable"] = int(orientation.n_reachable_tested)
+    if not orientation.success:
+        raise EpisodeFailed(f"no reachable orientation: {orientation.failure}")
+
+
+def _delivery_step(ep: Episode) -> None:
+    """Move the object to the handover pose (or keep the post-grasp pose) with physics on."""
+    from contacthandover.sim import motion
+
+    world = ep.world
+    with ep.timer("arm_motion"):
+        if ep.orientation is None:
+            delivered = motion.keep_post_grasp_pose(world, config=ep.config.motion)
+        else:
+            delivered = motion.move_gripper_to(
+                world, ep.orientation.T_world_gripper, config=ep.config.motion
+            )
+    ep.delivered = delivered
+    ep.fields["handover"]["T_world_gripper"] = delivered.T_world_gripper.tolist()
+    ep.fields["robot_T_world_base_at_handover"] = world.fetch.T_world_base().tolist()
+    ep.fields["T_world_obj_at_handover"] = delivered.T_world_obj.tolist()
+    if not delivered.object_held:
+        raise EpisodeFailed("object dropped during the arm motion")
+    if not delivered.reached:
+        raise EpisodeFailed(f"handover pose not reached: {delivered.failure}")
+
+
+def _metrics_step(ep: Episode) -> None:
+    """Visibility, reachability and success at the realised handover state; pictures."""
+    with ep.timer("metrics"):
+        scores = score_episode(
+            ep.prepared, ep.delivered.T_world_obj, ep.delivered.T_world_gripper, ep.config
+        )
+    ep.fields.update(scores)
+    if ep.prepared.out_dir is not None and ep.config.save_pictures:
+        with ep.timer("pictures"):
+            save_pictures(ep.prepared, ep.method, ep.delivered.T_world_obj)
+
+
+# the steps of one episode, in order; each may raise EpisodeFailed
+EPISODE_STEPS: tuple[Callable[[Episode], None], ...] = (
+    _grasp_phase,
+    _position_step,
+    _orientation_step,
+    _delivery_step,
+    _metrics_step,
+)
+
+
+def run_method(prepared: Prepared, method: str) -> EpisodeResult:
+    """One handover with `method` (its config: the registry's variant of the prepared
+    config) from the shared state; returns the episode result (``.to_json()``: result.json)."""
+    entry = methods.get(method)
+    cfg = entry.config(prepared.config)
+    t_start = time.perf_counter()
+    prepared.world.restore_state(prepared.state_id)
+    ep = Episode(
+        prepared=prepared,
+        method=method,
+        config=cfg,
+        rng=np.random.default_rng([prepared.seed, methods.stream_index(method)]),
+        timer=_Timer(),
+        fields={
+            "object": prepared.object_name,
+            "seed": prepared.seed,
+            "method": method,
+            "contact_source": prepared.contact_source,
+            "cluster": prepared.cluster.to_json(),
+            "config_sha256": config_sha256(cfg),
+        },
+    )
     try:
-        # ---- phase 1: grasp ------------------------------------------------------------
-        if len(prepared.grasps) == 0:
-            result["grasp"] = {"S": None, "O": None, "C": None, "success": False, "attempts": []}
-            return _failed(result, f"no grasp with S >= {cfg.min_grasp_score}")
-        carried = prepared.carried.get(spec.grasp_ranking)
-        if carried is None:
-            # the grasp and the drive depend only on the grasp ranking: methods sharing a
-            # ranking share this phase (its rng comes from the seed and the ranking)
-            with timer("grasp_execution"):
-                execution = execute_grasp(prepared, spec.grasp_ranking)
-            moved = None
-            if execution.success:
-                with timer("base_motion"):
-                    moved = motion.drive_to_delivery(world, motion.delivery_base_pose(world))
-            state = world.save_state()
-            carried = prepared.carried[spec.grasp_ranking] = (execution, moved, state, method)
-        else:
-            world.restore_state(carried[2])
-        execution, moved, _, first_method = carried
-        result["grasp"] = {
-            "ranking": spec.grasp_ranking,
-            **grasp_record(ranking, execution),
-            "shared_with": None if first_method == method else first_method,
-        }
-        if not execution.success:
-            return _failed(result, f"grasp failed: {execution.failure}")
-        T_obj_gripper = execution.T_obj_gripper
-        cluster_obj = to_object_frame(prepared.T_world_obj_rest, prepared.cluster.points_world)
-
-        # ---- phase 2: delivery ---------------------------------------------------------
-        human = world.human_model()
-        base_pose = moved.T_world_base
-        if not moved.object_held:
-            return _failed(result, "object dropped while driving to the receiver")
-        with timer("position"):
-            position = handover_position(human, float(world.obj.mass_kg), cfg.position)
-        handover: dict = {"alpha": cfg.position.alpha, **position.to_json()}
-        result["handover"] = handover
-        if spec.orientation == "keep":
-            with timer("arm_motion"):
-                delivered = motion.keep_post_grasp_pose(world)
-            orientation = None
-        else:
-            reachable = motion.reachability_checker(world, base_pose)
-            with timer("orientation"):
-                if spec.orientation == "contacts":
-                    orientation = choose_orientation(
-                        position.position_world,
-                        T_obj_gripper,
-                        cluster_obj,
-                        human.eye_world,
-                        reachable,
-                        cfg.orientation,
-                    )
-                else:
-                    orientation = random_reachable_orientation(
-                        position.position_world,
-                        T_obj_gripper,
-                        reachable,
-                        rng,
-                        cfg.orientation,
-                        cluster_points_obj=cluster_obj,
-                        eye_world=human.eye_world,
-                    )
-            handover["orientation"] = orientation.to_json()
-            handover["orientation_candidates"] = int(sum(orientation.n_candidates.values()))
-            handover["orientation_reachable"] = int(orientation.n_reachable_tested)
-            if not orientation.success:
-                return _failed(result, f"no reachable orientation: {orientation.failure}")
-            with timer("arm_motion"):
-                delivered = motion.move_gripper_to(world, orientation.T_world_gripper)
-        handover["T_world_gripper"] = delivered.T_world_gripper.tolist()
-        result["robot_T_world_base_at_handover"] = world.fetch.T_world_base().tolist()
-        result["T_world_obj_at_handover"] = delivered.T_world_obj.tolist()
-        if not delivered.object_held:
-            return _failed(result, "object dropped during the arm motion")
-        if not delivered.reached:
-            return _failed(result, f"handover pose not reached: {delivered.failure}")
-
-        # ---- metrics -------------------------------------------------------------------
-        with timer("metrics"):
-            scores = score_episode(prepared, delivered.T_world_obj, delivered.T_world_gripper)
-        result.update(scores)
-        if prepared.out_dir is not None and cfg.save_pictures:
-            with timer("pictures"):
-                save_pictures(prepared, method, delivered.T_world_obj)
-        return result
+        for step in EPISODE_STEPS:
+            step(ep)
     except ContactHandoverError as exc:
-        log.warning("%s seed %d %s failed: %s", prepared.object_name, prepared.seed, method, exc)
-        return _failed(result, str(exc))
-    finally:
-        timer.seconds["total"] = time.perf_counter() - t_start
-        result["timings_s"] = {
-            **{f"shared_{k}": v for k, v in prepared.timings_s.items()},
-            **timer.seconds,
-        }
-        if prepared.out_dir is not None:
-            from contacthandover.evaluation.episode import write_method
+        if not isinstance(exc, EpisodeFailed):
+            name, seed = prepared.object_name, prepared.seed
+            log.warning("%s seed %d %s failed: %s", name, seed, method, exc)
+        ep.fields.update(visibility=0.0, reachability=0.0, success=False, failure=str(exc))
+    ep.timer.seconds["total"] = time.perf_counter() - t_start
+    ep.fields["timings_s"] = {
+        **{f"shared_{k}": v for k, v in prepared.timings_s.items()},
+        **ep.timer.seconds,
+    }
+    result = EpisodeResult(**ep.fields)
+    if prepared.out_dir is not None:
+        from contacthandover.evaluation.episode import write_method
 
-            write_method(prepared, method, result, prepared.out_dir)
+        write_method(prepared, method, result, prepared.out_dir, ep.ranking)
+    return result
 
 
-def score_episode(prepared: Prepared, T_world_obj: np.ndarray, T_world_gripper: np.ndarray) -> dict:
+def score_episode(
+    prepared: Prepared,
+    T_world_obj: np.ndarray,
+    T_world_gripper: np.ndarray,
+    config: PipelineConfig | None = None,
+) -> dict:
     """Visibility, reachability and success at the realised handover state, against the
-    ground-truth maps (or, without maps, the predicted contact cluster, labelled so)."""
+    ground-truth maps (or, without maps, the predicted contact cluster, labelled so);
+    ``config.visibility`` (default: the prepared config's) holds the tolerances."""
     from contacthandover.evaluation.metrics import score_handover
     from contacthandover.robot.gripper import pose_closing_volumes, pose_gripper_boxes
 
+    vis_config = (config if config is not None else prepared.config).visibility
     world = prepared.world
     human = world.human_model()
     view = world.render(world.eye_camera(target_world=T_world_obj[:3, 3]))
@@ -438,15 +543,25 @@ def score_episode(prepared: Prepared, T_world_obj: np.ndarray, T_world_gripper: 
     gt = prepared.ground_truth
     if gt is not None:
         scores = score_handover(
-            gt.labels, gt.frame, T_world_obj, view, world.obj.body, human, gripper_points, closing
+            gt.labels,
+            gt.frame,
+            T_world_obj,
+            view,
+            world.obj.body,
+            human,
+            gripper_points,
+            closing,
+            vis_config,
         )
         return {**scores.to_json(), "scored_against": gt.contact_source}
     # no ground truth: the predicted cluster, carried from the rest pose to the handover pose
     from contacthandover.evaluation.metrics import episode_scores, reachability, visibility
 
     points_obj = to_object_frame(prepared.T_world_obj_rest, prepared.cluster.points_world)
-    points_world = points_obj @ T_world_obj[:3, :3].T + T_world_obj[:3, 3]
-    vis = visibility(points_world, view, world.obj.body, prepared.grid.voxel_size_m, closing)
+    points_world = apply(T_world_obj, points_obj)
+    vis = visibility(
+        points_world, view, world.obj.body, prepared.grid.voxel_size_m, closing, vis_config
+    )
     reach = reachability(points_world, human, gripper_points)
     return {**episode_scores([vis], [reach]).to_json(), "scored_against": "predicted_cluster"}
 
@@ -461,7 +576,7 @@ def _picture_contacts_world(prepared: Prepared, T_world_obj: np.ndarray) -> np.n
         pts, freq = ground_truth_frequency_world(gt, T_world_obj)
         return pts[freq >= 0.5]
     points_obj = to_object_frame(prepared.T_world_obj_rest, prepared.cluster.points_world)
-    return points_obj @ T_world_obj[:3, :3].T + T_world_obj[:3, 3]
+    return apply(T_world_obj, points_obj)
 
 
 def save_pictures(prepared: Prepared, method: str, T_world_obj: np.ndarray) -> dict[str, str]:

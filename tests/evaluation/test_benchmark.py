@@ -404,3 +404,87 @@ def test_small_real_benchmark_two_objects_one_seed_five_methods(tmp_path):
         assert r["failure"] is None or r["visibility"] == 0.0
         assert not str(r["failure"] or "").startswith("error:"), r["failure"]
     assert (tmp_path / "table.md").exists()
+
+
+CONFIG_FAKE = str(Path(__file__).with_name("config_episodes.py"))
+
+
+def _alpha_config(alpha: float):
+    import dataclasses
+
+    from contacthandover.config import PipelineConfig
+
+    base = PipelineConfig()
+    return dataclasses.replace(base, position=dataclasses.replace(base.position, alpha=alpha))
+
+
+def test_workers_receive_the_resolved_config_and_resume_refuses_another(tmp_path):
+    from contacthandover.config import config_sha256, config_to_json, read_config_json
+
+    cfg = _alpha_config(0.7)
+    run_benchmark(
+        "obj_a,obj_b",
+        "0",
+        "ours,a1,a4",
+        out_dir=tmp_path,
+        workers=2,
+        episode_module=CONFIG_FAKE,
+        progress=False,
+        write_report=False,
+        config=cfg,
+    )
+    records = read_episodes(tmp_path / "episodes.jsonl")
+    assert len(records) == 6
+    assert {r["alpha"] for r in records} == {0.7}  # through the pickled task to the workers
+    by = {r["method"]: r for r in records}
+    assert by["a1"]["rank_by"] == "score" and by["a4"]["orientation_mode"] == "keep"
+    assert by["ours"]["config_sha256"] == config_sha256(cfg)
+    assert read_config_json(tmp_path / "config.json") == cfg
+    run_doc = json.loads((tmp_path / "run.json").read_text())
+    assert run_doc["pipeline"] == config_to_json(cfg) == run_doc["runs"][-1]["pipeline"]
+    # the same config resumes (nothing to do); another one is refused, naming the field
+    s = run_benchmark(
+        "obj_a,obj_b", "0", "ours,a1,a4", out_dir=tmp_path, workers=1,
+        episode_module=CONFIG_FAKE, progress=False, write_report=False, config=cfg,
+    )  # fmt: skip
+    assert s.written == 0 and s.done_before == 6
+    with pytest.raises(InputError, match=r"position\.alpha is 0\.7 there, 0\.5 now"):
+        run_benchmark(
+            "obj_a,obj_b", "0", "ours,a1,a4,a2", out_dir=tmp_path, workers=1,
+            episode_module=CONFIG_FAKE, progress=False, write_report=False,
+            config=_alpha_config(0.5),
+        )  # fmt: skip
+    assert len(read_episodes(tmp_path / "episodes.jsonl")) == 6
+
+
+def test_a_running_benchmark_holds_its_folder(tmp_path):
+    import os
+    import socket
+    import subprocess
+    import sys
+
+    from contacthandover.evaluation.benchmark import LOCK_FILENAME, FolderLock
+
+    lock = tmp_path / LOCK_FILENAME
+    holder = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        host = socket.gethostname()
+        lock.write_text(json.dumps({"pid": holder.pid, "host": host, "since": "now"}))
+        with pytest.raises(InputError, match=rf"in use by a running benchmark \(pid {holder.pid}"):
+            run_benchmark(
+                "obj_a", "0", "ours", out_dir=tmp_path, workers=1, episode_module=FAKE,
+                executor="serial", progress=False, write_report=False,
+            )  # fmt: skip
+        assert not (tmp_path / "episodes.jsonl").exists()  # nothing written twice
+    finally:
+        holder.kill()
+        holder.wait()
+    # the holder is gone: the lock is taken over, and released at the end
+    s = run_benchmark(
+        "obj_a", "0", "ours", out_dir=tmp_path, workers=1, episode_module=FAKE,
+        executor="serial", progress=False, write_report=False,
+    )  # fmt: skip
+    assert s.written == 1 and not lock.exists()
+    with FolderLock(tmp_path) as held:
+        assert json.loads(lock.read_text())["pid"] == os.getpid() and held.held
+    assert not lock.exists()

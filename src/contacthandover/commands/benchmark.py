@@ -5,7 +5,10 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Literal
 
+from contacthandover.config import PipelineConfig
+
 NAME = "benchmark"
+DEFAULT_PIPELINE = PipelineConfig()  # the defaults every --pipeline.* flag shows
 
 
 def main(
@@ -20,6 +23,7 @@ def main(
     progress: bool = True,
     retry_errors: bool = False,
     contact_data: Path | None = None,
+    pipeline: PipelineConfig = DEFAULT_PIPELINE,
 ) -> int:
     """Run the paper's Table I benchmark into OUT (episodes.jsonl, run.json, tables, plots).
 
@@ -30,7 +34,8 @@ def main(
             PNGs are redrawn at the end.
         objects: 'all' (the simulatable ContactDB use objects) or a comma list (mug,pan).
         seeds: seed list: a range '0-4', a comma list '0,3', or both.
-        methods: 'all' or a comma list of ours,a1,a2,a3,a4.
+        methods: 'all', or a comma list of registered methods and/or categories
+            (`contacthandover methods`: ours, a1, ..., or paper, ablation, ...).
         workers: parallel worker processes (0: one per CPU); with --executor ray and no
             --ray-address, the size of the local Ray cluster.
         executor: local: a process pool on this machine; ray: Ray tasks (pip install
@@ -43,22 +48,20 @@ def main(
         progress: show a progress bar (episodes, failures, ETA) on stderr.
         retry_errors: rerun the stored episodes that ended in an exception ('error: ...'
             failures, e.g. after fixing a bug); honest failures (no grasp, dropped) are kept.
-        contact_data: folder of real ContactDB `use` maps (PLY/NPY) for the ground truth;
-            default: the synthetic maps. Passed to the workers as
-            $CONTACTHANDOVER_CONTACT_DATA, which the default pipeline reads.
+        contact_data: alias of --pipeline.contacts.data: folder of real ContactDB `use` maps
+            (PLY/NPY) for the ground truth; default: the synthetic maps.
+        pipeline: every stage's settings (the base config of every method); the resolved
+            tree goes to every worker and into OUT/config.json and run.json. A resumed run
+            must use the same settings.
     """
-    from contacthandover.evaluation.benchmark import is_error, run_benchmark
+    from contacthandover.commands.handover import apply_aliases
+    from contacthandover.evaluation.benchmark import DEFAULT_EPISODE_MODULE, is_error, run_benchmark
     from contacthandover.evaluation.episodes import read_episodes
     from contacthandover.evaluation.report import method_rows, stage_timings
 
-    if contact_data is not None:
-        import os
-
-        from contacthandover.errors import InputError
-
-        if not Path(contact_data).is_dir():
-            raise InputError(f"--contact-data {contact_data}: no such folder")
-        os.environ["CONTACTHANDOVER_CONTACT_DATA"] = str(Path(contact_data).resolve())
+    config = apply_aliases(pipeline, contact_data=contact_data)
+    if episode_module != DEFAULT_EPISODE_MODULE and config == DEFAULT_PIPELINE:
+        config = None  # a custom pipeline: its own default config, if it takes one
     summary = run_benchmark(
         objects,
         seeds,
@@ -70,6 +73,7 @@ def main(
         ray_address=ray_address,
         progress=progress,
         retry_errors=retry_errors,
+        config=config,
     )
     records = read_episodes(out / "episodes.jsonl")
     errors = sum(is_error(r) for r in records)

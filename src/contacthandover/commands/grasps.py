@@ -66,7 +66,8 @@ def contact_guided_grasp(
     object_name: str, seed: int, method: str, out: Path, top: int = 20
 ) -> dict:
     """Phase 1 of the pipeline for one object: perception, contacts, Contact-GraspNet,
-    re-ranking by `method` ("ours": C, "a1": S) and execution in the simulator. Writes
+    re-ranking by `method`'s ``rerank.rank_by`` (ours: C, a1: S) and execution in the
+    simulator. Writes
     scene.json, contacts.npz/.png, cluster.npz, grasps.npz (one row per candidate with
     S >= 0.23: S, O, C, T_world_grasp, T_world_gripper, widths_m, rank), grasp.json and the
     PNGs grasps.png (top grasps coloured by the ranking score) and executed_grasp.png."""
@@ -74,18 +75,17 @@ def contact_guided_grasp(
 
     from PIL import Image
 
-    from contacthandover import pipeline
-    from contacthandover.errors import InputError
+    from contacthandover import methods, pipeline
     from contacthandover.grasping.grasp_plot import draw_grasps_png
     from contacthandover.sim.cameras import camera_looking_at
 
-    if method not in ("ours", "a1"):
-        raise InputError(f"--method must be ours or a1, got {method!r}")
-    spec = pipeline.method_spec(method)
+    methods.get(method)
     out = Path(out)
     prepared = pipeline.prepare(object_name, seed, out_dir=out)
     try:
-        ranking = prepared.rankings[spec.grasp_ranking]
+        cfg = methods.method_config(method, prepared.config)
+        by_c = cfg.rerank.rank_by == "combined"
+        ranking = prepared.ranking(cfg.rerank)
         grasps = prepared.grasps
         np.savez_compressed(
             out / "grasps.npz",
@@ -111,10 +111,10 @@ def contact_guided_grasp(
                 success=False,
                 executed_index=None,
                 attempts=[],
-                failure="no grasp with S >= 0.23 on the object",
+                failure=f"no grasp with S >= {cfg.grasp_filter.min_score} on the object",
             )
         else:
-            execution = pipeline.execute_grasp(prepared, spec.grasp_ranking)
+            execution = pipeline.execute_grasp(prepared, cfg)
             record.update(pipeline.grasp_record(ranking, execution), failure=execution.failure)
             world = prepared.world
             T_g = world.fetch.T_world_gripper()
@@ -127,9 +127,9 @@ def contact_guided_grasp(
                 grasps,
                 out / "grasps.png",
                 top_k=top,
-                title=f"{object_name} (seed {seed}), ranked by {'C' if method == 'ours' else 'S'}",
-                values=ranking.C if method == "ours" else ranking.S,
-                value_name="C = 0.5 S - 0.5 O" if method == "ours" else "S",
+                title=f"{object_name} (seed {seed}), ranked by {'C' if by_c else 'S'}",
+                values=ranking.C if by_c else ranking.S,
+                value_name=f"C = {cfg.rerank.lam:g} S - {1 - cfg.rerank.lam:g} O" if by_c else "S",
                 rng=np.random.default_rng(seed),
             )
         (out / "grasp.json").write_text(json.dumps(record, indent=1) + "\n")
@@ -158,7 +158,8 @@ def main(
         object: instead of --cloud: simulate the table-top with this object and use the robot's
             head-camera partial cloud.
         seed: integer seed (object pose, point sampling, network sampling).
-        method: with --object: ours (rank by C = 0.5 S - 0.5 O) or a1 (by S): re-rank and
+        method: with --object: a registered method (its rerank.rank_by: ours by C = 0.5 S -
+            0.5 O, a1 by S): re-rank and
             execute the grasp; writes grasps.npz (candidates S >= 0.23 with S, O, C, rank),
             cluster.npz, grasp.json, scene.json and PNGs.
         min_score: grasp confidence threshold S for the candidates counted and drawn.

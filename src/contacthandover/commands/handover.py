@@ -3,10 +3,38 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Literal
 
 from contacthandover.commands.scene import Seed, parse_seed
+from contacthandover.config import PipelineConfig
 
 NAME = "handover"
+DEFAULT_PIPELINE = PipelineConfig()  # the defaults every --pipeline.* flag shows
+
+
+def apply_aliases(
+    pipeline: PipelineConfig,
+    contact_data: Path | None = None,
+    alpha: float | None = None,
+    contact_model: str | None = None,
+) -> PipelineConfig:
+    """The config with the short flags applied: each replaces exactly its one field
+    (``--alpha`` is ``--pipeline.position.alpha``; the other position fields stay)."""
+    import dataclasses
+
+    from contacthandover.errors import InputError
+
+    contacts = pipeline.contacts
+    if contact_data is not None:
+        if not Path(contact_data).is_dir():
+            raise InputError(f"--contact-data {contact_data}: no such folder")
+        contacts = dataclasses.replace(contacts, data=Path(contact_data).resolve())
+    if contact_model is not None:
+        contacts = dataclasses.replace(contacts, model=contact_model)
+    position = pipeline.position
+    if alpha is not None:
+        position = dataclasses.replace(position, alpha=alpha)
+    return dataclasses.replace(pipeline, contacts=contacts, position=position)
 
 
 def main(
@@ -15,59 +43,58 @@ def main(
     seed: Seed = "0",
     method: str = "ours",
     contact_data: Path | None = None,
-    alpha: float = 0.5,
-    contact_model: str = "all",
+    alpha: float | None = None,
+    contact_model: Literal["all", "heldout"] | None = None,
+    pipeline: PipelineConfig = DEFAULT_PIPELINE,
 ) -> int:
-    """Run one handover episode and write scene.json, result.json, the predicted contacts,
-    the grasps and PNGs (third-person and receiver-eye views of the handover) into OUT.
+    """Run one handover episode and write scene.json, capture.json, config.json (the method's
+    fully resolved settings), result.json, the predicted contacts, the grasps and PNGs
+    (third-person and receiver-eye views of the handover) into OUT.
 
     Args:
         object: object name: a ContactDB `use` object (mug, wine_glass, ...) or ycb:<name>.
         out: output folder (created if missing).
         seed: integer seed of the object's pose and of every random choice.
-        method: ours, a1, a2, a3 or a4 (see `contacthandover.pipeline`).
-        contact_data: folder of real ContactDB `use` maps (PLY or NPY); default: synthetic maps.
-        alpha: weight of joint displacement against joint torque in the handover position cost.
-        contact_model: shipped contact-model checkpoint, all or heldout.
+        method: a registered method (`contacthandover methods`: ours, a1, ...).
+        contact_data: alias of --pipeline.contacts.data: folder of real ContactDB `use` maps
+            (PLY or NPY); default: synthetic maps.
+        alpha: alias of --pipeline.position.alpha: weight of joint displacement against joint
+            torque in the handover position cost.
+        contact_model: alias of --pipeline.contacts.model: shipped contact-model checkpoint.
+        pipeline: every stage's settings (the base config the method's variant is built
+            from).
     """
-    import dataclasses
     import logging
 
-    from contacthandover import pipeline
-    from contacthandover.delivery.position import PositionConfig
+    from contacthandover import methods
+    from contacthandover import pipeline as episode
     from contacthandover.evaluation.episode import write_episode
     from contacthandover.runtime import seed_everything
 
     seed_value = parse_seed(seed)
-    pipeline.method_spec(method)
+    methods.get(method)
     seed_everything(seed_value)
-    defaults = pipeline.PipelineConfig()
-    config = dataclasses.replace(
-        defaults,
-        contact_data=contact_data if contact_data is not None else defaults.contact_data,
-        contact_model=contact_model,
-        position=PositionConfig(alpha=alpha),
-    )
+    config = apply_aliases(pipeline, contact_data, alpha, contact_model)
     out = Path(out)
-    prepared = pipeline.prepare(object, seed_value, config, out_dir=out)
+    prepared = episode.prepare(object, seed_value, config, out_dir=out)
     try:
         result = write_episode(prepared, method, out)
     finally:
         prepared.close()
     log = logging.getLogger(__name__)
-    if result["failure"]:
+    if result.failure:
         log.warning(
-            "handover of %s (seed %d, %s) failed: %s", object, seed_value, method, result["failure"]
+            "handover of %s (seed %d, %s) failed: %s", object, seed_value, method, result.failure
         )
     log.info(
         "%s seed %d %s: visibility %.2f, reachability %.2f, success %s (%s); %s",
         object,
         seed_value,
         method,
-        result["visibility"] or 0.0,
-        result["reachability"] or 0.0,
-        result["success"],
-        result["contact_source"],
+        result.visibility or 0.0,
+        result.reachability or 0.0,
+        result.success,
+        result.contact_source,
         out / "result.json",
     )
     return 0

@@ -38,7 +38,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import lru_cache
-from typing import Any
+from typing import Any, Literal, get_args
 
 import numpy as np
 
@@ -50,14 +50,22 @@ log = logging.getLogger(__name__)
 LEVELS = ("grid", "finer_rotations", "position_offsets")
 
 
+OrientationMode = Literal["contacts", "random", "keep"]
+ORIENTATION_MODES: tuple[str, ...] = get_args(OrientationMode)
+
+
 @dataclass(frozen=True)
 class OrientationConfig:
     """``step_deg``: granularity of the main set (90, or 45 / k deg for an integer k);
     ``widen_step_deg``: of the finer set (None: no finer level); ``offset_m``: position offsets
     of the last level (0: none); ``widen_max_ik_calls``: budget of new IK calls of each
     widening level, tried cheapest first (the 45 deg grid is always tested in full);
-    ``pose_key_decimals``: rounding of the pose cache key (metres and matrix entries)."""
+    ``pose_key_decimals``: rounding of the pose cache key (metres and matrix entries);
+    ``mode``: how the delivery orientation is chosen: "contacts" (the contact cluster closest
+    to the receiver's eyes, `choose_orientation`), "random" (a seeded random reachable one,
+    `random_reachable_orientation`), "keep" (none: the post-grasp pose relative to the base)."""
 
+    mode: OrientationMode = "contacts"
     step_deg: float = 45.0
     widen_step_deg: float | None = 22.5
     offset_m: float = 0.05
@@ -70,6 +78,10 @@ class OrientationConfig:
                 raise InputError(f"orientation step {s} deg must be 90 or 45 / k, k integer")
         if self.offset_m < 0 or self.widen_max_ik_calls < 0:
             raise InputError("orientation offset_m and widen_max_ik_calls must be >= 0")
+        if self.mode not in ORIENTATION_MODES:
+            raise InputError(
+                f"unknown orientation mode '{self.mode}'; use one of {', '.join(ORIENTATION_MODES)}"
+            )
 
 
 def _is_divisor_of_90(step: float) -> bool:

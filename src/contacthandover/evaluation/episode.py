@@ -9,6 +9,8 @@ Layout of ``DIR`` for (object, seed) and one or more methods::
     cluster.npz               the largest predicted contact cluster (points, normals)
     grasps_<method>.npz       candidates (S >= threshold): S, O, C, T_world_grasp, rank
     result_<method>.json      the episode result (also result.json for a single method)
+    config.json               the fully resolved PipelineConfig (the base config in a
+                              benchmark's episode folder; the method's for `handover`)
     <method>_third_person.png, <method>_eye_view.png, <method>_eye_contacts.png
     contacts.png              predicted contacts next to the ground-truth frequency
 """
@@ -62,6 +64,9 @@ def write_shared(prepared, out_dir: Path) -> None:
         prob_points=sc.prob_points,
     )
     np.savez_compressed(out_dir / "cluster.npz", **prepared.cluster.to_npz_dict())
+    from contacthandover.config import write_config_json
+
+    write_config_json(prepared.config, out_dir / "config.json")
     try:
         from contacthandover.evaluation.pictures import contacts_figure
 
@@ -70,28 +75,30 @@ def write_shared(prepared, out_dir: Path) -> None:
         log.warning("contacts picture not drawn: %s", exc)
 
 
-def write_method(prepared, method: str, result: dict, out_dir: Path) -> None:
-    """The per-method artefacts: grasps_<method>.npz and result_<method>.json."""
-    from contacthandover.pipeline import method_spec
+def write_method(prepared, method: str, result, out_dir: Path, ranking=None) -> None:
+    """The per-method artefacts: grasps_<method>.npz (under ``ranking``, the method's grasp
+    ranking; skipped when none) and result_<method>.json (``result``: an `EpisodeResult`)."""
+    if ranking is not None:
+        np.savez_compressed(
+            Path(out_dir) / f"grasps_{method}.npz",
+            S=ranking.S,
+            O=ranking.O,
+            C=ranking.C,
+            T_world_grasp=prepared.grasps.T_world_grasp,
+            T_world_gripper=prepared.T_world_gripper,
+            widths_m=prepared.grasps.widths_m,
+            rank=ranking.rank,
+        )
+    write_json(Path(out_dir) / f"result_{method}.json", result.to_json())
 
-    ranking = prepared.rankings[method_spec(method).grasp_ranking]
-    np.savez_compressed(
-        Path(out_dir) / f"grasps_{method}.npz",
-        S=ranking.S,
-        O=ranking.O,
-        C=ranking.C,
-        T_world_grasp=prepared.grasps.T_world_grasp,
-        T_world_gripper=prepared.T_world_gripper,
-        widths_m=prepared.grasps.widths_m,
-        rank=ranking.rank,
-    )
-    write_json(Path(out_dir) / f"result_{method}.json", result)
 
-
-def write_episode(prepared, method: str, out_dir: Path) -> dict:
-    """Run `method` on `prepared` (prepared with ``out_dir``) and also write result.json."""
-    from contacthandover import pipeline
+def write_episode(prepared, method: str, out_dir: Path):
+    """Run `method` on `prepared` (prepared with ``out_dir``), also write result.json and
+    config.json (the method's fully resolved config); returns the `EpisodeResult`."""
+    from contacthandover import methods, pipeline
+    from contacthandover.config import write_config_json
 
     result = pipeline.run_method(prepared, method)
-    write_json(Path(out_dir) / "result.json", result)
+    write_json(Path(out_dir) / "result.json", result.to_json())
+    write_config_json(methods.method_config(method, prepared.config), Path(out_dir) / "config.json")
     return result

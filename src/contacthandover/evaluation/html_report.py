@@ -36,7 +36,6 @@ log = logging.getLogger(__name__)
 
 ASSETS = Path(__file__).with_name("report_assets")
 CARDS_ON_INDEX = 12
-METHOD_ORDER = ("ours", "a1", "a2", "a3", "a4")
 SOURCE_TEXT = {
     "synthetic": "synthetic ground-truth maps (generated stand-ins, not ContactDB)",
     "contactdb": "ContactDB ground-truth maps",
@@ -64,8 +63,18 @@ class Card:
 
 
 def _order(methods) -> list[str]:
+    from contacthandover import methods as registry
+
+    known = registry.names()
     methods = set(methods)
-    return [m for m in METHOD_ORDER if m in methods] + sorted(methods - set(METHOD_ORDER))
+    return [m for m in known if m in methods] + sorted(methods - set(known))
+
+
+def _paper_method() -> str:
+    """The registry's method of the paper (highlighted in the tables)."""
+    from contacthandover import methods as registry
+
+    return (registry.names("paper") or ("ours",))[0]
 
 
 def _pct(x, digits: int = 1) -> str:
@@ -267,7 +276,9 @@ def _results_table(rows: list[dict], caption: str) -> str:
     )
     body = []
     for r in rows:
-        cells = [f"<td>{_e(r['method'])}</td>"]
+        from contacthandover.evaluation.report import method_label
+
+        cells = [f"<td>{_e(method_label(r['method']))}</td>"]
         for m in ("visibility", "reachability", "success"):
             lo, hi = r.get(f"{m}_lo"), r.get(f"{m}_hi")
             ci = f' <span class="ci">[{_pct(lo)}, {_pct(hi)}]</span>' if _pct(lo) != "–" else ""
@@ -278,7 +289,7 @@ def _results_table(rows: list[dict], caption: str) -> str:
             cells.append(f"<td>{int(v) if isinstance(v, (int, float)) and v == v else ''}</td>")
         badge = _source_badge(r.get("contact_source"), r.get("scored_against"), short=True)
         cells.append(f'<td class="text">{badge}</td>')
-        cls = ' class="ours"' if r["method"] == "ours" else ""
+        cls = ' class="ours"' if r["method"] == _paper_method() else ""
         body.append(f"<tr{cls}>{''.join(cells)}</tr>")
     return f'<table class="results">{head}{"".join(body)}</table><p class="note">{caption}</p>'
 
@@ -451,7 +462,7 @@ def _choose_3d(cards: list[Card], limit: int) -> list[tuple[Card, str]]:
             r = card.results[m]
             if r.get("T_world_obj_at_handover") is None:
                 continue
-            rank = (m != "ours", not r.get("success"), r.get("failure") is not None)
+            rank = (m != _paper_method(), not r.get("success"), r.get("failure") is not None)
             options.append((rank, card, m))
     options.sort(key=lambda t: t[0])
     return [(c, m) for _, c, m in options[:limit]]
@@ -540,7 +551,7 @@ def _benchmark_rows(run_dir: Path, records: list[dict]) -> list[dict]:
         scored[r["method"]].add(str(r.get("scored_against")))
     for row in rows:
         for k, v in list(row.items()):
-            if k not in ("method", "contact_source", "scored_against"):
+            if k not in ("method", "category", "contact_source", "scored_against"):
                 try:
                     row[k] = float(v) if v != "" else float("nan")
                 except (TypeError, ValueError):

@@ -19,8 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from contacthandover import methods as registry
 from contacthandover.errors import InputError
-from contacthandover.evaluation.benchmark import METHODS
 from contacthandover.evaluation.episodes import FILENAME, read_episodes
 
 log = logging.getLogger(__name__)
@@ -35,15 +35,10 @@ PAPER = {
     "a3": (0.652, 0.707, 0.500),
     "a4": (0.326, 0.000, 0.000),
 }
-METHOD_LABELS = {
-    "ours": "Ours (re-ranked grasp, computed position + orientation)",
-    "a1": "A1 (highest-S grasp, computed position + orientation)",
-    "a2": "A2 (re-ranked grasp, random orientation)",
-    "a3": "A3 (highest-S grasp, random orientation)",
-    "a4": "A4 (highest-S grasp, post-grasp pose kept)",
-}
+METHODS = registry.names()  # the registry's order
 TABLE_COLUMNS = [
     "method",
+    "category",
     "visibility",
     "visibility_lo",
     "visibility_hi",
@@ -68,7 +63,34 @@ PREDICTED_LABEL = "metrics against the predicted contact cluster, no ground trut
 
 
 def _method_order(methods: set[str]) -> list[str]:
-    return [m for m in METHODS if m in methods] + sorted(methods - set(METHODS))
+    known = registry.names()
+    return [m for m in known if m in methods] + sorted(methods - set(known))
+
+
+def method_category(method: str) -> str:
+    """The registry's category of a method ("unregistered" for a name it does not know,
+    e.g. a custom episode module's)."""
+    return registry.category_of(method) or "unregistered"
+
+
+def method_label(method: str) -> str:
+    """The method's name as tables show it: oracles are marked as ceilings."""
+    return f"{method} (oracle: ceiling)" if method_category(method) == "oracle" else method
+
+
+def methods_legend(names: Sequence[str]) -> str:
+    """One line per method shown: name, category and the registry's description."""
+    items = []
+    for m in names:
+        entry = registry.REGISTRY.get(m)
+        text = f"{entry.description}" if entry is not None else "not in the methods registry"
+        items.append(f"{m} [{method_category(m)}]: {text}")
+    note = (
+        " Oracles read the ground truth: they are ceilings, not runnable methods."
+        if any(method_category(m) == "oracle" for m in names)
+        else ""
+    )
+    return "Methods: " + "; ".join(items) + "." + note
 
 
 def _value(record: dict, metric: str) -> float:
@@ -95,7 +117,7 @@ def method_rows(records: list[dict]) -> list[dict]:
     rows = []
     for method in _method_order(set(by_method)):
         recs = by_method[method]
-        row: dict = {"method": method, "episodes": len(recs)}
+        row: dict = {"method": method, "category": method_category(method), "episodes": len(recs)}
         row["failures"] = sum(r.get("failure") is not None for r in recs)
         seeds = sorted({int(r["seed"]) for r in recs})
         row["seeds"] = len(seeds)
@@ -194,7 +216,7 @@ def comparison_lines(rows: list[dict]) -> list[str]:
     """Markdown lines comparing with the paper: the methods ordered by success here and
     there, and each method's success gap to ``ours`` (percentage points) here and there."""
     by = {r["method"]: r for r in rows}
-    shared = [m for m in METHODS if m in by]
+    shared = [m for m in PAPER if m in by]
     if len(shared) < 2:
         return []
     here = _ordering({m: by[m]["success"] for m in shared})
@@ -256,14 +278,15 @@ def markdown(rows: list[dict], records: list[dict], title: str) -> str:
     ]
     for row in rows:
         lines.append(
-            f"| {row['method']} | {_cell(row, 'visibility')} | {_pct(row['paper_visibility'])} "
+            f"| {method_label(row['method'])} | {_cell(row, 'visibility')} "
+            f"| {_pct(row['paper_visibility'])} "
             f"| {_cell(row, 'reachability')} | {_pct(row['paper_reachability'])} "
             f"| {_cell(row, 'success')} | {_pct(row['paper_success'])} | {row['episodes']} "
             f"| {row['failures']} | {row['contact_source']}"
             f"{_predicted_note(row)} |"
         )
     lines += ["", *comparison_lines(rows)]
-    lines += ["", "Methods: " + "; ".join(f"{m}: {METHOD_LABELS[m]}" for m in METHODS), ""]
+    lines += ["", methods_legend([row["method"] for row in rows]), ""]
     lines += [
         "Means are over all episodes of a method (objects x seeds, failed episodes count 0); "
         "intervals are t-intervals over the per-seed means (n = seeds, clipped to [0, 100]); "

@@ -24,17 +24,19 @@ log = logging.getLogger(__name__)
 
 @dataclass(frozen=True)
 class ClusterConfig:
-    """``threshold``: contact probability for a point to count as predicted contact;
+    """``threshold``: contact probability for a point to count as predicted contact (None:
+    the contact stage's threshold, handed to `largest_contact_cluster` and recorded there as
+    derived);
     ``eps_m``/``min_samples``: DBSCAN neighbourhood radius (m) and core size (the point itself
     included); ``fallback_top_k``: points kept when no cluster is found."""
 
-    threshold: float = 0.5
+    threshold: float | None = None
     eps_m: float = 0.01
     min_samples: int = 5
     fallback_top_k: int = 50
 
     def __post_init__(self) -> None:
-        if not 0.0 <= self.threshold <= 1.0:
+        if self.threshold is not None and not 0.0 <= self.threshold <= 1.0:
             raise InputError(f"cluster threshold {self.threshold} is not a probability in [0, 1]")
         if self.eps_m <= 0 or self.min_samples < 1 or self.fallback_top_k < 1:
             raise InputError(
@@ -47,7 +49,9 @@ class ClusterConfig:
 class ContactCluster:
     """``points_world``/``normals_world`` (K, 3) (metres / unit, world), ``probabilities`` (K,),
     ``indices`` (K,) rows of the input; ``fallback`` None or the reason (module docstring);
-    ``n_above_threshold``; ``cluster_sizes`` of every DBSCAN cluster, largest first."""
+    ``n_above_threshold``; ``cluster_sizes`` of every DBSCAN cluster, largest first;
+    ``threshold`` the probability threshold used and ``threshold_derived`` whether it came
+    from the caller (the contact stage) rather than ``config.threshold``."""
 
     points_world: np.ndarray
     normals_world: np.ndarray
@@ -58,6 +62,8 @@ class ContactCluster:
     n_above_threshold: int
     cluster_sizes: tuple[int, ...]
     config: ClusterConfig
+    threshold: float = 0.5
+    threshold_derived: bool = False
 
     def __len__(self) -> int:
         return int(self.indices.shape[0])
@@ -77,6 +83,8 @@ class ContactCluster:
             "cluster_sizes": list(self.cluster_sizes),
             "centroid_world": None if c is None else c.tolist(),
             "mean_probability": float(self.probabilities.mean()) if len(self) else None,
+            "threshold": self.threshold,
+            "threshold_derived": self.threshold_derived,
             "config": self.config.__dict__.copy(),
         }
 
@@ -108,20 +116,36 @@ def largest_contact_cluster(
     normals_world: np.ndarray,
     probabilities: np.ndarray,
     config: ClusterConfig = ClusterConfig(),
+    default_threshold: float = 0.5,
 ) -> ContactCluster:
     """``C_pred`` from N surface points (N, 3) world metres, their outward normals (N, 3) and
-    predicted contact probabilities (N,)."""
+    predicted contact probabilities (N,). The threshold is ``config.threshold``, or, when that
+    is None, ``default_threshold`` (the contact stage's; recorded as derived)."""
     from sklearn.cluster import DBSCAN
 
     p, n, q = _check(points_world, normals_world, probabilities)
     N = p.shape[0]
+    derived = config.threshold is None
+    threshold = float(default_threshold if derived else config.threshold)
+    if not 0.0 <= threshold <= 1.0:
+        raise InputError(f"cluster threshold {threshold} is not a probability in [0, 1]")
 
     def record(idx: np.ndarray, fallback: str | None, n_above: int, sizes=()) -> ContactCluster:
         idx = np.asarray(idx, dtype=np.int64)
         if fallback:
             log.warning("contact cluster fallback %s: %d of %d points kept", fallback, len(idx), N)
         return ContactCluster(
-            p[idx], n[idx], q[idx], idx, fallback, N, n_above, tuple(int(s) for s in sizes), config
+            p[idx],
+            n[idx],
+            q[idx],
+            idx,
+            fallback,
+            N,
+            n_above,
+            tuple(int(s) for s in sizes),
+            config,
+            threshold,
+            derived,
         )
 
     def top_k(candidates: np.ndarray) -> np.ndarray:
@@ -130,7 +154,7 @@ def largest_contact_cluster(
 
     if N == 0:
         return record(np.zeros(0, np.int64), "no_points", 0)
-    above = np.nonzero(q >= config.threshold)[0]
+    above = np.nonzero(q >= threshold)[0]
     if above.size == 0:
         return record(top_k(np.arange(N)), "below_threshold", 0)
     labels = DBSCAN(eps=config.eps_m, min_samples=config.min_samples).fit_predict(p[above])

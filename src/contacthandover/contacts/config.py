@@ -1,0 +1,36 @@
+"""Settings of the contact stage: which shipped model predicts contacts, at which threshold,
+and which `use` maps are the ground truth."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+from contacthandover.errors import InputError
+
+CONTACT_DATA_ENV = "CONTACTHANDOVER_CONTACT_DATA"
+
+
+def contact_data_from_env() -> Path | None:
+    """``$CONTACTHANDOVER_CONTACT_DATA`` as a path, None when unset or empty."""
+    value = os.environ.get(CONTACT_DATA_ENV)
+    return Path(value) if value else None
+
+
+@dataclass(frozen=True)
+class ContactsConfig:
+    """``model``: shipped checkpoint ("all", or "heldout" without mug, pan, wine_glass);
+    ``threshold``: contact probability for a surface point to count as contact (None: the
+    model card's calibrated one; the value used is recorded with the cluster as derived);
+    ``data``: folder of real ContactDB `use` maps for the ground truth (default
+    ``$CONTACTHANDOVER_CONTACT_DATA``; None: the synthetic maps)."""
+
+    model: Literal["all", "heldout"] = "all"
+    threshold: float | None = None
+    data: Path | None = field(default_factory=contact_data_from_env)
+
+    def __post_init__(self) -> None:
+        if self.threshold is not None and not 0.0 <= self.threshold <= 1.0:
+            raise InputError(f"contact threshold {self.threshold} is not a probability in [0, 1]")

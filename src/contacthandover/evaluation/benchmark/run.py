@@ -1,0 +1,343 @@
+"""Running a benchmark into a folder: plan the tasks still to do, hold the folder's lock,
+check and record the config, drive the executor, record the run, redraw the report."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+import os
+import signal
+import socket
+import sys
+import threading
+import time
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from contacthandover.errors import ContactHandoverError, InputError
+from contacthandover.evaluation.benchmark.executors import EXECUTORS, _drive, is_error, make_backend
+from contacthandover.evaluation.benchmark.run_record import (
+    FolderLock,
+    _now,
+    _write_json,
+    check_or_write_config,
+    git_revision,
+    package_versions,
+)
+from contacthandover.evaluation.benchmark.tasks import (
+    DEFAULT_EPISODE_MODULE,
+    SETUP_ERRORS,
+    _accepts,
+    episode_dir_name,
+    load_episode_module,
+    parse_names,
+    parse_seeds,
+    plan_tasks,
+    resolve_objects,
+    resolve_spec,
+)
+from contacthandover.evaluation.episodes import FILENAME, EpisodeWriter, episode_key, read_episodes
+
+log = logging.getLogger(__name__)
+
+
+class BenchmarkIncomplete(ContactHandoverError):
+    """Some episodes could not be run (a worker died); rerunning resumes them."""
+
+
+@dataclass
+class BenchmarkSummary:
+    """What a `run_benchmark` call did."""
+
+    out_dir: Path
+    episodes_total: int
+    done_before: int
+    written: int = 0
+    failures: int = 0
+    not_run: int = 0
+    errors_recorded: int = 0
+    wall_s: float = 0.0
+    errors: list[str] = field(default_factory=list)
+
+
+def run_benchmark(
+    objects: str | Sequence[str] = "all",
+    seeds: str | Sequence[int] = "0-4",
+    methods: str | Sequence[str] = "all",
+    *,
+    out_dir: Path,
+    workers: int = 0,
+    executor: str = "local",
+    episode_module: str = DEFAULT_EPISODE_MODULE,
+    ray_address: str | None = None,
+    progress: bool = True,
+    write_report: bool = True,
+    retry_errors: bool = False,
+    config: Any = None,
+) -> BenchmarkSummary:
+    """Run (or resume) every (object, seed, method) episode into ``out_dir``.
+
+    The local executor starts its workers with ``spawn``, so a script calling this must
+    guard its entry point with ``if __name__ == "__main__":`` (as for any spawn pool).
+
+    ``config``: the resolved pipeline config (default: the episode module's own default
+    when it takes one, ``PipelineConfig()`` for the default pipeline); sent to every worker,
+    written to ``out_dir/config.json`` and run.json; a resumed run with a different config is
+    refused, naming the first differing field. A second benchmark started into a folder
+    that a running one holds is refused (``out_dir/benchmark.lock``).
+
+    ``retry_errors``: first drop the stored episodes whose failure is an exception
+    (``"error: ..."``, e.g. a bug fixed since) so they run again; honest method failures
+    (no grasp, dropped object, ...) are kept.
+
+    Appends to ``out_dir/episodes.jsonl``, records the invocation in ``out_dir/run.json``,
+    and (``write_report``) redraws the tables and plots from the episodes. ``workers``: 0
+    means one per CPU. Raises `BenchmarkIncomplete` (after saving everything) if workers
+    died; a second call resumes.
+    """
+    if executor not in EXECUTORS:
+        raise InputError(f"unknown executor '{executor}'; choose from {', '.join(EXECUTORS)}")
+    if int(workers) < 0:
+        raise InputError(f"workers must be >= 0, got {workers}")
+    workers = int(workers) or (os.cpu_count() or 1)
+    spec = resolve_spec(episode_module)
+    module = load_episode_module(spec)
+    object_names = resolve_objects(objects, module)
+    method_names = resolve_methods(methods, module)
+    seed_list = parse_seeds(seeds) if isinstance(seeds, str) else tuple(int(s) for s in seeds)
+    config = resolve_config(config, module, spec)
+    config_tree = None
+    if config is not None:
+        from contacthandover.config import config_to_json
+
+        config_tree = config_to_json(config)
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    lock = FolderLock(out_dir).acquire()
+    try:
+        return _run_locked(
+            out_dir,
+            spec,
+            object_names,
+            seed_list,
+            method_names,
+            workers,
+            executor,
+            ray_address,
+            progress,
+            write_report,
+            retry_errors,
+            config,
+            config_tree,
+        )
+    finally:
+        lock.release()
+
+
+def resolve_methods(methods: str | Sequence[str], module) -> tuple[str, ...]:
+    """The methods to run: the module's ``METHODS`` when it defines them, else the registry's
+    (``all``, names and categories, `contacthandover.methods.parse_methods`)."""
+    known = getattr(module, "METHODS", None)
+    if known is not None:
+        return parse_names(methods, tuple(known), "methods")
+    from contacthandover import methods as registry
+
+    return registry.parse_methods(methods if isinstance(methods, str) else ",".join(methods))
+
+
+def resolve_config(config: Any, module, spec: str) -> Any:
+    """The config sent to the workers: ``config``, else the module's default (its
+    ``default_config()`` or, for the default pipeline, ``PipelineConfig()``); None for a
+    module whose ``prepare`` takes no config."""
+    if not _accepts(module.prepare, "config"):
+        if config is not None:
+            raise InputError(
+                f"episode module {spec} takes no config (its prepare() has no config "
+                "parameter); drop the --pipeline.* settings"
+            )
+        return None
+    if config is not None:
+        return config
+    default = getattr(module, "default_config", None)
+    if callable(default):
+        return default()
+    from contacthandover.config import PipelineConfig
+
+    return PipelineConfig()
+
+
+def _run_locked(
+    out_dir: Path,
+    spec: str,
+    object_names: tuple[str, ...],
+    seed_list: tuple[int, ...],
+    method_names: tuple[str, ...],
+    workers: int,
+    executor: str,
+    ray_address: str | None,
+    progress: bool,
+    write_report: bool,
+    retry_errors: bool,
+    config: Any,
+    config_tree: dict | None,
+) -> BenchmarkSummary:
+    store = out_dir / FILENAME
+    existing = read_episodes(store)
+    other = {r.get("bench", {}).get("episode_module") for r in existing} - {spec, None}
+    if other:
+        raise InputError(
+            f"{store} holds episodes of episode module {', '.join(sorted(other))}, not {spec}; "
+            "use another --out folder or the same --episode-module"
+        )
+    check_or_write_config(out_dir, config_tree, bool(existing))
+    if retry_errors:
+        existing = drop_error_episodes(store, existing)
+    done = {episode_key(r) for r in existing}
+    wanted = {(o, s, m) for o in object_names for s in seed_list for m in method_names}
+    tasks = [
+        dataclasses.replace(
+            t,
+            episode_dir=str(out_dir / "episodes" / episode_dir_name(t.object_name, t.seed)),
+            config=config,
+        )
+        for t in plan_tasks(object_names, seed_list, method_names, done)
+    ]
+    summary = BenchmarkSummary(out_dir, len(wanted), len(wanted & done))
+
+    settings = {
+        "objects": list(object_names),
+        "seeds": list(seed_list),
+        "methods": list(method_names),
+        "workers": workers,
+        "executor": executor,
+        "episode_module": spec,
+        "ray_address": ray_address,
+    }
+    run_path = out_dir / "run.json"
+    run_doc = json.loads(run_path.read_text()) if run_path.exists() else {"runs": []}
+    this_run = {
+        "config": settings,
+        "start": _now(),
+        "end": None,
+        "wall_s": None,
+        "status": "running",
+        "argv": sys.argv,
+        "git": git_revision(),
+        "versions": package_versions(),
+        "host": socket.gethostname(),
+        "cpus": os.cpu_count(),
+        "episodes_before": summary.done_before,
+        "episodes_planned": summary.episodes_total,
+    }
+    if config_tree is not None:
+        this_run["pipeline"] = config_tree
+        run_doc["pipeline"] = config_tree
+    run_doc["config"] = settings
+    run_doc["runs"].append(this_run)
+    _write_json(run_path, run_doc)
+    log.info(
+        "benchmark: %d episodes wanted, %d on file, %d tasks to run (%s, %d workers)",
+        summary.episodes_total,
+        summary.done_before,
+        len(tasks),
+        executor,
+        workers,
+    )
+
+    t_start = time.perf_counter()
+    status = "interrupted"
+    bar = None
+    backend = None
+    writer = EpisodeWriter(store)
+    previous_sigterm = _raise_on_sigterm()
+    try:
+        if tasks:
+            backend = make_backend(executor, spec, workers, len(tasks), ray_address)
+            if progress:
+                from tqdm import tqdm
+
+                bar = tqdm(
+                    total=summary.episodes_total,
+                    initial=summary.done_before,
+                    unit="ep",
+                    desc="episodes",
+                    dynamic_ncols=True,
+                    smoothing=0.1,
+                )
+                bar.set_postfix(failed=0)
+            try:
+                _drive(backend, tasks, writer, summary, bar, wanted)
+            except SETUP_ERRORS as exc:
+                status = f"aborted: {exc}"
+                raise
+        status = "complete" if not summary.not_run else "incomplete"
+    finally:
+        if previous_sigterm is not None:
+            signal.signal(signal.SIGTERM, previous_sigterm)
+        aborted = status != "complete" and status != "incomplete"
+        if backend is not None:
+            backend.close(abort=aborted)
+        writer.close()
+        if bar is not None:
+            bar.close()
+        summary.wall_s = time.perf_counter() - t_start
+        this_run.update(
+            {
+                "end": _now(),
+                "wall_s": summary.wall_s,
+                "status": status,
+                "episodes_written": summary.written,
+                "failures": summary.failures,
+                "not_run": summary.not_run,
+                "errors": summary.errors[:20],
+            }
+        )
+        _write_json(run_path, run_doc)
+    if write_report:
+        from contacthandover.evaluation import report
+
+        report.write_report(out_dir)
+    if summary.not_run:
+        raise BenchmarkIncomplete(
+            f"{summary.not_run} episodes were not run ({summary.errors[0]}); the others are "
+            f"saved in {store}: rerun the same command to resume"
+        )
+    return summary
+
+
+def drop_error_episodes(store: Path, records: list[dict]) -> list[dict]:
+    """Rewrite ``store`` without the episodes that ended in an exception (atomically: a
+    temporary file replaces it), so a rerun redoes them without duplicating keys."""
+    keep = [r for r in records if not is_error(r)]
+    if len(keep) == len(records):
+        return records
+    tmp = store.with_suffix(".jsonl.tmp")
+    tmp.unlink(missing_ok=True)  # a leftover of an interrupted rewrite
+    with EpisodeWriter(tmp) as writer:
+        writer.write_all(keep)
+    os.replace(tmp, store)
+    log.info("retrying %d episodes that ended in an error", len(records) - len(keep))
+    return keep
+
+
+def _raise_on_sigterm():
+    """Make SIGTERM (a scheduler's or `kill`'s stop) interrupt like Ctrl-C, so the workers
+    are stopped and run.json is closed; returns the previous handler (None off the main
+    thread, where signals cannot be set)."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    return signal.signal(signal.SIGTERM, handler)
+
+
+def summary_json(summary: BenchmarkSummary) -> dict:
+    out = asdict(summary)
+    out["out_dir"] = str(summary.out_dir)
+    return out

@@ -1,0 +1,206 @@
+"""The one methods registry: a method is a name, a one-line description, a category and a
+function from the base `PipelineConfig` to that method's config.
+
+This is the only place a method's name appears: stages read their config switches
+(``rerank.rank_by``, ``orientation.mode``, ...), the pipeline resolves ``--method`` here, and
+the benchmark, tables and reports list methods (and their categories) from here.
+
+Categories: ``"paper"`` (ContactHandover itself), ``"ablation"`` (the paper's A1-A4),
+``"oracle"`` (ceilings that read the ground truth: not runnable methods in deployment, and
+tables label them so), ``"extension"`` (methods beyond the paper).
+
+Adding a method is one entry::
+
+    @register("a5", "ablation", "grasp by S only (rerank.rank_by=score)", "rerank.rank_by")
+    def _a5(base: PipelineConfig) -> PipelineConfig:
+        return replace(base, rerank=replace(base.rerank, rank_by="score"))
+
+The declared fields (after the description) are the dotted config fields the variant
+changes; the tests check that a method differs from its base exactly there and that the
+description names each of them. Registration order matters: a method's position in the
+registry seeds its random stream (``np.random.default_rng([seed, index])``), so append new
+methods at the end.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from typing import Literal, get_args
+
+from contacthandover.config import PipelineConfig, config_diff
+from contacthandover.errors import InputError
+
+Category = Literal["paper", "ablation", "oracle", "extension"]
+CATEGORIES: tuple[str, ...] = get_args(Category)
+CATEGORY_LABELS = {
+    "paper": "method of the paper",
+    "ablation": "ablation of the paper",
+    "oracle": "oracle (a ceiling that reads the ground truth, not a runnable method)",
+    "extension": "extension beyond the paper",
+}
+
+
+@dataclass(frozen=True)
+class Method:
+    """A registered method: ``variant(base) -> config``; ``fields`` the dotted config fields
+    the variant changes."""
+
+    name: str
+    category: Category
+    description: str
+    fields: tuple[str, ...]
+    variant: Callable[[PipelineConfig], PipelineConfig]
+
+    def config(self, base: PipelineConfig | None = None) -> PipelineConfig:
+        """This method's config built from ``base`` (default `PipelineConfig()`)."""
+        return self.variant(base if base is not None else PipelineConfig())
+
+    @property
+    def is_oracle(self) -> bool:
+        return self.category == "oracle"
+
+    def to_json(self, base: PipelineConfig | None = None) -> dict:
+        """``{"name", "description", "category", "config"}``; config: the fields where this
+        method differs from ``base``."""
+        base = base if base is not None else PipelineConfig()
+        return {
+            "name": self.name,
+            "description": self.description,
+            "category": self.category,
+            "config": config_diff(self.config(base), base),
+        }
+
+
+REGISTRY: dict[str, Method] = {}
+
+
+def register(name: str, category: Category, description: str, *fields: str):
+    """Decorator: register ``variant`` under ``name`` (see the module docstring)."""
+    if category not in CATEGORIES:
+        raise InputError(f"method {name}: unknown category '{category}'; use one of {CATEGORIES}")
+
+    def wrap(variant: Callable[[PipelineConfig], PipelineConfig]):
+        if name in REGISTRY:
+            raise InputError(f"method '{name}' is registered twice")
+        REGISTRY[name] = Method(name, category, description, tuple(fields), variant)
+        return variant
+
+    return wrap
+
+
+def names(*categories: str) -> tuple[str, ...]:
+    """Method names in registry order (only those of ``categories`` when given)."""
+    return tuple(m.name for m in REGISTRY.values() if not categories or m.category in categories)
+
+
+def get(name: str) -> Method:
+    """The method called ``name``; `InputError` naming the choices otherwise."""
+    if name not in REGISTRY:
+        raise InputError(f"unknown method '{name}'; use one of {', '.join(REGISTRY)}")
+    return REGISTRY[name]
+
+
+def method_config(name: str, base: PipelineConfig | None = None) -> PipelineConfig:
+    """The config of method ``name`` built from ``base``."""
+    return get(name).config(base)
+
+
+def stream_index(name: str) -> int:
+    """The method's position in the registry: the second word of its random stream."""
+    return list(REGISTRY).index(get(name).name)
+
+
+def category_of(name: str) -> str | None:
+    """The category of a registered method, None for a name the registry does not know."""
+    method = REGISTRY.get(name)
+    return method.category if method is not None else None
+
+
+def parse_methods(text: str) -> tuple[str, ...]:
+    """``"all"``, or a comma list of method names and/or categories (``"paper,ablation"``,
+    ``"ours,a2"``), in registry order within each item; unknown names raise with the
+    choices."""
+    out: list[str] = []
+    for item in (s.strip() for s in str(text).split(",")):
+        if not item:
+            continue
+        if item == "all":
+            out.extend(REGISTRY)
+        elif item in CATEGORIES:
+            out.extend(names(item))
+        elif item in REGISTRY:
+            out.append(item)
+        else:
+            raise InputError(
+                f"unknown method '{item}'; use all, a category ({', '.join(CATEGORIES)}) or "
+                f"one of {', '.join(REGISTRY)}"
+            )
+    if not out:
+        raise InputError(f"no methods in '{text}'")
+    return tuple(dict.fromkeys(out))
+
+
+# ---------------------------------------------------------------- the paper's Table I
+
+
+def _rank_by_score(base: PipelineConfig) -> PipelineConfig:
+    return replace(base, rerank=replace(base.rerank, rank_by="score"))
+
+
+def _orientation(base: PipelineConfig, mode: str) -> PipelineConfig:
+    return replace(base, orientation=replace(base.orientation, mode=mode))
+
+
+@register(
+    "ours",
+    "paper",
+    "ContactHandover: grasp re-ranked by C = λS − (1 − λ)O, ergonomic handover position, "
+    "contact cluster oriented toward the receiver's eyes (the base config)",
+)
+def _ours(base: PipelineConfig) -> PipelineConfig:
+    return base
+
+
+@register(
+    "a1",
+    "ablation",
+    "A1: highest-S grasp (rerank.rank_by=score); position and orientation as ours",
+    "rerank.rank_by",
+)
+def _a1(base: PipelineConfig) -> PipelineConfig:
+    return _rank_by_score(base)
+
+
+@register(
+    "a2",
+    "ablation",
+    "A2: re-ranked grasp as ours, random reachable orientation (orientation.mode=random)",
+    "orientation.mode",
+)
+def _a2(base: PipelineConfig) -> PipelineConfig:
+    return _orientation(base, "random")
+
+
+@register(
+    "a3",
+    "ablation",
+    "A3: highest-S grasp (rerank.rank_by=score), random reachable orientation "
+    "(orientation.mode=random)",
+    "rerank.rank_by",
+    "orientation.mode",
+)
+def _a3(base: PipelineConfig) -> PipelineConfig:
+    return _orientation(_rank_by_score(base), "random")
+
+
+@register(
+    "a4",
+    "ablation",
+    "A4: highest-S grasp (rerank.rank_by=score), no delivery orientation: the post-grasp "
+    "pose is kept (orientation.mode=keep)",
+    "rerank.rank_by",
+    "orientation.mode",
+)
+def _a4(base: PipelineConfig) -> PipelineConfig:
+    return _orientation(_rank_by_score(base), "keep")
