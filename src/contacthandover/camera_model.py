@@ -10,6 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from contacthandover.transforms import apply
+
 
 def intrinsics_from_fov(width: int, height: int, fov_y_deg: float) -> np.ndarray:
     """3x3 K for a vertical field of view (degrees), principal point at the image centre."""
@@ -30,7 +32,7 @@ class PinholeCamera:
         """(N, 3) world points -> (N, 2) pixel coordinates (u, v) and (N,) depth z (m).
         Points behind the camera get depth <= 0."""
         T_cw = np.linalg.inv(self.T_world_camera)
-        p = np.asarray(points_world, float) @ T_cw[:3, :3].T + T_cw[:3, 3]
+        p = apply(T_cw, points_world)
         z = p[:, 2]
         with np.errstate(divide="ignore", invalid="ignore"):
             uv = (p[:, :2] / z[:, None]) @ self.K[:2, :2].T + self.K[:2, 2]
@@ -48,7 +50,7 @@ class PinholeCamera:
         x = (u + 0.5 - self.K[0, 2]) / self.K[0, 0] * z
         y = (v + 0.5 - self.K[1, 2]) / self.K[1, 1] * z
         p_cam = np.stack([x, y, z], axis=1)
-        return p_cam @ self.T_world_camera[:3, :3].T + self.T_world_camera[:3, 3]
+        return apply(self.T_world_camera, p_cam)
 
     def to_json(self) -> dict:
         return {

@@ -123,7 +123,6 @@ class Prepared:
     contact_source: str
     timings_s: dict[str, float]
     out_dir: Path | None = None
-    scene: dict = field(default_factory=dict)
     carried: dict[tuple, CarriedGrasp] = field(default_factory=dict)
 
     def close(self) -> None:

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from contacthandover.errors import InputError
+from contacthandover.transforms import apply
 
 RESOLUTION = 64
 PAD_VOXELS = 3
@@ -42,7 +43,7 @@ class GridFrame:
     def indices_to_points(self, ijk: np.ndarray) -> np.ndarray:
         """(N, 3) int voxel indices -> (N, 3) voxel centres in the parent frame, metres."""
         local = (np.asarray(ijk, dtype=float) + 0.5) * self.voxel_size_m
-        return local @ self.T_frame_grid[:3, :3].T + self.T_frame_grid[:3, 3]
+        return apply(self.T_frame_grid, local)
 
     def points_to_indices(self, points: np.ndarray) -> np.ndarray:
         """(N, 3) points in the parent frame -> (N, 3) int indices (may lie outside the grid)."""

@@ -393,7 +393,7 @@ def test_small_real_benchmark_two_objects_one_seed_five_methods(tmp_path):
     from contacthandover.assets import benchmark_objects
 
     objects = list(benchmark_objects()[:2])
-    s = run_benchmark(objects, "0", "all", out_dir=tmp_path, workers=2, progress=False)
+    s = run_benchmark(objects, "0", "paper,ablation", out_dir=tmp_path, workers=2, progress=False)
     records = read_episodes(tmp_path / "episodes.jsonl")
     assert s.written == 10 and len(records) == 10
     keys = {episode_key(r) for r in records}
@@ -403,7 +403,19 @@ def test_small_real_benchmark_two_objects_one_seed_five_methods(tmp_path):
         assert r["success"] == (r["visibility"] > 0.5 and r["reachability"] > 0.5)
         assert r["failure"] is None or r["visibility"] == 0.0
         assert not str(r["failure"] or "").startswith("error:"), r["failure"]
+        assert len(r["config_sha256"]) == 64
     assert (tmp_path / "table.md").exists()
+    from contacthandover.config import PipelineConfig, read_config_json
+    from contacthandover.evaluation.benchmark import episode_dir_name
+
+    assert read_config_json(tmp_path / "config.json") == PipelineConfig()
+    for o in objects:  # one capture definition: scene.json records the fused cameras
+        folder = tmp_path / "episodes" / episode_dir_name(o, 0)
+        scene = json.loads((folder / "scene.json").read_text())
+        capture = json.loads((folder / "capture.json").read_text())
+        assert len(capture["cameras"]) == 16
+        assert scene["cameras"]["capture"] == capture["cameras"]
+        assert read_config_json(folder / "config.json") == PipelineConfig()
 
 
 CONFIG_FAKE = str(Path(__file__).with_name("config_episodes.py"))

@@ -43,7 +43,7 @@ from typing import Any, Literal, get_args
 import numpy as np
 
 from contacthandover.errors import InputError
-from contacthandover.transforms import invert
+from contacthandover.transforms import apply, invert
 
 log = logging.getLogger(__name__)
 
@@ -448,7 +448,7 @@ def grasp_in_object(T_world_obj: np.ndarray, T_world_gripper: np.ndarray) -> np.
 def to_object_frame(T_world_obj: np.ndarray, points_world: np.ndarray) -> np.ndarray:
     """(P, 3) world points into the object frame."""
     T = invert(np.asarray(T_world_obj, float))
-    return np.asarray(points_world, float).reshape(-1, 3) @ T[:3, :3].T + T[:3, 3]
+    return apply(T, np.asarray(points_world, float).reshape(-1, 3))
 
 
 __all__ = [

@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from contacthandover.errors import InputError
+from contacthandover.transforms import apply
 
 log = logging.getLogger(__name__)
 
@@ -234,7 +235,7 @@ def grasp_picture(folder: Path, result: dict, path: Path, max_points: int = 2500
     ]
     allp = [pts]
     for Tb, half in boxes.world_boxes(0):
-        c = (corners * half) @ Tb[:3, :3].T + Tb[:3, 3]
+        c = apply(Tb, corners * half)
         allp.append(c)
         for a, b in edges:
             ax.plot(*np.stack([c[a], c[b]]).T, color="k", lw=1.2)

@@ -51,6 +51,7 @@ import numpy as np
 from contacthandover.camera_model import RGBDView
 from contacthandover.errors import InputError
 from contacthandover.human_model import HumanModel
+from contacthandover.transforms import apply
 from contacthandover.voxelgrid import GridFrame
 
 SUCCESS_THRESHOLD = 0.5
@@ -144,7 +145,7 @@ def contact_points_world(
     ijk = np.argwhere(mask)
     points_obj = grid_obj.indices_to_points(ijk)
     T = np.asarray(T_world_obj, float)
-    return points_obj @ T[:3, :3].T + T[:3, 3]
+    return apply(T, points_obj)
 
 
 def inside_any_box(points_world: np.ndarray, boxes: Iterable) -> np.ndarray:
@@ -415,7 +416,7 @@ def score_handover(
     if counts.sum() == 0:
         raise InputError(f"none of the {len(counts)} participant maps has contact voxels")
     T = np.asarray(T_world_obj, float)
-    points = grid_obj.indices_to_points(voxels.ijk) @ T[:3, :3].T + T[:3, 3]
+    points = apply(T, grid_obj.indices_to_points(voxels.ijk))
     # one pass over all maps' points (the image-wide work is done once), then split
     seen = visible_mask(points, view, object_body_id, grid_obj.voxel_size_m, closing_boxes, config)
     reached = reachable_mask(

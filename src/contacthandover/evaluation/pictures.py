@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
+from contacthandover.transforms import apply
+
 VISIBLE_RGB = (40, 200, 60)
 HIDDEN_RGB = (220, 40, 40)
 IN_GRIPPER_RGB = (40, 90, 230)
@@ -18,7 +20,7 @@ def ground_truth_frequency_world(maps, T_world_obj: np.ndarray) -> tuple[np.ndar
     surface = np.argwhere(maps.surface)
     freq = (maps.labels[:, surface[:, 0], surface[:, 1], surface[:, 2]] == 1).mean(axis=0)
     points_obj = maps.frame.indices_to_points(surface)
-    return points_obj @ T_world_obj[:3, :3].T + T_world_obj[:3, 3], freq
+    return apply(T_world_obj, points_obj), freq
 
 
 def contacts_figure(prepared, path: Path) -> Path:

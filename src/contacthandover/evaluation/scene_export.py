@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from contacthandover.errors import InputError
+from contacthandover.transforms import apply
 
 log = logging.getLogger(__name__)
 
@@ -169,7 +170,7 @@ def build_scene(episode_dir: Path, method: str, contact_data: Path | None = None
     closing = pose_closing_volumes(T_world_gripper[None], [width]).world_boxes(0)
 
     def carried(points_obj: np.ndarray) -> np.ndarray:
-        return points_obj @ T_world_obj[:3, :3].T + T_world_obj[:3, 3]
+        return apply(T_world_obj, points_obj)
 
     in_gripper = []
     gt_obj = _ground_truth_majority_obj(result["object"], contact_data)

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from contacthandover.grasping.grasps import Grasps
+from contacthandover.transforms import apply
 
 PANDA_FINGER_BASE_M = 0.0584  # grasp-frame z of the Panda finger roots (palm)
 PANDA_FINGER_TIP_M = 0.1122  # grasp-frame z of the Panda fingertips
@@ -25,7 +26,7 @@ def panda_skeleton(T_world_grasp: np.ndarray, width_m: float) -> np.ndarray:
             [[h, 0, PANDA_FINGER_BASE_M], [h, 0, PANDA_FINGER_TIP_M]],
         ]
     )
-    return pts_grasp @ T_world_grasp[:3, :3].T + T_world_grasp[:3, 3]
+    return apply(T_world_grasp, pts_grasp)
 
 
 def draw_grasps_png(

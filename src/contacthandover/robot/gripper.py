@@ -25,6 +25,7 @@ from functools import lru_cache
 import numpy as np
 
 from contacthandover.errors import AssetError, InputError
+from contacthandover.transforms import apply
 
 URDF_RELATIVE = "fetch/robots/fetch_pybullet.urdf"
 PALM_LINK = "gripper_link"
@@ -153,7 +154,7 @@ def _mesh_box(link: ET.Element, urdf_dir) -> Box:
         raise AssetError(f"asset missing: {path} (collision mesh of {link.get('name')})")
     mesh = trimesh.load(path, force="mesh")
     T_link_col = _origin_T(col.find("origin"))
-    v = mesh.vertices @ T_link_col[:3, :3].T + T_link_col[:3, 3]
+    v = apply(T_link_col, mesh.vertices)
     v = np.asarray(v, dtype=float)
     lo, hi = v.min(0), v.max(0)
     T = np.eye(4)

@@ -47,7 +47,7 @@ from contacthandover.robot.gripper import (
 )
 from contacthandover.sim._pb import body_aabb
 from contacthandover.sim.fetch import FINGER_JOINTS, FINGER_MAX_M, IK_JOINTS, IkConfig
-from contacthandover.transforms import invert, make_T
+from contacthandover.transforms import apply, invert, make_T
 
 log = logging.getLogger(__name__)
 
@@ -242,7 +242,7 @@ def top_down_grasp(
     obj = world._require_object()
     mesh = trimesh.load(str(obj.asset.mesh_path), force="mesh")
     T_world_obj = world.T_world_obj()
-    v = np.asarray(mesh.vertices) @ T_world_obj[:3, :3].T + T_world_obj[:3, 3]
+    v = apply(T_world_obj, mesh.vertices)
     com = np.asarray(pb.getBasePositionAndOrientation(obj.body, physicsClientId=world.client)[0])
     xy = v[:, :2] - com[:2]
     w, vecs = np.linalg.eigh(np.cov(xy.T))
