@@ -60,6 +60,7 @@ if TYPE_CHECKING:
     from contacthandover.grasping.cluster import ContactCluster
     from contacthandover.grasping.contact_graspnet import ContactGraspNet
     from contacthandover.grasping.grasps import Grasps
+    from contacthandover.human_model import HumanModel
     from contacthandover.perception.grid import ObjectGrid
     from contacthandover.sim.grasp_execution import GraspExecution
     from contacthandover.sim.motion import BaseMotion, Delivery
@@ -321,6 +322,8 @@ class Episode:
     fields: dict[str, Any]
     ranking: RerankResult | None = None
     carried: CarriedGrasp | None = None
+    human: HumanModel | None = None  # the receiver as posed in the world
+    cluster_obj: np.ndarray | None = None  # the contact cluster in the object frame (K, 3)
     position: Any = None
     orientation: OrientationResult | None = None
     delivered: Delivery | None = None
@@ -367,28 +370,25 @@ def _grasp_phase(ep: Episode) -> None:
     }
     if not carried.execution.success:
         raise EpisodeFailed(f"grasp failed: {carried.execution.failure}")
+    ep.cluster_obj = to_object_frame(prepared.T_world_obj_rest, prepared.cluster.points_world)
+    ep.human = ep.world.human_model()
     if not carried.moved.object_held:
         raise EpisodeFailed("object dropped while driving to the receiver")
 
 
 def _position_step(ep: Episode) -> None:
     """The ergonomic handover point (every method hands over there)."""
-    human = ep.world.human_model()
     with ep.timer("position"):
-        ep.position = handover_position(human, float(ep.world.obj.mass_kg), ep.config.position)
+        ep.position = handover_position(ep.human, float(ep.world.obj.mass_kg), ep.config.position)
     ep.fields["handover"] = {"alpha": ep.config.position.alpha, **ep.position.to_json()}
-
-
-def _cluster_obj(ep: Episode) -> np.ndarray:
-    return to_object_frame(ep.prepared.T_world_obj_rest, ep.prepared.cluster.points_world)
 
 
 def _orient_contacts(ep: Episode, reachable) -> OrientationResult:
     return choose_orientation(
         ep.position.position_world,
         ep.carried.execution.T_obj_gripper,
-        _cluster_obj(ep),
-        ep.world.human_model().eye_world,
+        ep.cluster_obj,
+        ep.human.eye_world,
         reachable,
         ep.config.orientation,
     )
@@ -401,8 +401,8 @@ def _orient_random(ep: Episode, reachable) -> OrientationResult:
         reachable,
         ep.rng,
         ep.config.orientation,
-        cluster_points_obj=_cluster_obj(ep),
-        eye_world=ep.world.human_model().eye_world,
+        cluster_points_obj=ep.cluster_obj,
+        eye_world=ep.human.eye_world,
     )
 
 

@@ -48,6 +48,21 @@ def test_threshold_moves_the_choice(rng):
     p, n, prob = _two_blobs(rng)
     c = largest_contact_cluster(p, n, prob, ClusterConfig(threshold=0.8))
     assert len(c) == 80 and c.indices.max() < 80
+    assert c.to_json()["threshold"] == 0.8 and not c.threshold_derived
+
+
+def test_threshold_from_the_contact_stage_is_recorded_as_derived(rng):
+    """No cluster threshold set: the contact stage's one is used and recorded as derived,
+    and the setting itself stays None (never overwritten)."""
+    p, n, prob = _two_blobs(rng)
+    c = largest_contact_cluster(p, n, prob, ClusterConfig(), default_threshold=0.8)
+    assert len(c) == 80 and c.threshold == 0.8 and c.threshold_derived
+    js = c.to_json()
+    assert js["threshold"] == 0.8 and js["threshold_derived"] is True
+    assert js["config"]["threshold"] is None
+    # an explicit setting wins over the contact stage's threshold
+    c = largest_contact_cluster(p, n, prob, ClusterConfig(threshold=0.5), default_threshold=0.8)
+    assert c.threshold == 0.5 and not c.threshold_derived and len(c) > 80
 
 
 def test_fallback_below_threshold(rng):

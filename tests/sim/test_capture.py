@@ -108,6 +108,7 @@ def test_perceive_command_writes_its_files(tmp_path):
     for name in (
         "scene.json",
         "capture.json",
+        "config.json",
         "grid.npz",
         "cloud.npz",
         "grid.png",
@@ -126,6 +127,8 @@ def test_perceive_command_writes_its_files(tmp_path):
     assert scene["object"] == "mug" and len(scene["cameras"]["capture"]) == 16
     assert scene["perception"]["views_used"] == list(range(16))
     # one capture definition: scene.json records the cameras the fusion was handed
+    config = json.loads((out / "config.json").read_text())
+    assert config["cloud"]["n_points"] == 5000  # --points is --pipeline.cloud.n-points
     capture = json.loads((out / "capture.json").read_text())
     assert len(capture["cameras"]) == 16
     assert scene["cameras"]["capture"] == capture["cameras"]

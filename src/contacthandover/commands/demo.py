@@ -17,7 +17,7 @@ def main(
         out: output folder (created if missing).
         object: object to hand over (a ContactDB `use` object or ycb:<name>).
         seed: integer seed of the object's pose and of every random choice.
-        method: ours, a1, a2, a3 or a4.
+        method: a registered method (`contacthandover methods`).
     """
     import json
 

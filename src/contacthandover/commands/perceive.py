@@ -6,33 +6,47 @@ from __future__ import annotations
 from pathlib import Path
 
 from contacthandover.commands.scene import Seed, parse_seed
+from contacthandover.config import PipelineConfig
 
 NAME = "perceive"
+DEFAULT_PIPELINE = PipelineConfig()
 
 
-def main(object: str, out: Path, seed: Seed = "0", points: int = 20000) -> int:
+def main(
+    object: str,
+    out: Path,
+    seed: Seed = "0",
+    points: int | None = None,
+    pipeline: PipelineConfig = DEFAULT_PIPELINE,
+) -> int:
     """Build the world, render the 16 capture views and fuse them into the object's 64^3 grid;
     back-project the Fetch head camera's depth into the partial cloud. Writes into OUT:
-    scene.json, capture.json (the 16 cameras handed to the fusion: T_world_camera, K, width,
-    height), grid.npz (occupancy, surface, T_world_grid, voxel_size_m, surface points and
-    normals), cloud.npz (points_world, normals_world, object_mask), grid.png (surface voxels
-    next to a view of the object), cloud.png and capture_views.png.
+    scene.json, config.json (the settings), capture.json (the 16 cameras handed to the
+    fusion: T_world_camera, K, width, height), grid.npz (occupancy, surface, T_world_grid,
+    voxel_size_m, surface points and normals), cloud.npz (points_world, normals_world,
+    object_mask), grid.png (surface voxels next to a view of the object), cloud.png and
+    capture_views.png.
 
     Args:
         object: object name: a ContactDB `use` object (mug, wine_glass, ...) or ycb:<name>.
         out: output folder (created if missing).
         seed: integer seed of the object's pose on the table.
-        points: number of points of the partial cloud (sub-sampled).
+        points: alias of --pipeline.cloud.n-points: number of points of the partial cloud
+            (sub-sampled; default 20000).
+        pipeline: the settings (world, capture, tsdf and cloud are used here); the resolved
+            tree is written to OUT/config.json.
     """
+    import dataclasses
     import json
     import logging
     import time
 
     from PIL import Image
 
+    from contacthandover.config import write_config_json
     from contacthandover.errors import InputError
     from contacthandover.perception.figures import cloud_figure, grid_figure
-    from contacthandover.perception.pointcloud import CloudConfig, partial_cloud, table_workspace
+    from contacthandover.perception.pointcloud import partial_cloud, table_workspace
     from contacthandover.perception.tsdf import fuse_object
     from contacthandover.runtime import seed_everything
     from contacthandover.sim.capture import capture_views, head_camera_view
@@ -41,19 +55,24 @@ def main(object: str, out: Path, seed: Seed = "0", points: int = 20000) -> int:
 
     log = logging.getLogger(__name__)
     seed_value = parse_seed(seed)
-    if points < 1:
-        raise InputError(f"--points must be positive, got {points}")
+    if points is not None:
+        if points < 1:
+            raise InputError(f"--points must be positive, got {points}")
+        pipeline = dataclasses.replace(
+            pipeline, cloud=dataclasses.replace(pipeline.cloud, n_points=points)
+        )
     rng = seed_everything(seed_value)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    with HandoverWorld(object, seed=seed_value) as world:
-        capture = capture_views(world)
+    write_config_json(pipeline, out / "config.json")
+    with HandoverWorld(object, seed=seed_value, config=pipeline.world) as world:
+        capture = capture_views(world, pipeline.capture)
         t0 = time.perf_counter()
-        grid = fuse_object(capture.views, capture.object_id)
+        grid = fuse_object(capture.views, capture.object_id, pipeline.tsdf)
         fuse_s = time.perf_counter() - t0
         head = head_camera_view(world)
         workspace = table_workspace(world.T_world_table, world.config.table_size_m)
-        cloud = partial_cloud(head, capture.object_id, rng, workspace, CloudConfig(n_points=points))
+        cloud = partial_cloud(head, capture.object_id, rng, workspace, pipeline.cloud)
         record = scene_record(world, capture=capture.cameras)
         record["perception"] = {
             "views_used": list(grid.views_used),
