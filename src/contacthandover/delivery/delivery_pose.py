@@ -1,0 +1,325 @@
+"""The delivery pose chosen for the receiver: the IK-feasible pose with the best predicted
+success margin that satisfies the presentation constraints, refined continuously (ours+).
+
+**Candidates.** The 45 deg orientation set of `delivery.orientation` (208 orientations, the
+object's anchor at the ergonomic handover point). Every candidate is scored at once
+(`receiver_view.predict_scores`: predicted visibility and reachability of the contact cluster,
+their success margin, a soft score) and checked against the constraints
+(`delivery.constraints`). The ranking key is ``margin + soft_weight * soft``.
+
+**IK, lazily but exactly.** Candidates are handed to the robot's reachability test in ranking
+order (constraint-satisfying ones first); the first ``refine_top`` IK-feasible ones are kept.
+The first one is therefore the exact argmax over *every* IK-feasible candidate of the set,
+without an IK call for each of the 208 (at most ``max_ik_calls``). When none is feasible the
+finer 22.5 deg set is searched the same way (``widen_max_ik_calls`` new calls), and when no
+feasible pose satisfies the constraints the best feasible violating one is taken and recorded
+as such (``constraints_met`` False), never an unreachable pose.
+
+**Refinement.** From each kept candidate, a bounded Powell search (scipy) over a rotation
+vector (within ``refine_max_deg`` of the candidate) and a position offset of the anchor
+(within ``refine_max_offset_m`` per world axis: the ergonomic band around the handover point)
+maximises the same key, constraints as a penalty. The best refined pose is IK-checked and
+kept when feasible, constraint-satisfying and better than its candidate.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy.optimize import minimize
+from scipy.spatial.transform import Rotation
+
+from contacthandover.delivery import constraints as cons
+from contacthandover.delivery.orientation import (
+    ReachabilityCache,
+    object_poses,
+    orientation_candidates,
+)
+from contacthandover.delivery.receiver_view import HeldScene, predict_scores
+from contacthandover.errors import InputError
+from contacthandover.human_model import HumanModel
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class DeliveryPoseConfig:
+    """Search settings (see the module docstring): the candidate set, IK budgets, the
+    refinement's size and bounds, the weight of the soft score in the ranking key and the
+    constraint limits."""
+
+    step_deg: float = 45.0
+    widen_step_deg: float | None = 22.5
+    max_ik_calls: int = 208
+    widen_max_ik_calls: int = 100
+    refine_top: int = 3
+    refine_max_deg: float = 25.0
+    refine_max_offset_m: float = 0.05
+    refine_max_evals: int = 200
+    soft_weight: float = 0.1
+    constraints: cons.ConstraintConfig = field(default_factory=cons.ConstraintConfig)
+
+    def __post_init__(self) -> None:
+        if self.refine_top < 0 or self.max_ik_calls < 1 or self.refine_max_offset_m < 0:
+            raise InputError(
+                "delivery pose search needs refine_top >= 0, max_ik_calls >= 1 and "
+                "refine_max_offset_m >= 0"
+            )
+
+
+@dataclass(frozen=True)
+class DeliveryPose:
+    """The chosen pose or a recorded failure: ``T_world_obj`` / ``T_world_gripper`` (4, 4),
+    the predicted ``visibility`` / ``reachability`` / ``margin`` / ``key`` there, the predicted
+    ``constraints`` record, ``constraints_met``, ``level`` ("grid", "finer_rotations"),
+    ``refined`` (the continuous step improved it), IK calls, candidate counts, seconds."""
+
+    success: bool
+    T_world_obj: np.ndarray | None
+    T_world_gripper: np.ndarray | None
+    visibility: float | None
+    reachability: float | None
+    margin: float | None
+    key: float | None
+    constraints: dict
+    constraints_met: bool
+    level: str | None
+    refined: bool
+    n_candidates: int
+    n_ik_calls: int
+    seconds: float
+    failure: str | None
+    ik_result: Any = field(default=None, repr=False, compare=False)
+
+    def to_json(self) -> dict:
+        def arr(a):
+            return None if a is None else np.asarray(a).tolist()
+
+        out = {k: v for k, v in self.__dict__.items() if k != "ik_result"}
+        out["T_world_obj"] = arr(self.T_world_obj)
+        out["T_world_gripper"] = arr(self.T_world_gripper)
+        return out
+
+
+@dataclass(frozen=True)
+class DeliveryProblem:
+    """Everything fixed during one search: the held scene (object frame), the object's
+    presentation rule, the handover point (3,), the anchor (3,, object frame), the eye (3,),
+    the receiver and its body boxes."""
+
+    scene: HeldScene
+    rule: cons.PresentationRule
+    point_world: np.ndarray
+    anchor_obj: np.ndarray
+    eye_world: np.ndarray
+    human: HumanModel
+    body: cons.ReceiverBody | None
+
+    def evaluate(self, T_world_obj: np.ndarray, config: DeliveryPoseConfig):
+        """(scores, constraints dict, ok (K,), key (K,)) of K poses."""
+        s = predict_scores(self.scene, T_world_obj, self.eye_world, self.human)
+        c = cons.evaluate(
+            self.rule,
+            T_world_obj,
+            self.scene.object_points_obj,
+            self.scene.gripper_points_obj,
+            self.body,
+            config.constraints,
+        )
+        ok = cons.all_ok(c, len(s.margin))
+        return s, c, ok, s.margin + config.soft_weight * s.soft
+
+
+def _pose(R0: np.ndarray, x: np.ndarray, problem: DeliveryProblem) -> np.ndarray:
+    R = Rotation.from_rotvec(x[:3]).as_matrix() @ R0
+    return object_poses(R[None], problem.point_world + x[3:], problem.anchor_obj)[0]
+
+
+def _refine(
+    T0: np.ndarray, problem: DeliveryProblem, config: DeliveryPoseConfig
+) -> tuple[np.ndarray, float]:
+    """Bounded Powell from `T0`; returns (best pose, its key with the penalty)."""
+    R0 = T0[:3, :3]
+    r, o = np.deg2rad(config.refine_max_deg), config.refine_max_offset_m
+    # the anchor is where T0 puts it: offsets are relative to that position
+    base = problem.point_world
+    shift = T0[:3, 3] + R0 @ problem.anchor_obj - base
+
+    def objective(x: np.ndarray) -> float:
+        T = _pose(R0, np.concatenate([x[:3], x[3:] + shift]), problem)
+        _, _, ok, key = problem.evaluate(T[None], config)
+        return -(float(key[0]) - (0.0 if ok[0] else 10.0))
+
+    bounds = [(-r, r)] * 3 + [(-o, o)] * 3
+    res = minimize(
+        objective,
+        np.zeros(6),
+        method="Powell",
+        bounds=bounds,
+        options={"maxfev": config.refine_max_evals, "xtol": 1e-3, "ftol": 1e-4},
+    )
+    x = np.asarray(res.x, float)
+    return _pose(R0, np.concatenate([x[:3], x[3:] + shift]), problem), -float(res.fun)
+
+
+def search_delivery_pose(
+    problem: DeliveryProblem,
+    T_obj_gripper: np.ndarray,
+    reachable: ReachabilityCache | Callable[[np.ndarray], Any],
+    config: DeliveryPoseConfig = DeliveryPoseConfig(),
+    refine: bool = True,
+) -> DeliveryPose:
+    """The best IK-feasible delivery pose (module docstring). ``T_obj_gripper`` (4, 4) the
+    grasp (the same one `problem.scene` was built with); ``reachable(T_world_gripper)`` the
+    robot's IK test (bool or a result with ``.success``), wrapped in a cache if it is not one.
+    With ``refine=False`` only the first feasible candidate is sought (the grasp choice's fast
+    estimate)."""
+    t0 = time.perf_counter()
+    cache = reachable if isinstance(reachable, ReachabilityCache) else ReachabilityCache(reachable)
+    calls0 = cache.calls
+    T_og = np.asarray(T_obj_gripper, float)
+    if T_og.shape != (4, 4) or not np.isfinite(T_og).all():
+        raise InputError(f"T_obj_gripper must be a finite 4x4 pose, got {T_og.shape}")
+    levels = [("grid", orientation_candidates(config.step_deg), config.max_ik_calls)]
+    if config.widen_step_deg is not None and config.widen_step_deg < config.step_deg:
+        levels.append(
+            (
+                "finer_rotations",
+                orientation_candidates(config.widen_step_deg),
+                config.widen_max_ik_calls,
+            )
+        )
+    n_cand = 0
+    keep = 1 if not refine else max(1, config.refine_top)
+    fallback = None  # best feasible pose violating a constraint: (T, scores, c, i, level, res)
+    for level, rotations, budget in levels:
+        T_obj = object_poses(rotations, problem.point_world, problem.anchor_obj)
+        n_cand += len(T_obj)
+        scores, c, ok, key = problem.evaluate(T_obj, config)
+        order = np.lexsort((-key, ~ok))  # constraint-satisfying first, then by key
+        kept: list[tuple[int, Any]] = []
+        spent0 = cache.calls
+        for i in order:
+            if cache.calls - spent0 >= budget and not cache.known(T_obj[i] @ T_og):
+                break
+            if not ok[i] and fallback is not None:
+                break  # a violating fallback is already known; the rest are worse
+            feasible, res = cache(T_obj[i] @ T_og)
+            if not feasible:
+                continue
+            if not ok[i]:
+                fallback = (T_obj[i], scores, c, i, level, res)
+                break
+            kept.append((int(i), res))
+            if len(kept) >= keep:
+                break
+        if kept:
+            return _finish(
+                problem,
+                T_og,
+                cache,
+                config,
+                T_obj,
+                scores,
+                c,
+                key,
+                kept,
+                level,
+                refine,
+                n_cand,
+                calls0,
+                t0,
+            )
+    if fallback is not None:
+        T, scores, c, i, level, res = fallback
+        log.warning("no IK-feasible delivery pose meets the constraints; best violating one taken")
+        return DeliveryPose(
+            True,
+            T,
+            T @ T_og,
+            float(scores.visibility[i]),
+            float(scores.reachability[i]),
+            float(scores.margin[i]),
+            None,
+            cons.record(c, i),
+            False,
+            level,
+            False,
+            n_cand,
+            cache.calls - calls0,
+            time.perf_counter() - t0,
+            None,
+            res,
+        )
+    why = (
+        f"none of the {n_cand} delivery candidates is IK-feasible ({cache.calls - calls0} IK calls)"
+    )
+    log.warning("delivery pose search failed: %s", why)
+    return DeliveryPose(
+        False,
+        None,
+        None,
+        None,
+        None,
+        None,
+        None,
+        {},
+        False,
+        None,
+        False,
+        n_cand,
+        cache.calls - calls0,
+        time.perf_counter() - t0,
+        why,
+    )
+
+
+def _finish(
+    problem, T_og, cache, config, T_obj, scores, c, key, kept, level, refine, n_cand, calls0, t0
+) -> DeliveryPose:
+    i, res = kept[0]
+    best_T, best_key, refined = T_obj[i], float(key[i]), False
+    if refine:
+        tried = []
+        for j, _ in kept:
+            T_ref, k_ref = _refine(T_obj[j], problem, config)
+            tried.append((k_ref, j, T_ref))
+        for k_ref, _j, T_ref in sorted(tried, key=lambda t: -t[0]):
+            if k_ref <= best_key + 1e-9:
+                break
+            feasible, r = cache(T_ref @ T_og)
+            if feasible:
+                best_T, best_key, refined, res = T_ref, k_ref, True, r
+                break
+    s, c_best, ok, k_best = problem.evaluate(best_T[None], config)
+    return DeliveryPose(
+        True,
+        best_T,
+        best_T @ T_og,
+        float(s.visibility[0]),
+        float(s.reachability[0]),
+        float(s.margin[0]),
+        float(k_best[0]),
+        cons.record(c_best, 0),
+        bool(ok[0]),
+        level,
+        refined,
+        n_cand,
+        cache.calls - calls0,
+        time.perf_counter() - t0,
+        None,
+        res,
+    )
+
+
+__all__ = [
+    "DeliveryPoseConfig",
+    "DeliveryPose",
+    "DeliveryProblem",
+    "search_delivery_pose",
+]

@@ -1,0 +1,320 @@
+"""What the receiver will see and reach at a candidate delivery pose, predicted from what the
+robot knows: its predicted contact cluster, its fused estimate of the object's shape, its own
+gripper (and wrist), all rigidly held in the object frame by the grasp.
+
+Everything the robot carries moves with the object, so the scene is built **once per grasp in
+the object frame** (one embree ray intersector) and a candidate object pose ``T_world_obj``
+only moves the receiver: the eye becomes ``T_obj_world @ eye_world``. Rays are cast from the
+eye (object frame) to every cluster point for all K candidates in one batch.
+
+**Predicted visibility** of a cluster point (mirrors `evaluation.metrics.visible_mask`, whose
+strict definition is the ruler): (1) its estimated outward normal faces the eye
+(``cos > min_facing_cos``); (2) the first surface the eye ray meets -- of the object estimate
+(exposed faces of the fused occupancy grid), the gripper boxes or the wrist box -- lies no more
+than ``tol`` before the point, ``tol = tol_voxels * voxel / max(cos, 0.25) + tol_abs_m`` (the
+point is a surface voxel centre, half a voxel under the estimated surface); (3) it is not inside
+the gripper's closing volume (the metric's rule: the space between the fingers counts as the
+hand). The arm beyond the wrist is not modelled (its configuration differs per IK solution);
+the wrist box (``wrist_length_m`` behind the palm) stands in for the nearest arm links.
+
+**Predicted reachability** uses the metric's own geometry (`evaluation.metrics.reachable_mask`):
+``d1 = |p - shoulder| < arm length`` and ``d2 < d2_gripper``, d2 the horizontal distance to the
+receiver's body axis, d2_gripper its minimum over the gripper's box surface points (the same
+points the metric uses). Soft versions (for a local optimiser) replace the step functions by
+logistic ramps of width ``soft_m``.
+
+Shapes: K candidates, P cluster points. Frames: ``_obj`` the object's mesh frame, ``_world``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from contacthandover.errors import InputError
+from contacthandover.grasping.gripper import (
+    fetch_gripper_geometry,
+    pose_closing_volumes,
+    pose_gripper_boxes,
+)
+from contacthandover.human_model import HumanModel
+from contacthandover.transforms import invert
+
+
+@dataclass(frozen=True)
+class ViewConfig:
+    """Predicted-visibility settings: depth slack (voxels of the object estimate, grown with
+    incidence; plus metres), the facing threshold, the wrist box, the largest number of
+    cluster points used (evenly subsampled), and the soft-ramp width (m) of the soft scores."""
+
+    tol_voxels: float = 1.5
+    tol_abs_m: float = 0.002
+    min_facing_cos: float = 0.0
+    wrist_length_m: float = 0.14
+    wrist_half_width_m: float = 0.055
+    max_points: int = 300
+    soft_m: float = 0.01
+
+
+def voxel_surface_mesh(occupancy: np.ndarray, T_frame_grid: np.ndarray, voxel_size_m: float):
+    """The exposed faces of a solid voxel grid as a trimesh (two triangles per face between an
+    occupied and an empty voxel), in the grid's parent frame (``T_frame_grid``, 4x4)."""
+    import trimesh
+
+    occ = np.asarray(occupancy, bool)
+    if occ.ndim != 3 or not occ.any():
+        raise InputError("object estimate is empty: no occupied voxel to build a mesh from")
+    pad = np.pad(occ, 1)
+    verts, faces = [], []
+    n = 0
+    # per axis and side: the unit face of each voxel whose neighbour there is empty (winding
+    # is irrelevant: the ray test hits both sides)
+    for axis in range(3):
+        u, v = [a for a in range(3) if a != axis]
+        for side in (-1, 1):
+            nb = np.roll(pad, -side, axis=axis)[1:-1, 1:-1, 1:-1]
+            ijk = np.argwhere(occ & ~nb).astype(float)
+            if len(ijk) == 0:
+                continue
+            corners = np.zeros((4, 3))
+            corners[:, axis] = 1.0 if side > 0 else 0.0
+            corners[:, u] = [0, 1, 1, 0]
+            corners[:, v] = [0, 0, 1, 1]
+            quad = ijk[:, None, :] + corners[None]  # (F, 4, 3)
+            verts.append(quad.reshape(-1, 3))
+            idx = n + 4 * np.arange(len(ijk))[:, None]
+            faces.append(np.concatenate([idx + [0, 1, 2], idx + [0, 2, 3]]))
+            n += 4 * len(ijk)
+    v = np.concatenate(verts) * float(voxel_size_m)
+    T = np.asarray(T_frame_grid, float)
+    v = v @ T[:3, :3].T + T[:3, 3]
+    mesh = trimesh.Trimesh(v, np.concatenate(faces), process=False)
+    return mesh
+
+
+def box_mesh(T_frame_box: np.ndarray, half_extents_m: np.ndarray):
+    """A box as a trimesh in its parent frame."""
+    import trimesh
+
+    return trimesh.creation.box(
+        extents=2.0 * np.asarray(half_extents_m, float), transform=T_frame_box
+    )
+
+
+@dataclass
+class HeldScene:
+    """The grasped object as the robot knows it, object frame: ``points_obj`` (P, 3) and
+    ``normals_obj`` (P, 3) of the contact cluster (subsampled), ``mesh_obj`` the occluders
+    (object estimate + gripper + wrist, one trimesh), ``in_closing`` (P,) bool (inside the
+    closing volume: never seen), ``gripper_points_obj`` (G, 3) the gripper's box surface
+    points, ``object_points_obj`` (N, 3) object-estimate surface points, ``T_obj_gripper``,
+    ``voxel_size_m`` and the `ViewConfig`."""
+
+    points_obj: np.ndarray
+    normals_obj: np.ndarray
+    mesh_obj: Any
+    in_closing: np.ndarray
+    gripper_points_obj: np.ndarray
+    object_points_obj: np.ndarray
+    T_obj_gripper: np.ndarray
+    width_m: float
+    voxel_size_m: float
+    config: ViewConfig = field(default_factory=ViewConfig)
+    _rays: Any = field(default=None, repr=False)
+
+    @property
+    def rays(self):
+        if self._rays is None:
+            from trimesh.ray.ray_pyembree import RayMeshIntersector
+
+            self._rays = RayMeshIntersector(self.mesh_obj)
+        return self._rays
+
+
+def _subsample(n: int, k: int) -> np.ndarray:
+    if n <= k:
+        return np.arange(n)
+    return np.unique(np.linspace(0, n - 1, k).round().astype(int))
+
+
+def build_held_scene(
+    object_mesh_obj,
+    cluster_points_obj: np.ndarray,
+    cluster_normals_obj: np.ndarray,
+    T_obj_gripper: np.ndarray,
+    width_m: float,
+    voxel_size_m: float,
+    config: ViewConfig = ViewConfig(),
+) -> HeldScene:
+    """Assemble the `HeldScene` of one grasp: ``object_mesh_obj`` the object estimate (trimesh,
+    object frame, e.g. `voxel_surface_mesh` moved into the object frame), the cluster points
+    and unit outward normals (P, 3, object frame), the grasp ``T_obj_gripper`` (4, 4) at
+    opening ``width_m`` (m) and the estimate's voxel size (m)."""
+    import trimesh
+
+    pts = np.asarray(cluster_points_obj, float).reshape(-1, 3)
+    nrm = np.asarray(cluster_normals_obj, float).reshape(-1, 3)
+    T = np.asarray(T_obj_gripper, float)
+    if len(pts) == 0 or nrm.shape != pts.shape:
+        raise InputError(
+            f"predicted delivery scoring needs cluster points with one normal each, got "
+            f"{pts.shape} points and {nrm.shape} normals"
+        )
+    if T.shape != (4, 4) or not (np.isfinite(T).all() and np.isfinite(pts).all()):
+        raise InputError("T_obj_gripper must be a finite 4x4 pose and the points finite")
+    keep = _subsample(len(pts), config.max_points)
+    pts, nrm = pts[keep], nrm[keep]
+    nrm = nrm / np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-12)
+    boxes = pose_gripper_boxes(T[None], [width_m])
+    parts = [object_mesh_obj] + [box_mesh(Tb, h) for Tb, h in boxes.world_boxes(0)]
+    # the wrist: a box behind the palm along the approach axis (gripper frame -x)
+    palm = fetch_gripper_geometry().palm
+    back = float(palm.T_frame_box[0, 3] - palm.half_extents_m[0])
+    Tw = np.eye(4)
+    Tw[0, 3] = back - 0.5 * config.wrist_length_m
+    half = np.array(
+        [0.5 * config.wrist_length_m, config.wrist_half_width_m, config.wrist_half_width_m]
+    )
+    if config.wrist_length_m > 0:
+        parts.append(box_mesh(T @ Tw, half))
+    mesh = trimesh.util.concatenate(parts)
+    closing = pose_closing_volumes(T[None], [width_m]).world_boxes(0)
+    from contacthandover.evaluation.metrics import inside_any_box
+
+    in_closing = inside_any_box(pts, closing)
+    grip_pts = boxes.surface_points(0)
+    obj_pts = np.asarray(object_mesh_obj.vertices, float)
+    obj_pts = obj_pts[_subsample(len(obj_pts), 600)]
+    return HeldScene(
+        pts,
+        nrm,
+        mesh,
+        in_closing,
+        grip_pts,
+        obj_pts,
+        T,
+        float(width_m),
+        float(voxel_size_m),
+        config,
+    )
+
+
+def _check_poses(T_world_obj: np.ndarray) -> np.ndarray:
+    T = np.asarray(T_world_obj, float)
+    if T.ndim == 2:
+        T = T[None]
+    if T.ndim != 3 or T.shape[1:] != (4, 4) or not np.isfinite(T).all():
+        raise InputError(f"candidate object poses must be finite (K, 4, 4), got {T.shape}")
+    return T
+
+
+def eye_in_object(T_world_obj: np.ndarray, eye_world: np.ndarray) -> np.ndarray:
+    """(K, 3) the eye in the object frame of each candidate pose (K, 4, 4)."""
+    T = _check_poses(T_world_obj)
+    e = np.asarray(eye_world, float).reshape(3)
+    R = T[:, :3, :3]
+    return np.einsum("kji,kj->ki", R, e[None] - T[:, :3, 3])  # R^T (e - t)
+
+
+def predicted_visible(
+    scene: HeldScene, T_world_obj: np.ndarray, eye_world: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(K, P) bool: which cluster points the receiver is predicted to see at each candidate
+    pose, and (K, P) the facing cosine (see the module docstring)."""
+    eyes = eye_in_object(T_world_obj, eye_world)  # (K, 3)
+    K, P = len(eyes), len(scene.points_obj)
+    d = scene.points_obj[None] - eyes[:, None]  # eye -> point, (K, P, 3)
+    dist = np.linalg.norm(d, axis=-1)
+    u = d / np.maximum(dist[..., None], 1e-12)
+    cos = -np.einsum("kpi,pi->kp", u, scene.normals_obj)  # normal . (eye - p) / |eye - p|
+    facing = cos > scene.config.min_facing_cos
+    t_hit = np.full(K * P, np.inf)
+    cand = np.flatnonzero(facing.ravel() & ~np.tile(scene.in_closing, K))
+    if len(cand):
+        origins = np.repeat(eyes, P, axis=0)[cand]
+        dirs = u.reshape(-1, 3)[cand]
+        loc, ray_idx, _ = scene.rays.intersects_location(origins, dirs, multiple_hits=False)
+        if len(ray_idx):
+            t_hit[cand[ray_idx]] = np.linalg.norm(loc - origins[ray_idx], axis=1)
+    t_hit = t_hit.reshape(K, P)
+    cfg = scene.config
+    tol = cfg.tol_voxels * scene.voxel_size_m / np.maximum(cos, 0.25) + cfg.tol_abs_m
+    seen = facing & ~scene.in_closing[None] & (t_hit >= dist - tol)
+    return seen, cos
+
+
+def _world(T: np.ndarray, points_obj: np.ndarray) -> np.ndarray:
+    return np.einsum("kij,pj->kpi", T[:, :3, :3], points_obj) + T[:, None, :3, 3]
+
+
+def reach_margins(
+    scene: HeldScene, T_world_obj: np.ndarray, human: HumanModel
+) -> tuple[np.ndarray, np.ndarray]:
+    """(K, P) ``arm_length - d1`` and (K, P) ``d2_gripper - d2`` (metres; a point is reachable
+    when both are > 0, the metric's geometry)."""
+    T = _check_poses(T_world_obj)
+    p = _world(T, scene.points_obj)
+    g = _world(T, scene.gripper_points_obj)
+    axis = np.asarray(human.T_world_base, float)[:2, 3]
+    d1 = np.linalg.norm(p - np.asarray(human.shoulder_world, float), axis=-1)
+    d2 = np.linalg.norm(p[..., :2] - axis, axis=-1)
+    d2g = np.linalg.norm(g[..., :2] - axis, axis=-1).min(-1)
+    return human.arm_length_m - d1, d2g[:, None] - d2
+
+
+@dataclass(frozen=True)
+class PredictedScores:
+    """Per candidate (K,): predicted visibility and reachability fractions of the cluster,
+    the success margin ``min(visibility, reachability) - 0.5`` (> 0: predicted success) and
+    the soft score used by the optimiser (higher is better)."""
+
+    visibility: np.ndarray
+    reachability: np.ndarray
+    margin: np.ndarray
+    soft: np.ndarray
+
+
+def predict_scores(
+    scene: HeldScene, T_world_obj: np.ndarray, eye_world: np.ndarray, human: HumanModel
+) -> PredictedScores:
+    """Predicted visibility, reachability, success margin and soft score of K poses."""
+    T = _check_poses(T_world_obj)
+    seen, cos = predicted_visible(scene, T, eye_world)
+    m1, m2 = reach_margins(scene, T, human)
+    reached = (m1 > 0) & (m2 > 0)
+    vis, reach = seen.mean(1), reached.mean(1)
+    s = scene.config.soft_m
+    soft_reach = (_sigmoid(m1 / s) * _sigmoid(m2 / s)).mean(1)
+    soft_vis = (seen * np.clip(cos / 0.3, 0.0, 1.0)).mean(1)
+    margin = np.minimum(vis, reach) - 0.5
+    soft = np.minimum(soft_vis, soft_reach) + 0.25 * (soft_vis + soft_reach)
+    return PredictedScores(vis, reach, margin, soft)
+
+
+def _sigmoid(x: np.ndarray) -> np.ndarray:
+    return 0.5 * (1.0 + np.tanh(0.5 * np.clip(x, -60, 60)))
+
+
+def object_estimate_in_object_frame(grid, T_world_obj_rest: np.ndarray):
+    """The fused object estimate (`perception.grid.ObjectGrid`, world frame at rest) as a
+    trimesh in the object frame."""
+    T_obj_world = invert(np.asarray(T_world_obj_rest, float))
+    return voxel_surface_mesh(
+        grid.occupancy, T_obj_world @ grid.frame.T_frame_grid, grid.frame.voxel_size_m
+    )
+
+
+__all__ = [
+    "ViewConfig",
+    "HeldScene",
+    "PredictedScores",
+    "build_held_scene",
+    "voxel_surface_mesh",
+    "eye_in_object",
+    "predicted_visible",
+    "reach_margins",
+    "predict_scores",
+    "object_estimate_in_object_frame",
+]
