@@ -24,6 +24,7 @@ from typing import Any, Literal, get_args, get_origin, get_type_hints
 from contacthandover.contacts.config import ContactsConfig
 from contacthandover.delivery.orientation import OrientationConfig
 from contacthandover.delivery.position import PositionConfig
+from contacthandover.delivery.receiver_plan import ReceiverPlanConfig
 from contacthandover.errors import InputError
 from contacthandover.evaluation.metrics import VisibilityConfig
 from contacthandover.grasping.cluster import ClusterConfig
@@ -55,7 +56,8 @@ class PipelineConfig:
     camera cloud), contacts (contact model, threshold, ground-truth maps), cluster (DBSCAN),
     grasp_net (Contact-GraspNet inference), grasp_filter, rerank (C = λ S − (1 − λ) O and
     what to rank by), grasp (execution in the simulator), motion (base and arm motion),
-    position (handover point), orientation (object orientation and its mode), visibility
+    position (handover point), orientation (object orientation and its mode), receiver_plan
+    (the receiver-first scorer, constraints and delivery-aware grasp choice), visibility
     (metric tolerances), save_pictures.
     """
 
@@ -72,6 +74,7 @@ class PipelineConfig:
     motion: MotionConfig = field(default_factory=MotionConfig)
     position: PositionConfig = field(default_factory=PositionConfig)
     orientation: OrientationConfig = field(default_factory=OrientationConfig)
+    receiver_plan: ReceiverPlanConfig = field(default_factory=ReceiverPlanConfig)
     visibility: VisibilityConfig = field(default_factory=VisibilityConfig)
     save_pictures: bool = True
 

@@ -204,3 +204,24 @@ def _a3(base: PipelineConfig) -> PipelineConfig:
 )
 def _a4(base: PipelineConfig) -> PipelineConfig:
     return _orientation(_rank_by_score(base), "keep")
+
+
+# ---------------------------------------------------------------- extensions
+
+
+@register(
+    "ours+",
+    "extension",
+    "receiver-first (the project's default): the delivery pose with the best predicted "
+    "visibility and reachability of the contact cluster under the presentation constraints "
+    "(orientation.mode=receiver), grasp chosen for the delivery it allows among the top-k "
+    "re-ranked (receiver_plan.grasp.delivery_aware)",
+    "orientation.mode",
+    "receiver_plan.grasp.delivery_aware",
+)
+def _ours_plus(base: PipelineConfig) -> PipelineConfig:
+    plan = base.receiver_plan
+    return replace(
+        _orientation(base, "receiver"),
+        receiver_plan=replace(plan, grasp=replace(plan.grasp, delivery_aware=True)),
+    )

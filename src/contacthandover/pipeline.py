@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from contacthandover import methods
+from contacthandover import methods, receiver_steps
 from contacthandover.config import PipelineConfig, config_sha256
 from contacthandover.contacts.voxnet import ContactModel
 from contacthandover.delivery.orientation import (
@@ -125,6 +125,7 @@ class Prepared:
     timings_s: dict[str, float]
     out_dir: Path | None = None
     carried: dict[tuple, CarriedGrasp] = field(default_factory=dict)
+    receiver_cache: dict = field(default_factory=dict)  # receiver-first steps' lazy state
 
     def close(self) -> None:
         self.world.close()
@@ -271,10 +272,13 @@ def release(prepared: Prepared) -> None:
     prepared.close()
 
 
-def execute_grasp(prepared: Prepared, config: PipelineConfig | None = None) -> GraspExecution:
+def execute_grasp(
+    prepared: Prepared, config: PipelineConfig | None = None, order: np.ndarray | None = None
+) -> GraspExecution:
     """Execute the grasp candidates in the order of ``config.rerank`` (default: the prepared
-    config) from the world's current state; the rng comes from the seed and the ranking
-    (``rank_by``), so every caller of the same ranking executes the same grasps."""
+    config; ``order`` overrides it) from the world's current state; the rng comes from the
+    seed and the ranking (``rank_by``), so every caller of the same ranking executes the same
+    grasps."""
     from contacthandover.sim.grasp_execution import execute_ranked_grasps
 
     config = config if config is not None else prepared.config
@@ -282,7 +286,7 @@ def execute_grasp(prepared: Prepared, config: PipelineConfig | None = None) -> G
         prepared.world,
         prepared.T_world_gripper,
         prepared.grasps.widths_m,
-        prepared.ranking(config.rerank).order,
+        prepared.ranking(config.rerank).order if order is None else order,
         config=config.grasp,
         rng=np.random.default_rng([prepared.seed, RANK_BY.index(config.rerank.rank_by)]),
     )
@@ -327,6 +331,7 @@ class Episode:
     position: Any = None
     orientation: OrientationResult | None = None
     delivered: Delivery | None = None
+    grasp_choice: dict | None = None  # the delivery-aware grasp choice's record
 
     @property
     def world(self) -> HandoverWorld:
@@ -335,7 +340,8 @@ class Episode:
 
 def _grasp_phase_key(cfg: PipelineConfig) -> tuple:
     """What the grasp and the drive depend on: methods with equal keys share them."""
-    return (cfg.rerank, cfg.grasp, cfg.motion)
+    choice = cfg.receiver_plan.grasp
+    return (cfg.rerank, cfg.grasp, cfg.motion, choice if choice.delivery_aware else None)
 
 
 def _grasp_phase(ep: Episode) -> None:
@@ -348,11 +354,14 @@ def _grasp_phase(ep: Episode) -> None:
     if len(prepared.grasps) == 0:
         ep.fields["grasp"] = {"S": None, "O": None, "C": None, "success": False, "attempts": []}
         raise EpisodeFailed(f"no grasp with S >= {cfg.grasp_filter.min_score}")
+    if cfg.receiver_plan.grasp.delivery_aware:
+        with ep.timer("grasp_choice"):
+            ep.ranking, ep.grasp_choice = receiver_steps.delivery_ranking(ep)
     key = _grasp_phase_key(cfg)
     carried = prepared.carried.get(key)
     if carried is None:
         with ep.timer("grasp_execution"):
-            execution = execute_grasp(prepared, cfg)
+            execution = execute_grasp(prepared, cfg, ep.ranking.order)
         moved = None
         if execution.success:
             with ep.timer("base_motion"):
@@ -367,6 +376,7 @@ def _grasp_phase(ep: Episode) -> None:
         "ranking": cfg.rerank.rank_by,
         **grasp_record(ep.ranking, carried.execution),
         "shared_with": None if carried.first_method == ep.method else carried.first_method,
+        **({"choice": ep.grasp_choice} if ep.grasp_choice is not None else {}),
     }
     if not carried.execution.success:
         raise EpisodeFailed(f"grasp failed: {carried.execution.failure}")
@@ -411,6 +421,7 @@ ORIENTATION_STEPS: dict[str, Callable[[Episode, Any], OrientationResult] | None]
     "contacts": _orient_contacts,
     "random": _orient_random,
     "keep": None,
+    "receiver": receiver_steps.orient_for_receiver,
 }
 
 
@@ -446,6 +457,7 @@ def _delivery_step(ep: Episode) -> None:
                 world, ep.orientation.T_world_gripper, config=ep.config.motion
             )
     ep.delivered = delivered
+    ep.fields["constraints"] = receiver_steps.realised_constraints(ep)
     ep.fields["handover"]["T_world_gripper"] = delivered.T_world_gripper.tolist()
     ep.fields["robot_T_world_base_at_handover"] = world.fetch.T_world_base().tolist()
     ep.fields["T_world_obj_at_handover"] = delivered.T_world_obj.tolist()

@@ -55,11 +55,23 @@ class ReceiverBody:
         if np.any(hi < lo) or not (np.isfinite(lo).all() and np.isfinite(hi).all()):
             raise InputError("receiver body boxes need finite lo <= hi")
 
+    def near(self, centre_world: np.ndarray, radius_m: float) -> ReceiverBody | None:
+        """The boxes within `radius_m` of `centre_world` (3,), None if there are none."""
+        c = np.asarray(centre_world, float).reshape(3)
+        d = np.linalg.norm(np.maximum(np.maximum(self.lo - c, c - self.hi), 0.0), axis=1)
+        keep = d <= radius_m
+        if not keep.any():
+            return None
+        return ReceiverBody(self.lo[keep], self.hi[keep], self.axis_xy)
+
     def distance(self, points_world: np.ndarray) -> np.ndarray:
         """(...,) distance (m) from points (..., 3) to the nearest box (0 inside one)."""
-        p = np.asarray(points_world, float)[..., None, :]  # (..., 1, 3)
-        gap = np.maximum(np.maximum(self.lo - p, p - self.hi), 0.0)  # (..., B, 3)
-        return np.linalg.norm(gap, axis=-1).min(-1)
+        p = np.asarray(points_world, float)
+        best = np.full(p.shape[:-1], np.inf)
+        for lo, hi in zip(self.lo, self.hi, strict=True):  # B is small: loop, stay in memory
+            gap = np.maximum(np.maximum(lo - p, p - hi), 0.0)
+            best = np.minimum(best, np.einsum("...i,...i->...", gap, gap))
+        return np.sqrt(best)
 
 
 @dataclass(frozen=True)
@@ -109,7 +121,8 @@ def evaluate(
 ) -> dict[str, tuple[np.ndarray, np.ndarray, float]]:
     """Per constraint name: ((K,) ok bool, (K,) value, limit) for K poses (K, 4, 4).
     ``object_points_obj`` / ``gripper_points_obj`` (N, 3) / (G, 3) object frame (the gripper
-    rigidly held); without a `body` the clearance constraints are left out."""
+    rigidly held); without a `body` (or without points of a part) the clearance constraints
+    are left out."""
     T = np.asarray(T_world_obj, float)
     if T.ndim == 2:
         T = T[None]
@@ -133,8 +146,20 @@ def evaluate(
         out["blade_away"] = (angle > config.blade_min_deg, angle, config.blade_min_deg)
     if body is not None:
         for name, pts in (("object", object_points_obj), ("gripper", gripper_points_obj)):
-            p = np.einsum("kij,nj->kni", R, np.asarray(pts, float)) + T[:, None, :3, 3]
-            dist = body.distance(p).min(-1)
+            pts = np.asarray(pts, float).reshape(-1, 3)
+            if len(pts) == 0:
+                continue  # no points of that part: its clearance is measured elsewhere
+            p = np.einsum("kij,nj->kni", R, pts) + T[:, None, :3, 3]
+            # only boxes that some pose's points can come within twice the limit of matter;
+            # the others are farther than that from every point, so they cannot decide it
+            reach = float(np.linalg.norm(pts, axis=1).max()) + 2 * config.clearance_min_m
+            centre = T[:, :3, 3].mean(0)
+            spread = float(np.linalg.norm(T[:, :3, 3] - centre, axis=1).max())
+            near = body.near(centre, reach + spread)
+            if near is None:
+                dist = np.full(len(T), 2 * config.clearance_min_m)  # a lower bound
+            else:
+                dist = near.distance(p).min(-1)
             out[f"{name}_clearance"] = (
                 dist >= config.clearance_min_m,
                 dist,

@@ -57,10 +57,10 @@ class DeliveryPoseConfig:
     widen_step_deg: float | None = 22.5
     max_ik_calls: int = 208
     widen_max_ik_calls: int = 100
-    refine_top: int = 3
+    refine_top: int = 2
     refine_max_deg: float = 25.0
     refine_max_offset_m: float = 0.05
-    refine_max_evals: int = 200
+    refine_max_evals: int = 120
     soft_weight: float = 0.1
     constraints: cons.ConstraintConfig = field(default_factory=cons.ConstraintConfig)
 
@@ -90,17 +90,23 @@ class DeliveryPose:
     constraints_met: bool
     level: str | None
     refined: bool
-    n_candidates: int
+    n_candidates: dict
     n_ik_calls: int
     seconds: float
     failure: str | None
     ik_result: Any = field(default=None, repr=False, compare=False)
+
+    @property
+    def n_reachable_tested(self) -> int:
+        """1 when a pose was found (the search stops at the feasible ones it keeps), else 0."""
+        return int(self.success)
 
     def to_json(self) -> dict:
         def arr(a):
             return None if a is None else np.asarray(a).tolist()
 
         out = {k: v for k, v in self.__dict__.items() if k != "ik_result"}
+        out["n_candidates"] = dict(self.n_candidates)
         out["T_world_obj"] = arr(self.T_world_obj)
         out["T_world_gripper"] = arr(self.T_world_gripper)
         return out
@@ -127,7 +133,7 @@ class DeliveryProblem:
             self.rule,
             T_world_obj,
             self.scene.object_points_obj,
-            self.scene.gripper_points_obj,
+            self.scene.clearance_points_obj,
             self.body,
             config.constraints,
         )
@@ -194,12 +200,12 @@ def search_delivery_pose(
                 config.widen_max_ik_calls,
             )
         )
-    n_cand = 0
+    n_cand: dict[str, int] = {}
     keep = 1 if not refine else max(1, config.refine_top)
     fallback = None  # best feasible pose violating a constraint: (T, scores, c, i, level, res)
     for level, rotations, budget in levels:
         T_obj = object_poses(rotations, problem.point_world, problem.anchor_obj)
-        n_cand += len(T_obj)
+        n_cand[level] = len(T_obj)
         scores, c, ok, key = problem.evaluate(T_obj, config)
         order = np.lexsort((-key, ~ok))  # constraint-satisfying first, then by key
         kept: list[tuple[int, Any]] = []
@@ -256,9 +262,8 @@ def search_delivery_pose(
             None,
             res,
         )
-    why = (
-        f"none of the {n_cand} delivery candidates is IK-feasible ({cache.calls - calls0} IK calls)"
-    )
+    n_total, n_ik = sum(n_cand.values()), cache.calls - calls0
+    why = f"none of the {n_total} delivery candidates is IK-feasible ({n_ik} IK calls)"
     log.warning("delivery pose search failed: %s", why)
     return DeliveryPose(
         False,

@@ -50,7 +50,7 @@ log = logging.getLogger(__name__)
 LEVELS = ("grid", "finer_rotations", "position_offsets")
 
 
-OrientationMode = Literal["contacts", "random", "keep"]
+OrientationMode = Literal["contacts", "random", "keep", "receiver"]
 ORIENTATION_MODES: tuple[str, ...] = get_args(OrientationMode)
 
 
@@ -63,7 +63,9 @@ class OrientationConfig:
     ``pose_key_decimals``: rounding of the pose cache key (metres and matrix entries);
     ``mode``: how the delivery orientation is chosen: "contacts" (the contact cluster closest
     to the receiver's eyes, `choose_orientation`), "random" (a seeded random reachable one,
-    `random_reachable_orientation`), "keep" (none: the post-grasp pose relative to the base)."""
+    `random_reachable_orientation`), "keep" (none: the post-grasp pose relative to the base),
+    "receiver" (the best predicted visibility and reachability for the receiver under the
+    presentation constraints, `contacthandover.delivery.delivery_pose`; ours+)."""
 
     mode: OrientationMode = "contacts"
     step_deg: float = 45.0

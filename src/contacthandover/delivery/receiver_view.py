@@ -29,17 +29,16 @@ Shapes: K candidates, P cluster points. Frames: ``_obj`` the object's mesh frame
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 
 from contacthandover.errors import InputError
-from contacthandover.grasping.gripper import (
+from contacthandover.human_model import HumanModel
+from contacthandover.robot.gripper import (
     fetch_gripper_geometry,
     pose_closing_volumes,
     pose_gripper_boxes,
 )
-from contacthandover.human_model import HumanModel
 from contacthandover.transforms import invert
 
 
@@ -94,43 +93,79 @@ def voxel_surface_mesh(occupancy: np.ndarray, T_frame_grid: np.ndarray, voxel_si
     return mesh
 
 
-def box_mesh(T_frame_box: np.ndarray, half_extents_m: np.ndarray):
-    """A box as a trimesh in its parent frame."""
-    import trimesh
+class ObjectRays:
+    """Eye rays against the object estimate (trimesh, object frame), one embree intersector
+    for every grasp, with the first-hit distances cached by (eye, points): the object's own
+    occlusion of the cluster depends only on where the eye is in the object frame, which is
+    the same for every grasp at the same candidate pose."""
 
-    return trimesh.creation.box(
-        extents=2.0 * np.asarray(half_extents_m, float), transform=T_frame_box
-    )
+    def __init__(self, mesh_obj):
+        from trimesh.ray.ray_pyembree import RayMeshIntersector
+
+        self.mesh_obj = mesh_obj
+        self.intersector = RayMeshIntersector(mesh_obj)
+        self._cache: dict[bytes, np.ndarray] = {}
+
+    def first_hit(self, eyes: np.ndarray, points_obj: np.ndarray) -> np.ndarray:
+        """(K, P) distance (m) from each eye (K, 3) along the ray to each point (P, 3) to the
+        first surface of the object estimate (inf: none)."""
+        key = np.round(eyes, 9).tobytes() + np.round(points_obj, 9).tobytes()
+        hit = self._cache.get(key)
+        if hit is None:
+            K, P = len(eyes), len(points_obj)
+            d = points_obj[None] - eyes[:, None]
+            u = (d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-12)).reshape(-1, 3)
+            origins = np.repeat(eyes, P, axis=0)
+            hit = np.full(K * P, np.inf)
+            loc, idx, _ = self.intersector.intersects_location(origins, u, multiple_hits=False)
+            if len(idx):
+                hit[idx] = np.linalg.norm(loc - origins[idx], axis=1)
+            hit = hit.reshape(K, P)
+            if len(self._cache) > 64:
+                self._cache.clear()
+            self._cache[key] = hit
+        return hit
+
+
+def ray_box_distance(
+    origins: np.ndarray, dirs: np.ndarray, T_frame_box: np.ndarray, half_extents_m: np.ndarray
+) -> np.ndarray:
+    """(N,) distance along unit rays (N, 3) from (N, 3) origins to an oriented box (slab
+    test; 0 for an origin inside, inf for a miss)."""
+    R, c = T_frame_box[:3, :3], T_frame_box[:3, 3]
+    o = (origins - c) @ R
+    d = dirs @ R
+    d = np.where(np.abs(d) < 1e-12, np.copysign(1e-12, d), d)
+    t1, t2 = (-half_extents_m - o) / d, (half_extents_m - o) / d
+    t_enter = np.minimum(t1, t2).max(-1)
+    t_exit = np.maximum(t1, t2).min(-1)
+    hit = (t_enter <= t_exit) & (t_exit >= 0)
+    return np.where(hit, np.maximum(t_enter, 0.0), np.inf)
 
 
 @dataclass
 class HeldScene:
     """The grasped object as the robot knows it, object frame: ``points_obj`` (P, 3) and
-    ``normals_obj`` (P, 3) of the contact cluster (subsampled), ``mesh_obj`` the occluders
-    (object estimate + gripper + wrist, one trimesh), ``in_closing`` (P,) bool (inside the
-    closing volume: never seen), ``gripper_points_obj`` (G, 3) the gripper's box surface
-    points, ``object_points_obj`` (N, 3) object-estimate surface points, ``T_obj_gripper``,
-    ``voxel_size_m`` and the `ViewConfig`."""
+    ``normals_obj`` (P, 3) of the contact cluster (subsampled), ``object_rays`` the object
+    estimate's ray caster, ``boxes_obj`` the gripper and wrist boxes ((T_obj_box, half) pairs),
+    ``in_closing`` (P,) bool (inside the closing volume: never seen), ``gripper_points_obj``
+    (G, 3) the gripper's box surface points (the metric's reachability points),
+    ``object_points_obj`` (N, 3) object-estimate surface points and ``clearance_points_obj``
+    (C, 3) a coarser set on the gripper boxes (both for the body clearance), ``T_obj_gripper``, the
+    opening, ``voxel_size_m`` and the `ViewConfig`."""
 
     points_obj: np.ndarray
     normals_obj: np.ndarray
-    mesh_obj: Any
+    object_rays: ObjectRays
+    boxes_obj: list
     in_closing: np.ndarray
     gripper_points_obj: np.ndarray
     object_points_obj: np.ndarray
+    clearance_points_obj: np.ndarray
     T_obj_gripper: np.ndarray
     width_m: float
     voxel_size_m: float
     config: ViewConfig = field(default_factory=ViewConfig)
-    _rays: Any = field(default=None, repr=False)
-
-    @property
-    def rays(self):
-        if self._rays is None:
-            from trimesh.ray.ray_pyembree import RayMeshIntersector
-
-            self._rays = RayMeshIntersector(self.mesh_obj)
-        return self._rays
 
 
 def _subsample(n: int, k: int) -> np.ndarray:
@@ -140,7 +175,7 @@ def _subsample(n: int, k: int) -> np.ndarray:
 
 
 def build_held_scene(
-    object_mesh_obj,
+    object_estimate,
     cluster_points_obj: np.ndarray,
     cluster_normals_obj: np.ndarray,
     T_obj_gripper: np.ndarray,
@@ -148,12 +183,14 @@ def build_held_scene(
     voxel_size_m: float,
     config: ViewConfig = ViewConfig(),
 ) -> HeldScene:
-    """Assemble the `HeldScene` of one grasp: ``object_mesh_obj`` the object estimate (trimesh,
-    object frame, e.g. `voxel_surface_mesh` moved into the object frame), the cluster points
-    and unit outward normals (P, 3, object frame), the grasp ``T_obj_gripper`` (4, 4) at
-    opening ``width_m`` (m) and the estimate's voxel size (m)."""
-    import trimesh
-
+    """Assemble the `HeldScene` of one grasp: ``object_estimate`` the object estimate (an
+    `ObjectRays`, shared between grasps, or a trimesh in the object frame, e.g.
+    `voxel_surface_mesh` moved into it), the cluster points and unit outward normals (P, 3,
+    object frame), the grasp ``T_obj_gripper`` (4, 4) at opening ``width_m`` (m) and the
+    estimate's voxel size (m)."""
+    rays = (
+        object_estimate if isinstance(object_estimate, ObjectRays) else ObjectRays(object_estimate)
+    )
     pts = np.asarray(cluster_points_obj, float).reshape(-1, 3)
     nrm = np.asarray(cluster_normals_obj, float).reshape(-1, 3)
     T = np.asarray(T_obj_gripper, float)
@@ -167,33 +204,33 @@ def build_held_scene(
     keep = _subsample(len(pts), config.max_points)
     pts, nrm = pts[keep], nrm[keep]
     nrm = nrm / np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-12)
-    boxes = pose_gripper_boxes(T[None], [width_m])
-    parts = [object_mesh_obj] + [box_mesh(Tb, h) for Tb, h in boxes.world_boxes(0)]
+    posed = pose_gripper_boxes(T[None], [width_m])
+    boxes = list(posed.world_boxes(0))
     # the wrist: a box behind the palm along the approach axis (gripper frame -x)
     palm = fetch_gripper_geometry().palm
     back = float(palm.T_frame_box[0, 3] - palm.half_extents_m[0])
-    Tw = np.eye(4)
-    Tw[0, 3] = back - 0.5 * config.wrist_length_m
-    half = np.array(
-        [0.5 * config.wrist_length_m, config.wrist_half_width_m, config.wrist_half_width_m]
-    )
     if config.wrist_length_m > 0:
-        parts.append(box_mesh(T @ Tw, half))
-    mesh = trimesh.util.concatenate(parts)
+        Tw = np.eye(4)
+        Tw[0, 3] = back - 0.5 * config.wrist_length_m
+        half = np.array(
+            [0.5 * config.wrist_length_m, config.wrist_half_width_m, config.wrist_half_width_m]
+        )
+        boxes.append((T @ Tw, half))
     closing = pose_closing_volumes(T[None], [width_m]).world_boxes(0)
     from contacthandover.evaluation.metrics import inside_any_box
 
     in_closing = inside_any_box(pts, closing)
-    grip_pts = boxes.surface_points(0)
-    obj_pts = np.asarray(object_mesh_obj.vertices, float)
-    obj_pts = obj_pts[_subsample(len(obj_pts), 600)]
+    obj_pts = np.asarray(rays.mesh_obj.vertices, float)
+    obj_pts = obj_pts[_subsample(len(obj_pts), 200)]
     return HeldScene(
         pts,
         nrm,
-        mesh,
+        rays,
+        boxes,
         in_closing,
-        grip_pts,
+        posed.surface_points(0),
         obj_pts,
+        posed.surface_points(0, per_edge=3),
         T,
         float(width_m),
         float(voxel_size_m),
@@ -230,15 +267,11 @@ def predicted_visible(
     u = d / np.maximum(dist[..., None], 1e-12)
     cos = -np.einsum("kpi,pi->kp", u, scene.normals_obj)  # normal . (eye - p) / |eye - p|
     facing = cos > scene.config.min_facing_cos
-    t_hit = np.full(K * P, np.inf)
-    cand = np.flatnonzero(facing.ravel() & ~np.tile(scene.in_closing, K))
-    if len(cand):
-        origins = np.repeat(eyes, P, axis=0)[cand]
-        dirs = u.reshape(-1, 3)[cand]
-        loc, ray_idx, _ = scene.rays.intersects_location(origins, dirs, multiple_hits=False)
-        if len(ray_idx):
-            t_hit[cand[ray_idx]] = np.linalg.norm(loc - origins[ray_idx], axis=1)
-    t_hit = t_hit.reshape(K, P)
+    t_hit = scene.object_rays.first_hit(eyes, scene.points_obj)
+    origins = np.repeat(eyes, P, axis=0)
+    for T_box, half in scene.boxes_obj:
+        t_box = ray_box_distance(origins, u.reshape(-1, 3), T_box, half).reshape(K, P)
+        t_hit = np.minimum(t_hit, t_box)
     cfg = scene.config
     tol = cfg.tol_voxels * scene.voxel_size_m / np.maximum(cos, 0.25) + cfg.tol_abs_m
     seen = facing & ~scene.in_closing[None] & (t_hit >= dist - tol)
@@ -311,6 +344,8 @@ __all__ = [
     "HeldScene",
     "PredictedScores",
     "build_held_scene",
+    "ObjectRays",
+    "ray_box_distance",
     "voxel_surface_mesh",
     "eye_in_object",
     "predicted_visible",

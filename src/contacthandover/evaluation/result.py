@@ -24,7 +24,9 @@ class EpisodeResult:
     record; ``*_per_map``: one value per participant map; ``scored_against``: what the
     metrics used as ground truth; ``timings_s``: wall time per stage (``shared_*``: the
     (object, seed) preparation); ``config_sha256``: of the method's resolved
-    `PipelineConfig` (`contacthandover.config.config_sha256`)."""
+    `PipelineConfig` (`contacthandover.config.config_sha256`); ``constraints``: the
+    presentation constraints at the realised handover state, ``{name: {"ok", "value",
+    "limit"}}`` (`contacthandover.delivery.constraints`)."""
 
     object: str
     seed: int
@@ -44,6 +46,7 @@ class EpisodeResult:
     scored_against: str | None = None
     timings_s: dict = dataclasses.field(default_factory=dict)
     config_sha256: str | None = None
+    constraints: dict | None = None
 
     def to_json(self) -> dict[str, Any]:
         """result.json: every field, in declaration order (nested records as they are)."""

@@ -1,0 +1,122 @@
+"""The pipeline's receiver-first steps (``orientation.mode="receiver"`` and
+``receiver_plan.grasp.delivery_aware``; the `ours+` method): where the pure scorers of
+`contacthandover.delivery` meet the world, kept out of `pipeline.py` so that its steps stay
+small. Each function takes the pipeline's `Episode` and reads only config switches.
+
+- `delivery_ranking`: the re-ranked grasps re-ordered by the delivery each of the top-k
+  allows (IK from the delivery base pose, pure state, no physics), as a `RerankResult` with
+  the new order, plus the choice's JSON record;
+- `orient_for_receiver`: the delivery pose of the executed grasp (an `ORIENTATION_STEPS`
+  entry);
+- `realised_constraints`: the presentation constraints at the realised handover state
+  (every method), clearances measured by the simulator.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+
+
+def knowledge(prepared) -> Any:
+    """The object as the robot knows it (object-estimate rays, cluster, rule), once per
+    prepared (object, seed)."""
+    from contacthandover.delivery.receiver_plan import object_knowledge
+
+    cache = prepared.receiver_cache
+    if "knowledge" not in cache:
+        cache["knowledge"] = object_knowledge(
+            prepared.object_name, prepared.grid, prepared.cluster, prepared.T_world_obj_rest
+        )
+    return cache["knowledge"]
+
+
+def _body(world):
+    from contacthandover.delivery.constraints import ReceiverBody
+    from contacthandover.sim.receiver_body import body_boxes
+
+    human = world.human_model()
+    lo, hi = body_boxes(world)
+    return human, ReceiverBody(lo, hi, np.asarray(human.T_world_base, float)[:2, 3])
+
+
+def _receiver(world, position_world: np.ndarray):
+    from contacthandover.delivery.receiver_plan import Receiver
+
+    human, body = _body(world)
+    return Receiver(np.asarray(position_world, float), np.zeros(3), human, body)
+
+
+def delivery_ranking(ep) -> tuple[Any, dict]:
+    """(RerankResult with the delivery-aware order, the choice record) for the episode."""
+    from contacthandover.delivery.position import handover_position
+    from contacthandover.delivery.receiver_plan import choose_grasp
+    from contacthandover.sim import motion
+
+    prepared, cfg, world = ep.prepared, ep.config, ep.world
+    key = ("grasp_choice", cfg.rerank, cfg.receiver_plan, cfg.position, cfg.motion)
+    if key in prepared.receiver_cache:
+        return prepared.receiver_cache[key]
+    ranking = prepared.ranking(cfg.rerank)
+    position = handover_position(world.human_model(), float(world.obj.mass_kg), cfg.position)
+    choice_cfg = cfg.receiver_plan.grasp
+    screening = dataclasses.replace(
+        cfg.motion.ik, restarts=choice_cfg.ik_restarts, calls=choice_cfg.ik_calls
+    )
+    base = motion.delivery_base_pose(world, cfg.motion.distance_to_human_m)
+    reachable = motion.reachability_checker(world, base, screening)
+    choice = choose_grasp(
+        knowledge(prepared),
+        _receiver(world, position.position_world),
+        prepared.T_world_obj_rest,
+        prepared.T_world_gripper,
+        prepared.grasps.widths_m,
+        ranking.order,
+        ranking.S,
+        reachable,
+        cfg.receiver_plan,
+    )
+    order = np.asarray(choice.order, int)
+    rank = np.empty(len(order), int)
+    rank[order] = np.arange(len(order))
+    out = (dataclasses.replace(ranking, order=order, rank=rank), choice.to_json())
+    prepared.receiver_cache[key] = out
+    return out
+
+
+def orient_for_receiver(ep, reachable):
+    """The receiver-first delivery pose of the executed grasp (`DeliveryPose`)."""
+    from contacthandover.delivery.receiver_plan import plan_delivery
+
+    world = ep.world
+    return plan_delivery(
+        knowledge(ep.prepared),
+        _receiver(world, ep.position.position_world),
+        ep.carried.execution.T_obj_gripper,
+        world.fetch.gripper_opening_m(),
+        reachable,
+        ep.config.receiver_plan,
+    )
+
+
+def realised_constraints(ep) -> dict:
+    """``{name: {"ok", "value", "limit"}}`` at the realised handover state: the object's
+    presentation rule at its realised pose, the clearances measured by the simulator."""
+    from contacthandover.delivery.constraints import rule_for
+    from contacthandover.delivery.receiver_plan import realised_constraints as record
+    from contacthandover.sim.receiver_body import clearances_m
+
+    world = ep.world
+    _, body = _body(world)
+    return record(
+        rule_for(ep.prepared.object_name),
+        ep.delivered.T_world_obj,
+        body,
+        clearances_m(world),
+        ep.config.receiver_plan.pose.constraints,
+    )
+
+
+__all__ = ["delivery_ranking", "orient_for_receiver", "realised_constraints", "knowledge"]
