@@ -215,7 +215,7 @@ def _a4(base: PipelineConfig) -> PipelineConfig:
     "receiver-first (the project's default): the delivery pose with the best predicted "
     "visibility and reachability of the contact cluster under the presentation constraints "
     "(orientation.mode=receiver), grasp chosen for the delivery it allows among the top-k "
-    "re-ranked (receiver_plan.grasp.delivery_aware)",
+    "re-ranked (receiver_plan.grasp.delivery_aware=True)",
     "orientation.mode",
     "receiver_plan.grasp.delivery_aware",
 )

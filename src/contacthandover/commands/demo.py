@@ -1,4 +1,5 @@
-"""``contacthandover demo``: one full handover with pictures, numbers and a report."""
+"""``contacthandover demo``: one full handover with pictures, numbers and a report, by the
+project's default method (ours+) and, on the same prepared scene, by the paper's (ours)."""
 
 from __future__ import annotations
 
@@ -7,40 +8,58 @@ from pathlib import Path
 NAME = "demo"
 
 
+def _line(result) -> str:
+    cons = result.constraints or {}
+    ok = sum(bool(c["ok"]) for c in cons.values())
+    t = result.timings_s.get("total", float("nan"))
+    vis, reach = result.visibility or 0.0, result.reachability or 0.0
+    line = (
+        f"{result.object} seed {result.seed} {result.method:>5}: visibility {vis:.2f}, "
+        f"reachability {reach:.2f}, success {result.success}, constraints {ok}/{len(cons)} met, "
+        f"{t:.1f} s"
+    )
+    return line + (f", failure: {result.failure}" if result.failure else "")
+
+
 def main(
-    out: Path = Path("runs/demo"), object: str = "mug", seed: int = 0, method: str = "ours"
+    out: Path = Path("runs/demo"),
+    object: str = "mug",
+    seed: int = 0,
+    methods: tuple[str, ...] = ("ours+", "ours"),
 ) -> int:
-    """Run one full handover (grasp, delivery, metrics) and write its pictures, numbers and
-    HTML report into OUT; prints where they are.
+    """Run one full handover (grasp, delivery, metrics) per method on one prepared scene and
+    write the pictures, numbers and HTML report into OUT (result.json: the first method;
+    result_<method>.json and <method>_*.png: every method); prints one line per method.
 
     Args:
         out: output folder (created if missing).
         object: object to hand over (a ContactDB `use` object or ycb:<name>).
         seed: integer seed of the object's pose and of every random choice.
-        method: a registered method (`contacthandover methods`).
+        methods: registered methods to run, the first one's result becomes result.json.
     """
-    import json
+    from contacthandover import methods as registry
+    from contacthandover import pipeline
+    from contacthandover.evaluation.episode import write_episode
+    from contacthandover.runtime import seed_everything
 
-    from contacthandover.commands import handover
-
-    handover.main(object=object, out=out, seed=str(seed), method=method)
-    result = json.loads((Path(out) / "result.json").read_text())
-    print(
-        f"handover of {object} (seed {seed}, method {method}, contacts {result['contact_source']}):"
-    )
-    for key in ("visibility", "reachability", "success", "failure"):
-        print(f"  {key}: {result[key]}")
-    timings = result["timings_s"]
-    shared = sum(v for k, v in timings.items() if k.startswith("shared_"))
-    print(
-        f"  time: {timings.get('total', float('nan')):.1f} s for the method, "
-        f"{shared:.1f} s for the shared stages"
-    )
-    print(f"pictures and numbers: {Path(out).resolve()}")
+    for name in methods:
+        registry.get(name)
+    seed_everything(seed)
+    out = Path(out)
+    prepared = pipeline.prepare(object, seed, pipeline.PipelineConfig(), out_dir=out)
+    try:
+        results = [write_episode(prepared, methods[0], out)]
+        results += [pipeline.run_method(prepared, name) for name in methods[1:]]
+    finally:
+        prepared.close()
+    print(f"handover of {object} (seed {seed}, contacts {results[0].contact_source}):")
+    for result in results:
+        print("  " + _line(result))
+    print(f"pictures and numbers: {out.resolve()}")
     try:
         from contacthandover.evaluation.html_report import build_report
     except ImportError:
         return 0
-    index = build_report(Path(out))
+    index = build_report(out)
     print(f"report: {index.resolve()}")
     return 0

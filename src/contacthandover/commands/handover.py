@@ -41,7 +41,7 @@ def main(
     object: str,
     out: Path,
     seed: Seed = "0",
-    method: str = "ours",
+    method: str = "ours+",
     contact_data: Path | None = None,
     alpha: float | None = None,
     contact_model: Literal["all", "heldout"] | None = None,
@@ -55,7 +55,8 @@ def main(
         object: object name: a ContactDB `use` object (mug, wine_glass, ...) or ycb:<name>.
         out: output folder (created if missing).
         seed: integer seed of the object's pose and of every random choice.
-        method: a registered method (`contacthandover methods`: ours, a1, ...).
+        method: a registered method (`contacthandover methods`: ours+, the project's default,
+            ours, the paper's, a1, ...).
         contact_data: alias of --pipeline.contacts.data: folder of real ContactDB `use` maps
             (PLY or NPY); default: synthetic maps.
         alpha: alias of --pipeline.position.alpha: weight of joint displacement against joint

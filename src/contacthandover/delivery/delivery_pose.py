@@ -50,8 +50,9 @@ log = logging.getLogger(__name__)
 @dataclass(frozen=True)
 class DeliveryPoseConfig:
     """Search settings (see the module docstring): the candidate set, IK budgets, the
-    refinement's size and bounds, the weight of the soft score in the ranking key and the
-    constraint limits."""
+    refinement's size and bounds, the weight of the soft score in the ranking key, the
+    constraint limits and the planning margins inside them (the predicted constraint record
+    of a `DeliveryPose` shows the tightened planning limits)."""
 
     step_deg: float = 45.0
     widen_step_deg: float | None = 22.5
@@ -63,6 +64,20 @@ class DeliveryPoseConfig:
     refine_max_evals: int = 120
     soft_weight: float = 0.1
     constraints: cons.ConstraintConfig = field(default_factory=cons.ConstraintConfig)
+    # planning margins: the plan keeps this far inside the limits, because the realised pose
+    # differs from the planned one by the object's slip in the hand during the arm motion
+    upright_margin_deg: float = 10.0
+    blade_margin_deg: float = 10.0
+    clearance_margin_m: float = 0.02
+
+    def planning_constraints(self) -> cons.ConstraintConfig:
+        """The limits the plan must meet: ``constraints`` tightened by the margins."""
+        c = self.constraints
+        return cons.ConstraintConfig(
+            upright_max_deg=c.upright_max_deg - self.upright_margin_deg,
+            blade_min_deg=c.blade_min_deg + self.blade_margin_deg,
+            clearance_min_m=c.clearance_min_m + self.clearance_margin_m,
+        )
 
     def __post_init__(self) -> None:
         if self.refine_top < 0 or self.max_ik_calls < 1 or self.refine_max_offset_m < 0:
@@ -135,7 +150,7 @@ class DeliveryProblem:
             self.scene.object_points_obj,
             self.scene.clearance_points_obj,
             self.body,
-            config.constraints,
+            config.planning_constraints(),
         )
         ok = cons.all_ok(c, len(s.margin))
         return s, c, ok, s.margin + config.soft_weight * s.soft
