@@ -456,6 +456,8 @@ def _delivery_step(ep: Episode) -> None:
             delivered = motion.move_gripper_to(
                 world, ep.orientation.T_world_gripper, config=ep.config.motion
             )
+            if ep.config.orientation.mode == "receiver" and ep.config.receiver_plan.correct_slip:
+                delivered = receiver_steps.correct_slip(ep, delivered)
     ep.delivered = delivered
     ep.fields["constraints"] = receiver_steps.realised_constraints(ep)
     ep.fields["handover"]["T_world_gripper"] = delivered.T_world_gripper.tolist()

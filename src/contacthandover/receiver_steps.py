@@ -8,6 +8,9 @@ small. Each function takes the pipeline's `Episode` and reads only config switch
   the new order, plus the choice's JSON record;
 - `orient_for_receiver`: the delivery pose of the executed grasp (an `ORIENTATION_STEPS`
   entry);
+- `correct_slip`: after the arm motion, when the object has slipped in the hand so far that a
+  constraint breaks, re-plan once from the realised in-hand pose and move again (the state
+  before is restored if the second motion loses or misses);
 - `realised_constraints`: the presentation constraints at the realised handover state
   (every method), clearances measured by the simulator.
 """
@@ -101,9 +104,45 @@ def orient_for_receiver(ep, reachable):
     )
 
 
-def realised_constraints(ep) -> dict:
-    """``{name: {"ok", "value", "limit"}}`` at the realised handover state: the object's
-    presentation rule at its realised pose, the clearances measured by the simulator."""
+def correct_slip(ep, delivered):
+    """The delivery after at most one slip correction (see the module docstring); records
+    ``handover.slip_correction``."""
+    from contacthandover.delivery.receiver_plan import plan_delivery
+    from contacthandover.sim import motion
+    from contacthandover.transforms import invert
+
+    if not (delivered.object_held and delivered.reached):
+        return delivered
+    world = ep.world
+    before = _record(ep, delivered.T_world_obj)
+    if all(c["ok"] for c in before.values()):
+        return delivered
+    T_obj_gripper = invert(delivered.T_world_obj) @ delivered.T_world_gripper
+    reachable = motion.reachability_checker(world, world.fetch.T_world_base(), ep.config.motion.ik)
+    pose = plan_delivery(
+        knowledge(ep.prepared),
+        _receiver(world, ep.position.position_world),
+        T_obj_gripper,
+        world.fetch.gripper_opening_m(),
+        reachable,
+        ep.config.receiver_plan,
+    )
+    note = {"violated": [k for k, c in before.items() if not c["ok"]], "replanned": pose.success}
+    ep.fields["handover"]["slip_correction"] = note
+    if not pose.success:
+        return delivered
+    saved = world.save_state()
+    again = motion.move_gripper_to(world, pose.T_world_gripper, config=ep.config.motion)
+    note["kept"] = bool(again.object_held and again.reached)
+    if not note["kept"]:
+        world.restore_state(saved)
+        return delivered
+    note["orientation"] = pose.to_json()
+    ep.orientation = pose
+    return again
+
+
+def _record(ep, T_world_obj) -> dict:
     from contacthandover.delivery.constraints import rule_for
     from contacthandover.delivery.receiver_plan import realised_constraints as record
     from contacthandover.sim.receiver_body import clearances_m
@@ -112,11 +151,23 @@ def realised_constraints(ep) -> dict:
     _, body = _body(world)
     return record(
         rule_for(ep.prepared.object_name),
-        ep.delivered.T_world_obj,
+        T_world_obj,
         body,
         clearances_m(world),
         ep.config.receiver_plan.pose.constraints,
     )
 
 
-__all__ = ["delivery_ranking", "orient_for_receiver", "realised_constraints", "knowledge"]
+def realised_constraints(ep) -> dict:
+    """``{name: {"ok", "value", "limit"}}`` at the realised handover state: the object's
+    presentation rule at its realised pose, the clearances measured by the simulator."""
+    return _record(ep, ep.delivered.T_world_obj)
+
+
+__all__ = [
+    "delivery_ranking",
+    "orient_for_receiver",
+    "correct_slip",
+    "realised_constraints",
+    "knowledge",
+]

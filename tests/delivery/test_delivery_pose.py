@@ -227,8 +227,8 @@ def test_open_container_stays_upright():
     assert tilt_free > 30.0  # showing the base means tipping the cup: the rule must bite
     pose = search_delivery_pose(ruled, T_og, ALWAYS, cfg)
     tilt = np.rad2deg(np.arccos(np.clip(pose.T_world_obj[2, 2], -1, 1)))
-    assert pose.success and pose.constraints_met and tilt <= 20.0 + 1e-6  # 10 deg margin
-    assert pose.constraints["upright"]["ok"] and pose.constraints["upright"]["limit"] == 20.0
+    assert pose.success and pose.constraints_met and tilt <= 25.0 + 1e-6  # 5 deg margin
+    assert pose.constraints["upright"]["ok"] and pose.constraints["upright"]["limit"] == 25.0
     assert abs(pose.constraints["upright"]["value"] - tilt) < 1e-6
 
 

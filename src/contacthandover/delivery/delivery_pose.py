@@ -66,7 +66,7 @@ class DeliveryPoseConfig:
     constraints: cons.ConstraintConfig = field(default_factory=cons.ConstraintConfig)
     # planning margins: the plan keeps this far inside the limits, because the realised pose
     # differs from the planned one by the object's slip in the hand during the arm motion
-    upright_margin_deg: float = 10.0
+    upright_margin_deg: float = 5.0
     blade_margin_deg: float = 10.0
     clearance_margin_m: float = 0.02
 

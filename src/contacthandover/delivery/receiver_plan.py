@@ -47,22 +47,28 @@ from contacthandover.transforms import invert
 
 @dataclass(frozen=True)
 class ReceiverPlanConfig:
-    """ours+ settings: the predicted view, the pose search and the grasp choice."""
+    """ours+ settings: the predicted view, the pose search, the grasp choice, and whether to
+    correct once for the object's slip in the hand (``correct_slip``)."""
 
     view: ViewConfig = field(default_factory=ViewConfig)
     pose: DeliveryPoseConfig = field(default_factory=DeliveryPoseConfig)
     grasp: GraspChoiceConfig = field(default_factory=GraspChoiceConfig)
+    # after the arm motion, re-plan once from the realised in-hand pose when the object has
+    # slipped in the hand far enough to break a constraint (the realised state is measured)
+    correct_slip: bool = True
 
 
 @dataclass(frozen=True)
 class ObjectKnowledge:
-    """The object as the robot knows it, object frame: ``object_rays`` (the object estimate's
+    """The object as the robot knows it, object frame (``weights``: the cluster points'
+    predicted contact probabilities): ``object_rays`` (the object estimate's
     shared ray caster, `receiver_view.ObjectRays`), the cluster
     ``points_obj`` / ``normals_obj`` (P, 3), ``voxel_size_m`` and the presentation ``rule``."""
 
     object_rays: ObjectRays
     points_obj: np.ndarray
     normals_obj: np.ndarray
+    weights: np.ndarray
     voxel_size_m: float
     rule: cons.PresentationRule
 
@@ -93,6 +99,7 @@ def object_knowledge(
         ObjectRays(object_estimate_in_object_frame(grid, T_world_obj_rest)),
         to_object_frame(T_world_obj_rest, pts),
         normals,
+        np.asarray(cluster.probabilities, float).reshape(-1),
         float(grid.frame.voxel_size_m),
         cons.rule_for(object_name),
     )
@@ -114,6 +121,7 @@ def problem_for(
         width_m,
         knowledge.voxel_size_m,
         config.view,
+        knowledge.weights,
     )
     return DeliveryProblem(
         scene,

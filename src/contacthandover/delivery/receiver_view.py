@@ -146,7 +146,8 @@ def ray_box_distance(
 @dataclass
 class HeldScene:
     """The grasped object as the robot knows it, object frame: ``points_obj`` (P, 3) and
-    ``normals_obj`` (P, 3) of the contact cluster (subsampled), ``object_rays`` the object
+    ``normals_obj`` (P, 3) of the contact cluster (subsampled), ``weights`` (P,) summing to
+    1 (the fractions are weighted means), ``object_rays`` the object
     estimate's ray caster, ``boxes_obj`` the gripper and wrist boxes ((T_obj_box, half) pairs),
     ``in_closing`` (P,) bool (inside the closing volume: never seen), ``gripper_points_obj``
     (G, 3) the gripper's box surface points (the metric's reachability points),
@@ -156,6 +157,7 @@ class HeldScene:
 
     points_obj: np.ndarray
     normals_obj: np.ndarray
+    weights: np.ndarray
     object_rays: ObjectRays
     boxes_obj: list
     in_closing: np.ndarray
@@ -182,12 +184,14 @@ def build_held_scene(
     width_m: float,
     voxel_size_m: float,
     config: ViewConfig = ViewConfig(),
+    weights: np.ndarray | None = None,
 ) -> HeldScene:
     """Assemble the `HeldScene` of one grasp: ``object_estimate`` the object estimate (an
     `ObjectRays`, shared between grasps, or a trimesh in the object frame, e.g.
     `voxel_surface_mesh` moved into it), the cluster points and unit outward normals (P, 3,
-    object frame), the grasp ``T_obj_gripper`` (4, 4) at opening ``width_m`` (m) and the
-    estimate's voxel size (m)."""
+    object frame), the grasp ``T_obj_gripper`` (4, 4) at opening ``width_m`` (m), the
+    estimate's voxel size (m) and optional per-point ``weights`` (P,) >= 0 (e.g. the predicted
+    contact probabilities: the predicted fractions become weighted means; default equal)."""
     rays = (
         object_estimate if isinstance(object_estimate, ObjectRays) else ObjectRays(object_estimate)
     )
@@ -201,8 +205,11 @@ def build_held_scene(
         )
     if T.shape != (4, 4) or not (np.isfinite(T).all() and np.isfinite(pts).all()):
         raise InputError("T_obj_gripper must be a finite 4x4 pose and the points finite")
+    w = np.ones(len(pts)) if weights is None else np.asarray(weights, float).reshape(-1)
+    if w.shape != (len(pts),) or not np.isfinite(w).all() or (w < 0).any() or w.sum() <= 0:
+        raise InputError(f"cluster weights must be {len(pts)} finite values >= 0, not all 0")
     keep = _subsample(len(pts), config.max_points)
-    pts, nrm = pts[keep], nrm[keep]
+    pts, nrm, w = pts[keep], nrm[keep], w[keep]
     nrm = nrm / np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-12)
     posed = pose_gripper_boxes(T[None], [width_m])
     boxes = list(posed.world_boxes(0))
@@ -225,6 +232,7 @@ def build_held_scene(
     return HeldScene(
         pts,
         nrm,
+        w / w.sum(),
         rays,
         boxes,
         in_closing,
@@ -317,10 +325,11 @@ def predict_scores(
     seen, cos = predicted_visible(scene, T, eye_world)
     m1, m2 = reach_margins(scene, T, human)
     reached = (m1 > 0) & (m2 > 0)
-    vis, reach = seen.mean(1), reached.mean(1)
+    w = scene.weights
+    vis, reach = seen @ w, reached @ w
     s = scene.config.soft_m
-    soft_reach = (_sigmoid(m1 / s) * _sigmoid(m2 / s)).mean(1)
-    soft_vis = (seen * np.clip(cos / 0.3, 0.0, 1.0)).mean(1)
+    soft_reach = (_sigmoid(m1 / s) * _sigmoid(m2 / s)) @ w
+    soft_vis = (seen * np.clip(cos / 0.3, 0.0, 1.0)) @ w
     margin = np.minimum(vis, reach) - 0.5
     soft = np.minimum(soft_vis, soft_reach) + 0.25 * (soft_vis + soft_reach)
     return PredictedScores(vis, reach, margin, soft)
