@@ -61,7 +61,7 @@ class DeliveryPoseConfig:
     refine_top: int = 2
     refine_max_deg: float = 25.0
     refine_max_offset_m: float = 0.05
-    refine_max_evals: int = 120
+    refine_max_evals: int = 60
     soft_weight: float = 0.1
     constraints: cons.ConstraintConfig = field(default_factory=cons.ConstraintConfig)
     # planning margins: the plan keeps this far inside the limits, because the realised pose

@@ -33,7 +33,7 @@ class GraspChoiceConfig:
     (the executed grasp's delivery is then planned with the full IK budget)."""
 
     delivery_aware: bool = False
-    top_k: int = 10
+    top_k: int = 8
     weight_score: float = 0.3
     max_ik_calls: int = 12
     ik_restarts: int = 0
