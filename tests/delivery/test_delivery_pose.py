@@ -22,6 +22,7 @@ from contacthandover.delivery.receiver_view import (
     reach_margins,
     voxel_surface_mesh,
 )
+from contacthandover.errors import InputError
 from contacthandover.evaluation.metrics import reachable_mask
 from contacthandover.human_model import HumanModel
 from contacthandover.transforms import make_T
@@ -269,3 +270,17 @@ def test_unreachable_everywhere_is_a_recorded_failure():
     )
     assert not pose.success and pose.T_world_obj is None and "IK-feasible" in pose.failure
     assert len(calls) == pose.n_ik_calls == 228
+
+
+def test_weights_make_the_fractions_weighted_means():
+    mesh = trimesh.creation.box(extents=[0.06] * 3)
+    pts = np.array([[0.0, 0.029, 0.0], [0.0, -0.029, 0.0]])
+    nrm = np.array([[0.0, 1.0, 0.0], [0.0, -1.0, 0.0]])
+    T = make_T(np.eye(3), POINT)[None]
+    eye = POINT + [0.0, 0.6, 0.0]  # sees the +y point only
+    equal = build_held_scene(mesh, pts, nrm, T_FAR, 0.06, VOXEL)
+    heavy = build_held_scene(mesh, pts, nrm, T_FAR, 0.06, VOXEL, weights=np.array([3.0, 1.0]))
+    assert predict_scores(equal, T, eye, HUMAN).visibility[0] == pytest.approx(0.5)
+    assert predict_scores(heavy, T, eye, HUMAN).visibility[0] == pytest.approx(0.75)
+    with pytest.raises(InputError):
+        build_held_scene(mesh, pts, nrm, T_FAR, 0.06, VOXEL, weights=np.zeros(2))
