@@ -359,6 +359,8 @@ def _grasp_phase(ep: Episode) -> None:
             ep.ranking, ep.grasp_choice = receiver_steps.delivery_ranking(ep)
     key = _grasp_phase_key(cfg)
     carried = prepared.carried.get(key)
+    if carried is None and ep.grasp_choice is not None:
+        carried = receiver_steps.same_execution(prepared, key, ep.ranking.order)
     if carried is None:
         with ep.timer("grasp_execution"):
             execution = execute_grasp(prepared, cfg, ep.ranking.order)

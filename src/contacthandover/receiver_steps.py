@@ -6,6 +6,8 @@ small. Each function takes the pipeline's `Episode` and reads only config switch
 - `delivery_ranking`: the re-ranked grasps re-ordered by the delivery each of the top-k
   allows (IK from the delivery base pose, pure state, no physics), as a `RerankResult` with
   the new order, plus the choice's JSON record;
+- `same_execution`: the grasp phase of the plain ranking when its attempts are the head of
+  the delivery-aware order (then the execution would be the same, so it is shared);
 - `orient_for_receiver`: the delivery pose of the executed grasp (an `ORIENTATION_STEPS`
   entry);
 - `correct_slip`: after the arm motion, when the object has slipped in the hand so far that a
@@ -89,6 +91,22 @@ def delivery_ranking(ep) -> tuple[Any, dict]:
     return out
 
 
+def same_execution(prepared, key: tuple, order: np.ndarray):
+    """A grasp phase already run with the same settings but without the delivery-aware
+    choice (``key`` with its last entry None) whose attempts are exactly the first entries of
+    ``order``: executing ``order`` would repeat it attempt for attempt (same grasps, same rng
+    stream), so it is shared instead of re-run. None otherwise."""
+    carried = prepared.carried.get((*key[:-1], None))
+    if carried is None:
+        return None
+    tried = [a.index for a in carried.execution.attempts]
+    if not tried or list(np.asarray(order)[: len(tried)]) != tried:
+        return None
+    if not carried.execution.success and len(tried) < len(order):
+        return None  # it stopped at its attempt limit; a longer order might go on
+    return carried
+
+
 def orient_for_receiver(ep, reachable):
     """The receiver-first delivery pose of the executed grasp (`DeliveryPose`)."""
     from contacthandover.delivery.receiver_plan import plan_delivery
@@ -166,6 +184,7 @@ def realised_constraints(ep) -> dict:
 
 __all__ = [
     "delivery_ranking",
+    "same_execution",
     "orient_for_receiver",
     "correct_slip",
     "realised_constraints",
