@@ -151,7 +151,7 @@ def test_gripper_that_blocks_one_side():
     assert n_free @ to_eye / np.linalg.norm(to_eye) > 0.3
     assert pose.visibility > 0.4  # half the cluster (face -y) is the most one face shows
     s = predict_scores(scene, pose.T_world_obj[None], HUMAN.eye_world, HUMAN)
-    assert s.reachability[0] > 0.5
+    assert s.reachability[0] >= 0.5  # the free face, counted with the 2 cm safety margin
 
 
 def rod_scene():

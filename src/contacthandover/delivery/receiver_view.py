@@ -46,7 +46,9 @@ from contacthandover.transforms import invert
 class ViewConfig:
     """Predicted-visibility settings: depth slack (voxels of the object estimate, grown with
     incidence; plus metres), the facing threshold, the wrist box, the largest number of
-    cluster points used (evenly subsampled), and the soft-ramp width (m) of the soft scores."""
+    cluster points used (evenly subsampled), the soft-ramp width (m) of the soft scores and
+    the reachability safety margin (m): `predict_scores` counts a point as reached only when
+    both of its metric margins exceed it."""
 
     tol_voxels: float = 1.5
     tol_abs_m: float = 0.002
@@ -55,6 +57,7 @@ class ViewConfig:
     wrist_half_width_m: float = 0.055
     max_points: int = 300
     soft_m: float = 0.01
+    reach_margin_m: float = 0.02
 
 
 def voxel_surface_mesh(occupancy: np.ndarray, T_frame_grid: np.ndarray, voxel_size_m: float):
@@ -324,6 +327,9 @@ def predict_scores(
     T = _check_poses(T_world_obj)
     seen, cos = predicted_visible(scene, T, eye_world)
     m1, m2 = reach_margins(scene, T, human)
+    # a safety margin: the true contacts spread beyond the predicted cluster and the object
+    # slips in the hand, so a predicted point counts only when it is clearly reachable
+    m1, m2 = m1 - scene.config.reach_margin_m, m2 - scene.config.reach_margin_m
     reached = (m1 > 0) & (m2 > 0)
     w = scene.weights
     vis, reach = seen @ w, reached @ w
