@@ -9,8 +9,9 @@ their success margin, a soft score) and checked against the constraints
 
 **IK, lazily but exactly.** Candidates are handed to the robot's reachability test in ranking
 order (constraint-satisfying ones first); the first ``refine_top`` IK-feasible ones are kept.
-The first one is therefore the exact argmax over *every* IK-feasible candidate of the set,
-without an IK call for each of the 208 (at most ``max_ik_calls``). When none is feasible the
+The first one is therefore the exact argmax over *every* IK-feasible candidate of the set
+without an IK call for each of the 208, as long as it lies among the first ``max_ik_calls``
+tried (default 80; a time budget: infeasible poses cost a full IK). When none is feasible the
 finer 22.5 deg set is searched the same way (``widen_max_ik_calls`` new calls), and when no
 feasible pose satisfies the constraints the best feasible violating one is taken and recorded
 as such (``constraints_met`` False), never an unreachable pose.
@@ -56,8 +57,8 @@ class DeliveryPoseConfig:
 
     step_deg: float = 45.0
     widen_step_deg: float | None = 22.5
-    max_ik_calls: int = 208
-    widen_max_ik_calls: int = 100
+    max_ik_calls: int = 80
+    widen_max_ik_calls: int = 40
     refine_top: int = 2
     refine_max_deg: float = 25.0
     refine_max_offset_m: float = 0.05
