@@ -17,16 +17,18 @@ class HumanModel:
     """All points are (3,) float metres in the world frame; z up.
 
     ``T_world_base``: the figure's base pose; ``forward_world``: unit horizontal vector the
-    person faces; ``right_world``: unit horizontal vector to the person's right.
+    person faces; ``right_world``: unit horizontal vector to the person's right. The arm
+    landmarks and lengths are those of the reaching arm (``hand``); heights are above the
+    floor in the current posture.
     """
 
     T_world_base: np.ndarray
     height_m: float
     mass_kg: float
-    shoulder_world: np.ndarray  # right shoulder joint centre
-    elbow_world: np.ndarray  # right elbow
-    wrist_world: np.ndarray  # right wrist
-    hand_world: np.ndarray  # right hand centre (grip point)
+    shoulder_world: np.ndarray  # the reaching arm's (``hand``) shoulder joint centre
+    elbow_world: np.ndarray  # its elbow
+    wrist_world: np.ndarray  # its wrist
+    hand_world: np.ndarray  # its hand centre (grip point)
     eye_world: np.ndarray  # mid-point between the eyes, half-way up the head
     waist_height_m: float
     shoulder_height_m: float
@@ -38,6 +40,10 @@ class HumanModel:
     hand_kg: float
     forward_world: np.ndarray
     right_world: np.ndarray
+    hand: str = "right"  # the reaching hand: "right" or "left"
+    posture: str = "standing"  # "standing" or "seated"
+    max_shoulder_torque_nm: float = 20.0  # the static shoulder torque the receiver accepts
+    lap_height_m: float | None = None  # seated: top of the thighs above the floor; else None
 
     @property
     def arm_length_m(self) -> float:

@@ -80,9 +80,11 @@ class PlanarArm:
     waist_z_world: float
 
     @classmethod
-    def from_human(cls, human: HumanModel) -> PlanarArm:
+    def from_human(cls, human: HumanModel, lap_clearance_m: float = 0.05) -> PlanarArm:
         """The arm of a `HumanModel`; the waist's world z is the floor (shoulder z minus shoulder
-        height) plus the waist height."""
+        height) plus the waist height. Seated (``lap_height_m`` set) the lower bound is the
+        higher of the waist and the top of the thighs plus `lap_clearance_m`, so the object is
+        not handed over inside the lap."""
         fwd = np.asarray(human.forward_world, dtype=float).copy()
         fwd[2] = 0.0
         norm = np.linalg.norm(fwd)
@@ -94,7 +96,10 @@ class PlanarArm:
         masses = (human.upper_arm_kg, human.forearm_kg, human.hand_kg)
         if min(lengths) <= 0 or min(masses) < 0:
             raise InputError(f"arm segment lengths {lengths} m / masses {masses} kg must be > 0")
-        return cls(*lengths, *masses, shoulder, fwd / norm, float(floor_z + human.waist_height_m))
+        lower = human.waist_height_m
+        if human.lap_height_m is not None:
+            lower = max(lower, human.lap_height_m + lap_clearance_m)
+        return cls(*lengths, *masses, shoulder, fwd / norm, float(floor_z + lower))
 
     def joint_points(self, theta_s: np.ndarray, theta_e: np.ndarray) -> dict[str, np.ndarray]:
         """Planar (u, z) positions relative to the shoulder, each (..., 2) metres: ``elbow``,

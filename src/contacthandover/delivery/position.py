@@ -2,10 +2,11 @@
 
 Shoulder and elbow flexion are swept over their ranges (`ArmConfig`) in ``step_deg`` steps;
 a configuration is a candidate when its hand centre lies strictly below the shoulder and above
-the waist (world z). Over the candidates, ``f_torque`` and ``f_disp`` are normalised by their
-maxima and ``f_total = (1 - alpha) f_torque + alpha f_disp``; the argmin's hand centre (world)
-is the handover point. Everything comes from the `HumanModel`, so a taller, shorter or seated
-person gets a different point. Conventions: `contacthandover.delivery.arm`.
+the waist (world z; seated, above the top of the thighs plus ``lap_clearance_m``). Over the
+candidates, ``f_torque`` and ``f_disp`` are normalised by their maxima and
+``f_total = (1 - alpha) f_torque + alpha f_disp``; the argmin's hand centre (world) is the
+handover point. Everything comes from the `HumanModel`, so a taller, shorter or seated person
+gets a different point. Conventions: `contacthandover.delivery.arm`.
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ class PositionConfig:
 
     alpha: float = 0.5
     step_deg: float = 5.0
+    lap_clearance_m: float = 0.05  # seated receivers: lowest point above the thighs' top
     arm: ArmConfig = field(default_factory=ArmConfig)
 
     def __post_init__(self) -> None:
@@ -123,7 +125,7 @@ def handover_position(
     """The argmin of f_total over the valid grid (first in shoulder-major grid order on ties).
     `InputError` if no configuration puts the hand between waist and shoulder (e.g. a waist
     given above the shoulder)."""
-    arm = PlanarArm.from_human(human)
+    arm = PlanarArm.from_human(human, config.lap_clearance_m)
     grid = evaluate_grid(arm, object_mass_kg, config)
     if not grid.valid.any():
         raise InputError(

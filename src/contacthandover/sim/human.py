@@ -1,32 +1,57 @@
-"""The standing receiver: load the human figure scaled to a height and measure a
-`HumanModel` on it.
+"""The receiver: load the human figure scaled to a height, pose it (standing, or seated on a
+chair) and measure a `HumanModel` on the posed figure.
 
 The figure (``human/human.urdf``) faces -y in its base frame (toes at -y), so its right is
 -x. Its right arm is the chain ``joint11`` (shoulder, at ``link11``'s origin) ... ``joint14``
-(elbow) ... ``joint16`` (wrist) ... ``end_effector_link`` (tip of the hand); the right hip is
-``joint29``. Landmarks are the link-frame origins of these joints, measured on the loaded
-figure; heights and the eye come from link bounding boxes (less PyBullet's AABB margin).
+(elbow) ... ``joint16`` (wrist) ... ``end_effector_link`` (tip of the hand); the left arm is
+``joint18`` (shoulder) ... ``joint21`` (elbow) ... ``joint23`` (wrist), whose hand tip (the URDF
+has no left tip link) is the right tip mirrored in the base frame's x (the figure is symmetric
+and both arms are posed alike). Hips: ``joint29`` (right), ``joint36`` (left); knees
+``joint32``/``joint39``. Landmarks are the link-frame origins of these joints, measured on the
+loaded *posed* figure; heights and the eye come from link bounding boxes (less PyBullet's AABB
+margin).
+
+Receivers (`ReceiverConfig`, presets in `RECEIVER_PRESETS`):
+
+* height 1.50-1.95 m: the figure is scaled so that its *standing* stature is the height;
+* posture ``standing`` (all joints at 0, arms hanging) or ``seated``: hips flexed 90 deg and
+  knees 90 deg through the URDF's joints (thighs horizontal, shanks vertical), arms hanging
+  20 deg out to the sides (clear of the chair), on a chair whose seat top is 0.45 m above the
+  floor; the figure is lowered until the underside of its thighs rests on the seat. The
+  shank length follows the stature, so the feet rest on the floor only near 1.70 m; the
+  offset is recorded (``feet_above_floor_m``; the figure is a fixed body, it is not pushed);
+* hand ``right`` or ``left``: the reaching arm, whose shoulder, elbow, wrist and hand are the
+  model's arm landmarks, so the arm plane (and the handover point) lies on that side;
+* position relative to the robot's start (base origin, facing +x): ``distance_m`` from the
+  robot's base origin, ``bearing_deg`` (0 = straight behind the robot, counter-clockwise
+  seen from above) and ``facing_deg`` (0 = facing the robot's start).
 
 Definitions (stated once, used everywhere):
 
-* height: floor to the top of the head (bounding box of all links);
-* waist height: the hip-joint centre (``joint29``), Winter's "greater trochanter" landmark
-  at 0.530 H;
+* height: floor to the top of the head, standing (bounding box of all links);
+* waist: the hip-joint centre (``joint29``/``joint36``), Winter's "greater trochanter"
+  landmark at 0.530 H standing;
 * eye: half-way up the head link's bounding box, centred left-right, on the front face of
   the head's box (so a camera there is not inside the head mesh);
 * hand centre: half-way from the wrist to the hand tip; hand length: wrist to tip;
 * segment masses: Winter (2009), "Biomechanics and Motor Control of Human Movement", table
-  4.1 — upper arm 0.028, forearm 0.016, hand 0.006 of the body mass (default 70 kg).
+  4.1 — upper arm 0.028, forearm 0.016, hand 0.006 of the body mass (default 70 kg);
+* load limit: the static shoulder torque a receiver accepts at the handover point,
+  ``max_shoulder_torque_nm`` (default 20 N m, about half of the maximal isometric shoulder
+  flexion torque of a weak adult, ~40 N m in hand-held dynamometry norms); a heavier load is
+  a recorded failure of the episode, not an error.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pybullet as pb
 
+from contacthandover.errors import InputError
 from contacthandover.human_model import HumanModel
 from contacthandover.sim._pb import aabb, get_T_world_link, link_index, load_urdf, set_T_world_base
 from contacthandover.transforms import apply, apply_rot, make_T, rot_z
@@ -44,76 +69,212 @@ WINTER_HEIGHT_RATIO = {
 
 RIGHT_SHOULDER, RIGHT_ELBOW, RIGHT_WRIST = "link11", "link14", "link16"
 RIGHT_HAND_TIP, RIGHT_HIP, HEAD = "end_effector_link", "link29", "link10"
-SPHERE_PROBE = "link17"  # a link whose collision shape is one sphere: measures the AABB margin
+LEFT_SHOULDER, LEFT_ELBOW, LEFT_WRIST = "link18", "link21", "link23"
+ARM_LINKS = {
+    "right": (RIGHT_SHOULDER, RIGHT_ELBOW, RIGHT_WRIST),
+    "left": (LEFT_SHOULDER, LEFT_ELBOW, LEFT_WRIST),
+}
+# links of the receiving hand (wrist onward): excluded from the robot's collision checks only
+# over the last centimetres of a handover (`contacthandover.sim.planning`)
+HAND_LINKS = {"right": ("link16", "link17", "end_effector_link"), "left": ("link23", "link24")}
+THIGH_LINKS = ("link31", "link38")  # their capsules + end spheres: the seat contact
+SEATED_ARM_ABDUCTION_RAD = 0.35  # seated arms hang 20 deg out, clear of the chair's sides
+SEATED_JOINTS = {  # radians: hips flexed, knees flexed, arms a little abducted
+    "joint29": -np.pi / 2,
+    "joint36": -np.pi / 2,
+    "joint32": np.pi / 2,
+    "joint39": np.pi / 2,
+    "joint11": SEATED_ARM_ABDUCTION_RAD,
+    "joint18": -SEATED_ARM_ABDUCTION_RAD,
+}
+SPHERE_PROBE = "base_link---top-sphere"  # one sphere that never turns: the AABB margin
 NOMINAL_SCALE = 0.979  # ~1.70 m; refined by measurement
 FORWARD_BASE = np.array([0.0, -1.0, 0.0])  # the way the figure faces, in its base frame
 RIGHT_BASE = np.array([-1.0, 0.0, 0.0])
+MIRROR_X = np.diag([-1.0, 1.0, 1.0])
+
+POSTURES = ("standing", "seated")
+HANDS = ("right", "left")
+HEIGHT_RANGE_M = (1.50, 1.95)
+DISTANCE_RANGE_M = (1.5, 3.0)
+BEARING_RANGE_DEG = (-45.0, 45.0)
+FACING_RANGE_DEG = (-45.0, 45.0)
+MASS_RANGE_KG = (35.0, 150.0)
+SEAT_HEIGHT_M = 0.45
+CHAIR_SEAT_M = (0.45, 0.45)  # depth (along the person's forward), width
+CHAIR_BACK_HEIGHT_M = 0.45  # above the seat
+CHAIR_RGBA = (0.30, 0.33, 0.40, 1.0)
+
+
+def _check_range(name: str, value: float, bounds: tuple[float, float], unit: str) -> None:
+    lo, hi = bounds
+    if not (np.isfinite(value) and lo <= value <= hi):
+        raise InputError(f"receiver {name} {value} {unit} is outside {lo}..{hi} {unit}")
 
 
 @dataclass(frozen=True)
-class HumanConfig:
-    """The receiver's stature, body mass and where it stands relative to the robot."""
+class ReceiverConfig:
+    """Who receives the object and where they are (see the module docstring): stature (m),
+    posture, reaching hand, body mass (kg), position relative to the robot's start (metres,
+    degrees) and the load limit (N m). ``preset`` names where the values came from
+    (a `RECEIVER_PRESETS` key, ``"random"`` or ``"custom"``); it is recorded, never read."""
 
+    preset: str = "standing"
     height_m: float = 1.70
+    posture: str = "standing"
+    hand: str = "right"
     mass_kg: float = 70.0
-    distance_behind_robot_m: float = 2.0
+    distance_m: float = 2.0
+    bearing_deg: float = 0.0
+    facing_deg: float = 0.0
+    max_shoulder_torque_nm: float = 20.0
+
+    def __post_init__(self) -> None:
+        if self.posture not in POSTURES:
+            raise InputError(
+                f"receiver posture {self.posture!r} unknown; use one of {', '.join(POSTURES)}"
+            )
+        if self.hand not in HANDS:
+            raise InputError(f"receiver hand {self.hand!r} unknown; use one of {', '.join(HANDS)}")
+        _check_range("height", self.height_m, HEIGHT_RANGE_M, "m")
+        _check_range("mass", self.mass_kg, MASS_RANGE_KG, "kg")
+        _check_range("distance", self.distance_m, DISTANCE_RANGE_M, "m")
+        _check_range("bearing", self.bearing_deg, BEARING_RANGE_DEG, "deg")
+        if not (
+            np.isfinite(self.facing_deg)
+            and FACING_RANGE_DEG[0] <= self.facing_deg <= FACING_RANGE_DEG[1]
+        ):
+            raise InputError(
+                f"receiver facing {self.facing_deg} deg is outside {FACING_RANGE_DEG[0]:g}.."
+                f"{FACING_RANGE_DEG[1]:g} deg of facing the robot (a receiver facing away "
+                "cannot take the object)"
+            )
+        if not self.max_shoulder_torque_nm > 0:
+            raise InputError(
+                f"receiver max_shoulder_torque_nm {self.max_shoulder_torque_nm} must be > 0"
+            )
+
+    def to_json(self) -> dict:
+        return dataclasses.asdict(self)
+
+    def T_world_base_xy_yaw(self) -> tuple[float, float, float]:
+        """Where the receiver's base axis stands (x, y metres, world = the robot's start frame)
+        and the world yaw (rad) of the direction they face."""
+        b = np.deg2rad(self.bearing_deg)
+        x, y = -self.distance_m * np.cos(b), -self.distance_m * np.sin(b)
+        return float(x), float(y), float(b + np.deg2rad(self.facing_deg))
+
+
+RECEIVER_PRESETS: dict[str, ReceiverConfig] = {
+    "standing": ReceiverConfig("standing"),
+    "standing-short": ReceiverConfig("standing-short", height_m=1.55),
+    "standing-tall": ReceiverConfig("standing-tall", height_m=1.90),
+    "seated": ReceiverConfig("seated", posture="seated"),
+    "left-handed": ReceiverConfig("left-handed", hand="left"),
+}
+
+
+def receiver_preset(name: str) -> ReceiverConfig:
+    """The preset called `name`; `InputError` naming the presets otherwise."""
+    if name not in RECEIVER_PRESETS:
+        raise InputError(
+            f"unknown receiver preset {name!r}; use one of {', '.join(RECEIVER_PRESETS)} "
+            "(or random:N with --receivers)"
+        )
+    return RECEIVER_PRESETS[name]
+
+
+def sample_receiver(rng: np.random.Generator) -> ReceiverConfig:
+    """A random receiver for generalisation runs: height uniform over the range, posture and
+    hand uniform, facing uniform in -30..30 deg (position: the default distance, bearing 0)."""
+    return ReceiverConfig(
+        preset="random",
+        height_m=round(float(rng.uniform(*HEIGHT_RANGE_M)), 3),
+        posture=str(rng.choice(POSTURES)),
+        hand=str(rng.choice(HANDS)),
+        facing_deg=round(float(rng.uniform(-30.0, 30.0)), 1),
+    )
 
 
 @dataclass(frozen=True)
 class FigureMeasurements:
-    """Landmarks in the figure's base frame (metres) with the base at height `base_z_m`."""
+    """Landmarks in the figure's base frame (metres) with the base at height `base_z_m`;
+    ``height_m`` is the standing stature; ``feet_above_floor_m`` the gap under the soles in
+    the posture (0 standing; seated it depends on the shank length)."""
 
     scale: float
     base_z_m: float
     height_m: float
     points_base: dict  # name -> (3,) base frame
+    feet_above_floor_m: float = 0.0
+    lap_height_m: float | None = None  # seated: top of the thighs above the floor
 
 
 class HumanFigure:
-    """The loaded figure in a client, standing on the floor (z = 0) at a planar pose."""
+    """The loaded, posed figure in a client at the receiver's planar pose (and its chair)."""
 
     def __init__(
         self,
         client: int,
         urdf_path: Path,
-        config: HumanConfig = HumanConfig(),
-        x_m: float = 0.0,
-        y_m: float = 0.0,
-        facing_yaw_rad: float = 0.0,
+        config: ReceiverConfig = ReceiverConfig(),
+        x_m: float | None = None,
+        y_m: float | None = None,
+        facing_yaw_rad: float | None = None,
     ):
-        """`facing_yaw_rad`: world yaw of the direction the person faces (0 = +x)."""
-        if not 0.5 <= config.height_m <= 2.5:
-            from contacthandover.errors import InputError
-
-            raise InputError(f"human height {config.height_m} m is outside 0.5..2.5 m")
+        """Pose from `config` (`ReceiverConfig.T_world_base_xy_yaw`) unless `x_m`, `y_m`,
+        `facing_yaw_rad` (world yaw of the direction the person faces, 0 = +x) are given."""
+        if not isinstance(config, ReceiverConfig):
+            raise InputError(f"receiver config must be a ReceiverConfig, got {type(config)}")
         self.client, self.urdf_path, self.config = client, Path(urdf_path), config
-        # Measure at the nominal scale, rescale to the requested height, measure again.
+        cx, cy, cyaw = config.T_world_base_xy_yaw()
+        x_m = cx if x_m is None else x_m
+        y_m = cy if y_m is None else y_m
+        facing_yaw_rad = cyaw if facing_yaw_rad is None else facing_yaw_rad
+        # Measure standing at the nominal scale, rescale to the requested height, pose, measure.
         self.body = self._load(NOMINAL_SCALE)
         first = self._measure(NOMINAL_SCALE)
         pb.removeBody(self.body, physicsClientId=client)
         scale = NOMINAL_SCALE * config.height_m / first.height_m
         self.body = self._load(scale)
-        self.measurements = self._measure(scale)
+        standing = self._measure(scale)
+        self.joint_targets = SEATED_JOINTS if config.posture == "seated" else {}
+        self._pose(self.joint_targets)
+        self.measurements = self._measure(scale, stature_m=standing.height_m)
         # The figure's forward is -y in its base frame: base yaw = facing yaw + pi/2.
         self.T_world_base = make_T(
             rot_z(facing_yaw_rad + np.pi / 2), [x_m, y_m, self.measurements.base_z_m]
         )
         set_T_world_base(self.body, self.T_world_base, client)
         self._hold_joints()
+        self.chair = self._make_chair() if config.posture == "seated" else None
 
     def _load(self, scale: float) -> int:
         body = load_urdf(self.urdf_path, self.client, useFixedBase=True, globalScaling=scale)
         set_T_world_base(body, np.eye(4), self.client)
         return body
 
+    def _joint_index(self, name: str) -> int:
+        for j in range(pb.getNumJoints(self.body, physicsClientId=self.client)):
+            if pb.getJointInfo(self.body, j, physicsClientId=self.client)[1].decode() == name:
+                return j
+        raise InputError(f"human URDF has no joint {name!r}; is it the assets' human.urdf?")
+
+    def _pose(self, targets: dict[str, float]) -> None:
+        for name, q in targets.items():
+            pb.resetJointState(
+                self.body, self._joint_index(name), float(q), 0.0, physicsClientId=self.client
+            )
+
     def _hold_joints(self) -> None:
+        names = {self._joint_index(n): q for n, q in self.joint_targets.items()}
         for j in range(pb.getNumJoints(self.body, physicsClientId=self.client)):
             if pb.getJointInfo(self.body, j, physicsClientId=self.client)[2] != pb.JOINT_FIXED:
                 pb.setJointMotorControl2(
                     self.body,
                     j,
                     pb.POSITION_CONTROL,
-                    targetPosition=0.0,
+                    targetPosition=float(names.get(j, 0.0)),
                     force=1e4,
                     physicsClientId=self.client,
                 )
@@ -121,33 +282,55 @@ class HumanFigure:
     def link(self, name: str) -> int:
         return link_index(self.body, name, self.client)
 
-    def _measure(self, scale: float) -> FigureMeasurements:
-        """Measure with the base frame at the world origin (so world = base frame)."""
+    def links_with_shapes(self) -> list[int]:
         c, b = self.client, self.body
-        probe = self.link(SPHERE_PROBE)
-        radius = pb.getCollisionShapeData(b, probe, physicsClientId=c)[0][3][0]
-        lo, hi = aabb(b, probe, c)
-        margin = float((hi - lo)[0] / 2 - radius)
-        links = [
+        return [
             j
             for j in range(-1, pb.getNumJoints(b, physicsClientId=c))
             if pb.getCollisionShapeData(b, j, physicsClientId=c)
         ]
-        boxes = [aabb(b, j, c) for j in links]
-        floor = min(lo[2] for lo, _ in boxes) + margin
+
+    def hand_links(self) -> list[int]:
+        """Link indices of the receiving hand and the sphere links attached to them."""
+        names = set(HAND_LINKS[self.config.hand])
+        out = []
+        for j in range(pb.getNumJoints(self.body, physicsClientId=self.client)):
+            child = pb.getJointInfo(self.body, j, physicsClientId=self.client)[12].decode()
+            if child in names or child.split("---")[0] in names:
+                out.append(j)
+        return out
+
+    def _margin(self) -> float:
+        c, b = self.client, self.body
+        probe = self.link(SPHERE_PROBE)
+        radius = pb.getCollisionShapeData(b, probe, physicsClientId=c)[0][3][0]
+        lo, hi = aabb(b, probe, c)
+        return float((hi - lo)[0] / 2 - radius)
+
+    def _measure(self, scale: float, stature_m: float | None = None) -> FigureMeasurements:
+        """Measure with the base frame at the world origin (so world = base frame), in the
+        current posture; `stature_m`: the standing height measured before posing."""
+        c, b = self.client, self.body
+        margin = self._margin()
+        boxes = [aabb(b, j, c) for j in self.links_with_shapes()]
+        lowest = min(lo[2] for lo, _ in boxes) + margin
         top = max(hi[2] for _, hi in boxes) - margin
         head_lo, head_hi = aabb(b, self.link(HEAD), c)
         head_lo, head_hi = head_lo + margin, head_hi - margin
-        origin = {
-            k: get_T_world_link(b, self.link(n), c)[:3, 3]
-            for k, n in (
-                ("shoulder", RIGHT_SHOULDER),
-                ("elbow", RIGHT_ELBOW),
-                ("wrist", RIGHT_WRIST),
-                ("hand_tip", RIGHT_HAND_TIP),
-                ("hip", RIGHT_HIP),
-            )
-        }
+        names = [
+            ("right_shoulder", RIGHT_SHOULDER),
+            ("right_elbow", RIGHT_ELBOW),
+            ("right_wrist", RIGHT_WRIST),
+            ("right_hand_tip", RIGHT_HAND_TIP),
+            ("left_shoulder", LEFT_SHOULDER),
+            ("left_elbow", LEFT_ELBOW),
+            ("left_wrist", LEFT_WRIST),
+            ("hip", RIGHT_HIP),
+        ]
+        origin = {k: get_T_world_link(b, self.link(n), c)[:3, 3] for k, n in names}
+        origin["left_hand_tip"] = origin["left_wrist"] + MIRROR_X @ (
+            origin["right_hand_tip"] - origin["right_wrist"]
+        )
         head_centre = 0.5 * (head_lo + head_hi)
         # front face of the head box along the facing direction (-y): its min y
         eye = np.array([head_centre[0], head_lo[1], head_centre[2]])
@@ -157,48 +340,152 @@ class HumanFigure:
             "head_top": np.array([*head_centre[:2], head_hi[2]]),
             "head_bottom": np.array([*head_centre[:2], head_lo[2]]),
         }
-        # The base sits at -floor above the floor when the feet touch z = 0.
-        return FigureMeasurements(scale, float(-floor), float(top - floor), points)
+        if self.config.posture == "seated" and stature_m is not None:
+            # thighs' underside on the seat; the soles wherever the shanks put them
+            thighs = [
+                j
+                for j in self.links_with_shapes()
+                if self._link_name(j).split("---")[0] in THIGH_LINKS
+            ]
+            under = min(aabb(b, j, c)[0][2] for j in thighs) + margin
+            lap = max(aabb(b, j, c)[1][2] for j in thighs) - margin
+            base_z = SEAT_HEIGHT_M - under
+            feet = float(lowest + base_z)
+            return FigureMeasurements(
+                scale, float(base_z), float(stature_m), points, feet, float(lap + base_z)
+            )
+        # The base sits at -lowest above the floor when the feet touch z = 0.
+        height = float(top - lowest) if stature_m is None else float(stature_m)
+        return FigureMeasurements(scale, float(-lowest), height, points, 0.0)
+
+    def _link_name(self, j: int) -> str:
+        if j == -1:
+            return pb.getBodyInfo(self.body, physicsClientId=self.client)[0].decode()
+        return pb.getJointInfo(self.body, j, physicsClientId=self.client)[12].decode()
+
+    def _make_chair(self) -> int:
+        """A static chair under the thighs: a solid seat block from the floor to 0.45 m and a
+        backrest behind the pelvis, both in the receiver's frame."""
+        c, T = self.client, self.T_world_base
+        pts = self.measurements.points_base
+        fwd = FORWARD_BASE
+        hip = pts["hip"]
+        depth, width = CHAIR_SEAT_M
+        # the seat's back edge a little behind the hip joint, extending forward under the thighs
+        back_y = hip[1] + 0.12  # base-frame y grows backwards (forward is -y)
+        seat_centre = np.array([0.0, back_y - depth / 2, 0.0])
+        half_seat = [width / 2, depth / 2, SEAT_HEIGHT_M / 2]
+        half_back = [width / 2, 0.03, CHAIR_BACK_HEIGHT_M / 2]
+        floor_z = -self.measurements.base_z_m  # base frame
+        seat_pos = seat_centre + np.array([0, 0, floor_z + SEAT_HEIGHT_M / 2])
+        back_pos = np.array([0.0, back_y + 0.03, floor_z + SEAT_HEIGHT_M + CHAIR_BACK_HEIGHT_M / 2])
+        del fwd
+        shapes, visuals, positions = [], [], []
+        for half, pos in ((half_seat, seat_pos), (half_back, back_pos)):
+            shapes.append(pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half, physicsClientId=c))
+            visuals.append(
+                pb.createVisualShape(
+                    pb.GEOM_BOX, halfExtents=half, rgbaColor=CHAIR_RGBA, physicsClientId=c
+                )
+            )
+            positions.append(apply(T, pos[None])[0])
+        R = T[:3, :3]
+        from contacthandover.transforms import pos_quat_xyzw_from_T
+
+        _, quat = pos_quat_xyzw_from_T(make_T(R, [0, 0, 0]))
+        return pb.createMultiBody(
+            0,
+            shapes[0],
+            visuals[0],
+            positions[0].tolist(),
+            quat,
+            linkMasses=[0],
+            linkCollisionShapeIndices=[shapes[1]],
+            linkVisualShapeIndices=[visuals[1]],
+            linkPositions=[(R.T @ (positions[1] - positions[0])).tolist()],
+            linkOrientations=[[0, 0, 0, 1]],
+            linkInertialFramePositions=[[0, 0, 0]],
+            linkInertialFrameOrientations=[[0, 0, 0, 1]],
+            linkParentIndices=[0],
+            linkJointTypes=[pb.JOINT_FIXED],
+            linkJointAxis=[[0, 0, 1]],
+            physicsClientId=c,
+        )
+
+    @property
+    def bodies(self) -> list[int]:
+        """The figure and, seated, its chair (for hiding and obstacle lists)."""
+        return [self.body] + ([self.chair] if self.chair is not None else [])
+
+    def landmarks_world(self) -> dict[str, list[float]]:
+        """Named landmarks of the posed figure, world frame (for scene.json)."""
+        m, T = self.measurements, self.T_world_base
+        return {k: apply(T, v[None])[0].tolist() for k, v in m.points_base.items()}
 
     def model(self) -> HumanModel:
-        """The `HumanModel` of the figure where it stands now (world frame)."""
+        """The `HumanModel` of the figure where it stands (or sits) now (world frame); the arm
+        landmarks are the reaching hand's."""
         m, T = self.measurements, self.T_world_base
         p = {k: apply(T, v[None])[0] for k, v in m.points_base.items()}
+        side = self.config.hand
         mass = self.config.mass_kg
         forward = apply_rot(T, FORWARD_BASE[None])[0]
         right = apply_rot(T, RIGHT_BASE[None])[0]
-        floor_z = T[2, 3] - m.base_z_m
+        floor_z = 0.0 if self.config.posture == "seated" else T[2, 3] - m.base_z_m
+        sh, el, wr, tip = (p[f"{side}_{k}"] for k in ("shoulder", "elbow", "wrist", "hand_tip"))
         return HumanModel(
             T_world_base=T.copy(),
             height_m=m.height_m,
             mass_kg=mass,
-            shoulder_world=p["shoulder"],
-            elbow_world=p["elbow"],
-            wrist_world=p["wrist"],
-            hand_world=0.5 * (p["wrist"] + p["hand_tip"]),
+            shoulder_world=sh,
+            elbow_world=el,
+            wrist_world=wr,
+            hand_world=0.5 * (wr + tip),
             eye_world=p["eye"],
             waist_height_m=float(p["hip"][2] - floor_z),
-            shoulder_height_m=float(p["shoulder"][2] - floor_z),
-            upper_arm_m=float(np.linalg.norm(p["shoulder"] - p["elbow"])),
-            forearm_m=float(np.linalg.norm(p["elbow"] - p["wrist"])),
-            hand_m=float(np.linalg.norm(p["wrist"] - p["hand_tip"])),
+            shoulder_height_m=float(sh[2] - floor_z),
+            upper_arm_m=float(np.linalg.norm(sh - el)),
+            forearm_m=float(np.linalg.norm(el - wr)),
+            hand_m=float(np.linalg.norm(wr - tip)),
             upper_arm_kg=WINTER_MASS_FRACTION["upper_arm"] * mass,
             forearm_kg=WINTER_MASS_FRACTION["forearm"] * mass,
             hand_kg=WINTER_MASS_FRACTION["hand"] * mass,
             forward_world=forward,
             right_world=right,
+            hand=side,
+            posture=self.config.posture,
+            max_shoulder_torque_nm=self.config.max_shoulder_torque_nm,
+            lap_height_m=m.lap_height_m,
         )
 
+    def record(self) -> dict:
+        """The receiver as scene.json and result.json record it."""
+        return {
+            "preset": self.config.preset,
+            "parameters": self.config.to_json(),
+            "T_world_base": self.T_world_base.tolist(),
+            "landmarks_world": self.landmarks_world(),
+            "feet_above_floor_m": self.measurements.feet_above_floor_m,
+            "lap_height_m": self.measurements.lap_height_m,
+            "seat_height_m": SEAT_HEIGHT_M if self.chair is not None else None,
+        }
+
     def winter_comparison(self) -> dict[str, tuple[float, float]]:
-        """Landmark heights and segment lengths, measured vs Winter's ratios (metres)."""
+        """Landmark heights and segment lengths, measured vs Winter's ratios (metres);
+        meaningful for the standing posture."""
         m = self.measurements
         H = m.height_m
         z = {k: float(v[2] + m.base_z_m) for k, v in m.points_base.items()}
         hm = self.model()
-        out = {
-            k: (z[k], WINTER_HEIGHT_RATIO[k] * H)
-            for k in ("shoulder", "elbow", "wrist", "eye", "hip")
+        side = self.config.hand
+        keys = {
+            "shoulder": f"{side}_shoulder",
+            "elbow": f"{side}_elbow",
+            "wrist": f"{side}_wrist",
+            "eye": "eye",
+            "hip": "hip",
         }
+        out = {k: (z[n], WINTER_HEIGHT_RATIO[k] * H) for k, n in keys.items()}
         out.update(
             {
                 "upper_arm": (hm.upper_arm_m, WINTER_LENGTH_RATIO["upper_arm"] * H),

@@ -10,10 +10,21 @@ What is physical and what is not (read this before trusting a number):
   physics steps run with the fingers squeezing. Any slip during those steps persists (the
   relative pose is re-read before every reset), so a weak grasp still loosens or drops; what
   is not modelled is the inertia of the base's acceleration. No constraint is created.
-* **Arm motion is physical.** The final motion (`move_gripper_to`) solves IK from the delivery
-  base pose and drives the torso + arm joints along a joint-space straight line under position
-  control (high force), fingers closed with force, then settles for ``settle_steps``. The
-  object's pose at the handover (``T_world_obj``) is read from the simulation afterwards.
+* **Arm motion is physical and planned.** The final motion (`move_gripper_to`) solves IK from
+  the delivery base pose and, with ``planner="rrtconnect"`` (default), plans a collision-free
+  path with the object attached (`contacthandover.sim.planning`: RRT-Connect, to a
+  pre-handover pose `PlanningConfig.pre_handover_backoff_m` behind the handover pose along the
+  gripper's approach axis, then to the handover pose), time-parameterises it and drives the
+  torso + arm joints along it under position control (high force), fingers closed with force,
+  then settles for ``settle_steps``. A goal in collision (e.g. inside the receiver) or no path
+  is a recorded failure (``failure_stage = "planning"``), the arm not moved. With
+  ``planner="interpolate"`` the arm follows the joint-space straight line unchecked (the
+  behaviour before planning; kept to compare). The object's pose at the handover
+  (``T_world_obj``) is read from the simulation afterwards.
+* **Safety** (`SafetyMonitor`): during the base drive, the arm motion and the settling, the
+  smallest distance between robot + object and the receiver's body (the receiving hand left
+  out only while ``gripper_link`` is within `PlanningConfig.hand_exclusion_m` of the handover
+  pose) and the PyBullet contact points with the receiver are recorded; ``Delivery.safety``.
 * `ik_reachable` / `reachability_checker`: pure-state IK (no physics) from the delivery base
   pose, robot state restored afterwards; the checker caches answers by pose.
 """
@@ -33,6 +44,16 @@ from contacthandover.sim.grasp_execution import (
     GraspExecutionConfig,
     command_arm,
     object_grip_state,
+)
+from contacthandover.sim.planning import (
+    PLANNERS,
+    CollisionChecker,
+    PlanningConfig,
+    PlanResult,
+    clearance_to_human,
+    human_contacts,
+    plan_arm_path,
+    time_parameterise,
 )
 from contacthandover.transforms import angle_between_rotations, invert, make_T, rot_z
 
@@ -55,8 +76,55 @@ class MotionConfig:
     reach_tol_m: float = 0.02  # realised vs target gripper pose, after settling
     reach_tol_rad: float = float(np.deg2rad(5.0))
     held_max_distance_m: float = 0.15  # object's centre within this of gripper_link
+    planner: str = "rrtconnect"  # "rrtconnect" (planned, checked) or "interpolate" (unchecked)
+    goal_ik_tries: int = 4  # IK solutions tried for a collision-free handover configuration
+    clearance_every_steps: int = 4  # physics steps between clearance measurements
     ik: IkConfig = field(default_factory=IkConfig)
     grip: GraspExecutionConfig = field(default_factory=GraspExecutionConfig)
+    planning: PlanningConfig = field(default_factory=PlanningConfig)
+
+    def __post_init__(self) -> None:
+        if self.planner not in PLANNERS:
+            raise InputError(
+                f"unknown motion planner {self.planner!r}; use one of {', '.join(PLANNERS)}"
+            )
+
+
+class SafetyMonitor:
+    """Smallest robot+object-to-receiver distance and contact count over a motion (see the
+    module docstring); `goal_position_world` (3,) switches the hand exclusion on near it."""
+
+    def __init__(
+        self, world, config: MotionConfig = MotionConfig(), min_clearance_m=None, contacts: int = 0
+    ):
+        self.world, self.config = world, config
+        self.goal: np.ndarray | None = None
+        self.min_clearance_m = float("inf") if min_clearance_m is None else float(min_clearance_m)
+        self.contacts = int(contacts)
+        self.samples = 0
+
+    def hand_excluded(self) -> bool:
+        if self.goal is None:
+            return False
+        p = self.world.fetch.T_world_gripper()[:3, 3]
+        return bool(np.linalg.norm(p - self.goal) < self.config.planning.hand_exclusion_m)
+
+    def after_step(self, k: int) -> None:
+        """Call after each physics step `k`: counts contacts; measures clearance every
+        `MotionConfig.clearance_every_steps` steps."""
+        self.contacts += human_contacts(self.world)
+        if k % self.config.clearance_every_steps == 0:
+            self.measure()
+
+    def measure(self) -> None:
+        self.samples += 1
+        d = clearance_to_human(self.world, self.hand_excluded())
+        self.min_clearance_m = min(self.min_clearance_m, d)
+
+    def step(self, n: int) -> None:
+        for k in range(n):
+            self.world.step(1)
+            self.after_step(k)
 
 
 @dataclass(frozen=True)
@@ -70,6 +138,8 @@ class BaseMotion:
     table_contacts: int
     seconds: float
     reason: str = ""
+    min_clearance_m: float = float("inf")  # robot + object to the receiver's body, m
+    human_contacts: int = 0  # PyBullet contact points with the receiver over the drive
 
     def to_json(self) -> dict:
         return {
@@ -79,6 +149,8 @@ class BaseMotion:
             "table_contacts": self.table_contacts,
             "seconds": self.seconds,
             "reason": self.reason,
+            "min_clearance_m": self.min_clearance_m,
+            "human_contacts": self.human_contacts,
         }
 
 
@@ -99,6 +171,9 @@ class Delivery:
     failure: str | None
     timings_s: dict
     touches_human: bool = False  # robot or object in contact with the receiver's body
+    failure_stage: str | None = None  # "planning" when the planner refused or found no path
+    plan: PlanResult | None = None
+    safety: dict | None = None  # see `safety_record`
 
     def to_json(self) -> dict:
         ik = None
@@ -122,6 +197,9 @@ class Delivery:
             "failure": self.failure,
             "timings_s": dict(self.timings_s),
             "touches_human": self.touches_human,
+            "failure_stage": self.failure_stage,
+            "plan": None if self.plan is None else self.plan.to_json(),
+            "safety": self.safety,
         }
 
 
@@ -174,18 +252,22 @@ def drive_to_delivery(
     T_link_mesh_inv = invert(obj.T_link_mesh)
     state = {"T_gripper_obj": invert(fetch.T_world_gripper()) @ world.T_world_obj()}
     counts = {"waypoints": 0, "table": 0}
+    monitor = SafetyMonitor(world, config)
 
     def carry() -> None:
         T_world_obj = fetch.T_world_gripper() @ state["T_gripper_obj"]
         set_T_world_base(obj.body, T_world_obj @ T_link_mesh_inv, world.client)
-        world.step(config.steps_per_base_waypoint)
+        for _ in range(config.steps_per_base_waypoint):
+            world.step(1)
+            monitor.contacts += human_contacts(world)
+        monitor.measure()
         state["T_gripper_obj"] = invert(fetch.T_world_gripper()) @ world.T_world_obj()
         counts["waypoints"] += 1
         if fetch.in_collision(world.table) or _touching(world, obj.body, world.table):
             counts["table"] += 1
 
     fetch.drive_base_to(*_xy_yaw(T_target), config.base_step_m, config.base_step_rad, carry)
-    world.step(config.settle_steps)
+    monitor.step(config.settle_steps)
     held, why = object_held(world, config)
     return BaseMotion(
         fetch.T_world_base(),
@@ -194,6 +276,8 @@ def drive_to_delivery(
         counts["table"],
         time.perf_counter() - t0,
         why,
+        monitor.min_clearance_m,
+        monitor.contacts,
     )
 
 
@@ -247,7 +331,36 @@ def reachability_checker(
 
 
 # ----------------------------------------------------------------------------- arm
-def _settled_delivery(world, target, ik, t_start, timings, config, failure=None) -> Delivery:
+def safety_record(monitor: SafetyMonitor, plan: PlanResult | None, planner: str) -> dict:
+    """The episode's ``safety`` record: smallest clearance (m; None when never measured),
+    contact points with the receiver, planner, planning seconds and joint path length, and
+    ``safe`` (no contact and a non-negative clearance)."""
+    d = monitor.min_clearance_m
+    clearance = None if not np.isfinite(d) else float(d)
+    return {
+        "min_clearance_m": clearance,
+        "contacts": int(monitor.contacts),
+        "planner": planner,
+        "planning_s": None if plan is None else float(plan.seconds),
+        "path_length": None if plan is None else float(plan.length),
+        "planning_success": None if plan is None else bool(plan.success),
+        "clearance_samples": int(monitor.samples),
+        "safe": bool(monitor.contacts == 0 and (clearance is None or clearance >= 0.0)),
+    }
+
+
+def _settled_delivery(
+    world,
+    target,
+    ik,
+    t_start,
+    timings,
+    config,
+    failure=None,
+    monitor=None,
+    plan=None,
+    failure_stage=None,
+) -> Delivery:
     fetch = world.fetch
     T_g, T_o = fetch.T_world_gripper(), world.T_world_obj()
     held, why = object_held(world, config)
@@ -263,8 +376,112 @@ def _settled_delivery(world, target, ik, t_start, timings, config, failure=None)
         failure = f"object not held: {why}"
     human = world.human.body
     touches = fetch.in_collision(human) or _touching(world, world.obj.body, human)
+    monitor = monitor if monitor is not None else SafetyMonitor(world, config)
+    monitor.measure()
+    safety = safety_record(monitor, plan, config.planner)
     timings["total"] = time.perf_counter() - t_start
-    return Delivery(T_g, T_o, target, ik, e_pos, e_ang, held, reached, failure, timings, touches)
+    return Delivery(
+        T_g,
+        T_o,
+        target,
+        ik,
+        e_pos,
+        e_ang,
+        held,
+        reached,
+        failure,
+        timings,
+        touches,
+        failure_stage,
+        plan,
+        safety,
+    )
+
+
+def _monitor_from(world, config: MotionConfig, base: BaseMotion | None) -> SafetyMonitor:
+    if base is None:
+        return SafetyMonitor(world, config)
+    return SafetyMonitor(world, config, base.min_clearance_m, base.human_contacts)
+
+
+def _execute_path(world, path: np.ndarray, config: MotionConfig, monitor: SafetyMonitor) -> None:
+    """Follow a (K, 8) joint path, time-parameterised at the physics step, physics on."""
+    fetch = world.fetch
+    targets = time_parameterise(path, world.config.timestep_s, config.planning)
+    for k, q in enumerate(targets[1:]):
+        command_arm(fetch, q, config.arm_force_n)
+        fetch.command_gripper(0.0, config.grip_force_n)
+        world.step(1)
+        monitor.after_step(k)
+
+
+def plan_to_handover(
+    world,
+    target: np.ndarray,
+    q_goal: np.ndarray,
+    config: MotionConfig,
+    rng: np.random.Generator,
+) -> tuple[PlanResult, np.ndarray]:
+    """Plan from the current joints to the pre-handover configuration and on to the handover
+    configuration `q_goal` (trying other IK solutions when it is in collision); returns the
+    plan (its path ends at the chosen goal) and the goal configuration used."""
+    fetch = world.fetch
+    pc = config.planning
+    checker = CollisionChecker(world, pc, goal_position_world=target[:3, 3])
+    t0 = time.perf_counter()
+    q0 = fetch.joint_positions(IK_JOINTS)
+    goals = [np.asarray(q_goal, float)]
+    why = checker.why(goals[0])
+    tries = 1
+    while why is not None and tries < config.goal_ik_tries:
+        res = fetch.solve_ik(target, rng, config.ik, q_start=fetch.random_configuration(rng))
+        tries += 1
+        if res.success:
+            alt = checker.why(res.joint_positions)
+            if alt is None:
+                goals = [res.joint_positions]
+                why = None
+    checker.restore()
+    if why is not None:
+        return (
+            PlanResult(
+                None,
+                time.perf_counter() - t0,
+                0.0,
+                config.planner,
+                0,
+                f"handover pose in collision with {why} ({tries} IK solutions tried)",
+            ),
+            goals[0],
+        )
+    q1 = goals[0]
+    # pre-handover: backed off along the gripper's approach axis (its x), IK seeded at q1
+    T_pre = np.array(target, float)
+    T_pre[:3, 3] -= pc.pre_handover_backoff_m * T_pre[:3, 0]
+    pre = fetch.solve_ik(T_pre, rng, config.ik, q_start=q1)
+    via = None
+    if pre.success and checker.why(pre.joint_positions) is None:
+        via = pre.joint_positions
+    checker.restore()
+    legs = [q1] if via is None else [via, q1]
+    path, start, attempts, length = [q0], q0, 0, 0.0
+    for q in legs:
+        res = plan_arm_path(world, q, checker, rng, pc, "rrtconnect", q_start=start)
+        attempts += res.attempts
+        if not res.success:
+            return (
+                PlanResult(
+                    None, time.perf_counter() - t0, 0.0, config.planner, attempts, res.failure
+                ),
+                q1,
+            )
+        path.extend(res.path[1:])
+        length += res.length
+        start = q
+    return (
+        PlanResult(np.array(path), time.perf_counter() - t0, length, config.planner, attempts),
+        q1,
+    )
 
 
 def move_gripper_to(
@@ -272,10 +489,13 @@ def move_gripper_to(
     T_world_gripper: np.ndarray,
     config: MotionConfig = MotionConfig(),
     rng: np.random.Generator | None = None,
+    base: BaseMotion | None = None,
 ) -> Delivery:
     """Move ``gripper_link`` to `T_world_gripper` (4x4, world) from the current base pose,
-    holding the object (physics on), and settle. An unreachable target is a recorded failure
-    (``reached=False``, the arm not moved), never an exception."""
+    holding the object (physics on), and settle. An unreachable target or (planner
+    ``rrtconnect``) a target in collision or without a path is a recorded failure
+    (``reached=False``, the arm not moved), never an exception. `base`: the drive before it,
+    whose clearance and contacts start the safety record."""
     t0 = time.perf_counter()
     fetch = world.fetch
     target = np.asarray(T_world_gripper, float)
@@ -283,35 +503,68 @@ def move_gripper_to(
         raise InputError(f"T_world_gripper must be a finite 4x4 pose, got shape {target.shape}")
     rng = rng if rng is not None else np.random.default_rng(0)
     timings: dict[str, float] = {}
+    monitor = _monitor_from(world, config, base)
     q0 = fetch.joint_positions(IK_JOINTS)
     ik = fetch.solve_ik(target, rng, config.ik, q_start=q0)
     timings["ik"] = time.perf_counter() - t0
     if not ik.success:
         command_arm(fetch, q0, config.arm_force_n)
-        world.step(config.settle_steps)
+        monitor.step(config.settle_steps)
         why = (
             f"handover pose unreachable (IK error {ik.position_error_m * 100:.1f} cm, "
             f"{np.rad2deg(ik.angle_error_rad):.0f} deg)"
         )
-        return _settled_delivery(world, target, ik, t0, timings, config, failure=why)
-    t1 = time.perf_counter()
+        return _settled_delivery(
+            world, target, ik, t0, timings, config, failure=why, monitor=monitor
+        )
     q1 = ik.joint_positions
-    n = max(1, int(np.ceil(np.max(np.abs(q1 - q0)) / config.joint_step_rad)))
-    for k in range(1, n + 1):
-        command_arm(fetch, q0 + (q1 - q0) * k / n, config.arm_force_n)
-        fetch.command_gripper(0.0, config.grip_force_n)
-        world.step(config.steps_per_arm_waypoint)
-    world.step(config.settle_steps)
+    plan = None
+    if config.planner == "rrtconnect":
+        t_plan = time.perf_counter()
+        plan, q1 = plan_to_handover(world, target, q1, config, rng)
+        timings["planning"] = time.perf_counter() - t_plan
+        if not plan.success:
+            command_arm(fetch, q0, config.arm_force_n)
+            monitor.step(config.settle_steps)
+            return _settled_delivery(
+                world,
+                target,
+                ik,
+                t0,
+                timings,
+                config,
+                failure=f"planning: {plan.failure}",
+                monitor=monitor,
+                plan=plan,
+                failure_stage="planning",
+            )
+        path = plan.path
+    else:
+        path = np.stack([q0, q1])
+    t1 = time.perf_counter()
+    monitor.goal = target[:3, 3].copy()
+    if config.planner == "rrtconnect":
+        _execute_path(world, path, config, monitor)
+    else:
+        n = max(1, int(np.ceil(np.max(np.abs(q1 - q0)) / config.joint_step_rad)))
+        for k in range(1, n + 1):
+            command_arm(fetch, q0 + (q1 - q0) * k / n, config.arm_force_n)
+            fetch.command_gripper(0.0, config.grip_force_n)
+            monitor.step(config.steps_per_arm_waypoint)
+    monitor.step(config.settle_steps)
     timings["physics"] = time.perf_counter() - t1
-    return _settled_delivery(world, target, ik, t0, timings, config)
+    return _settled_delivery(world, target, ik, t0, timings, config, monitor=monitor, plan=plan)
 
 
 def keep_post_grasp_pose(
-    world, T_world_base: np.ndarray | None = None, config: MotionConfig = MotionConfig()
+    world,
+    T_world_base: np.ndarray | None = None,
+    config: MotionConfig = MotionConfig(),
+    base: BaseMotion | None = None,
 ) -> Delivery:
     """Ablation A4: the arm keeps its post-grasp joint configuration (so the end effector keeps
     its pose relative to the base); drives to `T_world_base` first when given and the base is
-    not there yet; then settles and reports like `move_gripper_to` (no target)."""
+    not there yet; then settles and reports like `move_gripper_to` (no target, no plan)."""
     t0 = time.perf_counter()
     fetch = world.fetch
     timings: dict[str, float] = {}
@@ -320,9 +573,10 @@ def keep_post_grasp_pose(
         if np.linalg.norm(fetch.T_world_base()[:3, 3] - T[:3, 3]) > 1e-4 or (
             angle_between_rotations(fetch.T_world_base()[:3, :3], T[:3, :3]) > 1e-4
         ):
-            moved = drive_to_delivery(world, T, config)
-            timings["base"] = moved.seconds
+            base = drive_to_delivery(world, T, config)
+            timings["base"] = base.seconds
+    monitor = _monitor_from(world, config, base)
     command_arm(fetch, fetch.joint_positions(IK_JOINTS), config.arm_force_n)
     fetch.command_gripper(0.0, config.grip_force_n)
-    world.step(config.settle_steps)
-    return _settled_delivery(world, None, None, t0, timings, config)
+    monitor.step(config.settle_steps)
+    return _settled_delivery(world, None, None, t0, timings, config, monitor=monitor)

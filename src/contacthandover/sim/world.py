@@ -5,8 +5,10 @@ Layout (world frame, metres, z up; `WorldConfig` defaults):
 * robot ``base_link`` at the origin facing +x;
 * table: a solid box 0.50 m deep (x) x 0.80 m wide (y), top at 0.73 m, its near edge
   0.40 m in front of the robot (centre at x = 0.65 m);
-* the receiver stands 2.0 m behind the robot (base axis at x = -2.0 m) facing +x (the
-  robot), so the robot turns around (yaw pi) to deliver;
+* the receiver (`ReceiverConfig`, default: the ``standing`` preset, 1.70 m, right-handed)
+  stands 2.0 m behind the robot (base axis at x = -2.0 m) facing +x (the robot), so the robot
+  turns around (yaw pi) to deliver; other receivers sit, reach with the left hand, stand
+  elsewhere or face another way (`contacthandover.sim.human`);
 * the object rests on the table top near its centre: per seed a yaw in [-pi, pi) and an xy
   offset in [-0.04, 0.04]^2 m drawn from ``np.random.default_rng(seed)``, dropped from
   2 mm above the top in the mesh's own orientation and left to settle under gravity.
@@ -34,7 +36,7 @@ from contacthandover.sim import cameras
 from contacthandover.sim._pb import body_aabb, get_T_world_base, set_T_world_base
 from contacthandover.sim.cameras import RenderConfig
 from contacthandover.sim.fetch import Fetch
-from contacthandover.sim.human import HumanConfig, HumanFigure
+from contacthandover.sim.human import HumanFigure, ReceiverConfig
 from contacthandover.sim.objects import DecompositionConfig, LoadedObject, load_object
 from contacthandover.transforms import angle_between_rotations, make_T, rot_z
 
@@ -58,7 +60,7 @@ class WorldConfig:
     settle_min_s: float = 0.25
     rest_speed_m_s: float = 2e-3
     rest_angular_rad_s: float = 2e-2
-    human: HumanConfig = field(default_factory=HumanConfig)
+    receiver: ReceiverConfig = field(default_factory=ReceiverConfig)
     decomposition: DecompositionConfig = field(default_factory=DecompositionConfig)
 
     @property
@@ -111,10 +113,7 @@ class HandoverWorld:
             self.fetch = Fetch(c, fetch_urdf, np.eye(4))
             self.fetch.point_head(self.table_top_centre_world())
             self.fetch.hold_position()
-            h = config.human
-            self.human = HumanFigure(
-                c, human_urdf, h, x_m=-h.distance_behind_robot_m, y_m=0.0, facing_yaw_rad=0.0
-            )
+            self.human = HumanFigure(c, human_urdf, config.receiver)
             self.obj: LoadedObject | None = None
             self.placement: ObjectPlacement | None = None
             if self.asset is not None:

@@ -1,0 +1,595 @@
+"""Collision-free arm motion with the held object attached: OMPL RRT-Connect in the 8-D space
+of the torso lift and the 7 arm joints (`IK_JOINTS`), collision-checked in PyBullet.
+
+**What a state is checked against** (`CollisionChecker.valid`): the joints are reset (no
+physics), the held object is placed at its grasp (the pose relative to ``gripper_link`` when
+the checker is built), then PyBullet's closest-point queries must find nothing within the
+margins between
+
+* the robot and the object vs the obstacles: the table, the floor (moving links only: the
+  wheels stand on it), the receiver's chair when seated (`PlanningConfig.obstacle_margin_m`);
+* the robot and the object vs the receiver's body (`PlanningConfig.human_margin_m`), every
+  link with a shape *except* the receiving hand (wrist onward) while ``gripper_link`` is
+  within `PlanningConfig.hand_exclusion_m` of the handover pose's position: that hand is what
+  takes the object, so only over the last few centimetres may the object come near it;
+* the robot against itself: every pair of links that are not neighbours in the kinematic
+  chain (parent-child or one link apart) and are apart at the start state (pairs touching at
+  the start are the URDF's overlapping convex hulls, e.g. the shoulder inside the torso);
+* the object vs the robot, except the gripper and fingers holding it and the wrist.
+
+**Planning** (`plan_arm_path`): RRT-Connect from the current configuration to the goal within
+`PlanningConfig.time_limit_s`, OMPL's path simplification (shortcutting + B-spline smoothing
+inside the valid set), then the simplified path is re-checked densely (every
+`PlanningConfig.check_step_rad` of the largest joint change): a path that fails that check is
+thrown away and the planner tries again (up to `PlanningConfig.attempts` times), so a
+returned path never passes through something at that resolution. A goal state in collision is
+refused before planning ("inside the receiver's body", "in the table", ...). The random seed
+of OMPL is set from the caller's rng before every attempt (same seed, same path).
+
+**Time parameterisation** (`time_parameterise`): the piecewise-linear joint path is followed
+segment by segment with a rest-to-rest trapezoidal velocity profile whose speed and
+acceleration limits (`PlanningConfig`) bind on the slowest joint; samples at the physics time
+step become position-control targets (`contacthandover.sim.motion`).
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import pybullet as pb
+
+from contacthandover.errors import InputError
+from contacthandover.sim._pb import T_link_inertial, get_T_world_link
+from contacthandover.sim.fetch import ARM_JOINTS, GRIPPER_LINK, IK_JOINTS, TORSO_JOINT
+from contacthandover.transforms import invert, pos_quat_xyzw_from_T
+
+log = logging.getLogger(__name__)
+
+PLANNERS = ("rrtconnect", "interpolate")
+# links that hold or carry the object: never checked against it
+HOLDING_LINKS = (
+    "gripper_link",
+    "l_gripper_finger_link",
+    "r_gripper_finger_link",
+    "wrist_roll_link",
+)
+ARM_CHAIN = (
+    "torso_lift_link",
+    "shoulder_pan_link",
+    "shoulder_lift_link",
+    "upperarm_roll_link",
+    "elbow_flex_link",
+    "forearm_roll_link",
+    "wrist_flex_link",
+    "wrist_roll_link",
+    "gripper_link",
+)
+FINGERS = ("l_gripper_finger_link", "r_gripper_finger_link")
+STATIC_LINKS = (
+    "base_link",
+    "r_wheel_link",
+    "l_wheel_link",
+    "head_pan_link",
+    "head_tilt_link",
+    "bellows_link",
+    "bellows_link2",
+    "estop_link",
+    "laser_link",
+    "torso_fixed_link",
+)
+
+
+@dataclass(frozen=True)
+class PlanningConfig:
+    """Planner settings (seconds, metres, radians): RRT-Connect time limit and range, the
+    collision margins, the hand-exclusion radius, the resolution of edge and final path checks,
+    and the speed/acceleration limits of the time parameterisation."""
+
+    time_limit_s: float = 1.0
+    attempts: int = 3
+    range_rad: float = 0.0  # RRT-Connect's maximum step; 0: OMPL's default (20 % of extent)
+    edge_resolution: float = 0.004  # OMPL validity-checking resolution, fraction of extent
+    check_step_rad: float = 0.02  # dense re-check of the final path (largest joint change)
+    simplify: bool = True
+    simplify_time_s: float = 0.2
+    human_margin_m: float = 0.02
+    obstacle_margin_m: float = 0.005
+    hand_exclusion_m: float = 0.05
+    pre_handover_backoff_m: float = 0.10
+    max_joint_speed_rad_s: float = 1.0
+    max_joint_accel_rad_s2: float = 2.0
+    max_torso_speed_m_s: float = 0.1
+    max_torso_accel_m_s2: float = 0.2
+
+    def __post_init__(self) -> None:
+        for name in (
+            "time_limit_s",
+            "check_step_rad",
+            "max_joint_speed_rad_s",
+            "max_joint_accel_rad_s2",
+            "max_torso_speed_m_s",
+            "max_torso_accel_m_s2",
+        ):
+            if not getattr(self, name) > 0:
+                raise InputError(f"PlanningConfig.{name} must be > 0, got {getattr(self, name)}")
+        if self.attempts < 1:
+            raise InputError(f"PlanningConfig.attempts must be >= 1, got {self.attempts}")
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """`path` (K, 8) joint waypoints for `IK_JOINTS` from start to goal (None on failure),
+    planning seconds, joint-space path length (rad, torso metres counted as radians), the
+    planner's name, the attempts used, and why it failed."""
+
+    path: np.ndarray | None
+    seconds: float
+    length: float
+    planner: str
+    attempts: int
+    failure: str | None = None
+
+    @property
+    def success(self) -> bool:
+        return self.path is not None
+
+    def to_json(self) -> dict:
+        return {
+            "success": self.success,
+            "planner": self.planner,
+            "seconds": self.seconds,
+            "path_length": self.length,
+            "waypoints": 0 if self.path is None else int(len(self.path)),
+            "attempts": self.attempts,
+            "failure": self.failure,
+        }
+
+
+def path_length(path: np.ndarray) -> float:
+    """Sum of the Euclidean joint-space lengths of the segments of a (K, 8) path."""
+    path = np.asarray(path, float)
+    return float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum()) if len(path) > 1 else 0.0
+
+
+def densify(path: np.ndarray, step: float) -> np.ndarray:
+    """(K, D) path -> states no more than `step` apart in the largest coordinate change."""
+    path = np.asarray(path, float)
+    out = [path[0]]
+    for a, b in zip(path[:-1], path[1:], strict=True):
+        n = max(1, int(np.ceil(np.max(np.abs(b - a)) / step)))
+        out.extend(a + (b - a) * k / n for k in range(1, n + 1))
+    return np.array(out)
+
+
+class CollisionChecker:
+    """State validity for the arm with the object attached (see the module docstring).
+
+    `goal_position_world`: (3,) where ``gripper_link`` ends (the hand exclusion is measured
+    from it; None: the hand is never excluded). The robot's joint state and the object's pose
+    at construction are restored by `restore`.
+    """
+
+    def __init__(
+        self,
+        world,
+        config: PlanningConfig = PlanningConfig(),
+        goal_position_world: np.ndarray | None = None,
+        attach_object: bool = True,
+    ):
+        self.world, self.config = world, config
+        fetch = world.fetch
+        self.client, self.robot = world.client, fetch.body
+        self.obj = world.obj.body if (attach_object and world.obj is not None) else None
+        self.goal = None if goal_position_world is None else np.asarray(goal_position_world, float)
+        self._saved_robot = fetch.save()
+        self._saved_obj = (
+            pb.getBasePositionAndOrientation(self.obj, physicsClientId=self.client)
+            if self.obj is not None
+            else None
+        )
+        self.idx = [fetch.joint_index[n] for n in IK_JOINTS]
+        link = fetch.links_named
+        self.gripper = fetch.gripper_link
+        if self.obj is not None:
+            T_world_gripper = get_T_world_link(self.robot, self.gripper, self.client)
+            from contacthandover.sim._pb import get_T_world_base
+
+            self.T_gripper_objbase = invert(T_world_gripper) @ get_T_world_base(
+                self.obj, self.client
+            )
+            self._T_base_inertial = T_link_inertial(self.obj, -1, self.client)
+        self.holding = set(link(HOLDING_LINKS))
+        self.moving = set(link(ARM_CHAIN[1:] + FINGERS))
+        human = world.human
+        self.human_body = human.body
+        self.hand = set(human.hand_links())
+        self.obstacles = [("table", world.table)]
+        if getattr(human, "chair", None) is not None:
+            self.obstacles.append(("chair", human.chair))
+        self.floor = world.floor
+        self.extra: list[tuple[str, int]] = []
+        shaped = {
+            j
+            for j in range(-1, pb.getNumJoints(self.robot, physicsClientId=self.client))
+            if pb.getCollisionShapeData(self.robot, j, physicsClientId=self.client)
+        }
+        self._moving_shaped = sorted(self.moving & shaped)
+        self.self_pairs = self._self_pairs()
+        torso = set(link(("torso_lift_link", "head_pan_link", "head_tilt_link", "bellows_link")))
+        self._torso_links = sorted(torso & shaped)
+        self._static_robot_boxes = {
+            j: np.concatenate(pb.getAABB(self.robot, j, physicsClientId=self.client))
+            for j in sorted(shaped - self.moving - torso)
+        }
+        self._box_order = sorted(shaped)
+        pos = {j: k for k, j in enumerate(self._box_order)}
+        self._pair_idx = (
+            np.array([pos[a] for a, _ in self.self_pairs], int),
+            np.array([pos[b] for _, b in self.self_pairs], int),
+        )
+        self._not_holding = np.array([j not in self.holding for j in self._box_order], bool)
+        self._targets = None
+        self.checks = 0
+
+    # ---- setup ---------------------------------------------------------------------------
+    def _self_pairs(self) -> list[tuple[int, int]]:
+        link = self.world.fetch.links_named
+        chain = link(ARM_CHAIN)
+        order = {j: k for k, j in enumerate(chain)}
+        for f in link(FINGERS):
+            order[f] = len(chain)  # the fingers are children of gripper_link
+        arm = link(ARM_CHAIN[2:] + FINGERS)  # from shoulder_lift on
+        static = [*link(STATIC_LINKS)]
+        pairs = [(a, s) for a in arm for s in static]
+        pairs += [
+            (a, b)
+            for i, a in enumerate(arm)
+            for b in arm[i + 1 :]
+            if abs(order[a] - order[b]) > 2 and not (a in link(FINGERS) and b in link(FINGERS))
+        ]
+        has_shape = {
+            j
+            for j in {x for p in pairs for x in p}
+            if pb.getCollisionShapeData(self.robot, j, physicsClientId=self.client)
+        }
+        pairs = [p for p in pairs if p[0] in has_shape and p[1] in has_shape]
+        # pairs touching at the start: overlapping hulls of the URDF, not a collision to avoid
+        return [p for p in pairs if not self._pair_touch(*p, 0.0)]
+
+    def _pair_touch(self, a: int, b: int, margin: float) -> bool:
+        return bool(
+            pb.getClosestPoints(
+                self.robot,
+                self.robot,
+                margin,
+                linkIndexA=a,
+                linkIndexB=b,
+                physicsClientId=self.client,
+            )
+        )
+
+    def add_obstacle(self, name: str, body: int) -> None:
+        """An extra (static) body the arm and object must keep `obstacle_margin_m` from."""
+        self.extra.append((name, body))
+        self._targets = None
+
+    # ---- state ---------------------------------------------------------------------------
+    def set_state(self, q: np.ndarray) -> None:
+        pb.resetJointStatesMultiDof(
+            self.robot, self.idx, [[float(v)] for v in q], physicsClientId=self.client
+        )
+        if self.obj is not None:
+            T = get_T_world_link(self.robot, self.gripper, self.client) @ self.T_gripper_objbase
+            pos, quat = pos_quat_xyzw_from_T(T @ self._T_base_inertial)
+            pb.resetBasePositionAndOrientation(self.obj, pos, quat, physicsClientId=self.client)
+
+    def restore(self) -> None:
+        self.world.fetch.restore(self._saved_robot)
+        if self._saved_obj is not None:
+            pb.resetBasePositionAndOrientation(
+                self.obj, *self._saved_obj, physicsClientId=self.client
+            )
+            pb.resetBaseVelocity(self.obj, [0, 0, 0], [0, 0, 0], physicsClientId=self.client)
+
+    def hand_excluded(self) -> bool:
+        if self.goal is None:
+            return False
+        p = get_T_world_link(self.robot, self.gripper, self.client)[:3, 3]
+        return bool(np.linalg.norm(p - self.goal) < self.config.hand_exclusion_m)
+
+    def _static_boxes(self) -> None:
+        """AABBs (K, 6) of everything that does not move while the arm moves."""
+        c = self.client
+        targets: list[tuple[str, int, int]] = []  # (what, body, link)
+        for j in range(-1, pb.getNumJoints(self.human_body, physicsClientId=c)):
+            if pb.getCollisionShapeData(self.human_body, j, physicsClientId=c):
+                targets.append(("the receiver's body", self.human_body, j))
+        for name, body in (*self.obstacles, *self.extra):
+            for j in range(-1, pb.getNumJoints(body, physicsClientId=c)):
+                if pb.getCollisionShapeData(body, j, physicsClientId=c):
+                    targets.append((f"the {name}", body, j))
+        self._targets = targets
+        self._target_boxes = np.array(
+            [np.concatenate(pb.getAABB(b, j, physicsClientId=c)) for _, b, j in targets]
+        ).reshape(-1, 6)
+        self._is_hand = np.array(
+            [b == self.human_body and j in self.hand for _, b, j in targets], bool
+        )
+        self._margins = np.array(
+            [
+                self.config.human_margin_m
+                if b == self.human_body
+                else self.config.obstacle_margin_m
+                for _, b, _ in targets
+            ]
+        )
+
+    def collision(self) -> str | None:
+        """What the current state collides with (None: valid). Broad phase on link AABBs
+        (numpy), narrow phase with PyBullet's closest points for the overlapping pairs."""
+        if getattr(self, "_targets", None) is None:
+            self._static_boxes()
+        cfg, c, r, o = self.config, self.client, self.robot, self.obj
+        movers = [(r, a) for a in self._moving_shaped] + ([(o, -1)] if o is not None else [])
+        boxes = np.array([np.concatenate(pb.getAABB(b, j, physicsClientId=c)) for b, j in movers])
+        lo, hi = boxes[:, None, :3], boxes[:, None, 3:]
+        m = self._margins[None, :, None]
+        overlap = np.all(
+            (lo - m <= self._target_boxes[None, :, 3:])
+            & (hi + m >= self._target_boxes[None, :, :3]),
+            axis=2,
+        )
+        if self.hand_excluded():
+            overlap[:, self._is_hand] = False
+        for i, k in zip(*np.nonzero(overlap), strict=True):
+            body, link = movers[i]
+            what, tb, tl = self._targets[k]
+            if pb.getClosestPoints(
+                body, tb, float(self._margins[k]), linkIndexA=link, linkIndexB=tl, physicsClientId=c
+            ):
+                return what
+        # the floor: moving links and the object whose box dips to the floor
+        for i in np.nonzero(boxes[:, 2] < cfg.obstacle_margin_m)[0]:
+            body, link = movers[i]
+            if pb.getClosestPoints(
+                body, self.floor, cfg.obstacle_margin_m, linkIndexA=link, physicsClientId=c
+            ):
+                return "the floor"
+        # the robot itself and the object against the robot
+        robot_boxes = dict(self._static_robot_boxes)
+        robot_boxes.update({j: boxes[i] for i, (body, j) in enumerate(movers) if body == r})
+        for j in self._torso_links:
+            robot_boxes[j] = np.concatenate(pb.getAABB(r, j, physicsClientId=c))
+        B = np.array([robot_boxes[j] for j in self._box_order])
+        pa, pb_ = self._pair_idx
+        hit = np.all(B[pa, :3] <= B[pb_, 3:], axis=1) & np.all(B[pa, 3:] >= B[pb_, :3], axis=1)
+        for k in np.nonzero(hit)[0]:
+            if self._pair_touch(*self.self_pairs[k], 0.0):
+                return "the robot itself"
+        if o is not None:
+            O = boxes[-1]
+            hit = np.all(O[:3] <= B[:, 3:], axis=1) & np.all(O[3:] >= B[:, :3], axis=1)
+            for k in np.nonzero(hit & self._not_holding)[0]:
+                if pb.getClosestPoints(
+                    o, r, 0.0, linkIndexB=int(self._box_order[k]), physicsClientId=c
+                ):
+                    return "the robot itself (object)"
+        return None
+
+    def valid(self, q: np.ndarray) -> bool:
+        self.checks += 1
+        self.set_state(q)
+        return self.collision() is None
+
+    def why(self, q: np.ndarray) -> str | None:
+        self.set_state(q)
+        return self.collision()
+
+    def first_invalid(self, path: np.ndarray, step: float) -> int | None:
+        """Index of the first invalid state of the densified `path` (None: all valid)."""
+        for k, q in enumerate(densify(path, step)):
+            if not self.valid(q):
+                return k
+        return None
+
+
+def _ompl():
+    try:
+        from ompl import base as ob
+        from ompl import geometric as og
+        from ompl import util as ou
+    except ImportError as exc:  # pragma: no cover - the wheel is a dependency
+        raise InputError(
+            "motion planner 'rrtconnect' needs the ompl wheel (pip install 'ompl>=2,<3'); "
+            "or use --pipeline.motion.planner interpolate"
+        ) from exc
+    ou.setLogLevel(ou.LOG_NONE)
+    return ob, og, ou
+
+
+def plan_arm_path(
+    world,
+    q_goal: np.ndarray,
+    checker: CollisionChecker,
+    rng: np.random.Generator,
+    config: PlanningConfig = PlanningConfig(),
+    planner: str = "rrtconnect",
+    q_start: np.ndarray | None = None,
+) -> PlanResult:
+    """A collision-free (K, 8) joint path from `q_start` (default: the current joints) to
+    `q_goal` (8,), or a failure saying why. ``planner="interpolate"`` returns the straight
+    joint-space line if it is collision-free (and fails otherwise). The world's state is
+    restored afterwards."""
+    if planner not in PLANNERS:
+        raise InputError(f"unknown motion planner {planner!r}; use one of {', '.join(PLANNERS)}")
+    t0 = time.perf_counter()
+    fetch = world.fetch
+    q0 = fetch.joint_positions(IK_JOINTS) if q_start is None else np.asarray(q_start, float)
+    q1 = np.asarray(q_goal, float)
+    lo, hi = fetch.lower, fetch.upper
+    try:
+        if q1.shape != (len(IK_JOINTS),) or not np.isfinite(q1).all():
+            raise InputError(f"q_goal must be a finite ({len(IK_JOINTS)},) vector")
+        why = checker.why(np.clip(q0, lo, hi))
+        if why is not None:
+            return PlanResult(
+                None,
+                time.perf_counter() - t0,
+                0.0,
+                planner,
+                0,
+                f"start state in collision with {why}",
+            )
+        why = checker.why(q1)
+        if why is not None:
+            return PlanResult(
+                None,
+                time.perf_counter() - t0,
+                0.0,
+                planner,
+                0,
+                f"handover pose in collision with {why}",
+            )
+        line = np.stack([q0, q1])
+        if checker.first_invalid(line, config.check_step_rad) is None:
+            return PlanResult(line, time.perf_counter() - t0, path_length(line), planner, 0)
+        if planner == "interpolate":
+            return PlanResult(
+                None,
+                time.perf_counter() - t0,
+                0.0,
+                planner,
+                0,
+                "the straight joint path is in collision",
+            )
+        ob, og, ou = _ompl()
+        failure = "no path found"
+        for attempt in range(1, config.attempts + 1):
+            ou.RNG.setSeed(int(rng.integers(1, 2**31 - 1)))
+            space = ob.RealVectorStateSpace(len(IK_JOINTS))
+            bounds = ob.RealVectorBounds(len(IK_JOINTS))
+            for i, (a, b) in enumerate(zip(lo, hi, strict=True)):
+                bounds.setLow(i, float(a))
+                bounds.setHigh(i, float(b))
+            space.setBounds(bounds)
+            ss = og.SimpleSetup(space)
+            ss.setStateValidityChecker(
+                lambda s: checker.valid(np.array([s[i] for i in range(len(IK_JOINTS))]))
+            )
+            si = ss.getSpaceInformation()
+            si.setStateValidityCheckingResolution(config.edge_resolution)
+            start, goal = space.allocState(), space.allocState()
+            for i in range(len(IK_JOINTS)):
+                start[i] = float(np.clip(q0[i], lo[i], hi[i]))
+                goal[i] = float(q1[i])
+            ss.setStartAndGoalStates(start, goal)
+            rrt = og.RRTConnect(si)
+            if config.range_rad > 0:
+                rrt.setRange(config.range_rad)
+            ss.setPlanner(rrt)
+            status = ss.solve(config.time_limit_s)
+            if not (status and ss.haveExactSolutionPath()):
+                failure = f"RRT-Connect found no path in {config.time_limit_s:g} s"
+                continue
+            if config.simplify:
+                ss.simplifySolution(config.simplify_time_s)
+            sol = ss.getSolutionPath()
+            path = np.array(
+                [
+                    [sol.getState(k)[i] for i in range(len(IK_JOINTS))]
+                    for k in range(sol.getStateCount())
+                ]
+            )
+            path[0], path[-1] = q0, q1
+            bad = checker.first_invalid(path, config.check_step_rad)
+            if bad is not None:
+                failure = "the simplified path failed the dense collision check"
+                continue
+            return PlanResult(path, time.perf_counter() - t0, path_length(path), planner, attempt)
+        return PlanResult(None, time.perf_counter() - t0, 0.0, planner, config.attempts, failure)
+    finally:
+        checker.restore()
+
+
+def time_parameterise(
+    path: np.ndarray, dt_s: float, config: PlanningConfig = PlanningConfig()
+) -> np.ndarray:
+    """(K, 8) waypoints -> (T, 8) joint targets every `dt_s` seconds, each segment a
+    rest-to-rest trapezoidal profile limited by the slowest joint (torso: m/s, arm: rad/s)."""
+    path = np.asarray(path, float)
+    vmax = np.array([config.max_torso_speed_m_s] + [config.max_joint_speed_rad_s] * len(ARM_JOINTS))
+    amax = np.array(
+        [config.max_torso_accel_m_s2] + [config.max_joint_accel_rad_s2] * len(ARM_JOINTS)
+    )
+    out = [path[0]]
+    for a, b in zip(path[:-1], path[1:], strict=True):
+        d = np.abs(b - a)
+        if d.max() < 1e-12:
+            continue
+        # profile in s in [0, 1]: each joint's limits scaled by its share of the segment
+        with np.errstate(divide="ignore"):
+            v = float(np.min(np.where(d > 0, vmax / d, np.inf)))
+            acc = float(np.min(np.where(d > 0, amax / d, np.inf)))
+        t_acc = v / acc
+        if v * t_acc >= 1.0:  # triangular profile
+            t_acc = float(np.sqrt(1.0 / acc))
+            v = acc * t_acc
+            total = 2 * t_acc
+        else:
+            total = 2 * t_acc + (1.0 - v * t_acc) / v
+        n = max(1, int(np.ceil(total / dt_s)))
+        for k in range(1, n + 1):
+            t = min(total, k * dt_s)
+            if t < t_acc:
+                s = 0.5 * acc * t * t
+            elif t > total - t_acc:
+                s = 1.0 - 0.5 * acc * (total - t) ** 2
+            else:
+                s = 0.5 * acc * t_acc * t_acc + v * (t - t_acc)
+            out.append(a + (b - a) * min(1.0, max(0.0, s)))
+    return np.array(out)
+
+
+def clearance_to_human(world, hand_excluded: bool, max_distance_m: float = 2.0) -> float:
+    """Smallest signed distance (m) between the robot plus the object and the receiver's body
+    links (the receiving hand left out when `hand_excluded`), current state; `max_distance_m`
+    when nothing is nearer."""
+    c = world.client
+    hand = set(world.human.hand_links()) if hand_excluded else set()
+    best = max_distance_m
+    for body in (world.fetch.body, world.obj.body if world.obj is not None else None):
+        if body is None:
+            continue
+        for p in pb.getClosestPoints(body, world.human.body, max_distance_m, physicsClientId=c):
+            if p[4] not in hand:
+                best = min(best, float(p[8]))
+    return best
+
+
+def human_contacts(world) -> int:
+    """PyBullet contact points between the robot or the object and the receiver (after the
+    last physics step)."""
+    c = world.client
+    n = len(pb.getContactPoints(world.fetch.body, world.human.body, physicsClientId=c))
+    if world.obj is not None:
+        n += len(pb.getContactPoints(world.obj.body, world.human.body, physicsClientId=c))
+    return n
+
+
+__all__ = [
+    "CollisionChecker",
+    "GRIPPER_LINK",
+    "PLANNERS",
+    "PlanResult",
+    "PlanningConfig",
+    "TORSO_JOINT",
+    "clearance_to_human",
+    "densify",
+    "human_contacts",
+    "path_length",
+    "plan_arm_path",
+    "time_parameterise",
+]
