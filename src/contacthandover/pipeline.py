@@ -38,7 +38,7 @@ from contacthandover.delivery.orientation import (
     random_reachable_orientation,
     to_object_frame,
 )
-from contacthandover.delivery.position import handover_position
+from contacthandover.delivery.position import handover_position, load_failure
 from contacthandover.errors import ContactHandoverError
 from contacthandover.evaluation.result import EpisodeResult
 from contacthandover.grasping.cluster import largest_contact_cluster
@@ -393,6 +393,10 @@ def _position_step(ep: Episode) -> None:
     with ep.timer("position"):
         ep.position = handover_position(ep.human, float(ep.world.obj.mass_kg), ep.config.position)
     ep.fields["handover"] = {"alpha": ep.config.position.alpha, **ep.position.to_json()}
+    too_heavy = load_failure(ep.position, human)
+    if too_heavy is not None:
+        ep.fields["failure_stage"] = "receiver"
+        raise EpisodeFailed(too_heavy)
 
 
 def _orient_contacts(ep: Episode, reachable) -> OrientationResult:
@@ -452,16 +456,22 @@ def _delivery_step(ep: Episode) -> None:
 
     world = ep.world
     with ep.timer("arm_motion"):
+        moved = ep.carried.moved
         if ep.orientation is None:
-            delivered = motion.keep_post_grasp_pose(world, config=ep.config.motion)
+            delivered = motion.keep_post_grasp_pose(world, config=ep.config.motion, base=moved)
         else:
             delivered = motion.move_gripper_to(
-                world, ep.orientation.T_world_gripper, config=ep.config.motion
+                world, ep.orientation.T_world_gripper, config=ep.config.motion, base=moved
             )
             if ep.config.orientation.mode == "receiver" and ep.config.receiver_plan.correct_slip:
                 delivered = receiver_steps.correct_slip(ep, delivered)
     ep.delivered = delivered
     ep.fields["constraints"] = receiver_steps.realised_constraints(ep)
+    ep.fields["safety"] = delivered.safety
+    ep.fields["plan"] = None if delivered.plan is None else delivered.plan.to_json()
+    if delivered.failure_stage == "planning":
+        ep.fields["failure_stage"] = "planning"
+        raise EpisodeFailed(delivered.failure)
     ep.fields["handover"]["T_world_gripper"] = delivered.T_world_gripper.tolist()
     ep.fields["robot_T_world_base_at_handover"] = world.fetch.T_world_base().tolist()
     ep.fields["T_world_obj_at_handover"] = delivered.T_world_obj.tolist()
@@ -469,6 +479,9 @@ def _delivery_step(ep: Episode) -> None:
         raise EpisodeFailed("object dropped during the arm motion")
     if not delivered.reached:
         raise EpisodeFailed(f"handover pose not reached: {delivered.failure}")
+    if not delivered.safety["safe"]:
+        ep.fields["failure_stage"] = "safety"
+        raise EpisodeFailed("unsafe: the robot or the object touched the receiver")
 
 
 def _metrics_step(ep: Episode) -> None:
@@ -513,6 +526,7 @@ def run_method(prepared: Prepared, method: str) -> EpisodeResult:
             "contact_source": prepared.contact_source,
             "cluster": prepared.cluster.to_json(),
             "config_sha256": config_sha256(cfg),
+            "receiver": prepared.world.human.record(),
         },
     )
     try:

@@ -6,7 +6,7 @@ import numpy as np
 import pybullet as pb
 import pytest
 
-from contacthandover.sim.human import WINTER_MASS_FRACTION, HumanConfig, HumanFigure
+from contacthandover.sim.human import WINTER_MASS_FRACTION, HumanFigure, ReceiverConfig
 
 
 def _link_pos(world, name: str) -> np.ndarray:
@@ -95,7 +95,7 @@ def test_other_height_scales_the_figure():
         fig = HumanFigure(
             client,
             assets.asset_path("human/human.urdf"),
-            HumanConfig(height_m=1.55),
+            ReceiverConfig(height_m=1.55),
             x_m=1.0,
             y_m=2.0,
             facing_yaw_rad=0.7,

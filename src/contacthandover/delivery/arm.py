@@ -80,7 +80,7 @@ class PlanarArm:
     waist_z_world: float
 
     @classmethod
-    def from_human(cls, human: HumanModel, lap_clearance_m: float = 0.05) -> PlanarArm:
+    def from_human(cls, human: HumanModel, lap_clearance_m: float = 0.03) -> PlanarArm:
         """The arm of a `HumanModel`; the waist's world z is the floor (shoulder z minus shoulder
         height) plus the waist height. Seated (``lap_height_m`` set) the lower bound is the
         higher of the waist and the top of the thighs plus `lap_clearance_m`, so the object is

@@ -36,7 +36,7 @@ class PositionConfig:
 
     alpha: float = 0.5
     step_deg: float = 5.0
-    lap_clearance_m: float = 0.05  # seated receivers: lowest point above the thighs' top
+    lap_clearance_m: float = 0.03  # seated: hand centre at least this above the thighs
     arm: ArmConfig = field(default_factory=ArmConfig)
 
     def __post_init__(self) -> None:
@@ -148,3 +148,15 @@ def handover_position(
         n_candidates=int(grid.valid.sum()),
         n_grid=int(grid.valid.size),
     )
+
+
+def load_failure(position: HandoverPosition, human: HumanModel) -> str | None:
+    """Why the receiver cannot take the object at `position` (None: they can): the static
+    shoulder torque there, object included, above the receiver's ``max_shoulder_torque_nm``."""
+    if position.tau_shoulder_nm > human.max_shoulder_torque_nm:
+        return (
+            f"object too heavy for the receiver: {position.object_mass_kg:.2f} kg needs "
+            f"{position.tau_shoulder_nm:.1f} N m at the {human.posture} receiver's shoulder "
+            f"(limit {human.max_shoulder_torque_nm:.1f} N m)"
+        )
+    return None

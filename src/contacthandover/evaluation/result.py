@@ -26,7 +26,11 @@ class EpisodeResult:
     (object, seed) preparation); ``config_sha256``: of the method's resolved
     `PipelineConfig` (`contacthandover.config.config_sha256`); ``constraints``: the
     presentation constraints at the realised handover state, ``{name: {"ok", "value",
-    "limit"}}`` (`contacthandover.delivery.constraints`)."""
+    "limit"}}`` (`contacthandover.delivery.constraints`); ``receiver``: who received
+    (`contacthandover.sim.human.HumanFigure.record`); ``safety``: the motion's safety record
+    (`contacthandover.sim.motion.safety_record`; an unsafe episode is failed); ``plan``: the
+    arm's plan; ``failure_stage``: the stage that stopped the episode where it is one of
+    the receiver's load limit, the planner or the safety check."""
 
     object: str
     seed: int
@@ -47,6 +51,10 @@ class EpisodeResult:
     timings_s: dict = dataclasses.field(default_factory=dict)
     config_sha256: str | None = None
     constraints: dict | None = None
+    receiver: dict | None = None  # the receiver: preset, parameters, T_world_base, landmarks
+    safety: dict | None = None  # clearance, contacts with the receiver, planning time, path
+    plan: dict | None = None  # the arm's motion plan (planner, seconds, length, failure)
+    failure_stage: str | None = None  # "receiver", "planning" or "safety" when they stopped it
 
     def to_json(self) -> dict[str, Any]:
         """result.json: every field, in declaration order (nested records as they are)."""

@@ -107,7 +107,7 @@ def capture_views(world: HandoverWorld, setup: CaptureSetup | None = None) -> Ca
     if world.obj is None:
         raise InputError("the world has no object to capture; build it with an object name")
     cams = capture_cameras(world, setup)
-    hide = [world.fetch.body, world.human.body] if setup.hide_robot_and_human else []
+    hide = [world.fetch.body, *world.human.bodies] if setup.hide_robot_and_human else []
     t0 = time.perf_counter()
     with world.hidden(hide):
         views = tuple(world.render(cam) for cam in cams)

@@ -341,14 +341,22 @@ class HumanFigure:
             "head_bottom": np.array([*head_centre[:2], head_lo[2]]),
         }
         if self.config.posture == "seated" and stature_m is not None:
-            # thighs' underside on the seat; the soles wherever the shanks put them
-            thighs = [
+            # thighs' underside on the seat; the soles wherever the shanks put them. The
+            # thighs are measured on their end spheres (exact, unlike a turned mesh's AABB).
+            spheres = [
                 j
                 for j in self.links_with_shapes()
-                if self._link_name(j).split("---")[0] in THIGH_LINKS
+                if self._link_name(j).split("---")[0] in THIGH_LINKS and "---" in self._link_name(j)
             ]
-            under = min(aabb(b, j, c)[0][2] for j in thighs) + margin
-            lap = max(aabb(b, j, c)[1][2] for j in thighs) - margin
+            z_r = [
+                (
+                    get_T_world_link(b, j, c)[2, 3],
+                    pb.getCollisionShapeData(b, j, physicsClientId=c)[0][3][0],
+                )
+                for j in spheres
+            ]
+            under = min(z - r for z, r in z_r)
+            lap = max(z + r for z, r in z_r)
             base_z = SEAT_HEIGHT_M - under
             feet = float(lowest + base_z)
             return FigureMeasurements(

@@ -78,7 +78,7 @@ class MotionConfig:
     held_max_distance_m: float = 0.15  # object's centre within this of gripper_link
     planner: str = "rrtconnect"  # "rrtconnect" (planned, checked) or "interpolate" (unchecked)
     goal_ik_tries: int = 4  # IK solutions tried for a collision-free handover configuration
-    clearance_every_steps: int = 4  # physics steps between clearance measurements
+    clearance_every_steps: int = 8  # physics steps between clearance measurements (30 Hz)
     ik: IkConfig = field(default_factory=IkConfig)
     grip: GraspExecutionConfig = field(default_factory=GraspExecutionConfig)
     planning: PlanningConfig = field(default_factory=PlanningConfig)

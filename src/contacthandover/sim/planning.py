@@ -99,8 +99,8 @@ class PlanningConfig:
     obstacle_margin_m: float = 0.005
     hand_exclusion_m: float = 0.05
     pre_handover_backoff_m: float = 0.10
-    max_joint_speed_rad_s: float = 1.0
-    max_joint_accel_rad_s2: float = 2.0
+    max_joint_speed_rad_s: float = 1.5
+    max_joint_accel_rad_s2: float = 3.0
     max_torso_speed_m_s: float = 0.1
     max_torso_accel_m_s2: float = 0.2
 
@@ -385,8 +385,13 @@ class CollisionChecker:
         return self.collision() is None
 
     def why(self, q: np.ndarray) -> str | None:
+        """What state `q` collides with (None: valid); the state at construction is put
+        back afterwards (`valid` leaves `q` set, for speed)."""
         self.set_state(q)
-        return self.collision()
+        try:
+            return self.collision()
+        finally:
+            self.restore()
 
     def first_invalid(self, path: np.ndarray, step: float) -> int | None:
         """Index of the first invalid state of the densified `path` (None: all valid)."""
@@ -553,10 +558,16 @@ def time_parameterise(
     return np.array(out)
 
 
-def clearance_to_human(world, hand_excluded: bool, max_distance_m: float = 2.0) -> float:
+CLEARANCE_CAP_M = 0.5
+
+
+def clearance_to_human(
+    world, hand_excluded: bool, max_distance_m: float = CLEARANCE_CAP_M
+) -> float:
     """Smallest signed distance (m) between the robot plus the object and the receiver's body
     links (the receiving hand left out when `hand_excluded`), current state; `max_distance_m`
-    when nothing is nearer."""
+    (0.5 m: the query's cost grows with it) when nothing is nearer, i.e. read a value at the
+    cap as "at least that far"."""
     c = world.client
     hand = set(world.human.hand_links()) if hand_excluded else set()
     best = max_distance_m

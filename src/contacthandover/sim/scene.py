@@ -68,7 +68,12 @@ def scene_record(
             "hand_kg": hm.hand_kg,
             "forward_world": _list(hm.forward_world),
             "right_world": _list(hm.right_world),
+            "hand": hm.hand,
+            "posture": hm.posture,
+            "lap_height_m": hm.lap_height_m,
+            "max_shoulder_torque_nm": hm.max_shoulder_torque_nm,
         },
+        "receiver": world.human.record(),
         "cameras": {
             "capture": [cam.to_json() for cam in capture],
             "eye": eye_camera.to_json(),
