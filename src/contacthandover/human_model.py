@@ -1,15 +1,20 @@
 """The receiver's body as later stages need it: landmarks and segment parameters, world frame.
 
-Filled by `contacthandover.sim.human` from the loaded figure (lengths and landmark heights
+`ReceiverConfig` says who the receiver is (stature, posture, reaching hand, where they stand);
+its command-line presets are `RECEIVER_PRESETS`. The `HumanModel` is filled by
+`contacthandover.sim.human` from the loaded, posed figure (lengths and landmark heights
 are measured on the figure; segment masses come from an anthropometric table) and read by
 delivery and evaluation, which never touch the simulator.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
+
+from contacthandover.errors import InputError
 
 
 @dataclass(frozen=True)
@@ -56,3 +61,102 @@ class HumanModel:
             out[key] = value.tolist() if isinstance(value, np.ndarray) else value
         out["arm_length_m"] = self.arm_length_m
         return out
+
+
+POSTURES = ("standing", "seated")
+HANDS = ("right", "left")
+HEIGHT_RANGE_M = (1.50, 1.95)
+DISTANCE_RANGE_M = (1.5, 3.0)
+BEARING_RANGE_DEG = (-45.0, 45.0)
+FACING_RANGE_DEG = (-45.0, 45.0)
+MASS_RANGE_KG = (35.0, 150.0)
+
+
+def _check_range(name: str, value: float, bounds: tuple[float, float], unit: str) -> None:
+    lo, hi = bounds
+    if not (np.isfinite(value) and lo <= value <= hi):
+        raise InputError(f"receiver {name} {value} {unit} is outside {lo}..{hi} {unit}")
+
+
+@dataclass(frozen=True)
+class ReceiverConfig:
+    """Who receives the object and where they are (see the module docstring): stature (m),
+    posture, reaching hand, body mass (kg), position relative to the robot's start (metres,
+    degrees) and the load limit (N m). ``preset`` names where the values came from
+    (a `RECEIVER_PRESETS` key, ``"random"`` or ``"custom"``); it is recorded, never read."""
+
+    preset: str = "standing"
+    height_m: float = 1.70
+    posture: str = "standing"
+    hand: str = "right"
+    mass_kg: float = 70.0
+    distance_m: float = 2.0
+    bearing_deg: float = 0.0
+    facing_deg: float = 0.0
+    max_shoulder_torque_nm: float = 20.0
+
+    def __post_init__(self) -> None:
+        if self.posture not in POSTURES:
+            raise InputError(
+                f"receiver posture {self.posture!r} unknown; use one of {', '.join(POSTURES)}"
+            )
+        if self.hand not in HANDS:
+            raise InputError(f"receiver hand {self.hand!r} unknown; use one of {', '.join(HANDS)}")
+        _check_range("height", self.height_m, HEIGHT_RANGE_M, "m")
+        _check_range("mass", self.mass_kg, MASS_RANGE_KG, "kg")
+        _check_range("distance", self.distance_m, DISTANCE_RANGE_M, "m")
+        _check_range("bearing", self.bearing_deg, BEARING_RANGE_DEG, "deg")
+        if not (
+            np.isfinite(self.facing_deg)
+            and FACING_RANGE_DEG[0] <= self.facing_deg <= FACING_RANGE_DEG[1]
+        ):
+            raise InputError(
+                f"receiver facing {self.facing_deg} deg is outside {FACING_RANGE_DEG[0]:g}.."
+                f"{FACING_RANGE_DEG[1]:g} deg of facing the robot (a receiver facing away "
+                "cannot take the object)"
+            )
+        if not self.max_shoulder_torque_nm > 0:
+            raise InputError(
+                f"receiver max_shoulder_torque_nm {self.max_shoulder_torque_nm} must be > 0"
+            )
+
+    def to_json(self) -> dict:
+        return dataclasses.asdict(self)
+
+    def T_world_base_xy_yaw(self) -> tuple[float, float, float]:
+        """Where the receiver's base axis stands (x, y metres, world = the robot's start frame)
+        and the world yaw (rad) of the direction they face."""
+        b = np.deg2rad(self.bearing_deg)
+        x, y = -self.distance_m * np.cos(b), -self.distance_m * np.sin(b)
+        return float(x), float(y), float(b + np.deg2rad(self.facing_deg))
+
+
+RECEIVER_PRESETS: dict[str, ReceiverConfig] = {
+    "standing": ReceiverConfig("standing"),
+    "standing-short": ReceiverConfig("standing-short", height_m=1.55),
+    "standing-tall": ReceiverConfig("standing-tall", height_m=1.90),
+    "seated": ReceiverConfig("seated", posture="seated"),
+    "left-handed": ReceiverConfig("left-handed", hand="left"),
+}
+
+
+def receiver_preset(name: str) -> ReceiverConfig:
+    """The preset called `name`; `InputError` naming the presets otherwise."""
+    if name not in RECEIVER_PRESETS:
+        raise InputError(
+            f"unknown receiver preset {name!r}; use one of {', '.join(RECEIVER_PRESETS)} "
+            "(or random:N with --receivers)"
+        )
+    return RECEIVER_PRESETS[name]
+
+
+def sample_receiver(rng: np.random.Generator) -> ReceiverConfig:
+    """A random receiver for generalisation runs: height uniform over the range, posture and
+    hand uniform, facing uniform in -30..30 deg (position: the default distance, bearing 0)."""
+    return ReceiverConfig(
+        preset="random",
+        height_m=round(float(rng.uniform(*HEIGHT_RANGE_M)), 3),
+        posture=str(rng.choice(POSTURES)),
+        hand=str(rng.choice(HANDS)),
+        facing_deg=round(float(rng.uniform(-30.0, 30.0)), 1),
+    )

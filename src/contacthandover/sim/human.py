@@ -44,7 +44,6 @@ Definitions (stated once, used everywhere):
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -52,7 +51,19 @@ import numpy as np
 import pybullet as pb
 
 from contacthandover.errors import InputError
-from contacthandover.human_model import HumanModel
+from contacthandover.human_model import (  # noqa: F401 - re-exported: the receiver's config
+    BEARING_RANGE_DEG,
+    DISTANCE_RANGE_M,
+    FACING_RANGE_DEG,
+    HANDS,
+    HEIGHT_RANGE_M,
+    POSTURES,
+    RECEIVER_PRESETS,
+    HumanModel,
+    ReceiverConfig,
+    receiver_preset,
+    sample_receiver,
+)
 from contacthandover.sim._pb import aabb, get_T_world_link, link_index, load_urdf, set_T_world_base
 from contacthandover.transforms import apply, apply_rot, make_T, rot_z
 
@@ -93,107 +104,11 @@ FORWARD_BASE = np.array([0.0, -1.0, 0.0])  # the way the figure faces, in its ba
 RIGHT_BASE = np.array([-1.0, 0.0, 0.0])
 MIRROR_X = np.diag([-1.0, 1.0, 1.0])
 
-POSTURES = ("standing", "seated")
-HANDS = ("right", "left")
-HEIGHT_RANGE_M = (1.50, 1.95)
-DISTANCE_RANGE_M = (1.5, 3.0)
-BEARING_RANGE_DEG = (-45.0, 45.0)
-FACING_RANGE_DEG = (-45.0, 45.0)
-MASS_RANGE_KG = (35.0, 150.0)
 SEAT_HEIGHT_M = 0.45
+DEFAULT_RECEIVER = ReceiverConfig()
 CHAIR_SEAT_M = (0.45, 0.45)  # depth (along the person's forward), width
 CHAIR_BACK_HEIGHT_M = 0.45  # above the seat
 CHAIR_RGBA = (0.30, 0.33, 0.40, 1.0)
-
-
-def _check_range(name: str, value: float, bounds: tuple[float, float], unit: str) -> None:
-    lo, hi = bounds
-    if not (np.isfinite(value) and lo <= value <= hi):
-        raise InputError(f"receiver {name} {value} {unit} is outside {lo}..{hi} {unit}")
-
-
-@dataclass(frozen=True)
-class ReceiverConfig:
-    """Who receives the object and where they are (see the module docstring): stature (m),
-    posture, reaching hand, body mass (kg), position relative to the robot's start (metres,
-    degrees) and the load limit (N m). ``preset`` names where the values came from
-    (a `RECEIVER_PRESETS` key, ``"random"`` or ``"custom"``); it is recorded, never read."""
-
-    preset: str = "standing"
-    height_m: float = 1.70
-    posture: str = "standing"
-    hand: str = "right"
-    mass_kg: float = 70.0
-    distance_m: float = 2.0
-    bearing_deg: float = 0.0
-    facing_deg: float = 0.0
-    max_shoulder_torque_nm: float = 20.0
-
-    def __post_init__(self) -> None:
-        if self.posture not in POSTURES:
-            raise InputError(
-                f"receiver posture {self.posture!r} unknown; use one of {', '.join(POSTURES)}"
-            )
-        if self.hand not in HANDS:
-            raise InputError(f"receiver hand {self.hand!r} unknown; use one of {', '.join(HANDS)}")
-        _check_range("height", self.height_m, HEIGHT_RANGE_M, "m")
-        _check_range("mass", self.mass_kg, MASS_RANGE_KG, "kg")
-        _check_range("distance", self.distance_m, DISTANCE_RANGE_M, "m")
-        _check_range("bearing", self.bearing_deg, BEARING_RANGE_DEG, "deg")
-        if not (
-            np.isfinite(self.facing_deg)
-            and FACING_RANGE_DEG[0] <= self.facing_deg <= FACING_RANGE_DEG[1]
-        ):
-            raise InputError(
-                f"receiver facing {self.facing_deg} deg is outside {FACING_RANGE_DEG[0]:g}.."
-                f"{FACING_RANGE_DEG[1]:g} deg of facing the robot (a receiver facing away "
-                "cannot take the object)"
-            )
-        if not self.max_shoulder_torque_nm > 0:
-            raise InputError(
-                f"receiver max_shoulder_torque_nm {self.max_shoulder_torque_nm} must be > 0"
-            )
-
-    def to_json(self) -> dict:
-        return dataclasses.asdict(self)
-
-    def T_world_base_xy_yaw(self) -> tuple[float, float, float]:
-        """Where the receiver's base axis stands (x, y metres, world = the robot's start frame)
-        and the world yaw (rad) of the direction they face."""
-        b = np.deg2rad(self.bearing_deg)
-        x, y = -self.distance_m * np.cos(b), -self.distance_m * np.sin(b)
-        return float(x), float(y), float(b + np.deg2rad(self.facing_deg))
-
-
-RECEIVER_PRESETS: dict[str, ReceiverConfig] = {
-    "standing": ReceiverConfig("standing"),
-    "standing-short": ReceiverConfig("standing-short", height_m=1.55),
-    "standing-tall": ReceiverConfig("standing-tall", height_m=1.90),
-    "seated": ReceiverConfig("seated", posture="seated"),
-    "left-handed": ReceiverConfig("left-handed", hand="left"),
-}
-
-
-def receiver_preset(name: str) -> ReceiverConfig:
-    """The preset called `name`; `InputError` naming the presets otherwise."""
-    if name not in RECEIVER_PRESETS:
-        raise InputError(
-            f"unknown receiver preset {name!r}; use one of {', '.join(RECEIVER_PRESETS)} "
-            "(or random:N with --receivers)"
-        )
-    return RECEIVER_PRESETS[name]
-
-
-def sample_receiver(rng: np.random.Generator) -> ReceiverConfig:
-    """A random receiver for generalisation runs: height uniform over the range, posture and
-    hand uniform, facing uniform in -30..30 deg (position: the default distance, bearing 0)."""
-    return ReceiverConfig(
-        preset="random",
-        height_m=round(float(rng.uniform(*HEIGHT_RANGE_M)), 3),
-        posture=str(rng.choice(POSTURES)),
-        hand=str(rng.choice(HANDS)),
-        facing_deg=round(float(rng.uniform(-30.0, 30.0)), 1),
-    )
 
 
 @dataclass(frozen=True)
@@ -217,7 +132,7 @@ class HumanFigure:
         self,
         client: int,
         urdf_path: Path,
-        config: ReceiverConfig = ReceiverConfig(),
+        config: ReceiverConfig = DEFAULT_RECEIVER,
         x_m: float | None = None,
         y_m: float | None = None,
         facing_yaw_rad: float | None = None,

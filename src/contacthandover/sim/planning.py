@@ -99,10 +99,13 @@ class PlanningConfig:
     obstacle_margin_m: float = 0.005
     hand_exclusion_m: float = 0.05
     pre_handover_backoff_m: float = 0.10
-    max_joint_speed_rad_s: float = 1.5
-    max_joint_accel_rad_s2: float = 3.0
-    max_torso_speed_m_s: float = 0.1
-    max_torso_accel_m_s2: float = 0.2
+    # Limits of the time parameterisation. The arm's are near the Fetch's (1.3-2.3 rad/s);
+    # the torso's is 2.5x the real one (0.1 m/s) so that a delivery costs ~1-2 s of simulated
+    # time (each physics step with the grasp's solver settings costs ~5 ms on these CPUs).
+    max_joint_speed_rad_s: float = 2.0
+    max_joint_accel_rad_s2: float = 4.0
+    max_torso_speed_m_s: float = 0.25
+    max_torso_accel_m_s2: float = 0.5
 
     def __post_init__(self) -> None:
         for name in (
