@@ -1,0 +1,84 @@
+"""The benchmark's receiver axis: parsing --receivers, and one table per receiver plus
+their mean (with safe %, planning success and contacts)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from contacthandover.errors import InputError
+from contacthandover.evaluation.receivers import (
+    parse_receivers,
+    receiver_tables,
+    safety_rows,
+)
+from contacthandover.human_model import RECEIVER_PRESETS
+
+
+def test_parse_presets_and_random():
+    runs = parse_receivers("standing,seated,left-handed,seated")
+    assert [r.name for r in runs] == ["standing", "seated", "left-handed"]
+    assert runs[1].receiver == RECEIVER_PRESETS["seated"] and runs[1].seeds is None
+    rnd = parse_receivers("random:20")
+    assert len(rnd) == 20 and [r.seeds for r in rnd[:2]] == [(0,), (1,)]
+    assert rnd == parse_receivers("random:20")  # seeded: same receivers every time
+    assert len({(r.receiver.height_m, r.receiver.posture, r.receiver.hand) for r in rnd}) > 10
+    assert {r.receiver.posture for r in rnd} == {"standing", "seated"}
+    for bad, word in (("sitting", "unknown receiver"), ("random:0", "random:N"), ("", "empty")):
+        with pytest.raises(InputError, match=word):
+            parse_receivers(bad)
+
+
+def _episode(method, seed, success, safe=True, planned=True, contacts=0, obj="mug"):
+    v = 0.8 if success else 0.2
+    return {
+        "object": obj,
+        "seed": seed,
+        "method": method,
+        "visibility": v,
+        "reachability": v,
+        "success": success,
+        "failure": None,
+        "contact_source": "synthetic",
+        "safety": {
+            "min_clearance_m": 0.1 if safe else -0.01,
+            "contacts": contacts,
+            "planning_s": 0.2 if planned else None,
+            "planning_success": planned,
+            "safe": safe,
+        },
+    }
+
+
+def test_safety_rows_count_what_they_say():
+    recs = [
+        _episode("ours", 0, True),
+        _episode("ours", 1, False, safe=False, contacts=3),
+        _episode("ours", 2, True, planned=False),
+    ]
+    row = safety_rows(recs)["ours"]
+    assert row["safe"] == pytest.approx(2 / 3)
+    assert row["planning_success"] == pytest.approx(2 / 3)
+    assert row["contacts"] == 3 and row["min_clearance_m"] == pytest.approx(-0.01)
+    assert row["planning_s_median"] == pytest.approx(0.2)
+
+
+def test_one_table_per_receiver_and_their_mean(tmp_path):
+    runs = parse_receivers("standing,seated")
+    per = {"standing": [True, True, False, True], "seated": [False, True, False, False]}
+    for run in runs:
+        folder = tmp_path / "receivers" / run.name
+        folder.mkdir(parents=True)
+        lines = [json.dumps(_episode("ours", s, ok)) for s, ok in enumerate(per[run.name])]
+        (folder / "episodes.jsonl").write_text("\n".join(lines) + "\n")
+    data = receiver_tables(tmp_path, runs)
+    assert set(data["tables"]) == {"standing", "seated"}
+    s = {k: data["tables"][k]["rows"][0]["success"] for k in data["tables"]}
+    assert s == {"standing": 0.75, "seated": 0.25}
+    assert data["mean"]["ours"]["success"] == pytest.approx(np.mean([0.75, 0.25]))
+    assert data["mean"]["ours"]["safe"] == 1.0
+    md = (tmp_path / "receivers.md").read_text()
+    assert "## standing" in md and "## seated" in md and "mean over the receivers" in md
+    assert "safe %" in md
