@@ -73,7 +73,7 @@ def test_config_tree_holds_every_stage():
         "visibility",
     ):
         assert isinstance(tree[stage], dict), stage
-    assert tree["world"]["human"]["height_m"] == pytest.approx(1.70)
+    assert tree["world"]["receiver"]["height_m"] == pytest.approx(1.70)
     assert "max_grasp_attempts" not in tree  # the one setting is grasp.max_attempts
     assert tree["grasp"]["max_attempts"] == 10
     assert tree["cluster"]["threshold"] is None  # derived at run time, recorded as such
@@ -139,18 +139,18 @@ def test_nested_flags_reach_the_config(monkeypatch, tmp_path):
             "0.3",
             "--pipeline.grasp.max-attempts",
             "4",
-            "--pipeline.world.human.height-m",
+            "--pipeline.world.receiver.height-m",
             "1.8",
         ],
     )
     base = PipelineConfig()
     assert cfg.position.alpha == 0.7 and cfg.rerank.lam == 0.3
-    assert cfg.grasp.max_attempts == 4 and cfg.world.human.height_m == 1.8
+    assert cfg.grasp.max_attempts == 4 and cfg.world.receiver.height_m == 1.8
     assert set(config_diff(cfg, base)) == {
         "position.alpha",
         "rerank.lam",
         "grasp.max_attempts",
-        "world.human.height_m",
+        "world.receiver.height_m",
     }
 
 

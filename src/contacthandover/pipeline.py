@@ -393,7 +393,11 @@ def _position_step(ep: Episode) -> None:
     with ep.timer("position"):
         ep.position = handover_position(ep.human, float(ep.world.obj.mass_kg), ep.config.position)
     ep.fields["handover"] = {"alpha": ep.config.position.alpha, **ep.position.to_json()}
-    too_heavy = load_failure(ep.position, human)
+
+
+def _receiver_load_step(ep: Episode) -> None:
+    """A load the receiver cannot hold at the handover point is a recorded failure."""
+    too_heavy = load_failure(ep.position, ep.world.human_model())
     if too_heavy is not None:
         ep.fields["failure_stage"] = "receiver"
         raise EpisodeFailed(too_heavy)
@@ -500,6 +504,7 @@ def _metrics_step(ep: Episode) -> None:
 EPISODE_STEPS: tuple[Callable[[Episode], None], ...] = (
     _grasp_phase,
     _position_step,
+    _receiver_load_step,
     _orientation_step,
     _delivery_step,
     _metrics_step,
