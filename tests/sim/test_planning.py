@@ -104,8 +104,9 @@ def test_a_handover_pose_inside_the_receiver_is_refused(empty_world):
         ik = w.fetch.solve_ik(target, np.random.default_rng(0))
         assert ik.success  # reachable: only the collision check refuses it
         q_before = w.fetch.joint_positions(IK_JOINTS)
-        plan, _ = motion.plan_to_handover(w, target, ik.joint_positions, cfg,
-                                          np.random.default_rng(0))
+        plan, _, _ = motion.plan_to_handover(
+            w, target, ik.joint_positions, cfg, np.random.default_rng(0)
+        )
         assert not plan.success and "receiver's body" in plan.failure
         np.testing.assert_allclose(w.fetch.joint_positions(IK_JOINTS), q_before)
     finally:

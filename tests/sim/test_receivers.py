@@ -157,7 +157,11 @@ def test_bad_receivers_are_one_line_errors(kwargs, word):
 
 def test_presets_and_random_receivers():
     assert set(RECEIVER_PRESETS) == {
-        "standing", "standing-short", "standing-tall", "seated", "left-handed"
+        "standing",
+        "standing-short",
+        "standing-tall",
+        "seated",
+        "left-handed",
     }
     with pytest.raises(InputError, match="standing-short"):
         receiver_preset("sitting")
@@ -166,7 +170,8 @@ def test_presets_and_random_receivers():
     assert a == b
     assert all(HEIGHT_RANGE_M[0] <= r.height_m <= HEIGHT_RANGE_M[1] for r in a)
     assert {r.posture for r in a} == {"standing", "seated"} and {r.hand for r in a} == {
-        "right", "left"
+        "right",
+        "left",
     }
 
 

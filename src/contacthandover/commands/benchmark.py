@@ -23,6 +23,8 @@ def main(
     progress: bool = True,
     retry_errors: bool = False,
     contact_data: Path | None = None,
+    receiver: str | None = None,
+    receivers: str | None = None,
     pipeline: PipelineConfig = DEFAULT_PIPELINE,
 ) -> int:
     """Run the paper's Table I benchmark into OUT (episodes.jsonl, run.json, tables, plots).
@@ -50,6 +52,12 @@ def main(
             failures, e.g. after fixing a bug); honest failures (no grasp, dropped) are kept.
         contact_data: alias of --pipeline.contacts.data: folder of real ContactDB `use` maps
             (PLY/NPY) for the ground truth; default: the synthetic maps.
+        receiver: receiver preset for every episode (standing, standing-short,
+            standing-tall, seated, left-handed): sets --pipeline.world.receiver.
+        receivers: a receiver axis: a comma list of presets (standing,seated,left-handed),
+            each run into OUT/receivers/<name>/, or random:N (seeds 0..N-1, each with a
+            receiver sampled from its seed); OUT/receivers.md holds one table per receiver
+            plus their mean.
         pipeline: every stage's settings (the base config of every method); the resolved
             tree goes to every worker and into OUT/config.json and run.json. A resumed run
             must use the same settings.
@@ -59,9 +67,35 @@ def main(
     from contacthandover.evaluation.episodes import read_episodes
     from contacthandover.evaluation.report import method_rows, stage_timings
 
-    config = apply_aliases(pipeline, contact_data=contact_data)
+    config = apply_aliases(pipeline, contact_data=contact_data, receiver=receiver)
     if episode_module != DEFAULT_EPISODE_MODULE and config == DEFAULT_PIPELINE:
         config = None  # a custom pipeline: its own default config, if it takes one
+    if receivers is not None:
+        from contacthandover.evaluation.receivers import parse_receivers, run_receiver_axis
+
+        runs = parse_receivers(receivers)
+        if receiver is not None:
+            from contacthandover.errors import InputError
+
+            raise InputError("--receiver and --receivers exclude each other; use one")
+        summaries = run_receiver_axis(
+            runs,
+            objects,
+            seeds,
+            methods,
+            out_dir=out,
+            config=config,
+            workers=workers,
+            executor=executor,
+            episode_module=episode_module,
+            ray_address=ray_address,
+            progress=progress,
+            retry_errors=retry_errors,
+        )
+        written = sum(s.written for s in summaries)
+        print(f"{written} episodes run over {len(runs)} receivers; tables: {out}/receivers.md")
+        print((Path(out) / "receivers.md").read_text())
+        return 0
     summary = run_benchmark(
         objects,
         seeds,

@@ -17,9 +17,11 @@ def apply_aliases(
     contact_data: Path | None = None,
     alpha: float | None = None,
     contact_model: str | None = None,
+    receiver: str | None = None,
 ) -> PipelineConfig:
     """The config with the short flags applied: each replaces exactly its one field
-    (``--alpha`` is ``--pipeline.position.alpha``; the other position fields stay)."""
+    (``--alpha`` is ``--pipeline.position.alpha``; the other position fields stay;
+    ``--receiver PRESET`` is ``--pipeline.world.receiver`` set to that preset)."""
     import dataclasses
 
     from contacthandover.errors import InputError
@@ -34,7 +36,12 @@ def apply_aliases(
     position = pipeline.position
     if alpha is not None:
         position = dataclasses.replace(position, alpha=alpha)
-    return dataclasses.replace(pipeline, contacts=contacts, position=position)
+    world = pipeline.world
+    if receiver is not None:
+        from contacthandover.human_model import receiver_preset
+
+        world = dataclasses.replace(world, receiver=receiver_preset(receiver))
+    return dataclasses.replace(pipeline, contacts=contacts, position=position, world=world)
 
 
 def main(
@@ -45,6 +52,7 @@ def main(
     contact_data: Path | None = None,
     alpha: float | None = None,
     contact_model: Literal["all", "heldout"] | None = None,
+    receiver: str | None = None,
     pipeline: PipelineConfig = DEFAULT_PIPELINE,
 ) -> int:
     """Run one handover episode and write scene.json, capture.json, config.json (the method's
@@ -62,6 +70,8 @@ def main(
         alpha: alias of --pipeline.position.alpha: weight of joint displacement against joint
             torque in the handover position cost.
         contact_model: alias of --pipeline.contacts.model: shipped contact-model checkpoint.
+        receiver: receiver preset (standing, standing-short, standing-tall, seated,
+            left-handed): sets --pipeline.world.receiver; default: the tree's (standing).
         pipeline: every stage's settings (the base config the method's variant is built
             from).
     """
@@ -75,7 +85,7 @@ def main(
     seed_value = parse_seed(seed)
     methods.get(method)
     seed_everything(seed_value)
-    config = apply_aliases(pipeline, contact_data, alpha, contact_model)
+    config = apply_aliases(pipeline, contact_data, alpha, contact_model, receiver)
     out = Path(out)
     prepared = episode.prepare(object, seed_value, config, out_dir=out)
     try:

@@ -179,3 +179,37 @@ def receiver_tables(out_dir: Path, runs: list[ReceiverRun]) -> dict:
     (out_dir / "receivers.md").write_text("\n".join(lines) + "\n")
     (out_dir / "receivers.json").write_text(json.dumps(data, indent=1, default=float))
     return data
+
+
+def run_receiver_axis(
+    runs: list[ReceiverRun],
+    objects,
+    seeds,
+    methods,
+    *,
+    out_dir: Path,
+    config: Any,
+    **kwargs,
+) -> list:
+    """Run (or resume) the benchmark once per receiver into ``out_dir/receivers/<name>/``
+    (config: `config` with that receiver), then write the per-receiver tables; returns the
+    runs' `BenchmarkSummary` list. ``kwargs`` go to `run_benchmark` (workers, executor...)."""
+    from contacthandover.evaluation.benchmark import run_benchmark
+
+    if config is None:
+        raise InputError("--receivers needs the default pipeline (a PipelineConfig to vary)")
+    out_dir = Path(out_dir)
+    summaries = []
+    for run in runs:
+        summaries.append(
+            run_benchmark(
+                objects,
+                run.seeds if run.seeds is not None else seeds,
+                methods,
+                out_dir=out_dir / "receivers" / run.name,
+                config=with_receiver(config, run.receiver),
+                **kwargs,
+            )
+        )
+    receiver_tables(out_dir, runs)
+    return summaries

@@ -119,6 +119,7 @@ def method_rows(records: list[dict]) -> list[dict]:
         recs = by_method[method]
         row: dict = {"method": method, "category": method_category(method), "episodes": len(recs)}
         row["failures"] = sum(r.get("failure") is not None for r in recs)
+        row["safe"] = safe_share(recs)
         seeds = sorted({int(r["seed"]) for r in recs})
         row["seeds"] = len(seeds)
         row["objects"] = len({r["object"] for r in recs})
@@ -144,6 +145,15 @@ def method_rows(records: list[dict]) -> list[dict]:
             row[f"paper_{metric}"] = value
         rows.append(row)
     return rows
+
+
+def safe_share(records: list[dict]) -> float:
+    """Share of the episodes whose motion was safe (``safety.safe``: no contact with the
+    receiver); episodes without a safety record (stopped before moving) count as safe: no
+    motion, no contact. NaN for no episodes."""
+    if not records:
+        return float("nan")
+    return float(np.mean([bool((r.get("safety") or {"safe": True}).get("safe")) for r in records]))
 
 
 def per_object_rows(records: list[dict]) -> list[dict]:
@@ -272,16 +282,17 @@ def markdown(rows: list[dict], records: list[dict], title: str) -> str:
         "Percent; this run's value with its 95 % interval across seeds in brackets, then "
         "the paper's Table I figure (27 objects).",
         "",
-        "| method | visibility | paper | reachability | paper | success | paper | episodes "
-        "| failures | contact source |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| method | visibility | paper | reachability | paper | success | paper | safe % "
+        "| episodes | failures | contact source |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for row in rows:
         lines.append(
             f"| {method_label(row['method'])} | {_cell(row, 'visibility')} "
             f"| {_pct(row['paper_visibility'])} "
             f"| {_cell(row, 'reachability')} | {_pct(row['paper_reachability'])} "
-            f"| {_cell(row, 'success')} | {_pct(row['paper_success'])} | {row['episodes']} "
+            f"| {_cell(row, 'success')} | {_pct(row['paper_success'])} "
+            f"| {_pct(row.get('safe', float('nan')))} | {row['episodes']} "
             f"| {row['failures']} | {row['contact_source']}"
             f"{_predicted_note(row)} |"
         )

@@ -415,34 +415,64 @@ def _execute_path(world, path: np.ndarray, config: MotionConfig, monitor: Safety
         monitor.after_step(k)
 
 
+def _collision_free_goal(world, checker, target, q_goal, config, rng):
+    """A collision-free IK configuration for `target` (the given one, else up to
+    ``goal_ik_tries - 1`` other IK solutions); (q or None, why, tries)."""
+    fetch = world.fetch
+    q = np.asarray(q_goal, float)
+    why = checker.why(q)
+    tries = 1
+    while why is not None and tries < config.goal_ik_tries:
+        res = fetch.solve_ik(target, rng, config.ik, q_start=fetch.random_configuration(rng))
+        tries += 1
+        if res.success and checker.why(res.joint_positions) is None:
+            return res.joint_positions, None, tries
+    return (q if why is None else None), why, tries
+
+
 def plan_to_handover(
     world,
     target: np.ndarray,
     q_goal: np.ndarray,
     config: MotionConfig,
     rng: np.random.Generator,
-) -> tuple[PlanResult, np.ndarray]:
+) -> tuple[PlanResult, np.ndarray, np.ndarray]:
     """Plan from the current joints to the pre-handover configuration and on to the handover
-    configuration `q_goal` (trying other IK solutions when it is in collision); returns the
-    plan (its path ends at the chosen goal) and the goal configuration used."""
+    configuration `q_goal` (trying other IK solutions when it is in collision). Fallback,
+    recorded as ``PlanResult.lifted_m``: when every solution puts the robot or the object
+    into the receiver's body (a seated receiver's lap under a large object), the whole
+    handover pose is raised in `PlanningConfig.lift_step_m` steps up to
+    `PlanningConfig.max_lift_m`. Returns the plan (its path ends at the chosen goal), the goal
+    configuration and the (possibly raised) ``T_world_gripper`` target."""
     fetch = world.fetch
     pc = config.planning
-    checker = CollisionChecker(world, pc, goal_position_world=target[:3, 3])
     t0 = time.perf_counter()
     q0 = fetch.joint_positions(IK_JOINTS)
-    goals = [np.asarray(q_goal, float)]
-    why = checker.why(goals[0])
-    tries = 1
-    while why is not None and tries < config.goal_ik_tries:
-        res = fetch.solve_ik(target, rng, config.ik, q_start=fetch.random_configuration(rng))
-        tries += 1
-        if res.success:
-            alt = checker.why(res.joint_positions)
-            if alt is None:
-                goals = [res.joint_positions]
-                why = None
-    checker.restore()
-    if why is not None:
+    target = np.asarray(target, float)
+    lifts = np.arange(0.0, pc.max_lift_m + 1e-9, pc.lift_step_m) if pc.lift_step_m > 0 else [0.0]
+    first_why, tries_total, q_seed = None, 0, np.asarray(q_goal, float)
+    for lift in lifts:
+        T = target.copy()
+        T[2, 3] += lift
+        checker = CollisionChecker(world, pc, goal_position_world=T[:3, 3])
+        if lift > 0:
+            res = fetch.solve_ik(T, rng, config.ik, q_start=q_seed)
+            if not res.success:
+                continue
+            q_try = res.joint_positions
+        else:
+            q_try = q_seed
+        q1, why, tries = _collision_free_goal(world, checker, T, q_try, config, rng)
+        tries_total += tries
+        first_why = first_why or why
+        if q1 is not None:
+            target, lifted = T, float(lift)
+            break
+        if why != "the receiver's body":
+            break  # only the receiver's body is avoided by raising the pose
+    else:
+        q1 = None
+    if q1 is None:
         return (
             PlanResult(
                 None,
@@ -450,11 +480,11 @@ def plan_to_handover(
                 0.0,
                 config.planner,
                 0,
-                f"handover pose in collision with {why} ({tries} IK solutions tried)",
+                f"handover pose in collision with {first_why} ({tries_total} IK solutions tried)",
             ),
-            goals[0],
+            q_seed,
+            target,
         )
-    q1 = goals[0]
     # pre-handover: backed off along the gripper's approach axis (its x), IK seeded at q1
     T_pre = np.array(target, float)
     T_pre[:3, 3] -= pc.pre_handover_backoff_m * T_pre[:3, 0]
@@ -471,16 +501,32 @@ def plan_to_handover(
         if not res.success:
             return (
                 PlanResult(
-                    None, time.perf_counter() - t0, 0.0, config.planner, attempts, res.failure
+                    None,
+                    time.perf_counter() - t0,
+                    0.0,
+                    config.planner,
+                    attempts,
+                    res.failure,
+                    lifted,
                 ),
                 q1,
+                target,
             )
         path.extend(res.path[1:])
         length += res.length
         start = q
     return (
-        PlanResult(np.array(path), time.perf_counter() - t0, length, config.planner, attempts),
+        PlanResult(
+            np.array(path),
+            time.perf_counter() - t0,
+            length,
+            config.planner,
+            attempts,
+            None,
+            lifted,
+        ),
         q1,
+        target,
     )
 
 
@@ -521,7 +567,7 @@ def move_gripper_to(
     plan = None
     if config.planner == "rrtconnect":
         t_plan = time.perf_counter()
-        plan, q1 = plan_to_handover(world, target, q1, config, rng)
+        plan, q1, target = plan_to_handover(world, target, q1, config, rng)
         timings["planning"] = time.perf_counter() - t_plan
         if not plan.success:
             command_arm(fetch, q0, config.arm_force_n)

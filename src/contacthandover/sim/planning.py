@@ -99,6 +99,8 @@ class PlanningConfig:
     obstacle_margin_m: float = 0.005
     hand_exclusion_m: float = 0.05
     pre_handover_backoff_m: float = 0.10
+    lift_step_m: float = 0.02  # raise a handover pose inside the receiver by these steps...
+    max_lift_m: float = 0.10  # ... up to this (0: never)
     # Limits of the time parameterisation. The arm's are near the Fetch's (1.3-2.3 rad/s);
     # the torso's is 2.5x the real one (0.1 m/s) so that a delivery costs ~1-2 s of simulated
     # time (each physics step with the grasp's solver settings costs ~5 ms on these CPUs).
@@ -134,6 +136,7 @@ class PlanResult:
     planner: str
     attempts: int
     failure: str | None = None
+    lifted_m: float = 0.0  # how far the handover pose was raised to clear the receiver
 
     @property
     def success(self) -> bool:
@@ -148,6 +151,7 @@ class PlanResult:
             "waypoints": 0 if self.path is None else int(len(self.path)),
             "attempts": self.attempts,
             "failure": self.failure,
+            "lifted_m": self.lifted_m,
         }
 
 
