@@ -82,3 +82,86 @@ def test_one_table_per_receiver_and_their_mean(tmp_path):
     md = (tmp_path / "receivers.md").read_text()
     assert "## standing" in md and "## seated" in md and "mean over the receivers" in md
     assert "safe %" in md
+
+
+def test_small_benchmark_with_a_receiver_axis(tmp_path):
+    """Two receivers x 1 object x 2 seeds x 2 methods through the real benchmark runner
+    (serial, a fake episode module): each receiver in its own folder with its config, one
+    table per receiver plus their mean."""
+    from pathlib import Path
+
+    from contacthandover.config import PipelineConfig
+    from contacthandover.evaluation.episodes import read_episodes
+    from contacthandover.evaluation.receivers import run_receiver_axis
+
+    module = str(Path(__file__).with_name("receiver_episodes.py"))
+    runs = parse_receivers("standing,seated")
+    summaries = run_receiver_axis(
+        runs,
+        "obj_a",
+        "0-1",
+        "ours,a1",
+        out_dir=tmp_path,
+        config=PipelineConfig(),
+        workers=1,
+        executor="serial",
+        episode_module=module,
+        progress=False,
+    )
+    assert [s.written for s in summaries] == [4, 4]
+    for run in runs:
+        recs = read_episodes(tmp_path / "receivers" / run.name / "episodes.jsonl")
+        assert {r["receiver"]["preset"] for r in recs} == {run.name}
+        cfg = json.loads((tmp_path / "receivers" / run.name / "config.json").read_text())
+        assert cfg["world"]["receiver"]["posture"] == run.receiver.posture
+    data = json.loads((tmp_path / "receivers.json").read_text())
+    rows = {k: {r["method"]: r for r in v["rows"]} for k, v in data["tables"].items()}
+    assert rows["standing"]["ours"]["success"] == 1.0 and rows["seated"]["ours"]["success"] == 0
+    assert data["mean"]["ours"]["success"] == pytest.approx(0.5)
+    assert data["mean"]["a1"]["reachability"] == pytest.approx(0.5)
+    # resuming runs nothing new
+    again = run_receiver_axis(
+        runs,
+        "obj_a",
+        "0-1",
+        "ours,a1",
+        out_dir=tmp_path,
+        config=PipelineConfig(),
+        workers=1,
+        executor="serial",
+        episode_module=module,
+        progress=False,
+    )
+    assert [s.written for s in again] == [0, 0]
+
+
+def test_random_receivers_axis_meets_one_receiver_per_seed(tmp_path):
+    from pathlib import Path
+
+    from contacthandover.config import PipelineConfig
+    from contacthandover.evaluation.episodes import read_episodes
+    from contacthandover.evaluation.receivers import run_receiver_axis
+
+    module = str(Path(__file__).with_name("receiver_episodes.py"))
+    runs = parse_receivers("random:3")
+    run_receiver_axis(
+        runs,
+        "obj_a",
+        "0-9",
+        "ours",
+        out_dir=tmp_path,
+        config=PipelineConfig(),
+        workers=1,
+        executor="serial",
+        episode_module=module,
+        progress=False,
+    )
+    seen = []
+    for run in runs:
+        recs = read_episodes(tmp_path / "receivers" / run.name / "episodes.jsonl")
+        assert [r["seed"] for r in recs] == list(run.seeds)
+        seen.append(recs[0]["receiver"]["parameters"])
+    assert [p["height_m"] for p in seen] == [r.receiver.height_m for r in runs]
+    data = json.loads((tmp_path / "receivers.json").read_text())
+    assert list(data["tables"]) == ["random"]  # pooled
+    assert data["tables"]["random"]["rows"][0]["episodes"] == 3
