@@ -165,3 +165,25 @@ def test_random_receivers_axis_meets_one_receiver_per_seed(tmp_path):
     data = json.loads((tmp_path / "receivers.json").read_text())
     assert list(data["tables"]) == ["random"]  # pooled
     assert data["tables"]["random"]["rows"][0]["episodes"] == 3
+
+
+@pytest.mark.parametrize(
+    "args,words",
+    [
+        (["handover", "--object", "mug", "--receiver", "sitting"], "unknown receiver preset"),
+        (["handover", "--object", "mug", "--pipeline.world.receiver.height-m", "1.2"], "height"),
+        (
+            ["handover", "--object", "mug", "--pipeline.world.receiver.facing-deg", "180"],
+            "facing away",
+        ),
+        (["handover", "--object", "mug", "--pipeline.motion.planner", "prm"], "planner"),
+        (["benchmark", "--receivers", "random:0"], "random:N"),
+        (["benchmark", "--receivers", "seated", "--receiver", "seated"], "exclude"),
+    ],
+)
+def test_bad_receiver_flags_exit_2_with_one_line(tmp_path, capsys, args, words):
+    from contacthandover.cli import main
+
+    assert main([*args, "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and words in err[0]
