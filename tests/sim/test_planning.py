@@ -81,6 +81,9 @@ def test_planner_goes_around_a_box_that_the_straight_line_hits(empty_world):
             p = w.fetch.forward_kinematics(q)[:3, 3]
             assert not np.all((p > lo) & (p < hi))
         assert plan.length > np.linalg.norm(q_b - q_a) - 1e-9
+        # same seed, same path
+        again = plan_arm_path(w, q_b, checker, np.random.default_rng(1), planner="rrtconnect")
+        np.testing.assert_allclose(again.path, plan.path)
         pb.removeBody(box, physicsClientId=w.client)
     finally:
         w.fetch.restore(saved)
