@@ -401,11 +401,15 @@ class CollisionChecker:
             self.restore()
 
     def first_invalid(self, path: np.ndarray, step: float) -> int | None:
-        """Index of the first invalid state of the densified `path` (None: all valid)."""
-        for k, q in enumerate(densify(path, step)):
-            if not self.valid(q):
-                return k
-        return None
+        """Index of the first invalid state of the densified `path` (None: all valid); the
+        state at construction is put back afterwards."""
+        try:
+            for k, q in enumerate(densify(path, step)):
+                if not self.valid(q):
+                    return k
+            return None
+        finally:
+            self.restore()
 
 
 def _ompl():
