@@ -415,14 +415,14 @@ def _execute_path(world, path: np.ndarray, config: MotionConfig, monitor: Safety
         monitor.after_step(k)
 
 
-def _collision_free_goal(world, checker, target, q_goal, config, rng):
+def _collision_free_goal(world, checker, target, q_goal, config, rng, max_tries):
     """A collision-free IK configuration for `target` (the given one, else up to
-    ``goal_ik_tries - 1`` other IK solutions); (q or None, why, tries)."""
+    ``max_tries - 1`` other IK solutions); (q or None, why, tries)."""
     fetch = world.fetch
     q = np.asarray(q_goal, float)
     why = checker.why(q)
     tries = 1
-    while why is not None and tries < config.goal_ik_tries:
+    while why is not None and tries < max_tries:
         res = fetch.solve_ik(target, rng, config.ik, q_start=fetch.random_configuration(rng))
         tries += 1
         if res.success and checker.why(res.joint_positions) is None:
@@ -462,7 +462,9 @@ def plan_to_handover(
             q_try = res.joint_positions
         else:
             q_try = q_seed
-        q1, why, tries = _collision_free_goal(world, checker, T, q_try, config, rng)
+        # the first pose gets `goal_ik_tries` IK solutions, a raised one the seeded solution
+        tries_here = config.goal_ik_tries if lift == 0 else 1
+        q1, why, tries = _collision_free_goal(world, checker, T, q_try, config, rng, tries_here)
         tries_total += tries
         first_why = first_why or why
         if q1 is not None:
