@@ -397,7 +397,7 @@ def _position_step(ep: Episode) -> None:
 
 def _receiver_load_step(ep: Episode) -> None:
     """A load the receiver cannot hold at the handover point is a recorded failure."""
-    too_heavy = load_failure(ep.position, ep.world.human_model())
+    too_heavy = load_failure(ep.position, ep.human)
     if too_heavy is not None:
         ep.fields["failure_stage"] = "receiver"
         raise EpisodeFailed(too_heavy)
