@@ -8,6 +8,9 @@ import numpy as np
 import pytest
 import torch
 
+from contacthandover.contacts import augment as A
+from contacthandover.contacts import examples as E
+from contacthandover.contacts import quality as Q
 from contacthandover.contacts import train as T
 from contacthandover.contacts.voxnet import (
     ContactModel,
@@ -24,9 +27,11 @@ from contacthandover.voxelgrid import GridFrame, frame_cube, surface_of
 R = 64
 SMALL = (4, 4, 8, 8)
 BAND = 3  # voxels
+# the paper's recipe (mesh voxelizations, one participant map per draw, weights 1:10)
+MESH = {"inputs": "mesh", "target": "participant", "class_weights": (1.0, 10.0)}
 
 
-def box_example(half=(0.05, 0.03, 0.02), name="box", participants=3) -> T.ObjectExample:
+def box_example(half=(0.05, 0.03, 0.02), name="box", participants=3) -> E.ObjectExample:
     """A box in its own frame: contact on a band 3 voxels deep below the top face (z = +hz);
     participant p also touches a 3-voxel band at the +x face when p is odd."""
     hx, hy, hz = half
@@ -44,7 +49,7 @@ def box_example(half=(0.05, 0.03, 0.02), name="box", participants=3) -> T.Object
     labels = np.zeros((participants, len(ijk)), np.uint8)
     for p in range(participants):
         labels[p] = top | (plus_x & (p % 2 == 1))
-    return T.ObjectExample(
+    return E.ObjectExample(
         name, solid, frame, ijk.astype(np.int16), labels, np.arange(participants)
     )
 
@@ -142,9 +147,9 @@ def test_rotation_keeps_grid_and_labels_aligned(yaw_deg):
     hx, hy, hz = 0.05, 0.03, 0.02
     yaw = math.radians(yaw_deg)
     p = 1  # top and +x face
-    solid, labels, frame = T.rotate_example(ex, ex.labels[p], yaw)
+    solid, labels, frame = A.rotate_example(ex, ex.labels[p], yaw)
     c = frame.centres()
-    Rz = T._rot_z(yaw)
+    Rz = A._rot_z(yaw)
     back = c.reshape(-1, 3) @ Rz  # rotated frame -> box frame
     inside = (
         (np.abs(back[:, 0]) < hx) & (np.abs(back[:, 1]) < hy) & (np.abs(back[:, 2]) < hz)
@@ -176,7 +181,7 @@ def test_rotation_keeps_grid_and_labels_aligned(yaw_deg):
 
 def test_rotation_by_90_degrees_is_a_permutation_of_axes():
     ex = box_example(half=(0.04, 0.04, 0.02))  # square footprint: the framing is unchanged
-    solid, labels, frame = T.rotate_example(ex, ex.labels[1], math.pi / 2)
+    solid, labels, frame = A.rotate_example(ex, ex.labels[1], math.pi / 2)
     # +90 deg about z maps +x to +y: rotated grid [i, j] == source [j, R-1-i]
     expect_solid = np.rot90(ex.solid, k=1, axes=(0, 1))
     expect_lab = np.rot90(ex.label_grid(1), k=1, axes=(0, 1))
@@ -188,15 +193,15 @@ def test_rotation_by_90_degrees_is_a_permutation_of_axes():
 
 def test_augment_is_deterministic_and_tsdf_defects_stay_close():
     ex = box_example()
-    cfg = T.AugmentConfig(p_tsdf=1.0)
-    a = T.augment(ex, 1, np.random.default_rng(3), cfg)
-    b = T.augment(ex, 1, np.random.default_rng(3), cfg)
+    cfg = A.AugmentConfig(p_tsdf=1.0)
+    a = A.augment(ex, 1, np.random.default_rng(3), cfg)
+    b = A.augment(ex, 1, np.random.default_rng(3), cfg)
     assert all(np.array_equal(x, y) for x, y in zip(a[:2], b[:2], strict=True)) and a[2] == b[2]
     solid = ex.solid
-    noisy = T.tsdf_defects(solid, np.random.default_rng(0), cfg)
+    noisy = A.tsdf_defects(solid, np.random.default_rng(0), cfg)
     iou = (solid & noisy).sum() / (solid | noisy).sum()
     assert 0.6 < iou < 1.0
-    x, y = T.make_batch([ex, ex], np.random.default_rng(0), cfg)
+    x, y = A.make_batch([ex, ex], np.random.default_rng(0), cfg)
     assert x.shape == (2, 5, R, R, R) and y.shape == (2, R, R, R) and y.dtype == torch.int64
     surf = surface_of(x[0, 0].numpy() > 0.5)
     assert np.all(y[0].numpy()[~surf] == 2)
@@ -209,12 +214,12 @@ def test_augment_is_deterministic_and_tsdf_defects_stay_close():
 def test_metrics_against_hand_counts():
     labels = np.array([[1, 1, 0, 0, 2], [1, 0, 0, 0, 0], [0, 1, 1, 2, 2]], np.uint8)
     pred = np.array([1, 1, 0, 0, 0], bool)
-    err, i = T.best_participant_error(pred, labels)
+    err, i = Q.best_participant_error(pred, labels)
     assert (err, i) == (0.0, 0)
-    maj = T.majority_labels(labels)
+    maj = Q.majority_labels(labels)
     assert maj.tolist() == [1, 1, 0, 0, 0]
-    assert T.f1_score(np.array([1, 0, 1, 0, 0], bool), maj) == pytest.approx(2 * 1 / (2 + 2))
-    err2, _ = T.best_participant_error(np.zeros(5, bool), labels)
+    assert Q.f1_score(np.array([1, 0, 1, 0, 0], bool), maj) == pytest.approx(2 * 1 / (2 + 2))
+    err2, _ = Q.best_participant_error(np.zeros(5, bool), labels)
     assert err2 == pytest.approx(1 / 5)  # participant 1 has one contact among 5 observed
 
 
@@ -228,13 +233,20 @@ def test_few_steps_reduce_loss_and_are_deterministic(tmp_path):
         box_example(half=(0.03, 0.05, 0.025), name="box2", participants=1),
     ]
     cfg = T.TrainConfig(
-        epochs=10, batch_size=2, widths=SMALL, lr=1e-2, warmup_steps=1, augment=T.NO_AUGMENT, seed=5
+        **MESH,
+        epochs=10,
+        batch_size=2,
+        widths=SMALL,
+        lr=1e-2,
+        warmup_steps=1,
+        augment=A.NO_AUGMENT,
+        seed=5,
     )
     r1 = T.train(ex, cfg, progress=False)
     losses = [h["loss"] for h in r1.history]
     assert losses[-1] < 0.75 * losses[0]
     # and on the data itself (not only the running loss): better than the untrained net
-    x, y = T.make_batch(ex, np.random.default_rng(0), T.NO_AUGMENT)
+    x, y = A.make_batch(ex, np.random.default_rng(0), A.NO_AUGMENT)
     torch.manual_seed(5)
     untrained = VoxNet(SMALL)
     with torch.no_grad():
@@ -249,12 +261,13 @@ def test_few_steps_reduce_loss_and_are_deterministic(tmp_path):
 def test_resume_gives_the_same_weights_and_writes_card(tmp_path):
     ex = [box_example()]
     cfg = T.TrainConfig(
+        **MESH,
         epochs=3,
         batch_size=1,
         widths=SMALL,
         warmup_steps=1,
         seed=1,
-        augment=T.AugmentConfig(p_tsdf=0.5),
+        augment=A.AugmentConfig(p_tsdf=0.5),
     )
     full = T.train(ex, cfg, out=tmp_path / "a.pt", progress=False)
     short = T.TrainConfig(**{**cfg.__dict__, "epochs": 2})
@@ -347,7 +360,7 @@ def test_bad_grids_are_refused_and_predict_gives_surface_contacts(tmp_path):
         model.predict("not a grid")
     # an ObjectGrid-like object placed in the world with a yaw and a translation
     T_world_grid = np.eye(4)
-    T_world_grid[:3, :3] = T._rot_z(0.3)
+    T_world_grid[:3, :3] = A._rot_z(0.3)
     T_world_grid[:3, 3] = (0.5, -0.2, 0.8)
     frame = GridFrame(T_world_grid, ex.frame.voxel_size_m)
 

@@ -10,7 +10,8 @@ import sys
 import numpy as np
 import pytest
 
-from contacthandover.contacts.train import HELDOUT_OBJECTS, majority_labels, surface_metrics
+from contacthandover.contacts.examples import HELDOUT_OBJECTS
+from contacthandover.contacts.quality import majority_labels, surface_metrics
 from contacthandover.contacts.voxnet import ContactModel, checkpoint_path
 
 
@@ -28,8 +29,8 @@ def test_shipped_checkpoints_load_with_their_cards(split):
 
 
 def test_heldout_model_beats_chance_on_mug():
+    from contacthandover.contacts.examples import example_from_maps
     from contacthandover.contacts.maps import load_object_maps
-    from contacthandover.contacts.train import example_from_maps
 
     ex = example_from_maps(load_object_maps("mug"))
     model = ContactModel.from_pretrained("heldout")

@@ -38,7 +38,7 @@ def main(
 
     import numpy as np
 
-    from contacthandover.contacts.train import surface_metrics
+    from contacthandover.contacts.quality import surface_metrics
     from contacthandover.contacts.voxnet import ContactModel
     from contacthandover.errors import ContactHandoverError
     from contacthandover.evaluation.contact_model import transfer_to_truth
@@ -69,7 +69,7 @@ def main(
     truth, truth_note = None, ""
     try:
         from contacthandover.contacts.maps import load_object_maps
-        from contacthandover.contacts.train import example_from_maps
+        from contacthandover.contacts.examples import example_from_maps
 
         truth = example_from_maps(load_object_maps(name))
     except ContactHandoverError as exc:

@@ -18,6 +18,11 @@ def main(
     threads: int = 1,
     widths: tuple[int, int, int, int] = (16, 24, 48, 64),  # = voxnet.DEFAULT_WIDTHS
     contact_data: Path | None = None,
+    inputs: Literal["fused", "mesh"] = "fused",
+    target: Literal["soft", "participant"] = "soft",
+    class_weights: tuple[float, float] = (1.0, 1.0),
+    tta_views: int = 4,
+    fused_cache: Path | None = None,
 ) -> int:
     """Train the contact model and write its weights, model card and loss curve.
 
@@ -37,9 +42,20 @@ def main(
         threads: torch CPU threads (results are reproducible for a fixed count).
         widths: channels c1..c4 (c1: stem and head, 32^3; c2: 32^3; c3: 16^3; c4: 8^3, 4^3).
         contact_data: folder of real ContactDB maps to train on instead of the synthetic ones.
+        inputs: "fused": perception's fused grids of the objects at the training poses
+            (seeds 1000-1013; 1014-1015 calibrate the threshold), rendered beforehand by
+            scripts/cache_fused_grids.py; "mesh": mesh voxelizations (the paper's recipe).
+        target: "soft": share of participants marking each voxel (binary cross-entropy);
+            "participant": one random participant map per draw (the paper's recipe).
+        class_weights: (no contact, contact) loss weights; the paper's recipe used (1, 10).
+        tta_views: test-time views averaged at prediction (quarter turns about z; 8 adds
+            mirror images); written into the model card.
+        fused_cache: folder of the fused-grid cache (default: <user cache>/contacthandover/
+            fused_grids).
     """
     import logging
 
+    from contacthandover.contacts import examples as E
     from contacthandover.contacts import train as T
     from contacthandover.errors import InputError
 
@@ -49,9 +65,9 @@ def main(
     out = Path(out)
     if out.suffix != ".pt":
         raise InputError(f"--out must name a .pt weights file, got {out}")
-    train_names, held_names = T.split_objects(split, T.contact_objects())
-    examples = T.load_examples(train_names, contact_data)
-    held = T.load_examples(held_names, contact_data)
+    train_names, held_names = E.split_objects(split, E.contact_objects())
+    examples = E.load_examples(train_names, contact_data)
+    held = E.load_examples(held_names, contact_data)
     cfg = T.TrainConfig(
         split=split,
         epochs=epochs,
@@ -59,6 +75,10 @@ def main(
         batch_size=batch_size,
         threads=threads,
         widths=tuple(int(w) for w in widths),
+        inputs=inputs,
+        target=target,
+        class_weights=(float(class_weights[0]), float(class_weights[1])),
+        tta_views=int(tta_views),
     )
     log.info(
         "training on %d objects (%d held out), %d epochs -> %s",
@@ -67,7 +87,9 @@ def main(
         epochs,
         out,
     )
-    result = T.train(examples, cfg, out=out, resume=resume, eval_examples=held)
+    result = T.train(
+        examples, cfg, out=out, resume=resume, eval_examples=held, fused_root=fused_cache
+    )
     m = result.card["metrics"]["calibrated"]
     print(f"wrote {out} ({result.card['wall_time_s'] / 60:.1f} min)")
     print(

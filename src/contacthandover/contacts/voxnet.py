@@ -303,6 +303,14 @@ def occupancy_normals(occupancy: np.ndarray, sigma_vox: float = 1.0) -> np.ndarr
     return np.where(n > 1e-8, -g / np.maximum(n, 1e-8), 0.0)
 
 
+TTA_VIEWS = {
+    1: ((0, False),),
+    2: ((0, False), (2, False)),
+    4: ((0, False), (1, False), (2, False), (3, False)),
+    8: tuple((k, fl) for fl in (False, True) for k in range(4)),
+}
+
+
 class ContactModel:
     """A trained `VoxNet` with its model card; predicts contact probabilities on grids."""
 
@@ -310,6 +318,12 @@ class ContactModel:
         self.net = net.eval()
         self.card = dict(card or {})
         self.source = source
+
+    @property
+    def tta_views(self) -> int:
+        """Test-time views averaged (the model card's ``tta_views``, else 1): quarter turns
+        about the grid's z axis (2: 0 and 180 deg; 4: all four; 8: also mirrored)."""
+        return int(self.card.get("tta_views", 1))
 
     @property
     def threshold(self) -> float:
@@ -331,11 +345,17 @@ class ContactModel:
     def predict_batch(self, occupancies: np.ndarray, voxel_sizes_m: np.ndarray) -> np.ndarray:
         """(B, R, R, R) bool grids + (B,) voxel sizes (m) -> (B, R, R, R) float32 contact
         probabilities (every voxel; meaningful on the surface)."""
-        x = np.stack(
-            [input_channels(o, s) for o, s in zip(occupancies, voxel_sizes_m, strict=True)]
-        )
-        logits = self.net(torch.from_numpy(x))
-        return torch.softmax(logits, dim=1)[:, 1].numpy().astype(np.float32)
+        from contacthandover.contacts.fused import rot_flip, unrot_flip
+
+        views = TTA_VIEWS[self.tta_views]
+        out = []
+        for occ, size in zip(occupancies, voxel_sizes_m, strict=True):
+            x = np.stack([input_channels(rot_flip(occ, k, fl), size) for k, fl in views])
+            prob = torch.softmax(self.net(torch.from_numpy(x)), dim=1)[:, 1].numpy()
+            out.append(
+                np.mean([unrot_flip(p, k, fl) for p, (k, fl) in zip(prob, views, strict=True)], 0)
+            )
+        return np.stack(out).astype(np.float32)
 
     def predict(self, grid: Any) -> np.ndarray:
         """(R, R, R) float32 contact probability of every voxel of ``grid`` (an ObjectGrid

@@ -23,11 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from contacthandover.contacts.train import (
-    ObjectExample,
-    majority_labels,
-    surface_metrics,
-)
+from contacthandover.contacts.examples import ObjectExample
+from contacthandover.contacts.quality import majority_labels, surface_metrics
 from contacthandover.contacts.voxnet import ContactModel
 
 log = logging.getLogger(__name__)

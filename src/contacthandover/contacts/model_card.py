@@ -1,0 +1,82 @@
+"""The model card of a trained contact model: its JSON record, the Markdown page and the
+loss curve written beside the weights."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from contacthandover.contacts.voxnet import VoxNet, save_checkpoint
+
+
+def write_outputs(out: Path, net: VoxNet, card: dict) -> None:
+    """Weights (``out``), ``.json``/``.md`` model card and ``_loss.png`` beside them."""
+    save_checkpoint(out, net, card)
+    out.with_suffix(".json").write_text(json.dumps(card, indent=1, sort_keys=True) + "\n")
+    out.with_suffix(".md").write_text(card_markdown(card))
+    plot_loss(card["loss_curve"], out.with_name(out.stem + "_loss.png"), card["split"])
+
+
+def card_markdown(card: dict) -> str:
+    m = card["metrics"]
+
+    def f(v):
+        return "-" if v is None else f"{v:.3f}"
+
+    lines = [
+        f"# Contact model `{card['split']}`",
+        "",
+        f"- model: {card['model']}, widths {card['widths']}, {card['parameters']:,} parameters",
+        f"- data: contact source `{card['contact_source']}`, data version `{card['data_version']}`",
+        f"- training objects ({len(card['train_objects'])}): {', '.join(card['train_objects'])}",
+        f"- held out: {', '.join(card['heldout_objects']) or 'none'}",
+        f"- epochs {card['epochs']}, batch {card['config']['batch_size']}, seed {card['seed']}, "
+        f"{card['threads']} thread(s), torch {card['torch']}",
+        f"- wall time: {card['wall_time_s'] / 60:.1f} min; final loss {f(card['final_loss'])}",
+        "",
+        "Surface voxels, unrotated mesh voxelizations; error = share of misclassified",
+        "observed surface voxels for the best-matching participant map (ContactDB's metric),",
+        "F1 = contact voxels against the majority-vote map.",
+        "",
+        "| objects | threshold | error, best participant | F1 vs majority |",
+        "|---|---|---|---|",
+    ]
+    for key in ("t050", "calibrated"):
+        mm = m[key]
+        for part in ("train", "heldout"):
+            lines.append(
+                f"| {'training' if part == 'train' else 'held out'} | {mm['threshold']:.2f} | "
+                f"{f(mm[part + '_mean_error_best'])} | {f(mm[part + '_mean_f1_majority'])} |"
+            )
+    lines += [
+        "",
+        f"Threshold {card['threshold']:.2f} chosen for the best mean F1 on the training objects.",
+        "",
+        "Re-create: `contacthandover train-contacts --split "
+        f"{card['split']} --epochs {card['epochs']} --seed {card['seed']} --widths "
+        f"{' '.join(map(str, card['widths']))} --batch-size {card['config']['batch_size']} "
+        f"--threads {card['threads']} --out PATH`",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def plot_loss(losses: Sequence[float], path: Path, title: str = "") -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(4.5, 3), dpi=90)
+    ax.plot(np.arange(1, len(losses) + 1), losses, lw=1.5)
+    ax.set_xlabel("epoch")
+    ax.set_ylabel("weighted CE (surface voxels)")
+    ax.set_title(f"contact model {title}".strip())
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
