@@ -43,7 +43,7 @@ def main(
         widths: channels c1..c4 (c1: stem and head, 32^3; c2: 32^3; c3: 16^3; c4: 8^3, 4^3).
         contact_data: folder of real ContactDB maps to train on instead of the synthetic ones.
         inputs: "fused": perception's fused grids of the objects at the training poses
-            (seeds 1000-1013; 1014-1015 calibrate the threshold), rendered beforehand by
+            (seeds 1000-1009; 1010-1011 calibrate the threshold), rendered beforehand by
             scripts/cache_fused_grids.py; "mesh": mesh voxelizations (the paper's recipe).
         target: "soft": share of participants marking each voxel (binary cross-entropy);
             "participant": one random participant map per draw (the paper's recipe).

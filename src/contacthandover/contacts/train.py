@@ -225,8 +225,8 @@ class TrainConfig:
     augment: AugmentConfig = field(default_factory=AugmentConfig)
     inputs: str = "fused"
     target: str = "soft"
-    train_seeds: tuple[int, ...] = tuple(range(1000, 1014))
-    val_seeds: tuple[int, ...] = (1014, 1015)
+    train_seeds: tuple[int, ...] = tuple(range(1000, 1010))
+    val_seeds: tuple[int, ...] = (1010, 1011)
     flip: bool = True
     label_max_dist_vox: float = 2.0
     tta_views: int = 4
