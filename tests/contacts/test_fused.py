@@ -8,13 +8,13 @@ import math
 import numpy as np
 import pytest
 import torch
+from tests.contacts.test_voxnet import SMALL, box_example
 
 from contacthandover.contacts import fused as FU
 from contacthandover.contacts import train as T
 from contacthandover.contacts.voxnet import ContactModel, VoxNet
 from contacthandover.errors import InputError
 from contacthandover.voxelgrid import surface_of
-from tests.contacts.test_voxnet import SMALL, box_example
 
 
 def _rz(yaw: float, t=(0.6, -0.05, 0.78)) -> np.ndarray:
