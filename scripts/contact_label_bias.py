@@ -6,7 +6,9 @@ p = w q / (w q + 1 - q). Thresholding p at t therefore marks every voxel with
 q >= t / (w (1 - t) + t); the majority map marks q > 0.5. For each object this prints the
 majority share, the share an ideal model marks under the old rule (w = 10, t = 0.80: the
 `all` card), and the F1 of that ideal prediction against the majority map; and the same
-for the soft target used now (p = q, t = 0.5).
+for the soft target used now (p = q, t = 0.5). Last column: the F1 of an ideal predictor
+that only resolves 32^3 (the soft target averaged over the 2x2x2 blocks of the stride-2
+stem, thresholded at 0.5): the ceiling the coarse features put on the model.
 
     .venv/bin/python scripts/contact_label_bias.py [--objects ...] [--weight 10 --threshold 0.8]
 """
@@ -47,7 +49,18 @@ def main() -> None:
         share = float(np.mean(maj[keep] == 1))
         old = q >= q_min
         single = np.median([f1_score(lab[p] == 1, maj) for p in range(len(lab))])
-        r = (share, float(np.mean(old[keep])), f1_score(old, maj), float(single))
+        block = ex.surface_ijk.astype(np.int64) // 2
+        _, inv = np.unique(block, axis=0, return_inverse=True)
+        inv = inv.reshape(-1)
+        qb = np.bincount(inv, q) / np.bincount(inv)
+        coarse = qb[inv] > 0.5
+        r = (
+            share,
+            float(np.mean(old[keep])),
+            f1_score(old, maj),
+            float(single),
+            f1_score(coarse, maj),
+        )
         rows.append(r)
         print(f"| {ex.name} | {len(lab)} | " + " | ".join(f"{v:.3f}" for v in r) + " |")
     med = np.median(np.asarray(rows), axis=0)

@@ -22,6 +22,7 @@ def write_outputs(out: Path, net: VoxNet, card: dict) -> None:
 
 def card_markdown(card: dict) -> str:
     m = card["metrics"]
+    cfg = card.get("config", {})
 
     def f(v):
         return "-" if v is None else f"{v:.3f}"
@@ -37,28 +38,53 @@ def card_markdown(card: dict) -> str:
         f"{card['threads']} thread(s), torch {card['torch']}",
         f"- wall time: {card['wall_time_s'] / 60:.1f} min; final loss {f(card['final_loss'])}",
         "",
-        "Surface voxels, unrotated mesh voxelizations; error = share of misclassified",
-        "observed surface voxels for the best-matching participant map (ContactDB's metric),",
-        "F1 = contact voxels against the majority-vote map.",
+        f"- recipe: inputs `{cfg.get('inputs', 'mesh')}`, target "
+        f"`{cfg.get('target', 'participant')}`, class weights "
+        f"{list(cfg.get('class_weights', []))}, {card.get('tta_views', 1)} test-time view(s)",
         "",
-        "| objects | threshold | error, best participant | F1 vs majority |",
-        "|---|---|---|---|",
+        f"Surface voxels of {card.get('evaluated_on', 'unrotated mesh voxelizations')}; error = "
+        "share of misclassified observed surface voxels for the best-matching participant map "
+        "(ContactDB's metric), F1 = contact voxels against the majority-vote map.",
+        "",
+        "| objects | threshold | error, best participant | F1 vs majority (mean) | F1 (median) "
+        "| predicted share (median) |",
+        "|---|---|---|---|---|---|",
     ]
     for key in ("t050", "calibrated"):
         mm = m[key]
         for part in ("train", "heldout"):
             lines.append(
                 f"| {'training' if part == 'train' else 'held out'} | {mm['threshold']:.2f} | "
-                f"{f(mm[part + '_mean_error_best'])} | {f(mm[part + '_mean_f1_majority'])} |"
+                f"{f(mm[part + '_mean_error_best'])} | {f(mm[part + '_mean_f1_majority'])} | "
+                f"{f(mm.get(part + '_median_f1_majority'))} | "
+                f"{f(mm.get(part + '_median_pred_contact_share'))} |"
             )
+    fused = cfg.get("inputs") == "fused"
+    recipe = (
+        f" --inputs {cfg['inputs']} --target {cfg['target']} --class-weights "
+        f"{' '.join(f'{w:g}' for w in cfg['class_weights'])} --tta-views {card['tta_views']}"
+        if "inputs" in cfg
+        else ""
+    )
     lines += [
         "",
-        f"Threshold {card['threshold']:.2f} chosen for the best mean F1 on the training objects.",
+        f"Threshold {card['threshold']:.3f} chosen for the best mean F1 on the training objects"
+        + (" at the validation poses." if fused else "."),
         "",
-        "Re-create: `contacthandover train-contacts --split "
+        "Re-create: "
+        + (
+            "`python scripts/cache_fused_grids.py --objects <the training objects> --seeds "
+            f"{min(cfg['train_seeds'])}-{max(cfg['val_seeds'])}`, then "
+            if fused
+            else ""
+        )
+        + "`contacthandover train-contacts --split "
         f"{card['split']} --epochs {card['epochs']} --seed {card['seed']} --widths "
         f"{' '.join(map(str, card['widths']))} --batch-size {card['config']['batch_size']} "
-        f"--threads {card['threads']} --out PATH`",
+        f"--threads {card['threads']}{recipe} --out PATH`",
+        "",
+        "Measured quality on the benchmark poses (seeds 0-2, never trained on): "
+        "`docs/contacts/experiments.md`.",
         "",
     ]
     return "\n".join(lines)
