@@ -92,6 +92,22 @@ def assets_root() -> Path:
     )
 
 
+REAL_CONTACTS_ENV = "CONTACTHANDOVER_REAL_CONTACTS"
+
+
+def real_contact_dir() -> Path:
+    """The real ContactDB maps folder (with ``manifest.json``): ``$CONTACTHANDOVER_REAL_CONTACTS``,
+    else ``contact_real/contactdb`` beside the assets root; `AssetError` if it is missing."""
+    env = os.environ.get(REAL_CONTACTS_ENV)
+    path = Path(env).expanduser() if env else assets_root().parent / "contact_real" / "contactdb"
+    if not (path / "manifest.json").is_file():
+        raise AssetError(
+            f"real contact maps not found: {path} has no manifest.json (set "
+            f"${REAL_CONTACTS_ENV} to the folder of ../shared/contact_real/contactdb)"
+        )
+    return path
+
+
 def asset_path(relative: str) -> Path:
     """Absolute path of an asset file, `AssetError` naming it if it is missing."""
     path = assets_root() / relative

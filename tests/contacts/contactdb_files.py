@@ -29,7 +29,7 @@ def write_contactdb_ply(
     path: Path, vertices: np.ndarray, normals: np.ndarray, red: np.ndarray, faces: np.ndarray
 ) -> Path:
     """A per-vertex contact map as Open3D writes it (binary little-endian, doubles, uchar
-    colours, uchar-count int face lists); contact in red, green = blue = 0."""
+    colours, uchar-count int face lists); raw value in red = green = blue."""
     path.parent.mkdir(parents=True, exist_ok=True)
     vdt = np.dtype(
         [
@@ -47,7 +47,7 @@ def write_contactdb_ply(
     v = np.zeros(len(vertices), dtype=vdt)
     v["x"], v["y"], v["z"] = vertices.T
     v["nx"], v["ny"], v["nz"] = normals.T
-    v["red"] = red
+    v["red"] = v["green"] = v["blue"] = red
     fdt = np.dtype([("n", "u1"), ("i", "<i4", 3)])
     f = np.zeros(len(faces), dtype=fdt)
     f["n"] = 3

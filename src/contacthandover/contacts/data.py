@@ -239,7 +239,15 @@ def read_contact_ply(path: Path) -> VertexMap:
     faces = out.get("face", np.zeros((0, 3), np.int64))
     if len(faces) and (faces.min() < 0 or faces.max() >= len(vertices)):
         raise InputError(f"{path.name}: face indices out of range")
-    return VertexMap(vertices, v["red"].astype(float) / 255.0, faces)
+    red, green, blue = v["red"], v["green"], v["blue"]
+    differ = (red != green) | (red != blue)
+    if differ.any():
+        raise InputError(
+            f"{path.name}: red, green and blue differ on {100 * differ.mean():.0f}% of the "
+            "vertices: a colour-mapped display export (e.g. ContactDB's inferno renders), not "
+            "raw thermal values (red = green = blue); use the raw map"
+        )
+    return VertexMap(vertices, red.astype(float) / 255.0, faces)
 
 
 @dataclass(frozen=True)
@@ -330,18 +338,78 @@ def _icp_register(points: np.ndarray, mesh: trimesh.Trimesh) -> tuple[np.ndarray
     return best
 
 
-def to_mesh_frame(
+REGISTRATION_MAX_RESIDUAL_M = 0.002
+
+
+@dataclass(frozen=True)
+class Registration:
+    """A rigid fit of a map's points onto the mesh: ``T_mesh_file`` (4x4, mesh frame <- the
+    file's frame after the undo translation) and the median point-to-mesh distance after it."""
+
+    T_mesh_file: np.ndarray
+    residual_m: float
+
+
+def _median_mesh_distance(mesh: trimesh.Trimesh, points: np.ndarray, n: int = 2000) -> float:
+    sample = points[:: max(1, len(points) // n)]
+    _, d, _ = trimesh.proximity.closest_point(mesh, sample)
+    return float(np.median(d))
+
+
+def register_to_mesh(points: np.ndarray, mesh: trimesh.Trimesh) -> Registration:
+    """ICP of (N, 3) points onto the mesh surface (trimesh), started from the identity and from
+    the four principal-axis alignments; the start with the lowest median residual wins."""
+    sample = points[:: max(1, len(points) // 3000)]
+    cp = sample.mean(axis=0)
+    _, _, vp = np.linalg.svd(sample - cp, full_matrices=False)
+    mesh_pts = mesh.sample(4000, seed=0)
+    cm = mesh_pts.mean(axis=0)
+    _, _, vm = np.linalg.svd(mesh_pts - cm, full_matrices=False)
+    starts = [np.eye(4)]
+    for sx in (1, -1):
+        for sy in (1, -1):
+            T0 = np.eye(4)
+            T0[:3, :3] = vm.T @ np.diag([sx, sy, sx * sy]) @ vp
+            T0[:3, 3] = cm - T0[:3, :3] @ cp
+            starts.append(T0)
+    best = None
+    for T0 in starts:
+        T, _, _ = trimesh.registration.icp(
+            sample, mesh, initial=T0, threshold=1e-7, max_iterations=60, scale=False
+        )
+        moved = sample @ T[:3, :3].T + T[:3, 3]
+        res = _median_mesh_distance(mesh, moved)
+        if best is None or res < best.residual_m:
+            best = Registration(np.asarray(T, float), res)
+    return best
+
+
+@dataclass(frozen=True)
+class MeshFramePoints:
+    """Points in the mesh frame and how they got there: ``note`` ("undo_translation",
+    "already_centred", "registered", "stand_in_icp"), ``T_mesh_file`` (the registration, None
+    when none was needed) and the median fit distance (metres)."""
+
+    points: np.ndarray
+    note: str
+    T_mesh_file: np.ndarray | None
+    residual_m: float
+
+
+def to_mesh_frame_info(
     points: np.ndarray,
     object_name: str,
     mesh: trimesh.Trimesh,
     source: str,
     tolerance_m: float,
     label: str,
-) -> np.ndarray:
+) -> MeshFramePoints:
     """(N, 3) points of a ContactDB file -> the mesh file's frame (see module doc).
 
-    ``source`` is the asset source of ``mesh`` ("contactdb" or "ycb" stand-in). `InputError`
-    when the points fit the mesh in none of the candidate frames (another object's file).
+    ``source`` is the asset source of ``mesh`` ("contactdb" or "ycb" stand-in). A ContactDB map
+    that fits neither after the undo translation nor as-is is registered by ICP
+    (`register_to_mesh`) and accepted when the median residual is under
+    `REGISTRATION_MAX_RESIDUAL_M` (transform logged); `InputError` otherwise.
     """
     tree = cKDTree(surface_samples(mesh, tolerance_m / 3))
     shift = (
@@ -353,16 +421,33 @@ def to_mesh_frame(
     if source == "contactdb":
         d_undo = _fit_distance(tree, centred)
         if d_undo <= tolerance_m:
-            return centred
+            return MeshFramePoints(centred, "undo_translation", None, d_undo)
         d_raw = _fit_distance(tree, points)
         if d_raw <= tolerance_m:
             log.info("%s: points already fit the centred mesh; undo translation not applied", label)
-            return points
-        raise InputError(
-            f"{label}: points do not fit the '{object_name}' mesh (median "
-            f"distance {1000 * min(d_undo, d_raw):.1f} mm); is it another object's "
-            "file?"
+            return MeshFramePoints(points, "already_centred", None, d_raw)
+        reg = register_to_mesh(centred, mesh)
+        angle = np.degrees(
+            np.arccos(np.clip((np.trace(reg.T_mesh_file[:3, :3]) - 1) / 2, -1.0, 1.0))
         )
+        if reg.residual_m > REGISTRATION_MAX_RESIDUAL_M:
+            raise InputError(
+                f"{label}: points do not fit the '{object_name}' mesh (median distance "
+                f"{1000 * min(d_undo, d_raw):.1f} mm; after ICP {1000 * reg.residual_m:.1f} mm "
+                f"> {1000 * REGISTRATION_MAX_RESIDUAL_M:.0f} mm); is it another object's file?"
+            )
+        log.warning(
+            "%s: registered onto the '%s' mesh by ICP: %.1f mm -> %.2f mm median residual, "
+            "rotation %.1f deg, translation %s mm",
+            label,
+            object_name,
+            1000 * d_undo,
+            1000 * reg.residual_m,
+            angle,
+            np.round(1000 * reg.T_mesh_file[:3, 3], 1).tolist(),
+        )
+        moved = centred @ reg.T_mesh_file[:3, :3].T + reg.T_mesh_file[:3, 3]
+        return MeshFramePoints(moved, "registered", reg.T_mesh_file, reg.residual_m)
     T, _ = _icp_register(centred, mesh)
     moved = centred @ T[:3, :3].T + T[:3, 3]
     d = _fit_distance(tree, moved)
@@ -379,7 +464,19 @@ def to_mesh_frame(
             f"{label}: could not register the map onto the {source} stand-in "
             f"mesh of '{object_name}' (residual {1000 * d:.1f} mm)"
         )
-    return moved
+    return MeshFramePoints(moved, "stand_in_icp", np.asarray(T, float), d)
+
+
+def to_mesh_frame(
+    points: np.ndarray,
+    object_name: str,
+    mesh: trimesh.Trimesh,
+    source: str,
+    tolerance_m: float,
+    label: str,
+) -> np.ndarray:
+    """The points of `to_mesh_frame_info` alone."""
+    return to_mesh_frame_info(points, object_name, mesh, source, tolerance_m, label).points
 
 
 def _face_samples(vmap: VertexMap, spacing_m: float) -> tuple[np.ndarray, np.ndarray]:
@@ -408,19 +505,44 @@ def _face_samples(vmap: VertexMap, spacing_m: float) -> tuple[np.ndarray, np.nda
     return np.concatenate(points_list), np.concatenate(values_list)
 
 
-def ply_map_to_labels(
+READER_VERSION = "real-v2"  # part of the cache key of real maps
+
+
+@dataclass(frozen=True)
+class RealMap:
+    """A real map on the object's grid: (R, R, R) uint8 labels, how its points reached the mesh
+    frame (``frame_note``), the registration (None if none was needed) and the fit residual."""
+
+    labels: np.ndarray
+    frame_note: str
+    T_mesh_file: np.ndarray | None
+    residual_m: float
+
+
+def read_ply_map(
     path: Path, object_name: str, mesh: trimesh.Trimesh, source: str, vox: VoxelizedMesh
-) -> np.ndarray:
-    """A per-vertex PLY map -> (R, R, R) uint8 labels on ``vox`` (mesh frame)."""
+) -> RealMap:
+    """A per-vertex PLY map -> labels on ``vox`` (mesh frame) and its frame handling."""
     vmap = read_contact_ply(path)
     pitch = vox.frame.voxel_size_m
     extra_points, extra_values = _face_samples(vmap, 0.5 * pitch)
     points = np.concatenate([vmap.vertices, extra_points])
     raw = np.concatenate([vmap.values, extra_values])
-    processed = contactdb_sigmoid(raw)
-    points_obj = to_mesh_frame(points, object_name, mesh, source, 1.5 * pitch, path.name)
-    voxel_values = transfer_to_voxels(vox, points_obj, processed)
-    return _checked_grid(vox, labels_from_processed(voxel_values), path.name)
+    try:
+        processed = contactdb_sigmoid(raw)
+    except InputError as exc:
+        raise InputError(f"{path.name}: {exc}") from exc
+    fit = to_mesh_frame_info(points, object_name, mesh, source, 1.5 * pitch, path.name)
+    voxel_values = transfer_to_voxels(vox, fit.points, processed)
+    labels = _checked_grid(vox, labels_from_processed(voxel_values), path.name)
+    return RealMap(labels, fit.note, fit.T_mesh_file, fit.residual_m)
+
+
+def ply_map_to_labels(
+    path: Path, object_name: str, mesh: trimesh.Trimesh, source: str, vox: VoxelizedMesh
+) -> np.ndarray:
+    """A per-vertex PLY map -> (R, R, R) uint8 labels on ``vox`` (mesh frame)."""
+    return read_ply_map(path, object_name, mesh, source, vox).labels
 
 
 def npy_map_to_labels(
@@ -504,6 +626,107 @@ def map_file_to_labels(
     path: Path, object_name: str, mesh: trimesh.Trimesh, source: str, vox: VoxelizedMesh
 ) -> np.ndarray:
     """Either format -> (R, R, R) uint8 labels (by the file's suffix)."""
-    if Path(path).suffix.lower() == ".ply":
-        return ply_map_to_labels(path, object_name, mesh, source, vox)
-    return npy_map_to_labels(path, object_name, mesh, source, vox)
+    return read_real_map(path, object_name, mesh, source, vox).labels
+
+
+def read_real_map(
+    path: Path, object_name: str, mesh: trimesh.Trimesh, source: str, vox: VoxelizedMesh
+) -> RealMap:
+    """Either format -> `RealMap` (by the file's suffix); `InputError` for a missing file."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: contact map file is missing")
+    if path.suffix.lower() == ".ply":
+        return read_ply_map(path, object_name, mesh, source, vox)
+    return RealMap(npy_map_to_labels(path, object_name, mesh, source, vox), "npy", None, 0.0)
+
+
+# ---------------------------------------------------------------------------------------
+# Manifest folders (``../shared/contact_real/contactdb/manifest.json``)
+
+MANIFEST_NAME = "manifest.json"
+MANIFEST_FORMATS = ("ply_raw_thermal",)
+
+
+@dataclass(frozen=True)
+class ManifestEntry:
+    """One map listed by a ``manifest.json``: the file, its expected sha256, the participant
+    (None when not recorded), where it comes from, and whether it is known to fit the asset mesh
+    without registration."""
+
+    object_name: str
+    path: Path
+    sha256: str
+    participant: int | None
+    source: str
+    intent: str
+    fits_asset_mesh: bool
+
+    def provenance(self) -> dict:
+        """JSON-ready provenance: file, sha256, participant (or None), source."""
+        return {
+            "file": str(self.path),
+            "sha256": self.sha256,
+            "participant": self.participant,
+            "source": self.source,
+        }
+
+
+def is_manifest_folder(root: Path) -> bool:
+    """Whether ``root`` is a folder holding a ``manifest.json``."""
+    return (Path(root) / MANIFEST_NAME).is_file()
+
+
+def read_manifest(root: Path, intent: str = "use") -> dict[str, ManifestEntry]:
+    """Object -> entry of a manifest folder; `InputError` (one line) for an unreadable or
+    malformed manifest, an unknown format, or a listed file that is missing. The sha256 is
+    checked when a map is read (`verify_entry`)."""
+    root = Path(root)
+    path = root / MANIFEST_NAME
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise InputError(f"{path}: unreadable manifest ({exc})") from exc
+    fmt = data.get("format") if isinstance(data, dict) else None
+    if fmt not in MANIFEST_FORMATS:
+        raise InputError(f"{path}: format {fmt!r}, expected one of {', '.join(MANIFEST_FORMATS)}")
+    src = data.get("source") or {}
+    source = str(data.get("dataset", "unknown dataset"))
+    if isinstance(src, dict) and src.get("repository"):
+        source += f"; {src['repository']}@{str(src.get('commit', '?'))[:12]}:{src.get('path', '')}"
+    entries: dict[str, ManifestEntry] = {}
+    for i, raw in enumerate(data.get("maps") or []):
+        try:
+            obj = str(raw["object"]).lower()
+            file_path = root / str(raw["file"])
+            digest = str(raw["sha256"]).lower()
+            participant = raw.get("participant")
+            participant = None if participant is None else int(participant)
+            entry_intent = str(raw.get("intent", intent))
+            fits = bool(raw.get("fits_asset_mesh", True))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise InputError(f"{path}: map #{i} lacks object/file/sha256 ({exc!r})") from exc
+        if entry_intent != intent:
+            continue
+        if not re.fullmatch(r"[0-9a-f]{64}", digest):
+            raise InputError(f"{path}: map '{obj}' has a malformed sha256 '{digest}'")
+        if not file_path.is_file():
+            raise InputError(f"{path}: map '{obj}' names {file_path.name}, which is missing")
+        if obj in entries:
+            raise InputError(f"{path}: object '{obj}' is listed twice")
+        entries[obj] = ManifestEntry(obj, file_path, digest, participant, source, intent, fits)
+    if not entries:
+        raise InputError(f"{path}: no `{intent}` map listed")
+    return entries
+
+
+def verify_entry(entry: ManifestEntry) -> None:
+    """`InputError` unless the file's sha256 is the manifest's."""
+    from contacthandover.assets import file_sha256
+
+    actual = file_sha256(entry.path)
+    if actual != entry.sha256:
+        raise InputError(
+            f"{entry.path.name}: sha256 {actual[:12]}... differs from the manifest's "
+            f"{entry.sha256[:12]}...; the file was changed or replaced"
+        )

@@ -8,6 +8,7 @@ version, the grasp table and (for real data) the files used, so nothing is regen
 from __future__ import annotations
 
 import hashlib
+import json
 import logging
 import os
 from dataclasses import dataclass
@@ -34,7 +35,10 @@ class ContactMaps:
     labels: (P, R, R, R) uint8, 0 no contact / 1 contact / 2 ignore (off-surface, unobserved);
     participants: (P,) int ContactDB participant ids; frame: `GridFrame` whose
     ``T_frame_grid`` is ``T_obj_grid`` (mesh-file frame <- grid, metres); solid, surface:
-    (R, R, R) bool; contact_source: "synthetic" or "contactdb".
+    (R, R, R) bool; contact_source: "synthetic" or "contactdb"; provenance_json: a JSON list
+    with one entry per map (real maps: file, sha256, participant or null, source, and the
+    registration transform when one was needed; synthetic maps: the generator version), so
+    ``maps.npz`` says where every map came from. Participant ids are -1 where not recorded.
     """
 
     object_name: str
@@ -44,6 +48,12 @@ class ContactMaps:
     solid: np.ndarray
     surface: np.ndarray
     contact_source: str
+    provenance_json: str = "[]"
+
+    @property
+    def provenance(self) -> list[dict]:
+        """One dict per map (see the class doc)."""
+        return json.loads(self.provenance_json)
 
     @property
     def T_obj_grid(self) -> np.ndarray:
@@ -69,6 +79,7 @@ class ContactMaps:
             solid=self.solid,
             surface=self.surface,
             object_name=self.object_name,
+            provenance_json=self.provenance_json,
         )
         os.replace(tmp, path)
         return path
@@ -87,6 +98,7 @@ class ContactMaps:
                 z["solid"],
                 z["surface"],
                 str(z["contact_source"]),
+                str(z["provenance_json"]) if "provenance_json" in z.files else "[]",
             )
 
 
@@ -121,6 +133,7 @@ def use_participants(object_name: str) -> np.ndarray:
 
 
 def _cache_key(object_name: str, mesh_path: Path, files: dict[int, Path] | None) -> str:
+    from contacthandover.contacts.data import READER_VERSION
     from contacthandover.contacts.synthetic import GENERATOR_VERSION, grasps_yaml_text
 
     h = hashlib.sha256()
@@ -131,6 +144,7 @@ def _cache_key(object_name: str, mesh_path: Path, files: dict[int, Path] | None)
         h.update(grasps_yaml_text().encode())
         h.update(",".join(map(str, use_participants(object_name))).encode())
     else:
+        h.update(READER_VERSION.encode())
         for p, f in sorted(files.items()):
             st = f.stat()
             h.update(f"{p}|{f.resolve()}|{st.st_size}|{st.st_mtime_ns}".encode())
@@ -140,52 +154,133 @@ def _cache_key(object_name: str, mesh_path: Path, files: dict[int, Path] | None)
 def build_synthetic(object_name: str, vox: VoxelizedMesh) -> ContactMaps:
     """Synthetic maps for every `use` participant of the object (no cache)."""
     from contacthandover.contacts.data import surface_labels_to_grid, values_to_labels
-    from contacthandover.contacts.synthetic import synthetic_values
+    from contacthandover.contacts.synthetic import GENERATOR_VERSION, synthetic_values
 
     participants = use_participants(object_name)
     _, values = synthetic_values(vox, object_name, participants)
     labels = np.stack([surface_labels_to_grid(vox, values_to_labels(v)) for v in values])
+    prov = [
+        {"file": None, "sha256": None, "participant": int(p), "source": GENERATOR_VERSION}
+        for p in participants
+    ]
     return ContactMaps(
-        object_name, labels, participants, vox.frame, vox.solid, vox.surface, SOURCE_SYNTHETIC
+        object_name,
+        labels,
+        participants,
+        vox.frame,
+        vox.solid,
+        vox.surface,
+        SOURCE_SYNTHETIC,
+        json.dumps(prov),
     )
 
 
 def build_real(
-    object_name: str, files: dict[int, Path], mesh: trimesh.Trimesh, source: str, vox: VoxelizedMesh
+    object_name: str,
+    files: dict[int, Path],
+    mesh: trimesh.Trimesh,
+    source: str,
+    vox: VoxelizedMesh,
+    provenance: dict[int, dict] | None = None,
 ) -> ContactMaps:
-    """Maps from real ContactDB files (participant -> path) on the object's grid."""
-    from contacthandover.contacts.data import map_file_to_labels
+    """Maps from real ContactDB files (participant -> path, -1 = not recorded) on the object's
+    grid; ``provenance`` (participant -> dict) is recorded with each map, plus the
+    registration transform when the map needed one."""
+    from contacthandover.assets import file_sha256
+    from contacthandover.contacts.data import read_real_map
 
     participants = np.asarray(sorted(files), dtype=np.int64)
-    labels = np.stack(
-        [map_file_to_labels(files[int(p)], object_name, mesh, source, vox) for p in participants]
-    )
+    labels, prov = [], []
+    for p in participants:
+        path = files[int(p)]
+        real = read_real_map(path, object_name, mesh, source, vox)
+        labels.append(real.labels)
+        entry = dict((provenance or {}).get(int(p)) or {})
+        entry.setdefault("file", str(path))
+        entry.setdefault("sha256", file_sha256(path))
+        entry.setdefault("participant", None if p < 0 else int(p))
+        entry.setdefault("source", "ContactDB files (participant folder layout)")
+        entry["frame"] = real.frame_note
+        entry["T_mesh_file"] = None if real.T_mesh_file is None else real.T_mesh_file.tolist()
+        entry["fit_residual_m"] = real.residual_m
+        prov.append(entry)
     return ContactMaps(
-        object_name, labels, participants, vox.frame, vox.solid, vox.surface, SOURCE_CONTACTDB
+        object_name,
+        np.stack(labels),
+        participants,
+        vox.frame,
+        vox.solid,
+        vox.surface,
+        SOURCE_CONTACTDB,
+        json.dumps(prov),
     )
+
+
+def real_files(
+    object_name: str, contact_data: Path
+) -> tuple[dict[int, Path], dict[int, dict] | None]:
+    """The real map files of an object in ``contact_data`` (participant -> path) and, for a
+    manifest folder, their provenance (sha256 checked); `InputError` when it has none."""
+    from contacthandover.contacts import data
+
+    contact_data = resolve_contact_data(contact_data)
+    if data.is_manifest_folder(contact_data):
+        entries = data.read_manifest(contact_data)
+        if object_name not in entries:
+            raise InputError(
+                f"--contact-data {contact_data}: no map of '{object_name}' in its manifest "
+                f"(has {', '.join(sorted(entries))})"
+            )
+        entry = entries[object_name]
+        data.verify_entry(entry)
+        key = -1 if entry.participant is None else entry.participant
+        return {key: entry.path}, {key: entry.provenance()}
+    found = data.scan_contact_data(contact_data)
+    if object_name not in found:
+        raise InputError(
+            f"--contact-data {contact_data}: no map of '{object_name}' (found "
+            f"{', '.join(sorted(found))})"
+        )
+    return found[object_name], None
+
+
+REAL_CONTACT_DATA = "real"
+
+
+def resolve_contact_data(contact_data: Path | str) -> Path:
+    """``"real"`` -> the shared real ContactDB maps (``contact_real/contactdb`` beside the
+    assets, found by the asset locator); any other value is a folder path."""
+    from contacthandover import assets
+
+    if str(contact_data) == REAL_CONTACT_DATA:
+        return assets.real_contact_dir()
+    return Path(contact_data)
+
+
+def real_map_objects(contact_data: Path | str = REAL_CONTACT_DATA) -> tuple[str, ...]:
+    """Objects that have a real map in ``contact_data`` (manifest or ContactDB layout)."""
+    from contacthandover.contacts import data
+
+    root = resolve_contact_data(contact_data)
+    if data.is_manifest_folder(root):
+        return tuple(sorted(data.read_manifest(root)))
+    return tuple(sorted(data.scan_contact_data(root)))
 
 
 def load_object_maps(
-    object_name: str, contact_data: Path | None = None, cache: bool = True
+    object_name: str, contact_data: Path | str | None = None, cache: bool = True
 ) -> ContactMaps:
-    """The `use` contact maps of an object: real ones from ``contact_data`` (a ContactDB folder)
-    when given, synthetic ones otherwise; cached on disk (see module doc)."""
+    """The `use` contact maps of an object: real ones from ``contact_data`` (a manifest folder,
+    a ContactDB folder, or ``"real"``) when given, synthetic ones otherwise; cached on disk
+    (see module doc)."""
     from contacthandover import assets
     from contacthandover.assets import _normalise
 
     object_name = _normalise(object_name)
     mesh, source, mesh_path = load_mesh(object_name)
-    files = None
+    files, provenance = (None, None)
     if contact_data is not None:
-        from contacthandover.contacts.data import scan_contact_data
-
-        found = scan_contact_data(Path(contact_data))
-        if object_name not in found:
-            raise InputError(
-                f"--contact-data {contact_data}: no map of '{object_name}' (found "
-                f"{', '.join(sorted(found))})"
-            )
-        files = found[object_name]
+        files, provenance = real_files(object_name, contact_data)
     key = _cache_key(object_name, mesh_path, files)
     path = assets.cache_dir() / "contact_maps" / f"{object_name}-{key}.npz"
     if cache and path.is_file():
@@ -197,7 +292,7 @@ def load_object_maps(
     if files is None:
         maps = build_synthetic(object_name, vox)
     else:
-        maps = build_real(object_name, files, mesh, source, vox)
+        maps = build_real(object_name, files, mesh, source, vox, provenance)
     if cache:
         maps.save_npz(path)
     return maps

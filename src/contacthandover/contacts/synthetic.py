@@ -11,7 +11,7 @@ by a stable hash of (object, participant, `GENERATOR_VERSION`):
    fingertips for pinches) that wraps around the axis as far as the hand's length reaches
    (all the way round thin handles), only on surface the hand can get to (``wrap``: the held
    part and, within a finger's thickness, surfaces facing it; ``body``: the outermost surface),
-   with finger gaps beyond the palm and soft edges;
+   with finger gaps beyond the palm and soft edges (``touch: tips``: only the fingertips);
 4. a "thermal" value per surface voxel (ambient + contact + smooth noise), a patch and a few
    specks of unobserved surface, then the same processing as real ContactDB data
    (`contacthandover.contacts.data.values_to_labels`): labels 0 / 1 / 2.
@@ -33,7 +33,7 @@ from scipy import ndimage
 from contacthandover.contacts.voxelize import VoxelizedMesh
 from contacthandover.errors import AssetError, InputError, UnknownObjectError
 
-GENERATOR_VERSION = "synthetic-v2"
+GENERATOR_VERSION = "synthetic-v3"
 
 # Adult hand figures (metres): hand length wrist crease -> middle fingertip, palm breadth at
 # the knuckles, (mean, s.d.) for men and women (rounded anthropometric survey values).
@@ -41,6 +41,12 @@ HAND_LENGTH_M = {"male": (0.193, 0.009), "female": (0.176, 0.008)}
 PALM_BREADTH_M = {"male": (0.089, 0.004), "female": (0.078, 0.004)}
 FINGERTIP_BAND_M = 0.026  # two fingertips side by side (pinch)
 PALM_SHARE = 0.45  # share of the wrapped arc under the palm; beyond it, separate fingers
+# Calibrated on the real ContactDB maps (docs/contacts/synthetic_vs_real.md): a real hand
+# touches less than its outline. Separate fingers leave gaps about as wide as themselves
+# (FINGER_DUTY of the band is in contact), and with ``touch: tips`` only the distal
+# phalanges (TIP_LENGTH_M of each finger's end of the wrapped arc) touch.
+FINGER_DUTY = 0.55
+TIP_LENGTH_M = 0.024
 
 
 @dataclass(frozen=True)
@@ -59,6 +65,7 @@ class GraspMode:
     gap_m: float
     grip: str
     band_scale: float
+    touch: str
     jitter_m: float
     weight: float
     why: str
@@ -109,15 +116,21 @@ def _parse_mode(obj: str, raw: dict) -> GraspMode:
             gap_m=float(raw.get("gap_m", 0.02)),
             grip=str(raw["grip"]),
             band_scale=float(raw.get("band_scale", 1.0)),
+            touch=str(raw.get("touch", "hand")),
             jitter_m=float(raw.get("jitter_m", 0.004)),
             weight=float(raw.get("weight", 1.0)),
             why=str(raw["why"]),
         )
     except (KeyError, TypeError, ValueError) as exc:
         raise AssetError(f"use_grasps.yaml: bad mode for '{obj}' ({exc!r})") from exc
-    if mode.kind not in ("wrap", "body") or mode.grip not in ("power", "pinch"):
+    if (
+        mode.kind not in ("wrap", "body")
+        or mode.grip not in ("power", "pinch")
+        or mode.touch not in ("hand", "tips")
+    ):
         raise AssetError(
-            f"use_grasps.yaml: '{obj}/{mode.name}' needs kind wrap|body and grip power|pinch"
+            f"use_grasps.yaml: '{obj}/{mode.name}' needs kind wrap|body, grip power|pinch and "
+            "touch hand|tips"
         )
     return mode
 
@@ -274,6 +287,9 @@ def hand_contact(
     arc_half = 0.5 * (0.95 * hand.length_m if mode.grip == "power" else 0.09)
     arc = theta * np.maximum(r, pitch)
     max_theta = min(np.pi, np.deg2rad(mode.wrap_deg) * rng.uniform(0.9, 1.1))
+    if mode.touch == "tips":
+        # The fingers stretch out to wrap_deg (the palm stays off the surface).
+        arc_half = max(arc_half, float(max_theta * max(mode.reach_m, pitch)))
     margins = np.stack(
         [
             0.5 * band - np.abs(s),
@@ -289,12 +305,18 @@ def hand_contact(
     candidate = margin > -2 * pitch
     strength[~candidate] = 0.0
     strength[candidate] *= _reachable(geo, mode, centre, axis, s, radial, r, candidate)
-    # Separate fingers beyond the palm: four strips across the band.
-    if mode.grip == "power":
+    # Separate fingers beyond the palm: four strips across the band, with gaps between them.
+    phase = rng.uniform(0, 2 * np.pi)
+    stripes = 0.5 + 0.5 * np.cos(2 * np.pi * s / (band / 4) + phase)
+    finger_mask = np.clip((stripes - (1 - FINGER_DUTY)) / 0.15 + 0.5, 0, 1)
+    if mode.touch == "tips":
+        # Fingertips only: the last TIP_LENGTH_M of the wrapped arc on either side.
+        end_arc = max_theta * np.maximum(r, pitch)
+        tips = np.clip((arc - (end_arc - TIP_LENGTH_M)) / pitch + 0.5, 0, 1)
+        strength *= tips * (finger_mask if mode.grip == "power" else 1.0)
+    elif mode.grip == "power":
         fingers = arc > PALM_SHARE * arc_half
-        phase = rng.uniform(0, 2 * np.pi)
-        stripes = 0.5 + 0.5 * np.cos(2 * np.pi * s / (band / 4) + phase)
-        strength[fingers] *= np.clip(0.35 + stripes[fingers], 0, 1)
+        strength[fingers] *= finger_mask[fingers]
     return strength
 
 

@@ -20,14 +20,26 @@
 #   wrap_deg         largest angle about the axis from the palm side that fingers reach
 #   grip: power      contact band along the axis = palm breadth x band_scale
 #         pinch      contact band = two fingertip widths (about 2.5 cm) x band_scale
+#   touch: hand      palm and fingers touch (default); tips: only the fingertips, at both
+#                    ends of the wrapped arc (thumb on one side, fingers on the other)
+#
+# Calibration (synthetic-v3): the real ContactDB maps of ../shared/contact_real (one person
+# per object, docs/contacts/synthetic_vs_real.md) show people touch about half of what the
+# v2 outlines covered: fingertip grips for small round parts (light bulb, door knob), side
+# grips (mouse), grips towards the end of long bodies (toothpaste, flashlight), fingers only
+# on the inner side of rings (scissors). The modes below model those ways of holding, with
+# weights for how often they occur; they are not copies of the real maps.
 #   why              one-line rationale
 
 apple:
   pick: one
   modes:
     - {name: body, kind: body, p0: [0, 0, -0.015], p1: [0, 0, 0.015], approach: null,
-       reach_m: 0.06, wrap_deg: 105, grip: power, band_scale: 0.75, weight: 1.0,
+       reach_m: 0.06, wrap_deg: 100, grip: power, band_scale: 0.65, weight: 0.7,
        why: "eaten held in one hand, fingers around the middle of the fruit"}
+    - {name: fingertips, kind: body, p0: [0, 0, -0.01], p1: [0, 0, 0.015], approach: null,
+       reach_m: 0.06, wrap_deg: 130, grip: power, band_scale: 0.6, touch: tips, weight: 0.3,
+       why: "others hold it by the fingertips, palm off the fruit"}
 banana:
   pick: one
   modes:
@@ -49,14 +61,14 @@ binoculars:
        band_scale: 0.8, weight: 0.5, why: "one hand wraps each barrel from the outside"}
 bowl:
   pick: two_hands
-  p_both: 0.6
+  p_both: 0.75
   modes:
     - {name: left_side, kind: body, p0: [-0.055, -0.025, 0.0], p1: [-0.055, 0.025, 0.0],
-       approach: [-1, 0, -0.3], spread_deg: 20, reach_m: 0.06, wrap_deg: 75, grip: power,
-       band_scale: 1.0, weight: 0.5, why: "held at the side (rim and outer wall) to eat or pour"}
+       approach: [-1, 0, -0.3], spread_deg: 20, reach_m: 0.075, wrap_deg: 115, grip: power,
+       band_scale: 1.4, weight: 0.5, why: "held at the side (rim and outer wall) to eat or pour"}
     - {name: right_side, kind: body, p0: [0.055, -0.025, 0.0], p1: [0.055, 0.025, 0.0],
-       approach: [1, 0, -0.3], spread_deg: 20, reach_m: 0.06, wrap_deg: 75, grip: power,
-       band_scale: 1.0, weight: 0.5, why: "second hand on the opposite side"}
+       approach: [1, 0, -0.3], spread_deg: 20, reach_m: 0.075, wrap_deg: 115, grip: power,
+       band_scale: 1.4, weight: 0.5, why: "second hand on the opposite side"}
 camera:
   pick: two_hands
   p_both: 0.88
@@ -71,20 +83,29 @@ cell_phone:
   pick: one
   modes:
     - {name: one_hand, kind: wrap, p0: [-0.03, 0, 0], p1: [0.02, 0, 0], approach: [0, 0, -1],
-       spread_deg: 25, reach_m: 0.04, wrap_deg: 140, grip: power, weight: 1.0,
-       why: "held in one palm, fingers around the sides, thumb on the screen"}
+       spread_deg: 25, reach_m: 0.035, wrap_deg: 120, grip: power, band_scale: 0.8,
+       weight: 0.6, why: "held in one palm, fingers around the sides, thumb on the screen"}
+    - {name: edges, kind: wrap, p0: [-0.03, 0, 0], p1: [0.02, 0, 0], approach: [0, 0, -1],
+       spread_deg: 20, reach_m: 0.04, wrap_deg: 100, grip: power, touch: tips, weight: 0.4,
+       why: "typing with the thumb: the phone rests on the fingertips along its edges"}
 cup:
   pick: one
   modes:
     - {name: body, kind: body, p0: [0, 0, -0.015], p1: [0, 0, 0.02], approach: null,
-       reach_m: 0.07, wrap_deg: 130, grip: power, band_scale: 0.7, weight: 1.0,
+       reach_m: 0.07, wrap_deg: 120, grip: power, band_scale: 0.65, weight: 0.7,
        why: "drinking: one hand around the cup's body"}
+    - {name: fingers, kind: body, p0: [0, 0, -0.01], p1: [0, 0, 0.025], approach: null,
+       reach_m: 0.07, wrap_deg: 130, grip: power, band_scale: 0.7, touch: tips, weight: 0.3,
+       why: "a hot drink: fingertips on one side, thumb on the other"}
 door_knob:
   pick: one
   modes:
     - {name: knob, kind: body, p0: [0, 0, 0.028], p1: [0, 0, 0.038], approach: null,
-       reach_m: 0.07, wrap_deg: 150, grip: power, band_scale: 0.45, weight: 1.0,
+       reach_m: 0.07, wrap_deg: 150, grip: power, band_scale: 0.4, weight: 0.5,
        why: "turning: fingers and palm around the knob's head"}
+    - {name: fingertips, kind: body, p0: [0, 0, 0.03], p1: [0, 0, 0.04], approach: null,
+       reach_m: 0.07, wrap_deg: 160, grip: power, band_scale: 0.5, touch: tips, weight: 0.5,
+       why: "turning: fingertips around the rim of the knob's head"}
 eyeglasses:
   pick: two_hands
   p_both: 0.85
@@ -98,9 +119,9 @@ eyeglasses:
 flashlight:
   pick: one
   modes:
-    - {name: body, kind: wrap, p0: [0, 0, -0.005], p1: [0, 0, 0.045], approach: null,
+    - {name: body, kind: wrap, p0: [0, 0, 0.0], p1: [0, 0, 0.055], approach: null,
        reach_m: 0.03, wrap_deg: 180, grip: power, band_scale: 0.8, weight: 1.0,
-       why: "power grasp on the barrel, thumb on the switch, head left free"}
+       why: "power grasp on the barrel towards the tail, thumb on the switch, head free"}
 flute:
   pick: two_hands
   p_both: 0.95
@@ -137,23 +158,33 @@ light_bulb:
   pick: one
   modes:
     - {name: glass, kind: body, p0: [0.012, 0, 0], p1: [0.025, 0, 0], approach: null,
-       reach_m: 0.05, wrap_deg: 130, grip: power, band_scale: 0.5, weight: 1.0,
+       reach_m: 0.05, wrap_deg: 150, grip: power, band_scale: 0.5, touch: tips, weight: 0.5,
        why: "screwing in: fingertips around the glass bulb, base free"}
+    - {name: cupped, kind: body, p0: [0.015, 0, 0], p1: [0.025, 0, 0], approach: null,
+       reach_m: 0.05, wrap_deg: 120, grip: power, band_scale: 0.4, weight: 0.5,
+       why: "some cup the glass in the palm"}
 mouse:
   pick: one
   modes:
     - {name: palm_on_top, kind: body, p0: [-0.005, -0.006, -0.01], p1: [0.005, 0.006, -0.01],
-       approach: [0, 0, 1], spread_deg: 10, reach_m: 0.08, wrap_deg: 75, grip: power, axis: [0, 1, 0],
-       weight: 1.0, why: "palm on the hump, fingers on the buttons, thumb and pinky on the sides"}
+       approach: [0, 0, 1], spread_deg: 10, reach_m: 0.07, wrap_deg: 75, grip: power, axis: [0, 1, 0],
+       band_scale: 0.8, weight: 0.5,
+       why: "palm on the hump, fingers on the buttons, thumb and pinky on the sides"}
+    - {name: claw, kind: body, p0: [-0.02, 0, 0], p1: [0.015, 0, 0], axis: [1, 0, 0],
+       approach: [0, 0, 1], spread_deg: 10, reach_m: 0.08, wrap_deg: 110, grip: pinch,
+       band_scale: 2.0, touch: tips, weight: 0.5,
+       why: "claw grip: palm off the top, the thumb on one side wall and the ring and little
+         fingers on the other"}
 mug:
   pick: one
   modes:
     - {name: handle, kind: wrap, p0: [0.067, 0, -0.01], p1: [0.067, 0, 0.015], approach: [1, 0, 0],
-       spread_deg: 25, reach_m: 0.045, wrap_deg: 180, gap_m: 0.032, grip: power, weight: 0.85,
+       spread_deg: 25, reach_m: 0.055, wrap_deg: 180, gap_m: 0.04, grip: power, band_scale: 1.2,
+       weight: 0.55,
        why: "drinking: fingers through the handle, some touch the body beside it"}
     - {name: body, kind: body, p0: [-0.005, 0, -0.01], p1: [-0.005, 0, 0.015], approach: [-1, 0, 0],
-       spread_deg: 50, reach_m: 0.06, wrap_deg: 110, grip: power, band_scale: 0.7, weight: 0.15,
-       why: "a few hold a mug around its body instead"}
+       spread_deg: 50, reach_m: 0.07, wrap_deg: 120, grip: power, band_scale: 0.75, weight: 0.45,
+       why: "many hold a mug around its body instead, like a cup (hot drinks aside)"}
 pan:
   pick: one
   modes:
@@ -175,23 +206,24 @@ ps_controller:
 scissors:
   pick: all
   modes:
-    - {name: thumb_ring, kind: wrap, p0: [-0.02, 0.032, -0.004], p1: [-0.02, 0.038, 0.004],
-       approach: [-1, 0, 0], spread_deg: 20, reach_m: 0.024, wrap_deg: 180, gap_m: 0.02,
+    - {name: thumb_ring, kind: wrap, p0: [-0.017, 0.02, 0], p1: [-0.017, 0.035, 0],
+       approach: [-1, 0, 0], spread_deg: 40, reach_m: 0.012, wrap_deg: 180, gap_m: 0.02,
        grip: pinch, band_scale: 1.0, weight: 0.5, axis: [0, 0, 1],
-       why: "cutting: the thumb goes through one ring"}
-    - {name: finger_ring, kind: wrap, p0: [0.02, 0.032, -0.004], p1: [0.02, 0.038, 0.004],
-       approach: [1, 0, 0], spread_deg: 20, reach_m: 0.024, wrap_deg: 180, gap_m: 0.02,
+       why: "cutting: the thumb goes through one ring, touching its inner side"}
+    - {name: finger_ring, kind: wrap, p0: [0.017, 0.02, 0], p1: [0.017, 0.035, 0],
+       approach: [1, 0, 0], spread_deg: 40, reach_m: 0.012, wrap_deg: 180, gap_m: 0.02,
        grip: pinch, band_scale: 1.0, weight: 0.5, axis: [0, 0, 1],
-       why: "cutting: index and middle fingers go through the other ring"}
+       why: "cutting: index and middle fingers through the other ring, on its inner side"}
 stapler:
   pick: one
   modes:
-    - {name: press_top, kind: body, p0: [-0.025, -0.005, -0.015], p1: [-0.01, 0.005, -0.015],
-       approach: [0, 0, 1], spread_deg: 10, reach_m: 0.07, wrap_deg: 70, grip: power,
-       axis: [0, 1, 0], weight: 0.6, why: "stapling: palm presses on the top of the arm"}
-    - {name: squeeze, kind: body, p0: [-0.035, 0, 0], p1: [-0.015, 0, 0], approach: [0, 0, 1],
-       spread_deg: 20, reach_m: 0.04, wrap_deg: 180, grip: power, band_scale: 0.8,
-       weight: 0.4, why: "hand-held stapling: squeezed between palm (top) and fingers (base)"}
+    - {name: press_top, kind: body, p0: [-0.01, -0.005, -0.015], p1: [0.035, 0.005, -0.015],
+       approach: [0, 0, 1], spread_deg: 10, reach_m: 0.045, wrap_deg: 40, grip: power,
+       axis: [0, 1, 0], band_scale: 0.6, weight: 0.4,
+       why: "stapling: the palm's heel or fingers press on the top of the arm"}
+    - {name: squeeze, kind: body, p0: [-0.01, 0, 0], p1: [0.015, 0, 0], approach: [0, 0, 1],
+       spread_deg: 20, reach_m: 0.04, wrap_deg: 180, grip: power, band_scale: 0.7,
+       weight: 0.6, why: "hand-held stapling: squeezed between palm (top) and fingers (base)"}
 toothbrush:
   pick: one
   modes:
@@ -201,9 +233,9 @@ toothbrush:
 toothpaste:
   pick: one
   modes:
-    - {name: tube, kind: wrap, p0: [-0.03, 0, 0], p1: [0.03, 0, 0], approach: [0, 0, 1],
+    - {name: tube, kind: wrap, p0: [-0.06, 0, 0], p1: [0.01, 0, 0], approach: [0, 0, 1],
        spread_deg: 40, reach_m: 0.04, wrap_deg: 180, grip: power, weight: 1.0,
-       why: "squeezing: the tube's body in the palm, cap end free"}
+       why: "squeezing: the tube's body in the palm towards the crimped end, cap end free"}
 utah_teapot:
   pick: two_hands
   p_both: 0.35
@@ -228,10 +260,10 @@ wine_glass:
   pick: one
   modes:
     - {name: stem, kind: wrap, p0: [0, 0, -0.085], p1: [0, 0, -0.055], approach: null,
-       reach_m: 0.02, wrap_deg: 180, gap_m: 0.0, grip: pinch, band_scale: 2.0, weight: 0.5,
+       reach_m: 0.02, wrap_deg: 180, gap_m: 0.0, grip: pinch, band_scale: 2.0, weight: 0.4,
        why: "drinking: fingers around the stem"}
     - {name: bowl, kind: body, p0: [0, 0, -0.01], p1: [0, 0, 0.01], approach: null,
-       reach_m: 0.06, wrap_deg: 120, grip: power, band_scale: 0.7, weight: 0.5,
+       reach_m: 0.06, wrap_deg: 130, grip: power, band_scale: 0.75, weight: 0.6,
        why: "others cup the bowl of the glass"}
 hand:
   unavailable: "ContactDB's 'hand' mesh is not in the assets, so no map can be placed on it"
