@@ -20,9 +20,9 @@ import time
 from pathlib import Path
 
 from contacthandover.contacts.fused import FusedGrid, default_cache_dir, fused_path
-from contacthandover.sim.capture import capture_views
 from contacthandover.perception.tsdf import fuse_object
 from contacthandover.runtime import setup_logging
+from contacthandover.sim.capture import capture_views
 from contacthandover.sim.world import HandoverWorld
 
 log = logging.getLogger("cache_fused_grids")

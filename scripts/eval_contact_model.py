@@ -55,8 +55,8 @@ class Row:
 def fused_grid(root: Path, name: str, seed: int) -> FusedGrid:
     path = fused_path(root, name, seed)
     if not path.is_file():
-        from contacthandover.sim.capture import capture_views
         from contacthandover.perception.tsdf import fuse_object
+        from contacthandover.sim.capture import capture_views
         from contacthandover.sim.world import HandoverWorld
 
         with HandoverWorld(name, seed=seed) as world:

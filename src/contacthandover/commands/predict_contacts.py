@@ -68,8 +68,8 @@ def main(
 
     truth, truth_note = None, ""
     try:
-        from contacthandover.contacts.maps import load_object_maps
         from contacthandover.contacts.examples import example_from_maps
+        from contacthandover.contacts.maps import load_object_maps
 
         truth = example_from_maps(load_object_maps(name))
     except ContactHandoverError as exc:
