@@ -50,6 +50,7 @@ class Row:
     centroid_dist_m: float | None
     cluster_fallback: str | None
     predict_s: float
+    predict_cpu_s: float
 
 
 def fused_grid(root: Path, name: str, seed: int) -> FusedGrid:
@@ -74,9 +75,9 @@ def _centroid(points: np.ndarray, prob: np.ndarray, normals: np.ndarray, thresho
 
 
 def evaluate_one(model: ContactModel, ex, fg: FusedGrid) -> tuple[Row, dict]:
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     prob = model.predict((fg.occupancy, fg.frame))
-    dt = time.perf_counter() - t0
+    dt, dc = time.perf_counter() - t0, time.process_time() - c0
     ijk = fg.surface_ijk.astype(np.int64)
     fused_pts = fg.frame.indices_to_points(ijk)
     p_fused = prob[ijk[:, 0], ijk[:, 1], ijk[:, 2]]
@@ -107,6 +108,7 @@ def evaluate_one(model: ContactModel, ex, fg: FusedGrid) -> tuple[Row, dict]:
         dist,
         fallback,
         dt,
+        dc,
     )
     return row, {"prob_fused": p_fused, "fused_pts": fused_pts}
 
@@ -136,6 +138,7 @@ def summary(rows: list[Row]) -> dict:
         "median_centroid_dist_m": float(np.median(dists)) if dists else None,
         "median_predict_s": float(np.median([r.predict_s for r in rows])),
         "max_predict_s": float(np.max([r.predict_s for r in rows])),
+        "median_predict_cpu_s": float(np.median([r.predict_cpu_s for r in rows])),
     }
 
 
@@ -174,7 +177,8 @@ def table(rows: list[Row], s: dict) -> str:
         )
     lines.append(
         f"- prediction time per object: median {s['median_predict_s']:.3f} s, max "
-        f"{s['max_predict_s']:.3f} s ({torch.get_num_threads()} torch threads)"
+        f"{s['max_predict_s']:.3f} s wall on a shared machine; median "
+        f"{s['median_predict_cpu_s']:.3f} s of CPU time ({torch.get_num_threads()} torch threads)"
     )
     return "\n".join(lines)
 
