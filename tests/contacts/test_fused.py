@@ -157,6 +157,12 @@ def test_fused_training_learns_and_writes_a_fused_card(tmp_path):
     assert "box@1002" in card["metrics"]["calibrated"]["per_object"]
     model = ContactModel.from_checkpoint(tmp_path / "f.pt")
     assert model.tta_views == 2
+    # recalibrating with this code reproduces the card's threshold and keeps the record
+    again = T.recalibrate(tmp_path / "f.pt", exs, (), tmp_path / "cache")
+    assert again["threshold"] == card["threshold"]
+    assert again["recalibrated_from_threshold"] == card["threshold"]
+    assert again["loss_curve"] == card["loss_curve"]
+    assert ContactModel.from_checkpoint(tmp_path / "f.pt").card["threshold"] == card["threshold"]
     with pytest.raises(InputError, match="no fused grid"):
         T.train(
             exs,

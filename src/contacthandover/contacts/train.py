@@ -190,10 +190,14 @@ def fused_metrics(items: Sequence[FusedExample], probs, threshold: float) -> dic
     }
 
 
+FUSED_THRESHOLDS = tuple(np.round(np.arange(0.05, 0.951, 0.025), 3))
+
+
 def calibrate_fused_threshold(items: Sequence[FusedExample], probs) -> float:
-    """The threshold (0.20-0.80 in steps of 0.025) with the best mean majority F1."""
+    """The threshold of `FUSED_THRESHOLDS` (0.05-0.95 in steps of 0.025) with the best mean
+    majority-vote F1 over ``items``."""
     best, best_f1 = 0.5, -1.0
-    for t in np.round(np.arange(0.2, 0.801, 0.025), 3):
+    for t in FUSED_THRESHOLDS:
         f1 = float(
             np.mean([f1_score(p >= t, fx.majority) for fx, p in zip(items, probs, strict=True)])
         )
@@ -522,3 +526,39 @@ def _model_card(net, cfg, examples, eval_examples, history, wall, extra, root) -
         "metrics": metrics,
         **extra,
     }
+
+
+def config_from_card(card: dict) -> TrainConfig:
+    """The `TrainConfig` a model card records (tuples restored)."""
+    c = dict(card["config"])
+    aug = AugmentConfig(**c.pop("augment"))
+    for key in ("class_weights", "widths", "train_seeds", "val_seeds"):
+        if key in c:
+            c[key] = tuple(c[key])
+    return TrainConfig(**{**c, "augment": aug})
+
+
+def recalibrate(
+    weights: Path,
+    examples: Sequence[ObjectExample],
+    eval_examples: Sequence[ObjectExample] = (),
+    fused_root: Path | None = None,
+) -> dict:
+    """Recompute the model card of a trained checkpoint with this code's calibration (same
+    validation poses, same recipe from the card), keeping its training record (history,
+    wall time); rewrite the weights file's card, ``.json``, ``.md`` and loss curve."""
+    from contacthandover.contacts.fused import default_cache_dir
+    from contacthandover.contacts.voxnet import load_checkpoint
+
+    net, old = load_checkpoint(Path(weights))
+    cfg = config_from_card(old)
+    root = default_cache_dir() if fused_root is None else Path(fused_root)
+    history = [{"loss": v} for v in old.get("loss_curve", [])]
+    keep = {k: old[k] for k in ("resumed_with_changed_epochs",) if k in old}
+    keep["recalibrated_from_threshold"] = old.get("threshold")
+    with deterministic_torch(cfg.threads):
+        card = _model_card(
+            net, cfg, examples, eval_examples, history, old.get("wall_time_s", 0.0), keep, root
+        )
+    write_outputs(Path(weights), net, card)
+    return card
