@@ -24,7 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from contacthandover.contacts.maps import load_object_maps, real_map_objects
+from contacthandover.contacts.data import is_manifest_folder, read_manifest
+from contacthandover.contacts.maps import load_object_maps, real_map_objects, resolve_contact_data
 from contacthandover.contacts.stats import compare_to_real
 from contacthandover.contacts.synthetic import GENERATOR_VERSION
 from contacthandover.errors import ContactHandoverError
@@ -46,6 +47,8 @@ def compare(name: str, contact_data: str) -> dict:
     row["object"] = name
     row["n_synthetic"] = len(s_lab)
     row["registered"] = real.provenance[0].get("frame") == "registered"
+    root = resolve_contact_data(contact_data)
+    row["fits"] = not is_manifest_folder(root) or read_manifest(root)[name].fits_asset_mesh
     return row
 
 
@@ -67,7 +70,10 @@ def table(rows: list[dict], label: str) -> str:
             f"{1000 * r['centroid_m']:.0f} |"
         )
     lines.append("")
-    sets = [("all", rows), ("without registration", [r for r in rows if not r["registered"]])]
+    sets = [
+        ("all", rows),
+        ("that the manifest says fit their mesh", [r for r in rows if r["fits"]]),
+    ]
     for what, sub in sets:
         if not sub or (what != "all" and len(sub) == len(rows)):
             continue

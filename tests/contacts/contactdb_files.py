@@ -26,10 +26,16 @@ end_header
 
 
 def write_contactdb_ply(
-    path: Path, vertices: np.ndarray, normals: np.ndarray, red: np.ndarray, faces: np.ndarray
+    path: Path,
+    vertices: np.ndarray,
+    normals: np.ndarray,
+    red: np.ndarray,
+    faces: np.ndarray,
+    rgb: np.ndarray | None = None,
 ) -> Path:
     """A per-vertex contact map as Open3D writes it (binary little-endian, doubles, uchar
-    colours, uchar-count int face lists); raw value in red = green = blue."""
+    colours, uchar-count int face lists); raw value in red = green = blue (or the colours
+    ``rgb`` (N, 3) uint8, for renders)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     vdt = np.dtype(
         [
@@ -48,6 +54,8 @@ def write_contactdb_ply(
     v["x"], v["y"], v["z"] = vertices.T
     v["nx"], v["ny"], v["nz"] = normals.T
     v["red"] = v["green"] = v["blue"] = red
+    if rgb is not None:
+        v["red"], v["green"], v["blue"] = np.asarray(rgb, np.uint8).T
     fdt = np.dtype([("n", "u1"), ("i", "<i4", 3)])
     f = np.zeros(len(faces), dtype=fdt)
     f["n"] = 3

@@ -21,8 +21,10 @@ def main(
     Args:
         object: object name (a ContactDB `use` object, e.g. mug).
         all: build every available `use` object (one folder per object under OUT).
-        contact_data: folder of real ContactDB maps (full<N>_use/<object>.ply or
-            full<N>_use_<object>_solid.npy); default: the synthetic stand-in.
+        contact_data: real ContactDB maps: "real" (the shared maps, one per object, found
+            by the asset locator), a folder with a manifest.json, or a ContactDB folder
+            (full<N>_use/<object>.ply or full<N>_use_<object>_solid.npy); default: the
+            synthetic stand-in.
         out: output folder.
         no_cache: rebuild instead of reading the cache under the user cache folder.
     """
@@ -40,9 +42,9 @@ def main(
         raise InputError("give either --object NAME or --all")
     names = list(assets.benchmark_objects()) if all else [object]
     if all and contact_data is not None:
-        from contacthandover.contacts.data import scan_contact_data
+        from contacthandover.contacts.maps import real_map_objects
 
-        found = scan_contact_data(contact_data)
+        found = real_map_objects(contact_data)
         names = [n for n in names if n in found]
     out = Path(out)
     rows = []
@@ -58,6 +60,7 @@ def main(
                 "object": maps.object_name,
                 "maps": int(len(maps.labels)),
                 "contact_source": maps.contact_source,
+                "provenance": maps.provenance if maps.contact_source != "synthetic" else None,
                 "seconds": round(seconds, 2),
             }
         )

@@ -153,17 +153,38 @@ def transfer_to_voxels(
 @dataclass(frozen=True)
 class VertexMap:
     """A per-vertex map as read from a PLY: vertices (N, 3) m, values (N,) in [0, 1] (0 =
-    unobserved), faces (F, 3) int, in the file's frame."""
+    unobserved), faces (F, 3) int, in the file's frame. ``kind`` "raw": raw thermal values
+    (to be processed by `contactdb_sigmoid`); "inferno_approx": values decoded from an inferno
+    colour-mapped render, already processed (approximate, nothing marked unobserved)."""
 
     vertices: np.ndarray
     values: np.ndarray
     faces: np.ndarray
+    kind: str = "raw"
 
 
-def read_contact_ply(path: Path) -> VertexMap:
+COLOUR_MAPS = ("inferno",)
+
+
+def decode_inferno(rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """APPROXIMATE inverse of matplotlib's inferno colour map: (N, 3) uint8 colours -> (N,)
+    values in [0, 1] (nearest of the 256 map entries) and (N,) the RGB distance to that entry
+    (0-255 units; large distances mean the colours are not inferno)."""
+    from matplotlib import colormaps
+
+    lut = colormaps["inferno"](np.linspace(0.0, 1.0, 256))[:, :3] * 255.0
+    d, idx = cKDTree(lut).query(np.asarray(rgb, dtype=float))
+    return idx / 255.0, d
+
+
+def read_contact_ply(path: Path, colour_map: str | None = None) -> VertexMap:
     """Read a ContactDB per-vertex PLY (binary little-endian, see module doc); `InputError`
-    naming the problem for other layouts (no colours, ASCII, missing properties)."""
+    naming the problem for other layouts (no colours, ASCII, missing properties, colour-mapped
+    renders). ``colour_map="inferno"`` instead decodes a colour-mapped render approximately
+    (`decode_inferno`)."""
     path = Path(path)
+    if colour_map is not None and colour_map not in COLOUR_MAPS:
+        raise InputError(f"unknown colour map '{colour_map}'; use one of {', '.join(COLOUR_MAPS)}")
     raw = path.read_bytes()
     end = raw.find(b"end_header\n")
     if not raw.startswith(b"ply") or end < 0:
@@ -241,11 +262,21 @@ def read_contact_ply(path: Path) -> VertexMap:
         raise InputError(f"{path.name}: face indices out of range")
     red, green, blue = v["red"], v["green"], v["blue"]
     differ = (red != green) | (red != blue)
+    if colour_map == "inferno":
+        values, dist = decode_inferno(np.stack([red, green, blue], axis=1))
+        if np.median(dist) > 12.0:
+            raise InputError(
+                f"{path.name}: colours are not matplotlib's inferno map (median distance "
+                f"{np.median(dist):.0f}/255); cannot decode them"
+            )
+        log.warning("%s: contact decoded from inferno colours (approximate)", path.name)
+        return VertexMap(vertices, values, faces, "inferno_approx")
     if differ.any():
         raise InputError(
             f"{path.name}: red, green and blue differ on {100 * differ.mean():.0f}% of the "
             "vertices: a colour-mapped display export (e.g. ContactDB's inferno renders), not "
-            "raw thermal values (red = green = blue); use the raw map"
+            "raw thermal values (red = green = blue); use the raw map, or decode it "
+            "approximately (manifest format ply_inferno_approx)"
         )
     return VertexMap(vertices, red.astype(float) / 255.0, faces)
 
@@ -339,6 +370,10 @@ def _icp_register(points: np.ndarray, mesh: trimesh.Trimesh) -> tuple[np.ndarray
 
 
 REGISTRATION_MAX_RESIDUAL_M = 0.002
+# A map whose median distance to the mesh exceeds this (0.5 mm, though within a voxel) is
+# refined by ICP too, and the refinement kept when it at least halves the distance: a map
+# moved along a flat object's surfaces can stay within a voxel of it while misplaced.
+REFINE_ABOVE_M = 0.0005
 
 
 @dataclass(frozen=True)
@@ -350,21 +385,75 @@ class Registration:
     residual_m: float
 
 
-def _median_mesh_distance(mesh: trimesh.Trimesh, points: np.ndarray, n: int = 2000) -> float:
-    sample = points[:: max(1, len(points) // n)]
-    _, d, _ = trimesh.proximity.closest_point(mesh, sample)
-    return float(np.median(d))
+@dataclass(frozen=True)
+class _SurfaceTarget:
+    """Dense samples of a mesh surface with their face normals and a KD-tree (for ICP)."""
+
+    points: np.ndarray
+    normals: np.ndarray
+    tree: cKDTree
+
+
+def _surface_target(mesh: trimesh.Trimesh, n: int = 80000) -> _SurfaceTarget:
+    pts, face = trimesh.sample.sample_surface(mesh, n, seed=0)
+    return _SurfaceTarget(pts, mesh.face_normals[face], cKDTree(pts))
+
+
+def _plane_distance(target: _SurfaceTarget, points: np.ndarray) -> np.ndarray:
+    """(N,) distance of each point to the tangent plane of its nearest surface sample, metres
+    (the surface distance, without the spacing error of the samples)."""
+    _, idx = target.tree.query(points)
+    return np.abs(((points - target.points[idx]) * target.normals[idx]).sum(axis=1))
+
+
+def _median_mesh_distance(mesh, points: np.ndarray, target: _SurfaceTarget | None = None) -> float:
+    target = _surface_target(mesh) if target is None else target
+    return float(np.median(_plane_distance(target, points[:: max(1, len(points) // 5000)])))
+
+
+def _icp(source: np.ndarray, target: _SurfaceTarget, T0: np.ndarray, iters: int = 100):
+    """Rigid ICP of (N, 3) points onto the target: point-to-point (Kabsch) steps first, then
+    point-to-plane (linearised) steps; pairs farther than 2.5x the median are left out.
+    Returns the 4x4 transform."""
+    from scipy.spatial.transform import Rotation
+
+    T = np.array(T0, dtype=float)
+    for k in range(iters):
+        p = source @ T[:3, :3].T + T[:3, 3]
+        d, idx = target.tree.query(p)
+        keep = d <= max(2.5 * np.median(d), 2e-4)
+        pk, q, n = p[keep], target.points[idx[keep]], target.normals[idx[keep]]
+        dT = np.eye(4)
+        if k < 15:
+            cp, cq = pk.mean(axis=0), q.mean(axis=0)
+            u, _, vt = np.linalg.svd((pk - cp).T @ (q - cq))
+            D = np.diag([1.0, 1.0, np.sign(np.linalg.det(vt.T @ u.T))])
+            dT[:3, :3] = vt.T @ D @ u.T
+            dT[:3, 3] = cq - dT[:3, :3] @ cp
+            step = np.linalg.norm(dT[:3, 3])
+        else:
+            A = np.hstack([np.cross(pk, n), n])
+            x, *_ = np.linalg.lstsq(A, ((q - pk) * n).sum(axis=1), rcond=None)
+            dT[:3, :3] = Rotation.from_rotvec(x[:3]).as_matrix()
+            dT[:3, 3] = x[3:]
+            step = np.linalg.norm(x[3:]) + 0.05 * np.linalg.norm(x[:3])
+        T = dT @ T
+        if k >= 15 and step < 1e-8:
+            break
+    return T
 
 
 def register_to_mesh(points: np.ndarray, mesh: trimesh.Trimesh) -> Registration:
-    """ICP of (N, 3) points onto the mesh surface (trimesh), started from the identity and from
-    the four principal-axis alignments; the start with the lowest median residual wins."""
-    sample = points[:: max(1, len(points) // 3000)]
+    """ICP of (N, 3) points onto the mesh surface, started from the identity (the file's
+    frame, kept when it converges under `REGISTRATION_MAX_RESIDUAL_M`: symmetric objects fit
+    flipped too) and else from the four principal-axis alignments, lowest median residual
+    (point-to-surface distance) winning."""
+    target = _surface_target(mesh)
+    sample = points[:: max(1, len(points) // 5000)]
     cp = sample.mean(axis=0)
     _, _, vp = np.linalg.svd(sample - cp, full_matrices=False)
-    mesh_pts = mesh.sample(4000, seed=0)
-    cm = mesh_pts.mean(axis=0)
-    _, _, vm = np.linalg.svd(mesh_pts - cm, full_matrices=False)
+    cm = target.points.mean(axis=0)
+    _, _, vm = np.linalg.svd(target.points[::10] - cm, full_matrices=False)
     starts = [np.eye(4)]
     for sx in (1, -1):
         for sy in (1, -1):
@@ -373,14 +462,13 @@ def register_to_mesh(points: np.ndarray, mesh: trimesh.Trimesh) -> Registration:
             T0[:3, 3] = cm - T0[:3, :3] @ cp
             starts.append(T0)
     best = None
-    for T0 in starts:
-        T, _, _ = trimesh.registration.icp(
-            sample, mesh, initial=T0, threshold=1e-7, max_iterations=60, scale=False
-        )
-        moved = sample @ T[:3, :3].T + T[:3, 3]
-        res = _median_mesh_distance(mesh, moved)
+    for k, T0 in enumerate(starts):
+        T = _icp(sample, target, T0)
+        res = _median_mesh_distance(mesh, sample @ T[:3, :3].T + T[:3, 3], target)
         if best is None or res < best.residual_m:
-            best = Registration(np.asarray(T, float), res)
+            best = Registration(T, res)
+        if k == 0 and res <= REGISTRATION_MAX_RESIDUAL_M:
+            break
     return best
 
 
@@ -421,19 +509,36 @@ def to_mesh_frame_info(
     if source == "contactdb":
         d_undo = _fit_distance(tree, centred)
         if d_undo <= tolerance_m:
-            return MeshFramePoints(centred, "undo_translation", None, d_undo)
-        d_raw = _fit_distance(tree, points)
-        if d_raw <= tolerance_m:
-            log.info("%s: points already fit the centred mesh; undo translation not applied", label)
-            return MeshFramePoints(points, "already_centred", None, d_raw)
-        reg = register_to_mesh(centred, mesh)
+            d_exact = _median_mesh_distance(mesh, centred)
+            if d_exact <= REFINE_ABOVE_M:
+                return MeshFramePoints(centred, "undo_translation", None, d_exact)
+            reg = register_to_mesh(centred, mesh)
+            if reg.residual_m > 0.5 * d_exact or reg.residual_m > REGISTRATION_MAX_RESIDUAL_M:
+                log.info(
+                    "%s: fits after the undo translation (median %.2f mm); ICP gives %.2f mm, "
+                    "not kept",
+                    label,
+                    1000 * d_exact,
+                    1000 * reg.residual_m,
+                )
+                return MeshFramePoints(centred, "undo_translation", None, d_exact)
+            d_undo = d_exact
+        else:
+            d_raw = _fit_distance(tree, points)
+            if d_raw <= tolerance_m:
+                log.info(
+                    "%s: points already fit the centred mesh; undo translation not applied", label
+                )
+                return MeshFramePoints(points, "already_centred", None, d_raw)
+            reg = register_to_mesh(centred, mesh)
+            d_undo = min(d_undo, d_raw)
         angle = np.degrees(
             np.arccos(np.clip((np.trace(reg.T_mesh_file[:3, :3]) - 1) / 2, -1.0, 1.0))
         )
         if reg.residual_m > REGISTRATION_MAX_RESIDUAL_M:
             raise InputError(
                 f"{label}: points do not fit the '{object_name}' mesh (median distance "
-                f"{1000 * min(d_undo, d_raw):.1f} mm; after ICP {1000 * reg.residual_m:.1f} mm "
+                f"{1000 * d_undo:.1f} mm; after ICP {1000 * reg.residual_m:.1f} mm "
                 f"> {1000 * REGISTRATION_MAX_RESIDUAL_M:.0f} mm); is it another object's file?"
             )
         log.warning(
@@ -505,7 +610,7 @@ def _face_samples(vmap: VertexMap, spacing_m: float) -> tuple[np.ndarray, np.nda
     return np.concatenate(points_list), np.concatenate(values_list)
 
 
-READER_VERSION = "real-v2"  # part of the cache key of real maps
+READER_VERSION = "real-v3"  # part of the cache key of real maps
 
 
 @dataclass(frozen=True)
@@ -520,22 +625,32 @@ class RealMap:
 
 
 def read_ply_map(
-    path: Path, object_name: str, mesh: trimesh.Trimesh, source: str, vox: VoxelizedMesh
+    path: Path,
+    object_name: str,
+    mesh: trimesh.Trimesh,
+    source: str,
+    vox: VoxelizedMesh,
+    colour_map: str | None = None,
 ) -> RealMap:
-    """A per-vertex PLY map -> labels on ``vox`` (mesh frame) and its frame handling."""
-    vmap = read_contact_ply(path)
+    """A per-vertex PLY map -> labels on ``vox`` (mesh frame) and its frame handling
+    (``colour_map``: see `read_contact_ply`)."""
+    vmap = read_contact_ply(path, colour_map)
     pitch = vox.frame.voxel_size_m
-    extra_points, extra_values = _face_samples(vmap, 0.5 * pitch)
-    points = np.concatenate([vmap.vertices, extra_points])
-    raw = np.concatenate([vmap.values, extra_values])
-    try:
-        processed = contactdb_sigmoid(raw)
-    except InputError as exc:
-        raise InputError(f"{path.name}: {exc}") from exc
+    if vmap.kind == "raw":
+        extra_points, extra_values = _face_samples(vmap, 0.5 * pitch)
+        points = np.concatenate([vmap.vertices, extra_points])
+        raw = np.concatenate([vmap.values, extra_values])
+        try:
+            processed = contactdb_sigmoid(raw)
+        except InputError as exc:
+            raise InputError(f"{path.name}: {exc}") from exc
+    else:
+        points, processed = vmap.vertices, vmap.values
     fit = to_mesh_frame_info(points, object_name, mesh, source, 1.5 * pitch, path.name)
     voxel_values = transfer_to_voxels(vox, fit.points, processed)
     labels = _checked_grid(vox, labels_from_processed(voxel_values), path.name)
-    return RealMap(labels, fit.note, fit.T_mesh_file, fit.residual_m)
+    note = fit.note if vmap.kind == "raw" else f"{fit.note}; {vmap.kind}"
+    return RealMap(labels, note, fit.T_mesh_file, fit.residual_m)
 
 
 def ply_map_to_labels(
@@ -630,14 +745,19 @@ def map_file_to_labels(
 
 
 def read_real_map(
-    path: Path, object_name: str, mesh: trimesh.Trimesh, source: str, vox: VoxelizedMesh
+    path: Path,
+    object_name: str,
+    mesh: trimesh.Trimesh,
+    source: str,
+    vox: VoxelizedMesh,
+    colour_map: str | None = None,
 ) -> RealMap:
     """Either format -> `RealMap` (by the file's suffix); `InputError` for a missing file."""
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{path}: contact map file is missing")
     if path.suffix.lower() == ".ply":
-        return read_ply_map(path, object_name, mesh, source, vox)
+        return read_ply_map(path, object_name, mesh, source, vox, colour_map)
     return RealMap(npy_map_to_labels(path, object_name, mesh, source, vox), "npy", None, 0.0)
 
 
@@ -645,7 +765,8 @@ def read_real_map(
 # Manifest folders (``../shared/contact_real/contactdb/manifest.json``)
 
 MANIFEST_NAME = "manifest.json"
-MANIFEST_FORMATS = ("ply_raw_thermal",)
+# format -> colour map to decode (None: raw values, red = green = blue)
+MANIFEST_FORMATS = {"ply_raw_thermal": None, "ply_inferno_approx": "inferno"}
 
 
 @dataclass(frozen=True)
@@ -661,14 +782,16 @@ class ManifestEntry:
     source: str
     intent: str
     fits_asset_mesh: bool
+    format: str = "ply_raw_thermal"
 
     def provenance(self) -> dict:
-        """JSON-ready provenance: file, sha256, participant (or None), source."""
+        """JSON-ready provenance: file, sha256, participant (or None), source, format."""
         return {
             "file": str(self.path),
             "sha256": self.sha256,
             "participant": self.participant,
             "source": self.source,
+            "format": self.format,
         }
 
 
@@ -714,7 +837,9 @@ def read_manifest(root: Path, intent: str = "use") -> dict[str, ManifestEntry]:
             raise InputError(f"{path}: map '{obj}' names {file_path.name}, which is missing")
         if obj in entries:
             raise InputError(f"{path}: object '{obj}' is listed twice")
-        entries[obj] = ManifestEntry(obj, file_path, digest, participant, source, intent, fits)
+        entries[obj] = ManifestEntry(
+            obj, file_path, digest, participant, source, intent, fits, str(fmt)
+        )
     if not entries:
         raise InputError(f"{path}: no `{intent}` map listed")
     return entries

@@ -132,7 +132,9 @@ def use_participants(object_name: str) -> np.ndarray:
     return np.asarray(sorted(int(p) for p in table[object_name]), dtype=np.int64)
 
 
-def _cache_key(object_name: str, mesh_path: Path, files: dict[int, Path] | None) -> str:
+def _cache_key(
+    object_name: str, mesh_path: Path, files: dict[int, Path] | None, extra: str = ""
+) -> str:
     from contacthandover.contacts.data import READER_VERSION
     from contacthandover.contacts.synthetic import GENERATOR_VERSION, grasps_yaml_text
 
@@ -145,6 +147,7 @@ def _cache_key(object_name: str, mesh_path: Path, files: dict[int, Path] | None)
         h.update(",".join(map(str, use_participants(object_name))).encode())
     else:
         h.update(READER_VERSION.encode())
+        h.update(extra.encode())
         for p, f in sorted(files.items()):
             st = f.stat()
             h.update(f"{p}|{f.resolve()}|{st.st_size}|{st.st_mtime_ns}".encode())
@@ -187,15 +190,16 @@ def build_real(
     grid; ``provenance`` (participant -> dict) is recorded with each map, plus the
     registration transform when the map needed one."""
     from contacthandover.assets import file_sha256
-    from contacthandover.contacts.data import read_real_map
+    from contacthandover.contacts.data import MANIFEST_FORMATS, read_real_map
 
     participants = np.asarray(sorted(files), dtype=np.int64)
     labels, prov = [], []
     for p in participants:
         path = files[int(p)]
-        real = read_real_map(path, object_name, mesh, source, vox)
-        labels.append(real.labels)
         entry = dict((provenance or {}).get(int(p)) or {})
+        colour_map = MANIFEST_FORMATS.get(entry.get("format", "ply_raw_thermal"))
+        real = read_real_map(path, object_name, mesh, source, vox, colour_map)
+        labels.append(real.labels)
         entry.setdefault("file", str(path))
         entry.setdefault("sha256", file_sha256(path))
         entry.setdefault("participant", None if p < 0 else int(p))
@@ -281,7 +285,7 @@ def load_object_maps(
     files, provenance = (None, None)
     if contact_data is not None:
         files, provenance = real_files(object_name, contact_data)
-    key = _cache_key(object_name, mesh_path, files)
+    key = _cache_key(object_name, mesh_path, files, json.dumps(provenance, sort_keys=True))
     path = assets.cache_dir() / "contact_maps" / f"{object_name}-{key}.npz"
     if cache and path.is_file():
         try:
