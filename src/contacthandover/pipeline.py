@@ -532,6 +532,11 @@ def run_method(prepared: Prepared, method: str) -> EpisodeResult:
             "cluster": prepared.cluster.to_json(),
             "config_sha256": config_sha256(cfg),
             "receiver": prepared.world.human.record(),
+            "ground_truth_maps": (
+                prepared.ground_truth.ground_truth_record()
+                if prepared.ground_truth is not None
+                else None
+            ),
         },
     )
     try:

@@ -33,7 +33,7 @@ EPISODES = [
     ep("o1", 0, "ours", 0.4, 0.9, total=1.0),
     ep("o2", 0, "ours", 0.6, 0.8, total=2.0),
     ep("o1", 1, "ours", 0.7, 0.6, total=3.0),
-    ep("o2", 1, "ours", 0.5, 0.7, total=4.0, source="synthetic"),
+    ep("o2", 1, "ours", 0.5, 0.7, total=4.0),
     ep("o1", 2, "ours", 0.8, 0.9, total=5.0),
     # failed: reported numbers must be replaced by 0 by the store, so write them as 0.9 and
     # check the table is computed from the normalised values
@@ -84,7 +84,7 @@ def test_table_matches_hand_computation(run_dir):
         "3",
         "2",
     )
-    assert ours["contact_source"] == "contactdb+synthetic"
+    assert ours["contact_source"] == "contactdb"
     assert float(ours["paper_success"]) == pytest.approx(0.685)
     a1 = rows["a1"]
     assert float(a1["visibility"]) == pytest.approx(0.3)
@@ -105,6 +105,20 @@ def test_table_matches_hand_computation(run_dir):
     assert "a1 -50.0 (paper -5.5)" in md
     for name in ("methods.png", "success_heatmap.png"):
         assert paths[name].stat().st_size > 5000
+
+
+def test_rows_never_mix_ground_truth_sources(tmp_path, capsys):
+    lines = [ep("o1", 0, "ours", 0.4, 0.9), ep("o2", 0, "ours", 0.6, 0.8, source="synthetic")]
+    (tmp_path / "episodes.jsonl").write_text("".join(json.dumps(e) + "\n" for e in lines))
+    assert cli_main(["table", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "mix ground-truth sources (contactdb, synthetic)" in err and "\n" not in err
+    # one source, one map per object: the table says so
+    one = {"source": "contactdb", "maps": 1}
+    lines = [{**e, "contact_source": "contactdb", "ground_truth_maps": one} for e in lines]
+    (tmp_path / "episodes.jsonl").write_text("".join(json.dumps(e) + "\n" for e in lines))
+    paths = write_report(tmp_path)
+    assert "ground truth: **real ContactDB maps, one per object**" in paths["table.md"].read_text()
 
 
 def test_table_command_redraws_and_reports_errors(run_dir, tmp_path, capsys):

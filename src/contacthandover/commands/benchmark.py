@@ -34,7 +34,8 @@ def main(
     Args:
         out: run folder; episodes.jsonl is appended to, table.md/.csv, per_object.csv and
             PNGs are redrawn at the end.
-        objects: 'all' (the simulatable ContactDB use objects) or a comma list (mug,pan).
+        objects: 'all' (the simulatable ContactDB use objects), 'real' (the objects with a
+            real map in --contact-data, or in the shared real maps), or a comma list (mug,pan).
         seeds: seed list: a range '0-4', a comma list '0,3', or both.
         methods: 'all', or a comma list of registered methods and/or categories
             (`contacthandover methods`: ours, a1, ..., or paper, ablation, ...).
@@ -50,8 +51,9 @@ def main(
         progress: show a progress bar (episodes, failures, ETA) on stderr.
         retry_errors: rerun the stored episodes that ended in an exception ('error: ...'
             failures, e.g. after fixing a bug); honest failures (no grasp, dropped) are kept.
-        contact_data: alias of --pipeline.contacts.data: folder of real ContactDB `use` maps
-            (PLY/NPY) for the ground truth; default: the synthetic maps.
+        contact_data: alias of --pipeline.contacts.data: real ContactDB `use` maps for the
+            ground truth: "real" (the shared maps, one per object), a folder with a
+            manifest.json, or a ContactDB folder (PLY/NPY); default: the synthetic maps.
         receiver: receiver preset for every episode (standing, standing-short,
             standing-tall, seated, left-handed): sets --pipeline.world.receiver.
         receivers: a receiver axis: a comma list of presets (standing,seated,left-handed),
@@ -68,6 +70,10 @@ def main(
     from contacthandover.evaluation.report import method_rows, stage_timings
 
     config = apply_aliases(pipeline, contact_data=contact_data, receiver=receiver)
+    if objects.strip() == "real":
+        from contacthandover.contacts.maps import REAL_CONTACT_DATA, real_map_objects
+
+        objects = ",".join(real_map_objects(config.contacts.data or REAL_CONTACT_DATA))
     if episode_module != DEFAULT_EPISODE_MODULE and config == DEFAULT_PIPELINE:
         config = None  # a custom pipeline: its own default config, if it takes one
     if receivers is not None:

@@ -24,13 +24,15 @@ def apply_aliases(
     ``--receiver PRESET`` is ``--pipeline.world.receiver`` set to that preset)."""
     import dataclasses
 
+    from contacthandover.contacts.maps import resolve_contact_data
     from contacthandover.errors import InputError
 
     contacts = pipeline.contacts
     if contact_data is not None:
-        if not Path(contact_data).is_dir():
+        folder = resolve_contact_data(contact_data)  # "real": the shared real maps
+        if not folder.is_dir():
             raise InputError(f"--contact-data {contact_data}: no such folder")
-        contacts = dataclasses.replace(contacts, data=Path(contact_data).resolve())
+        contacts = dataclasses.replace(contacts, data=folder.resolve())
     if contact_model is not None:
         contacts = dataclasses.replace(contacts, model=contact_model)
     position = pipeline.position
@@ -65,8 +67,9 @@ def main(
         seed: integer seed of the object's pose and of every random choice.
         method: a registered method (`contacthandover methods`: ours+, the project's default,
             ours, the paper's, a1, ...).
-        contact_data: alias of --pipeline.contacts.data: folder of real ContactDB `use` maps
-            (PLY or NPY); default: synthetic maps.
+        contact_data: alias of --pipeline.contacts.data: real ContactDB `use` maps: "real"
+            (the shared maps, one per object), a folder with a manifest.json, or a ContactDB
+            folder (PLY or NPY); default: synthetic maps.
         alpha: alias of --pipeline.position.alpha: weight of joint displacement against joint
             torque in the handover position cost.
         contact_model: alias of --pipeline.contacts.model: shipped contact-model checkpoint.

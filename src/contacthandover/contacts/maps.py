@@ -55,6 +55,21 @@ class ContactMaps:
         """One dict per map (see the class doc)."""
         return json.loads(self.provenance_json)
 
+    def ground_truth_record(self) -> dict:
+        """What an episode result records about its ground truth: source, number of maps,
+        a one-line description, and (real maps) each file's provenance."""
+        prov = self.provenance
+        record = {
+            "source": self.contact_source,
+            "maps": int(len(self.labels)),
+            "text": describe_maps(self.contact_source, {int(len(self.labels))}),
+        }
+        if self.contact_source == SOURCE_SYNTHETIC:
+            record["generator"] = prov[0]["source"] if prov else None
+        else:
+            record["provenance"] = prov
+        return record
+
     @property
     def T_obj_grid(self) -> np.ndarray:
         return self.frame.T_frame_grid
@@ -100,6 +115,21 @@ class ContactMaps:
                 str(z["contact_source"]),
                 str(z["provenance_json"]) if "provenance_json" in z.files else "[]",
             )
+
+
+def describe_maps(contact_source: str, maps_per_object: set[int]) -> str:
+    """A phrase for tables and reports: "real ContactDB maps, one per object", "synthetic maps
+    (one per ContactDB participant id)", ..."""
+    if contact_source == SOURCE_CONTACTDB:
+        if not maps_per_object:
+            return "real ContactDB maps"
+        if maps_per_object == {1}:
+            return "real ContactDB maps, one per object"
+        n = "-".join(str(v) for v in sorted({min(maps_per_object), max(maps_per_object)}))
+        return f"real ContactDB maps, {n} per object"
+    if contact_source == SOURCE_SYNTHETIC:
+        return "synthetic maps (one per ContactDB participant id)"
+    return str(contact_source)
 
 
 def load_mesh(object_name: str) -> tuple[trimesh.Trimesh, str, Path]:

@@ -620,11 +620,13 @@ def build_report(
         }
     )
     title = f"ContactHandover {kind}: {run_dir.name}"
+    gt_text = report.ground_truth_text(records)
     if not is_benchmark:
         title = f"ContactHandover handover: {cards[0].object}, seed {cards[0].seed}"
     sub = (
         f"{run_dir.resolve()} · {len(records)} episodes · {n_obj} object{'s' * (n_obj != 1)}"
         f" · {n_seed} seed{'s' * (n_seed != 1)} · methods {', '.join(methods)} · {n_fail} failed"
+        f" · ground truth: {gt_text}"
     )
     run_json = run_dir / "run.json"
     if run_json.is_file():

@@ -258,6 +258,28 @@ def _predicted_note(row: dict) -> str:
     return " (objects without maps: metrics against the predicted contact cluster)"
 
 
+def ground_truth_text(records: list[dict]) -> str:
+    """What the episodes were scored against, in words ("real ContactDB maps, one per
+    object", "synthetic maps (...)"); `InputError` when real and synthetic maps are mixed in
+    one run (a row would mix sources: use one run folder per source)."""
+    from contacthandover.contacts.maps import describe_maps
+
+    sources = sorted({str(r.get("contact_source")) for r in records} - {"predicted", "None"})
+    if len(sources) > 1:
+        raise InputError(
+            f"the episodes mix ground-truth sources ({', '.join(sources)}); a table row must "
+            "not mix them: use one run folder per --contact-data"
+        )
+    if not sources:
+        return "no ground-truth maps (metrics against the predicted contact cluster)"
+    counts = {
+        int(r["ground_truth_maps"]["maps"])
+        for r in records
+        if isinstance(r.get("ground_truth_maps"), dict)
+    }
+    return describe_maps(sources[0], counts)  # counts empty: episodes from before the field
+
+
 def markdown(rows: list[dict], records: list[dict], title: str) -> str:
     """The ``table.md`` text."""
     sources = sorted({r["contact_source"] for r in rows})
@@ -268,7 +290,8 @@ def markdown(rows: list[dict], records: list[dict], title: str) -> str:
         "",
         f"{len(records)} episodes: {n_obj} objects x {n_seed} seeds x {len(rows)} methods; "
         f"{sum(r['failures'] for r in rows)} failed (scored 0). Contact source of the "
-        f"evaluated participant maps: **{', '.join(sources)}**.",
+        f"evaluated participant maps: **{', '.join(sources)}**; ground truth: "
+        f"**{ground_truth_text(records)}**.",
         "",
         *(
             [
@@ -411,8 +434,7 @@ def write_report(out_dir: Path) -> dict[str, Path]:
         raise InputError(f"{store} holds no episodes yet")
     rows = method_rows(records)
     per_obj = per_object_rows(records)
-    source = ", ".join(sorted({r["contact_source"] for r in rows}))
-    title = f"ContactHandover benchmark ({out_dir.name}; contact source: {source})"
+    title = f"ContactHandover benchmark ({out_dir.name}; {ground_truth_text(records)})"
     paths = {
         "table.md": out_dir / "table.md",
         "table.csv": out_dir / "table.csv",

@@ -30,7 +30,9 @@ class EpisodeResult:
     (`contacthandover.sim.human.HumanFigure.record`); ``safety``: the motion's safety record
     (`contacthandover.sim.motion.safety_record`; an unsafe episode is failed); ``plan``: the
     arm's plan; ``failure_stage``: the stage that stopped the episode where it is one of
-    the receiver's load limit, the planner or the safety check."""
+    the receiver's load limit, the planner or the safety check; ``ground_truth_maps``:
+    source, number of maps, a description and, for real maps, each file's provenance
+    (file, sha256, participant or null, source, registration)."""
 
     object: str
     seed: int
@@ -55,6 +57,7 @@ class EpisodeResult:
     safety: dict | None = None  # clearance, contacts with the receiver, planning time, path
     plan: dict | None = None  # the arm's motion plan (planner, seconds, length, failure)
     failure_stage: str | None = None  # "receiver", "planning" or "safety" when they stopped it
+    ground_truth_maps: dict | None = None
 
     def to_json(self) -> dict[str, Any]:
         """result.json: every field, in declaration order (nested records as they are)."""
