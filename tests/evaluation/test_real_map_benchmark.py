@@ -25,8 +25,10 @@ def test_real_map_benchmark_two_objects(tmp_path):
         m["object"]: m for m in json.loads((real_dir / "manifest.json").read_text())["maps"]
     }
     out = tmp_path / "run"
-    args = ["benchmark", "--out", str(out), "--objects", ",".join(OBJECTS), "--seeds", "0",
-            "--methods", "ours,a2", "--contact-data", "real", "--workers", "1", "--no-progress"]  # fmt: skip
+    args = [
+        *("benchmark", "--out", str(out), "--objects", ",".join(OBJECTS), "--seeds", "0"),
+        *("--methods", "ours,a2", "--contact-data", "real", "--workers", "1", "--no-progress"),
+    ]
     assert cli_main(args) == 0
     records = read_episodes(out / "episodes.jsonl")
     assert {(r["object"], r["method"]) for r in records} == {
