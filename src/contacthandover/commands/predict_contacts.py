@@ -119,6 +119,7 @@ def main(
         out / "contacts.png",
         title=f"{name} (seed {seed_value}), model {info['model']}",
         threshold=sc.threshold,
+        object_name=name,
     )
     print(
         json.dumps(
@@ -133,62 +134,23 @@ def main(
 
 
 def contacts_figure(
-    points_world, prob_points, truth, T_world_obj, path: Path, title: str, threshold: float = 0.5
+    points_world,
+    prob_points,
+    truth,
+    T_world_obj,
+    path: Path,
+    title: str,
+    threshold: float = 0.5,
+    object_name: str | None = None,
 ):
-    """PNG: predicted contact probability on the fused surface points (top row) and the
-    ground-truth contact frequency across participants on the map's surface voxels (bottom
-    row, when ``truth`` is given), each from two sides; world frame, cm."""
-    import matplotlib
+    """PNG: the object as a shaded surface coloured by the predicted contact probability, the
+    ground-truth frequency (when ``truth`` is given) and the real map (when there is one), from
+    two views (`evaluation.pictures.contact_surfaces_figure`)."""
+    from contacthandover.contacts.maps import load_object_maps
+    from contacthandover.evaluation.pictures import contact_surfaces_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
-
-    rows = [
-        (f"predicted contact probability (contact >= {threshold:.2f})", points_world, prob_points)
-    ]
-    if truth is not None:
-        lab = truth.labels
-        obs = (lab != 2).sum(0)
-        freq = np.where(obs > 0, (lab == 1).sum(0) / np.maximum(obs, 1), np.nan)
-        pts = truth.frame.reframed(T_world_obj).indices_to_points(truth.surface_ijk)
-        rows.append(
-            (
-                f"truth: contact frequency, {len(truth.participants)} {truth.contact_source} maps",
-                pts,
-                freq,
-            )
-        )
-    centre = 0.5 * (points_world.min(0) + points_world.max(0))
-    half = 0.5 * float(np.max(points_world.max(0) - points_world.min(0))) * 100 + 0.5
-    fig = plt.figure(figsize=(9, 4.2 * len(rows)), dpi=90)
-    for r, (label, pts, val) in enumerate(rows):
-        p = (pts - centre) * 100
-        for c, azim in enumerate((-60, 120)):
-            ax = fig.add_subplot(len(rows), 2, 2 * r + c + 1, projection="3d")
-            sc = ax.scatter(
-                p[:, 0],
-                p[:, 1],
-                p[:, 2],
-                c=val,
-                cmap="inferno",
-                vmin=0,
-                vmax=1,
-                s=4,
-                depthshade=False,
-            )
-            ax.view_init(elev=30, azim=azim)
-            for setter in (ax.set_xlim, ax.set_ylim, ax.set_zlim):
-                setter(-half, half)
-            ax.set_box_aspect((1, 1, 1))
-            ax.set_xlabel("x cm")
-            ax.set_ylabel("y cm")
-            ax.set_zlabel("z cm")
-            ax.set_title(f"{label}\nazimuth {azim} deg", fontsize=9)
-        fig.colorbar(sc, ax=fig.axes[-2:], shrink=0.6)
-    if truth is None:
-        fig.text(0.5, 0.02, "no ground-truth maps for this object", ha="center")
-    fig.suptitle(title)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    name = object_name or title.split(" ")[0]
+    maps = load_object_maps(name) if truth is not None else None  # the cached ContactMaps
+    return contact_surfaces_figure(
+        name, T_world_obj, points_world, prob_points, maps, path, title, threshold=threshold
+    )

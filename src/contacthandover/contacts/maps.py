@@ -337,58 +337,52 @@ def load_object_maps(
 
 
 def draw_sheet(maps: ContactMaps, path: Path, n_single: int = 4) -> Path:
-    """PNG: surface voxels coloured by contact frequency across participants, from three
-    views, plus ``n_single`` single maps (contact red, no contact grey, ignore light blue)."""
-    import matplotlib
+    """PNG: the object as a shaded surface (`contacts.render`) coloured by the contact
+    frequency across the maps, by the object's real ContactDB map when the shared real maps
+    have one (and these maps are synthetic), and by ``n_single`` single maps (contact dark
+    red, no contact grey, unobserved pale blue), each from two views."""
+    from contacthandover.contacts.render import panel_grid
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    mesh, _, _ = load_mesh(maps.object_name)
     ijk = np.argwhere(maps.surface)
-    pts = maps.frame.indices_to_points(ijk) * 100
+    pts = maps.frame.indices_to_points(ijk)
     lab = maps.labels[:, ijk[:, 0], ijk[:, 1], ijk[:, 2]]
     observed = (lab != 2).sum(axis=0)
     freq = np.where(observed > 0, (lab == 1).sum(axis=0) / np.maximum(observed, 1), np.nan)
-    views = (("top: x, y", 0, 1, 2, 1), ("front: x, z", 0, 2, 1, -1), ("side: y, z", 1, 2, 0, 1))
-    n_cols = 3
-    fig, axes = plt.subplots(
-        1 + int(np.ceil(n_single * 2 / n_cols)),
-        n_cols,
-        figsize=(4.2 * n_cols, 3.6 * (1 + np.ceil(n_single * 2 / n_cols))),
-    )
-    axes = np.atleast_2d(axes)
-    for col, (title, a, b, depth, sign) in enumerate(views):
-        ax = axes[0, col]
-        order = np.argsort(sign * pts[:, depth])
-        sc = ax.scatter(
-            pts[order, a], pts[order, b], c=freq[order], cmap="inferno", s=4, vmin=0, vmax=1
-        )
-        ax.set_title(f"contact frequency ({title})", fontsize=9)
-        ax.set_aspect("equal")
-    fig.colorbar(sc, ax=axes[0, -1], fraction=0.046)
-    picks = np.linspace(0, len(maps.labels) - 1, n_single).astype(int)
-    colours = np.array([[0.75, 0.75, 0.75], [0.85, 0.1, 0.1], [0.6, 0.8, 1.0]])
-    flat = axes[1:].ravel()
-    for i, m in enumerate(picks):
-        for v, (title, a, b, depth, sign) in enumerate(views[:2]):
-            ax = flat[2 * i + v]
-            order = np.argsort(sign * pts[:, depth])
-            ax.scatter(pts[order, a], pts[order, b], c=colours[lab[m, order]], s=4)
-            share = (lab[m] == 1).mean()
-            ax.set_title(
-                f"participant {maps.participants[m]} ({title}), contact {100 * share:.0f}%",
-                fontsize=8,
+    reach = 1.5 * maps.frame.voxel_size_m
+    text = describe_maps(maps.contact_source, {len(maps.labels)}).split(" (")[0]
+    panels = [(f"contact frequency, {len(lab)} {text}", pts, freq, reach)]
+    if maps.contact_source == SOURCE_SYNTHETIC:
+        try:
+            if maps.object_name in real_map_objects():
+                real = load_object_maps(maps.object_name, REAL_CONTACT_DATA)
+                rl = real.labels[0, ijk[:, 0], ijk[:, 1], ijk[:, 2]]
+                panels.append(
+                    ("real ContactDB map (one person)", pts, np.where(rl == 2, np.nan, rl), reach)
+                )
+        except (InputError, UnknownObjectError, OSError) as exc:
+            log.info("no real map drawn for %s: %s", maps.object_name, exc)
+        except Exception as exc:  # noqa: BLE001 - a missing shared folder must not stop a sheet
+            log.info("no real map drawn for %s: %s", maps.object_name, exc)
+    picks = np.linspace(0, len(lab) - 1, min(n_single, len(lab))).astype(int)
+    for m in picks:
+        share = (lab[m] == 1).sum() / max((lab[m] != 2).sum(), 1)
+        who = maps.participants[m]
+        label = f"participant {who}" if who >= 0 else "one map"
+        panels.append(
+            (
+                f"{label}: {100 * share:.0f}% contact",
+                pts,
+                np.where(lab[m] == 2, np.nan, lab[m]),
+                reach,
             )
-            ax.set_aspect("equal")
-    for ax in flat[2 * len(picks) :]:
-        ax.axis("off")
-    fig.suptitle(
-        f"{maps.object_name}: {len(maps.labels)} maps, source {maps.contact_source} "
-        "(cm, mesh frame)"
-    )
-    fig.tight_layout()
+        )
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=70)
-    plt.close(fig)
+    panel_grid(
+        mesh,
+        panels,
+        path,
+        f"{maps.object_name}: {len(lab)} maps, source {maps.contact_source} (mesh frame)",
+    )
     return path

@@ -23,44 +23,108 @@ def ground_truth_frequency_world(maps, T_world_obj: np.ndarray) -> tuple[np.ndar
     return apply(T_world_obj, points_obj), freq
 
 
-def contacts_figure(prepared, path: Path) -> Path:
-    """Predicted contact probability on the fused surface next to the ground-truth contact
-    frequency (or, without maps, the chosen cluster), both at the object's resting pose."""
-    import matplotlib
+def _point_spacing(points: np.ndarray) -> float:
+    """Median distance from a point to its nearest neighbour (metres)."""
+    from scipy.spatial import cKDTree
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    if len(points) < 2:
+        return 0.005
+    sample = points[:: max(1, len(points) // 3000)]
+    d, _ = cKDTree(points).query(sample, k=2)
+    return float(np.median(d[:, 1]))
 
-    sc = prepared.surface_contacts
-    panels = [("predicted contact probability", sc.points_world, sc.prob_points)]
-    if prepared.ground_truth is not None:
-        pts, freq = ground_truth_frequency_world(prepared.ground_truth, prepared.T_world_obj_rest)
+
+def _object_mesh(object_name: str):
+    import trimesh
+
+    from contacthandover import assets
+
+    return trimesh.load(assets.resolve_object(object_name).mesh_path, force="mesh")
+
+
+def _real_map(object_name: str):
+    """The shared real map of the object (`--contact-data real`), or None."""
+    from contacthandover.contacts.maps import load_object_maps, real_map_objects
+    from contacthandover.errors import ContactHandoverError
+
+    try:
+        if object_name not in real_map_objects():
+            return None
+        return load_object_maps(object_name, "real")
+    except ContactHandoverError:
+        return None
+
+
+def _maps_panel(maps, T_world_obj: np.ndarray, title: str):
+    """(title, world points, contact frequency among the maps that observed each surface
+    voxel (NaN: none did), reach) of a set of maps."""
+    surface = np.argwhere(maps.surface)
+    lab = maps.labels[:, surface[:, 0], surface[:, 1], surface[:, 2]]
+    observed = (lab != 2).sum(axis=0)
+    freq = np.where(observed > 0, (lab == 1).sum(axis=0) / np.maximum(observed, 1), np.nan)
+    pts = apply(T_world_obj, maps.frame.indices_to_points(surface))
+    return (title, pts, freq, 1.5 * maps.frame.voxel_size_m)
+
+
+def contact_surfaces_figure(
+    object_name: str,
+    T_world_obj: np.ndarray,
+    predicted_world: np.ndarray,
+    predicted_values: np.ndarray,
+    ground_truth,
+    path: Path,
+    title: str,
+    cluster_mask: np.ndarray | None = None,
+    threshold: float | None = None,
+) -> Path:
+    """The object as a shaded surface (its mesh at ``T_world_obj``, world frame) coloured by
+    the predicted contact probability (``predicted_world`` (N, 3) points and their values),
+    the ground-truth contact frequency (``ground_truth`` maps, if any), the real ContactDB map
+    of the object (when the shared real maps have one and the ground truth is not already
+    it) and the largest predicted cluster (``cluster_mask`` (N,) bool), side by side, from two
+    views, on a light background (`contacts.render`)."""
+    from contacthandover.contacts.maps import describe_maps
+    from contacthandover.contacts.render import panel_grid
+
+    mesh = _object_mesh(object_name).copy()
+    mesh.apply_transform(T_world_obj)
+    spacing = 3.0 * _point_spacing(predicted_world)
+    what = f", contact >= {threshold:.2f}" if threshold is not None else ""
+    panels = [(f"predicted probability{what}", predicted_world, predicted_values, spacing)]
+    if ground_truth is not None:
+        n = len(ground_truth.labels)
+        text = describe_maps(ground_truth.contact_source, {n}).split(" (")[0]
+        panels.append(_maps_panel(ground_truth, T_world_obj, f"ground truth: {text} ({n})"))
+    if ground_truth is None or ground_truth.contact_source != "contactdb":
+        real = _real_map(object_name)
+        if real is not None:
+            panels.append(_maps_panel(real, T_world_obj, "real ContactDB map (one person)"))
+    if cluster_mask is not None:
         panels.append(
-            (f"ground truth ({prepared.ground_truth.contact_source}) frequency", pts, freq)
+            ("largest predicted cluster", predicted_world, cluster_mask.astype(float), spacing)
         )
-    cl = prepared.cluster
-    member = np.zeros(len(sc.points_world))
-    member[cl.indices] = 1.0
-    panels.append(("largest predicted cluster", sc.points_world, member))
-    fig = plt.figure(figsize=(4.2 * len(panels), 4.4))
-    allp = np.concatenate([p for _, p, _ in panels])
-    centre, half = allp.mean(axis=0), 0.5 * np.ptp(allp, axis=0).max() + 1e-3
-    for k, (title, p, c) in enumerate(panels):
-        ax = fig.add_subplot(1, len(panels), k + 1, projection="3d")
-        ax.scatter(
-            p[:, 0], p[:, 1], p[:, 2], c=c, cmap="inferno", vmin=0, vmax=1, s=3, depthshade=False
-        )
-        ax.set_xlim(centre[0] - half, centre[0] + half)
-        ax.set_ylim(centre[1] - half, centre[1] + half)
-        ax.set_zlim(centre[2] - half, centre[2] + half)
-        ax.view_init(elev=30, azim=-150)
-        ax.set_title(title, fontsize=9)
-        ax.set_xticks([]), ax.set_yticks([]), ax.set_zticks([])
-    fig.suptitle(f"{prepared.object_name} (seed {prepared.seed})", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+    panel_grid(mesh, panels, path, title)
     return Path(path)
+
+
+def contacts_figure(prepared, path: Path) -> Path:
+    """contacts.png of an episode: predicted contact probability on the fused surface, the
+    ground truth and (if any) the real map, and the chosen cluster, as shaded surfaces at the
+    object's resting pose (`contact_surfaces_figure`)."""
+    sc = prepared.surface_contacts
+    member = np.zeros(len(sc.points_world), bool)
+    member[prepared.cluster.indices] = True
+    return contact_surfaces_figure(
+        prepared.object_name,
+        prepared.T_world_obj_rest,
+        sc.points_world,
+        sc.prob_points,
+        prepared.ground_truth,
+        path,
+        f"{prepared.object_name} (seed {prepared.seed}), world frame",
+        cluster_mask=member,
+        threshold=getattr(sc, "threshold", None),
+    )
 
 
 def eye_contacts_image(
