@@ -64,15 +64,20 @@ def sample_surface(
 def values_on_samples(
     samples: SurfaceSamples, points: np.ndarray, values: np.ndarray, max_dist_m: float
 ) -> np.ndarray:
-    """(N,) value of the nearest of ``points`` (K, 3) (same frame) for every sample, NaN where
-    that point is farther than ``max_dist_m`` or its value is NaN."""
+    """(N,) mean value of the (up to 4) nearest of ``points`` (K, 3) (same frame) within
+    ``max_dist_m`` of every sample, ignoring NaN values; NaN where none qualifies."""
     points = np.asarray(points, dtype=float)
     if len(points) == 0:
         return np.full(len(samples.points), np.nan)
-    d, idx = cKDTree(points).query(samples.points)
-    out = np.asarray(values, dtype=float)[idx]
-    out[d > max_dist_m] = np.nan
-    return out
+    k = min(4, len(points))
+    d, idx = cKDTree(points).query(samples.points, k=k)
+    d, idx = d.reshape(len(d), k), idx.reshape(len(idx), k)
+    vals = np.asarray(values, dtype=float)[idx]
+    ok = (d <= max_dist_m) & np.isfinite(vals)
+    total = np.where(ok, vals, 0.0).sum(axis=1)
+    count = ok.sum(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(count > 0, total / np.maximum(count, 1), np.nan)
 
 
 def _view_basis(elev_deg: float, azim_deg: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -141,7 +146,7 @@ def panel_grid(
     title: str,
     views: tuple[tuple[float, float], ...] = VIEWS_DEG,
     size_px: int = 240,
-    legend: str = "contact: grey none -> orange -> dark red (frequency, probability or label)",
+    legend: str = "contact frequency, probability or label: grey 0 -> orange -> dark red 1",
 ) -> None:
     """A PNG with one column per panel (title, points (K, 3), values (K,), max distance m) and
     one row per view, all in the mesh's frame and scale; a colour bar and ``legend`` below."""
@@ -152,11 +157,13 @@ def panel_grid(
     from matplotlib.colors import ListedColormap
 
     samples = sample_surface(mesh, size_px)
-    centre = samples.points.mean(axis=0)
-    half = 0.55 * float(np.ptp(samples.points, axis=0).max())
+    lo, hi = mesh.bounds
+    centre = 0.5 * (lo + hi)
+    half = 0.51 * float(np.linalg.norm(hi - lo))  # the bounding box fits every view
     cols, rows = len(panels), len(views)
+    width = max(2.7 * cols, 6.0)
     fig, axes = plt.subplots(
-        rows, cols, figsize=(2.7 * cols, 2.7 * rows + 0.7), squeeze=False, facecolor="white"
+        rows, cols, figsize=(width, 2.7 * rows + 0.8), squeeze=False, facecolor="white"
     )
     for c, (name, pts, vals, max_dist) in enumerate(panels):
         on = values_on_samples(samples, pts, vals, max_dist)
@@ -173,11 +180,11 @@ def panel_grid(
                 ax.set_ylabel(f"view {r + 1}: elev {view[0]:.0f}°, azim {view[1]:.0f}°", fontsize=7)
     cmap = ListedColormap(contact_rgb(np.linspace(0, 1, 256)))
     sm = plt.cm.ScalarMappable(cmap=cmap)
-    fig.subplots_adjust(left=0.05, right=0.98, top=0.86, bottom=0.16, wspace=0.04, hspace=0.04)
-    cax = fig.add_axes([0.25, 0.07, 0.5, 0.025])
+    fig.subplots_adjust(left=0.05, right=0.98, top=0.86, bottom=0.2, wspace=0.04, hspace=0.04)
+    cax = fig.add_axes([0.25, 0.1, 0.5, 0.025])
     bar = fig.colorbar(sm, cax=cax, orientation="horizontal")
     bar.ax.tick_params(labelsize=7)
-    bar.set_label(f"{legend}; pale blue: no value (unobserved)", fontsize=7)
+    bar.set_label(f"{legend}\npale blue: no value (unobserved)", fontsize=7)
     fig.suptitle(title, fontsize=10)
     fig.savefig(path, dpi=90, facecolor="white")
     plt.close(fig)

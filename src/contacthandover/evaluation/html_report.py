@@ -433,8 +433,9 @@ def _card_html(card: Card, images: _Images, root: str = "", grasp_pics: bool = T
     gt = "ground-truth contact frequency" if source != "predicted" else "no ground truth"
     contacts_html = _figure(
         root + contacts if contacts else None,
-        f"predicted contact probability on the fused surface, {gt}, largest predicted cluster "
-        "(object at rest)",
+        f"the object's surface coloured by predicted contact probability, {gt}, the real "
+        "ContactDB map where the object has one, and the largest predicted cluster (object at "
+        "rest, two views)",
         "contacts-fig",
     )
     if card.folder is None:
