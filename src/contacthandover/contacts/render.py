@@ -13,6 +13,7 @@ blue.
 
 from __future__ import annotations
 
+import textwrap
 from dataclasses import dataclass
 
 import numpy as np
@@ -175,7 +176,7 @@ def panel_grid(
             for spine in ax.spines.values():
                 spine.set_visible(False)
             if r == 0:
-                ax.set_title(name, fontsize=9)
+                ax.set_title("\n".join(textwrap.wrap(name, 30)), fontsize=8.5)
             if c == 0:
                 ax.set_ylabel(f"view {r + 1}: elev {view[0]:.0f}°, azim {view[1]:.0f}°", fontsize=7)
     cmap = ListedColormap(contact_rgb(np.linspace(0, 1, 256)))

@@ -346,6 +346,18 @@ def _facts(result: dict) -> str:
         )
     if result.get("scored_against"):
         items.append(("scored against", str(result["scored_against"])))
+    gt = result.get("ground_truth_maps")
+    if isinstance(gt, dict):
+        items.append(("ground truth", f"{gt.get('text', gt.get('source'))} ({gt.get('maps')})"))
+        for prov in gt.get("provenance") or []:
+            reg = " (ICP-registered)" if prov.get("T_mesh_file") is not None else ""
+            items.append(
+                (
+                    "map file",
+                    f"{Path(str(prov.get('file'))).name}, sha256 {str(prov.get('sha256'))[:12]}, "
+                    f"participant {prov.get('participant')}{reg}",
+                )
+            )
     total = (result.get("timings_s") or {}).get("total")
     if total is not None:
         items.append(("time", f"{total:.1f} s (method)"))

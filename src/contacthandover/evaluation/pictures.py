@@ -93,8 +93,12 @@ def contact_surfaces_figure(
     panels = [(f"predicted probability{what}", predicted_world, predicted_values, spacing)]
     if ground_truth is not None:
         n = len(ground_truth.labels)
-        text = describe_maps(ground_truth.contact_source, {n}).split(" (")[0]
-        panels.append(_maps_panel(ground_truth, T_world_obj, f"ground truth: {text} ({n})"))
+        if ground_truth.contact_source == "contactdb" and n == 1:
+            text = "ground truth: the real ContactDB map (one person)"
+        else:
+            what = describe_maps(ground_truth.contact_source, {n}).split(" (")[0].split(",")[0]
+            text = f"ground truth: contact frequency of {n} {what}"
+        panels.append(_maps_panel(ground_truth, T_world_obj, text))
     if ground_truth is None or ground_truth.contact_source != "contactdb":
         real = _real_map(object_name)
         if real is not None:
