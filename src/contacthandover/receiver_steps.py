@@ -157,7 +157,8 @@ def correct_slip(ep, delivered):
         return delivered
     note["orientation"] = pose.to_json()
     ep.orientation = pose
-    return again
+    # the safety record covers both motions: the first delivery and this correction
+    return dataclasses.replace(again, safety=motion.merged_safety(delivered.safety, again.safety))
 
 
 def _record(ep, T_world_obj) -> dict:

@@ -126,3 +126,33 @@ def test_ik_reachable_is_pure_state_and_cached(grasped):
     r1 = reachable(_target(base))
     r2 = reachable(_target(base).copy())
     assert r1 is r2 and len(reachable.cache) == 1 and r1.success
+
+
+def test_merged_safety_covers_both_motions():
+    from contacthandover.sim.motion import merged_safety
+
+    first = {
+        "min_clearance_m": 0.04,
+        "contacts": 0,
+        "planner": "rrtconnect",
+        "planning_s": 0.3,
+        "path_length": 1.2,
+        "planning_success": True,
+        "clearance_samples": 10,
+        "safe": True,
+    }
+    then = dict(
+        first,
+        min_clearance_m=0.07,
+        contacts=2,
+        planning_s=0.1,
+        path_length=0.4,
+        clearance_samples=5,
+        safe=False,
+    )
+    merged = merged_safety(first, then)
+    assert merged["min_clearance_m"] == 0.04
+    assert merged["contacts"] == 2 and merged["clearance_samples"] == 15
+    assert abs(merged["planning_s"] - 0.4) < 1e-12 and abs(merged["path_length"] - 1.6) < 1e-12
+    assert merged["safe"] is False
+    assert merged_safety(None, then) is then and merged_safety(first, None) is first

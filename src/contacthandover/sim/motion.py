@@ -349,6 +349,31 @@ def safety_record(monitor: SafetyMonitor, plan: PlanResult | None, planner: str)
     }
 
 
+def merged_safety(first: dict | None, then: dict | None) -> dict | None:
+    """One ``safety`` record for two motions in a row (a delivery and its correction): the
+    smaller clearance, the summed contacts, planning seconds and path lengths, safe only if
+    both were."""
+    if first is None or then is None:
+        return then if first is None else first
+
+    def total(key):
+        values = [r[key] for r in (first, then) if r.get(key) is not None]
+        return float(sum(values)) if values else None
+
+    clearances = [r["min_clearance_m"] for r in (first, then) if r["min_clearance_m"] is not None]
+    planned = [r["planning_success"] for r in (first, then) if r["planning_success"] is not None]
+    return {
+        "min_clearance_m": min(clearances) if clearances else None,
+        "contacts": int(first["contacts"]) + int(then["contacts"]),
+        "planner": then["planner"],
+        "planning_s": total("planning_s"),
+        "path_length": total("path_length"),
+        "planning_success": all(planned) if planned else None,
+        "clearance_samples": int(first["clearance_samples"]) + int(then["clearance_samples"]),
+        "safe": bool(first["safe"] and then["safe"]),
+    }
+
+
 def _settled_delivery(
     world,
     target,
