@@ -265,3 +265,139 @@ def test_score_handover_over_participant_maps():
     assert sparse == s
     with pytest.raises(InputError, match="no contact voxels|has contact voxels"):
         m.score_handover(np.zeros_like(labels), grid, T_WORLD_CAM, view, OBJ, long, far_grip)
+
+
+# ---- the two readings and the loss breakdown ------------------------------------------------
+
+
+def test_lenient_visibility_drops_only_the_depth_test():
+    """Back-face voxels inside the object's silhouette count under lenient, not strict;
+    voxels behind a robot link or inside the closing volume stay hidden in both."""
+    view = render_rects([PLATE, (0.6, -0.2, 0.0, -0.2, 0.2, ROBOT)])  # robot covers x < 0
+    back = to_world(patch_cam(0.85 - VOXEL, 0.01, 0.05, -0.02, 0.02))  # x > 0, behind plate
+    robot_hidden = to_world(patch_cam(0.8, -0.05, -0.01, -0.02, 0.02))  # x < 0
+    pts = np.vstack([back, robot_hidden])
+    checks = m.visibility_checks(pts, view, OBJ, VOXEL)
+    n_back = len(back)
+    assert not checks.seen("strict").any()
+    np.testing.assert_array_equal(checks.seen("lenient"), np.arange(len(pts)) < n_back)
+    # the closing volume still hides under lenient
+    box = m.OrientedBox(T_WORLD_CAM @ make_T(np.eye(3), [0.03, 0.0, 0.85]), np.full(3, 0.05))
+    checks = m.visibility_checks(pts, view, OBJ, VOXEL, closing_boxes=[box])
+    assert not checks.seen("lenient")[:n_back].any()
+    with pytest.raises(InputError, match="unknown metric reading"):
+        checks.seen("generous")
+
+
+def test_visibility_loss_charges_each_voxel_to_its_first_failed_criterion():
+    view = render_rects([PLATE, (0.6, -0.2, -0.05, -0.2, 0.2, ROBOT)])  # robot covers x < -5 cm
+    groups = {
+        "seen": patch_cam(0.8, 0.0, 0.02, -0.02, 0.02),  # 5 x 10
+        "outside_image": np.array([[5.0, 0.0, 0.8], [0.0, 0.0, -0.8]]),
+        "robot_in_front": patch_cam(0.8, -0.09, -0.07, -0.02, 0.02),
+        "self_occlusion": patch_cam(0.85 - VOXEL, 0.0, 0.02, 0.03, 0.05),
+        "inside_gripper": patch_cam(0.8, 0.05, 0.07, -0.02, 0.02),
+    }
+    box = m.OrientedBox(
+        T_WORLD_CAM @ make_T(np.eye(3), [0.06, 0.0, 0.8]), np.array([0.011, 0.03, 0.011])
+    )
+    pts = to_world(np.vstack(list(groups.values())))
+    losses = m.visibility_checks(pts, view, OBJ, VOXEL, closing_boxes=[box]).losses()
+    start = 0
+    for name, g in groups.items():
+        sl = slice(start, start + len(g))
+        assert losses[name][sl].all(), name
+        for other in set(groups) - {name}:
+            assert not losses[other][sl].any(), (name, other)
+        start += len(g)
+    # the per-map shares of `score_readings` sum to 1 and match the group sizes
+    grid = GridFrame(make_T(np.eye(3), [-0.064, -0.064, 0.8]), VOXEL, 32)
+    labels = np.zeros((32, 32, 32), int)
+    labels[16:21, 11:21, 0] = 1  # in front (seen): x in [0, 20) mm, y in [-20, 20) mm
+    labels[16:21, 21:26, 12] = 1  # behind the plate: self-occluded
+    eye = T_WORLD_CAM[:3, 3]
+    r = m.score_readings(
+        labels, grid, T_WORLD_CAM, view, OBJ, human(eye, (eye[0], eye[1], 0)), eye[None] + 1
+    )
+    assert r.visibility_loss["seen"] == pytest.approx(50 / 75)
+    assert r.visibility_loss["self_occlusion"] == pytest.approx(25 / 75)
+    assert sum(r.visibility_loss.values()) == pytest.approx(1.0)
+    assert r.strict.visibility == pytest.approx(50 / 75) and r.lenient.visibility == 1.0
+    assert sum(r.reachability_loss.values()) == pytest.approx(1.0)
+
+
+def test_lenient_reachability_measures_from_the_gripper_origin():
+    h = human()
+    grip = np.array([[1.6, 0.0, 1.3], [1.58, 0.02, 1.3]])  # nearest 0.4 m from the axis
+    origin = np.array([1.5, 0.0, 1.3])  # 0.5 m from the axis
+    pts = np.array([[1.65, 0.0, 1.3], [1.55, 0.0, 1.3], [1.45, 0.0, 1.3], [1.0, 0.0, 1.3]])
+    c = m.reach_checks(pts, h.shoulder_world, h.arm_length_m, h.T_world_base[:2, 3], grip, origin)
+    assert c.d2_gripper_strict_m == pytest.approx(0.4)
+    assert c.d2_gripper_lenient_m == pytest.approx(0.5)
+    assert c.reached("strict").tolist() == [True, False, False, False]
+    assert c.reached("lenient").tolist() == [True, True, False, False]
+    loss = c.losses()
+    assert loss["beyond_arm"].tolist() == [False, False, False, True]  # 1.0 m from shoulder
+    assert loss["behind_gripper"].tolist() == [False, True, True, False]
+    # an origin nearer the person than every gripper point never makes lenient stricter
+    c = m.reach_checks(
+        pts, h.shoulder_world, h.arm_length_m, h.T_world_base[:2, 3], grip, [1.9, 0, 1.3]
+    )
+    assert c.d2_gripper_lenient_m == pytest.approx(0.4)
+
+
+def test_lenient_is_at_least_strict_on_random_states(rng):
+    """Random occluders, maps, gripper points and origins: every lenient per-map value and
+    both medians are >= strict's, and the strict reading equals `score_handover`'s."""
+    grid = GridFrame(make_T(np.eye(3), [-0.064, -0.064, 0.78]), VOXEL, 32)
+    eye = T_WORLD_CAM[:3, 3]
+    gaps = []
+    for _ in range(8):
+        rects = [PLATE] + [
+            (
+                rng.uniform(0.5, 0.9),
+                *np.sort(rng.uniform(-0.1, 0.1, 2)),
+                *np.sort(rng.uniform(-0.1, 0.1, 2)),
+                int(rng.choice([OBJ, ROBOT])),
+            )
+            for _ in range(3)
+        ]
+        view = render_rects(rects)
+        labels = (rng.random((4, 32, 32, 32)) < 0.01).astype(int)
+        h = human(eye + rng.normal(0, 0.2, 3), (eye[0], eye[1], 0.0))
+        grip = to_world(rng.uniform([-0.1, -0.1, 0.6], [0.1, 0.1, 1.0], size=(30, 3)))
+        origin = to_world(rng.uniform([-0.1, -0.1, 0.6], [0.1, 0.1, 1.0], size=(1, 3)))[0]
+        box = m.OrientedBox(
+            T_WORLD_CAM @ make_T(np.eye(3), rng.uniform(-0.05, 0.05, 3) + [0, 0, 0.8]),
+            rng.uniform(0.005, 0.03, 3),
+        )
+        args = (labels, grid, T_WORLD_CAM, view, OBJ, h, grip, [box])
+        r = m.score_readings(*args, gripper_origin_world=origin)
+        assert r.strict == m.score_handover(*args)
+        for a, b in (
+            (r.lenient.visibility_per_map, r.strict.visibility_per_map),
+            (r.lenient.reachability_per_map, r.strict.reachability_per_map),
+        ):
+            assert all(x >= y for x, y in zip(a, b, strict=True))
+        assert r.lenient.visibility >= r.strict.visibility
+        assert r.lenient.reachability >= r.strict.reachability
+        assert r.lenient.success >= r.strict.success
+        assert set(r.readings_json()) == {"strict", "lenient"}
+        gaps.append(r.lenient.visibility - r.strict.visibility)
+    assert max(gaps) > 0  # the readings do differ on these states
+
+
+def test_majority_map_and_cluster_precision_match_brute_force(rng):
+    labels = rng.choice([0, 1, 2], p=[0.5, 0.4, 0.1], size=(5, 8, 8, 8))
+    maj = m.majority_map(labels)
+    for i, j, k in np.ndindex(8, 8, 8):
+        assert maj[i, j, k] == (sum(labels[p, i, j, k] == 1 for p in range(5)) >= 2.5)
+    grid = GridFrame(make_T(np.eye(3), [0.0, 0.0, 0.0]), VOXEL, 8)
+    maj_pts = grid.indices_to_points(np.argwhere(maj))
+    cluster = rng.uniform(0, 8 * VOXEL, size=(200, 3))
+    expected = np.mean([min(np.linalg.norm(c - q) for q in maj_pts) <= VOXEL for c in cluster])
+    assert m.cluster_precision(cluster, maj_pts, VOXEL) == pytest.approx(expected)
+    assert 0 < expected < 1
+    assert m.cluster_precision(np.zeros((0, 3)), maj_pts, VOXEL) is None
+    assert m.cluster_precision(cluster, np.zeros((0, 3)), VOXEL) == 0.0
+    assert m.majority_map(labels[:1]).sum() == (labels[0] == 1).sum()

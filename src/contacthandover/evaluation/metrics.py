@@ -23,6 +23,39 @@ Definitions (ContactHandover, Wang et al. 2024, Sec. V):
 - Per episode: the median visibility and the median reachability over the object's
   participant maps; **success** when both exceed 0.5.
 
+Two readings of the same state (`READINGS`; `score_readings` computes both in one pass):
+
+- **strict** (the definitions above, the benchmark's headline numbers). The paper asks for
+  the contacts "captured in the image" of the eye camera and "not inside the robot gripper"
+  and names self-occlusion among the things that hide a contact, so strict takes occlusion
+  literally: a contact on the far side of the object from the eye is not seen. For d2 of
+  the gripper, "the shortest distance between the robot gripper and human", it takes the
+  gripper as a body and uses its nearest point.
+- **lenient**. It reads "captured in the image" as "lies within the object's silhouette in
+  the eye image": a contact voxel counts as seen when it projects inside the image onto a
+  pixel that shows the object, at whatever depth (criterion 3, self-occlusion, is dropped;
+  criteria 1, 2 and 4 stay, so the robot in front of the object and the gripper's closing
+  volume still hide contacts). It reads "the robot gripper" as a point, the gripper frame's
+  origin (``T_world_gripper``'s translation, between the fingers): ``d2_gripper`` is that
+  point's horizontal distance to the body axis, never less than strict's nearest point
+  (``max`` of the two; they differ only when the origin would be nearer the person than
+  every point of the gripper, a pose in which the body axis passes through the gripper).
+- Lenient >= strict on every map and so on every episode, by construction: each lenient
+  test is implied by the strict one (visibility drops a condition; reachability compares
+  against a threshold that is never smaller), the same points and the same medians.
+
+Loss breakdown (`HandoverReadings.visibility_loss` / ``reachability_loss``, strict reading):
+each contact voxel that is not seen is charged to the **first** visibility criterion it
+fails, in the order above: ``outside_image`` (1: off the image or behind the camera),
+``robot_in_front`` (2: its pixel shows another body; at handover that is the robot's arm or
+gripper in front of the object, the receiver's arms hang at the sides and the table is
+below), ``self_occlusion`` (3: the object's own surface is nearer the eye there) and
+``inside_gripper`` (4: in a closing volume, though otherwise visible). Unreached voxels are
+charged to ``beyond_arm`` (``d1 >= l_arm``) first, then ``behind_gripper``. Each share is
+the mean over the participant maps of that map's fraction, so with ``seen`` (``reached``)
+the shares of one breakdown sum to 1. The ``self_occlusion`` share is what the lenient
+visibility gives back.
+
 Depth test: the rendered depth is interpolated (bilinearly, over the object's pixels only)
 at the point's exact sub-pixel projection, so the comparison is not blurred by where the
 pixel centre happens to hit a slanted surface. A surface voxel's centre lies inside the
@@ -197,21 +230,53 @@ def _interpolate_object_depth(
         return np.where(den > 0, num / den, np.nan)
 
 
-def visible_mask(
+@dataclass(frozen=True)
+class VisibilityChecks:
+    """The visibility criteria for (N,) contact points, each an (N,) bool array:
+    ``in_image`` (1), ``shows_object`` (2, implies 1), ``depth_ok`` (3, implies 2) and
+    ``in_gripper`` (4, inside a closing volume, independent of the others)."""
+
+    in_image: np.ndarray
+    shows_object: np.ndarray
+    depth_ok: np.ndarray
+    in_gripper: np.ndarray
+
+    def seen(self, reading: str = "strict") -> np.ndarray:
+        """(N,) bool: seen under ``reading`` ("strict" or "lenient", module docstring)."""
+        _check_reading(reading)
+        passed = self.depth_ok if reading == "strict" else self.shows_object
+        return passed & ~self.in_gripper
+
+    def losses(self) -> dict[str, np.ndarray]:
+        """(N,) bool per loss, charged to the first strict criterion failed; with ``seen``
+        exactly one is True per point."""
+        return {
+            "seen": self.seen("strict"),
+            "outside_image": ~self.in_image,
+            "robot_in_front": self.in_image & ~self.shows_object,
+            "self_occlusion": self.shows_object & ~self.depth_ok,
+            "inside_gripper": self.depth_ok & self.in_gripper,
+        }
+
+
+READINGS = ("strict", "lenient")
+
+
+def _check_reading(reading: str) -> None:
+    if reading not in READINGS:
+        raise InputError(f"unknown metric reading '{reading}'; use one of {', '.join(READINGS)}")
+
+
+def visibility_checks(
     points_world: np.ndarray,
     view: RGBDView,
     object_body_id: int,
     voxel_size_m: float,
     closing_boxes: Sequence = (),
     config: VisibilityConfig = VisibilityConfig(),
-) -> np.ndarray:
-    """(N,) bool: which (N, 3) world contact points the eye camera of ``view`` sees.
-
-    ``view.depth_m`` (H, W) metres along the optical axis (inf for no hit),
-    ``view.segmentation`` (H, W) body ids; ``object_body_id``: the held object's id;
-    ``voxel_size_m``: edge of the map's voxels; ``closing_boxes``: the gripper's closing
-    volumes (anything `as_box` accepts). The criteria are in the module docstring.
-    """
+) -> VisibilityChecks:
+    """The four visibility criteria (module docstring) for the (N, 3) world contact points;
+    arguments as for `visible_mask`."""
     points = _check_points(points_world)
     if not voxel_size_m > 0:
         raise InputError(f"voxel_size_m must be > 0, got {voxel_size_m}")
@@ -223,9 +288,13 @@ def visible_mask(
             f"depth {depth.shape} / segmentation {seg.shape} do not match the camera's "
             f"{cam.height}x{cam.width} image"
         )
-    seen = np.zeros(len(points), bool)
-    if len(points) == 0:
-        return seen
+    n = len(points)
+    in_image = np.zeros(n, bool)
+    shows_object = np.zeros(n, bool)
+    depth_ok = np.zeros(n, bool)
+    in_gripper = np.zeros(n, bool)
+    if n == 0:
+        return VisibilityChecks(in_image, shows_object, depth_ok, in_gripper)
     obj = (seg == object_body_id) & np.isfinite(depth)
     z_obj = np.where(obj, depth, np.nan)
     slope_m_per_px = np.hypot(_one_sided_slope(z_obj, 1), _one_sided_slope(z_obj, 0))
@@ -233,6 +302,7 @@ def visible_mask(
     uv, z = cam.project(points)
     ok = (z > 0) & np.all(np.isfinite(uv), axis=1)
     ok &= (uv[:, 0] >= 0) & (uv[:, 0] < cam.width) & (uv[:, 1] >= 0) & (uv[:, 1] < cam.height)
+    in_image[:] = ok
     idx = np.nonzero(ok)[0]
     u, v, zi = uv[idx, 0], uv[idx, 1], z[idx]
     uc, vc = np.floor(u).astype(np.int64), np.floor(v).astype(np.int64)
@@ -240,10 +310,32 @@ def visible_mask(
     tan_incidence = slope_m_per_px[vc, uc] * cam.K[0, 0] / zi
     factor = np.minimum(np.sqrt(1.0 + tan_incidence**2), config.max_slope_factor)
     tol = config.depth_tol_voxels * voxel_size_m * factor + config.depth_tol_abs_m
-    seen[idx] = obj[vc, uc] & (np.abs(zi - z_render) <= tol)
+    shows_object[idx] = obj[vc, uc]
+    depth_ok[idx] = obj[vc, uc] & (np.abs(zi - z_render) <= tol)
     if len(closing_boxes):
-        seen &= ~inside_any_box(points, closing_boxes)
-    return seen
+        in_gripper = inside_any_box(points, closing_boxes)
+    return VisibilityChecks(in_image, shows_object, depth_ok, in_gripper)
+
+
+def visible_mask(
+    points_world: np.ndarray,
+    view: RGBDView,
+    object_body_id: int,
+    voxel_size_m: float,
+    closing_boxes: Sequence = (),
+    config: VisibilityConfig = VisibilityConfig(),
+) -> np.ndarray:
+    """(N,) bool: which (N, 3) world contact points the eye camera of ``view`` sees (strict).
+
+    ``view.depth_m`` (H, W) metres along the optical axis (inf for no hit),
+    ``view.segmentation`` (H, W) body ids; ``object_body_id``: the held object's id;
+    ``voxel_size_m``: edge of the map's voxels; ``closing_boxes``: the gripper's closing
+    volumes (anything `as_box` accepts). The criteria are in the module docstring.
+    """
+    checks = visibility_checks(
+        points_world, view, object_body_id, voxel_size_m, closing_boxes, config
+    )
+    return checks.seen("strict")
 
 
 def reachable_mask(
@@ -253,12 +345,56 @@ def reachable_mask(
     body_axis_xy: np.ndarray,
     gripper_points_world: np.ndarray,
 ) -> np.ndarray:
-    """(N,) bool: which (N, 3) world contact points the receiver reaches first.
+    """(N,) bool: which (N, 3) world contact points the receiver reaches first (strict).
 
     ``d1 = |p - shoulder_world| < arm_length_m`` and ``d2 < d2_gripper``, with d2 the
     horizontal (xy) distance from ``body_axis_xy`` (2,) and d2_gripper its minimum over the
     (M, 3) ``gripper_points_world``. Metres, world frame, z up.
     """
+    checks = reach_checks(
+        points_world, shoulder_world, arm_length_m, body_axis_xy, gripper_points_world
+    )
+    return checks.reached("strict")
+
+
+@dataclass(frozen=True)
+class ReachChecks:
+    """The reachability criteria for (N,) contact points: ``within_arm`` (N,) bool
+    (``d1 < l_arm``), ``d2_m`` (N,) horizontal distances to the body axis, and the two
+    readings' gripper distances ``d2_gripper_strict_m`` (nearest gripper point) and
+    ``d2_gripper_lenient_m`` (the gripper origin's, never below strict's)."""
+
+    within_arm: np.ndarray
+    d2_m: np.ndarray
+    d2_gripper_strict_m: float
+    d2_gripper_lenient_m: float
+
+    def reached(self, reading: str = "strict") -> np.ndarray:
+        """(N,) bool: reached first by the receiver under ``reading``."""
+        _check_reading(reading)
+        limit = self.d2_gripper_strict_m if reading == "strict" else self.d2_gripper_lenient_m
+        return self.within_arm & (self.d2_m < limit)
+
+    def losses(self) -> dict[str, np.ndarray]:
+        """(N,) bool per loss (strict), charged to the first criterion failed."""
+        return {
+            "reached": self.reached("strict"),
+            "beyond_arm": ~self.within_arm,
+            "behind_gripper": self.within_arm & ~(self.d2_m < self.d2_gripper_strict_m),
+        }
+
+
+def reach_checks(
+    points_world: np.ndarray,
+    shoulder_world: np.ndarray,
+    arm_length_m: float,
+    body_axis_xy: np.ndarray,
+    gripper_points_world: np.ndarray,
+    gripper_origin_world: np.ndarray | None = None,
+) -> ReachChecks:
+    """`ReachChecks` of the (N, 3) world points; arguments as for `reachable_mask`, plus
+    ``gripper_origin_world`` (3,), the gripper frame's origin for the lenient reading
+    (None: lenient uses the nearest gripper point too)."""
     points = _check_points(points_world)
     grip = _check_points(gripper_points_world, "gripper points")
     if len(grip) == 0:
@@ -269,8 +405,12 @@ def reachable_mask(
     axis = np.asarray(body_axis_xy, float).reshape(-1)[:2]
     d1 = np.linalg.norm(points - shoulder, axis=1)
     d2 = np.linalg.norm(points[:, :2] - axis, axis=1)
-    d2_gripper = float(np.min(np.linalg.norm(grip[:, :2] - axis, axis=1)))
-    return (d1 < arm_length_m) & (d2 < d2_gripper)
+    strict = float(np.min(np.linalg.norm(grip[:, :2] - axis, axis=1)))
+    lenient = strict
+    if gripper_origin_world is not None:
+        origin = _check_points(np.reshape(gripper_origin_world, (1, 3)), "gripper origin")[0]
+        lenient = max(strict, float(np.linalg.norm(origin[:2] - axis)))
+    return ReachChecks(d1 < arm_length_m, d2, strict, lenient)
 
 
 def _fraction(mask: np.ndarray, what: str) -> float:
@@ -383,7 +523,34 @@ def contact_voxels(labels: np.ndarray, resolution: int | None = None) -> Contact
     return ContactVoxels(pijk[:, 1:], np.bincount(pijk[:, 0], minlength=len(labels)))
 
 
-def score_handover(
+@dataclass(frozen=True)
+class HandoverReadings:
+    """Both readings of one handover state and the strict reading's loss breakdown.
+
+    ``strict``, ``lenient``: `EpisodeScores`; ``visibility_loss``: shares (mean over maps) of
+    ``seen``, ``outside_image``, ``robot_in_front``, ``self_occlusion``, ``inside_gripper``;
+    ``reachability_loss``: of ``reached``, ``beyond_arm``, ``behind_gripper`` (each sums to
+    1; module docstring)."""
+
+    strict: EpisodeScores
+    lenient: EpisodeScores
+    visibility_loss: dict[str, float]
+    reachability_loss: dict[str, float]
+
+    def reading(self, name: str) -> EpisodeScores:
+        _check_reading(name)
+        return self.strict if name == "strict" else self.lenient
+
+    def readings_json(self) -> dict:
+        """``{"strict": {...}, "lenient": {...}}``, each `EpisodeScores.to_json`."""
+        return {name: self.reading(name).to_json() for name in READINGS}
+
+
+def _per_map_means(mask: np.ndarray, splits: np.ndarray) -> list[float]:
+    return [float(x.mean()) for x in np.split(mask, splits)]
+
+
+def score_readings(
     labels: np.ndarray | ContactVoxels,
     grid_obj: GridFrame,
     T_world_obj: np.ndarray,
@@ -393,17 +560,11 @@ def score_handover(
     gripper_points_world: np.ndarray,
     closing_boxes: Sequence = (),
     config: VisibilityConfig = VisibilityConfig(),
-) -> EpisodeScores:
-    """An episode's scores from the ground-truth participant maps at the realised pose.
-
-    ``labels``: the object's participant maps (P, R, R, R) (1 = contact; e.g.
-    ``ContactMaps.labels``) or their `ContactVoxels` (faster when reused); ``grid_obj``:
-    their grid in the object (mesh) frame (e.g. ``ContactMaps.frame``); ``T_world_obj``:
-    the object's pose at handover, realised by physics; ``view``: the receiver's eye view
-    rendered at that moment; ``human``: the receiver; ``gripper_points_world`` (M, 3):
-    points on the gripper; ``closing_boxes``: its closing volumes in world coordinates.
-    Maps without contact voxels are skipped (logged); if all are empty, `InputError`.
-    """
+    gripper_origin_world: np.ndarray | None = None,
+) -> HandoverReadings:
+    """Both readings of an episode from the ground-truth maps at the realised pose, and the
+    loss breakdown; arguments as for `score_handover`, plus ``gripper_origin_world`` (3,)
+    for the lenient reachability (None: the nearest gripper point, as strict)."""
     voxels = (
         labels if isinstance(labels, ContactVoxels) else contact_voxels(labels, grid_obj.resolution)
     )
@@ -417,16 +578,93 @@ def score_handover(
         raise InputError(f"none of the {len(counts)} participant maps has contact voxels")
     T = np.asarray(T_world_obj, float)
     points = apply(T, grid_obj.indices_to_points(voxels.ijk))
-    # one pass over all maps' points (the image-wide work is done once), then split
-    seen = visible_mask(points, view, object_body_id, grid_obj.voxel_size_m, closing_boxes, config)
-    reached = reachable_mask(
+    # one pass over all maps' points (the image-wide work is done once), then split per map
+    vis = visibility_checks(
+        points, view, object_body_id, grid_obj.voxel_size_m, closing_boxes, config
+    )
+    reach = reach_checks(
         points,
         human.shoulder_world,
         human.arm_length_m,
         np.asarray(human.T_world_base, float)[:2, 3],
         gripper_points_world,
+        gripper_origin_world,
     )
     splits = np.cumsum(counts[counts > 0])[:-1]
-    vis = [float(x.mean()) for x in np.split(seen, splits)]
-    reach = [float(x.mean()) for x in np.split(reached, splits)]
-    return episode_scores(vis, reach)
+    scores = {
+        name: episode_scores(
+            _per_map_means(vis.seen(name), splits), _per_map_means(reach.reached(name), splits)
+        )
+        for name in READINGS
+    }
+    vis_loss = {k: float(np.mean(_per_map_means(v, splits))) for k, v in vis.losses().items()}
+    reach_loss = {k: float(np.mean(_per_map_means(v, splits))) for k, v in reach.losses().items()}
+    return HandoverReadings(scores["strict"], scores["lenient"], vis_loss, reach_loss)
+
+
+def score_handover(
+    labels: np.ndarray | ContactVoxels,
+    grid_obj: GridFrame,
+    T_world_obj: np.ndarray,
+    view: RGBDView,
+    object_body_id: int,
+    human: HumanModel,
+    gripper_points_world: np.ndarray,
+    closing_boxes: Sequence = (),
+    config: VisibilityConfig = VisibilityConfig(),
+) -> EpisodeScores:
+    """An episode's (strict) scores from the ground-truth participant maps at the realised
+    pose.
+
+    ``labels``: the object's participant maps (P, R, R, R) (1 = contact; e.g.
+    ``ContactMaps.labels``) or their `ContactVoxels` (faster when reused); ``grid_obj``:
+    their grid in the object (mesh) frame (e.g. ``ContactMaps.frame``); ``T_world_obj``:
+    the object's pose at handover, realised by physics; ``view``: the receiver's eye view
+    rendered at that moment; ``human``: the receiver; ``gripper_points_world`` (M, 3):
+    points on the gripper; ``closing_boxes``: its closing volumes in world coordinates.
+    Maps without contact voxels are skipped (logged); if all are empty, `InputError`.
+    `score_readings` gives both readings and the loss breakdown.
+    """
+    return score_readings(
+        labels,
+        grid_obj,
+        T_world_obj,
+        view,
+        object_body_id,
+        human,
+        gripper_points_world,
+        closing_boxes,
+        config,
+    ).strict
+
+
+def majority_map(labels: np.ndarray) -> np.ndarray:
+    """(R, R, R) bool: the voxels marked contact (label 1) in at least half of the
+    participant maps ``labels`` (P, R, R, R) (labels 0 and 2, no contact and ignore, both
+    count as not marked)."""
+    labels = np.asarray(labels)
+    if labels.ndim == 3:
+        labels = labels[None]
+    if labels.ndim != 4 or len(labels) == 0:
+        raise InputError(f"participant maps must have shape (P, R, R, R), got {labels.shape}")
+    return (labels == 1).mean(axis=0) >= 0.5
+
+
+def cluster_precision(
+    cluster_points_world: np.ndarray, majority_points_world: np.ndarray, voxel_size_m: float
+) -> float | None:
+    """Share in [0, 1] of the (N, 3) predicted cluster points lying within one voxel
+    (Euclidean distance <= ``voxel_size_m``) of a majority-map voxel centre (M, 3), both in
+    the same frame; None for an empty cluster, 0.0 when the majority map is empty."""
+    cluster = _check_points(cluster_points_world, "cluster points")
+    majority = _check_points(majority_points_world, "majority-map points")
+    if not voxel_size_m > 0:
+        raise InputError(f"voxel_size_m must be > 0, got {voxel_size_m}")
+    if len(cluster) == 0:
+        return None
+    if len(majority) == 0:
+        return 0.0
+    from scipy.spatial import cKDTree
+
+    dist, _ = cKDTree(majority).query(cluster, k=1)
+    return float(np.mean(dist <= voxel_size_m * (1 + 1e-9)))
