@@ -98,3 +98,45 @@ def test_bad_point_raises(bad):
 
     with pytest.raises(InputError):
         oracle_orientation(bad, T_OBJ_GRIPPER, np.zeros((0, 3)), EYE, reach_up, score_towards())
+
+
+@pytest.mark.parametrize("threshold", [0.9, 0.99, 2.0])  # some successes / few / none
+def test_shortcuts_give_the_exhaustive_answer_with_fewer_ik_calls(threshold):
+    pts = np.array([[0.03, 0.0, 0.0], [0.04, 0.01, 0.0]])
+    full_calls, quick_calls = [], []
+
+    def reachable(T):
+        full_calls.append(1)
+        return reach_up(T)
+
+    def quick(T):  # implies `reachable` (a strict subset of its successes)
+        quick_calls.append(1)
+        return reach_up(T) and T[1, 0] > 0.0
+
+    def r_of(T_world_obj, T_world_gripper):
+        return float(0.5 + 0.5 * T_world_obj[:3, 1] @ [0, 0, 1])
+
+    score = score_towards(threshold)
+    exhaustive = oracle_orientation(POINT, T_OBJ_GRIPPER, pts, EYE, reach_up, score)
+    fast = oracle_orientation(
+        POINT, T_OBJ_GRIPPER, pts, EYE, reachable, score, reachability=r_of, quick_reachable=quick
+    )
+    np.testing.assert_allclose(fast.result.T_world_obj, exhaustive.result.T_world_obj)
+    assert fast.best == exhaustive.best
+    assert len(full_calls) < 208 and len(full_calls) + len(quick_calls) <= 2 * 208
+    assert fast.n_scored <= exhaustive.n_scored
+
+
+def test_a_bound_that_disagrees_with_the_score_is_an_error():
+    from contacthandover.errors import ContactHandoverError
+
+    with pytest.raises(ContactHandoverError, match="reachability bound"):
+        oracle_orientation(
+            POINT,
+            T_OBJ_GRIPPER,
+            np.zeros((0, 3)),
+            EYE,
+            reach_up,
+            score_towards(),
+            reachability=lambda T_o, T_g: 0.123,
+        )
