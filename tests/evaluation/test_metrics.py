@@ -401,3 +401,17 @@ def test_majority_map_and_cluster_precision_match_brute_force(rng):
     assert m.cluster_precision(np.zeros((0, 3)), maj_pts, VOXEL) is None
     assert m.cluster_precision(cluster, np.zeros((0, 3)), VOXEL) == 0.0
     assert m.majority_map(labels[:1]).sum() == (labels[0] == 1).sum()
+
+
+def test_reachability_readings_equal_score_readings(rng):
+    view = render_rects([PLATE])
+    grid = GridFrame(make_T(np.eye(3), [-0.064, -0.064, 0.78]), VOXEL, 32)
+    labels = (rng.random((3, 32, 32, 32)) < 0.01).astype(int)
+    eye = T_WORLD_CAM[:3, 3]
+    h = dataclasses.replace(human(eye, (eye[0], eye[1], 0.0)), upper_arm_m=0.5, forearm_m=0.45)
+    grip = to_world(np.array([[0.0, 0.0, 0.86], [0.02, 0.0, 0.9]]))
+    origin = to_world(np.array([[0.0, 0.0, 0.95]]))[0]
+    r = m.score_readings(labels, grid, T_WORLD_CAM, view, OBJ, h, grip, gripper_origin_world=origin)
+    rr = m.reachability_readings(labels, grid, T_WORLD_CAM, h, grip, origin)
+    assert rr == {"strict": r.strict.reachability, "lenient": r.lenient.reachability}
+    assert 0 < rr["strict"] < rr["lenient"]

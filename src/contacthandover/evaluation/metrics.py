@@ -550,6 +550,88 @@ def _per_map_means(mask: np.ndarray, splits: np.ndarray) -> list[float]:
     return [float(x.mean()) for x in np.split(mask, splits)]
 
 
+def _posed_contacts(
+    labels: np.ndarray | ContactVoxels, grid_obj: GridFrame, T_world_obj: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """World points (K, 3) of every non-empty map's contact voxels at ``T_world_obj`` and the
+    split indices between maps (for `np.split`)."""
+    voxels = (
+        labels if isinstance(labels, ContactVoxels) else contact_voxels(labels, grid_obj.resolution)
+    )
+    counts = np.asarray(voxels.counts)
+    empty = np.nonzero(counts == 0)[0].tolist()
+    if empty:
+        logging.getLogger(__name__).warning(
+            "participant maps %s have no contact voxels; skipped", empty
+        )
+    if counts.sum() == 0:
+        raise InputError(f"none of the {len(counts)} participant maps has contact voxels")
+    T = np.asarray(T_world_obj, float)
+    points = apply(T, grid_obj.indices_to_points(voxels.ijk))
+    return points, np.cumsum(counts[counts > 0])[:-1]
+
+
+def _reach_of(points, human: HumanModel, gripper_points_world, gripper_origin_world):
+    return reach_checks(
+        points,
+        human.shoulder_world,
+        human.arm_length_m,
+        np.asarray(human.T_world_base, float)[:2, 3],
+        gripper_points_world,
+        gripper_origin_world,
+    )
+
+
+def reachability_readings(
+    labels: np.ndarray | ContactVoxels,
+    grid_obj: GridFrame,
+    T_world_obj: np.ndarray,
+    human: HumanModel,
+    gripper_points_world: np.ndarray,
+    gripper_origin_world: np.ndarray | None = None,
+) -> dict[str, float]:
+    """The median reachability per reading, ``{"strict": r, "lenient": r}``, computed exactly
+    as `score_readings` computes it (the same code), without a view: reachability needs no
+    image."""
+    points, splits = _posed_contacts(labels, grid_obj, T_world_obj)
+    reach = _reach_of(points, human, gripper_points_world, gripper_origin_world)
+    return {
+        name: float(np.median(np.asarray(_per_map_means(reach.reached(name), splits), float)))
+        for name in READINGS
+    }
+
+
+def readings_of_points(
+    points_world: np.ndarray,
+    splits: np.ndarray,
+    view: RGBDView,
+    object_body_id: int,
+    voxel_size_m: float,
+    human: HumanModel,
+    gripper_points_world: np.ndarray,
+    closing_boxes: Sequence = (),
+    config: VisibilityConfig = VisibilityConfig(),
+    gripper_origin_world: np.ndarray | None = None,
+) -> HandoverReadings:
+    """Both readings and the loss breakdown of contact points (K, 3, world) grouped into
+    maps by ``splits`` (indices for `np.split`; empty: one map), each group non-empty."""
+    points = _check_points(points_world)
+    if len(points) == 0:
+        raise InputError("visibility of a participant map with no contact voxels is undefined")
+    # one pass over all maps' points (the image-wide work is done once), then split per map
+    vis = visibility_checks(points, view, object_body_id, voxel_size_m, closing_boxes, config)
+    reach = _reach_of(points, human, gripper_points_world, gripper_origin_world)
+    scores = {
+        name: episode_scores(
+            _per_map_means(vis.seen(name), splits), _per_map_means(reach.reached(name), splits)
+        )
+        for name in READINGS
+    }
+    vis_loss = {k: float(np.mean(_per_map_means(v, splits))) for k, v in vis.losses().items()}
+    reach_loss = {k: float(np.mean(_per_map_means(v, splits))) for k, v in reach.losses().items()}
+    return HandoverReadings(scores["strict"], scores["lenient"], vis_loss, reach_loss)
+
+
 def score_readings(
     labels: np.ndarray | ContactVoxels,
     grid_obj: GridFrame,
@@ -565,41 +647,19 @@ def score_readings(
     """Both readings of an episode from the ground-truth maps at the realised pose, and the
     loss breakdown; arguments as for `score_handover`, plus ``gripper_origin_world`` (3,)
     for the lenient reachability (None: the nearest gripper point, as strict)."""
-    voxels = (
-        labels if isinstance(labels, ContactVoxels) else contact_voxels(labels, grid_obj.resolution)
-    )
-    counts = np.asarray(voxels.counts)
-    empty = np.nonzero(counts == 0)[0].tolist()
-    if empty:
-        logging.getLogger(__name__).warning(
-            "participant maps %s have no contact voxels; skipped", empty
-        )
-    if counts.sum() == 0:
-        raise InputError(f"none of the {len(counts)} participant maps has contact voxels")
-    T = np.asarray(T_world_obj, float)
-    points = apply(T, grid_obj.indices_to_points(voxels.ijk))
-    # one pass over all maps' points (the image-wide work is done once), then split per map
-    vis = visibility_checks(
-        points, view, object_body_id, grid_obj.voxel_size_m, closing_boxes, config
-    )
-    reach = reach_checks(
+    points, splits = _posed_contacts(labels, grid_obj, T_world_obj)
+    return readings_of_points(
         points,
-        human.shoulder_world,
-        human.arm_length_m,
-        np.asarray(human.T_world_base, float)[:2, 3],
+        splits,
+        view,
+        object_body_id,
+        grid_obj.voxel_size_m,
+        human,
         gripper_points_world,
+        closing_boxes,
+        config,
         gripper_origin_world,
     )
-    splits = np.cumsum(counts[counts > 0])[:-1]
-    scores = {
-        name: episode_scores(
-            _per_map_means(vis.seen(name), splits), _per_map_means(reach.reached(name), splits)
-        )
-        for name in READINGS
-    }
-    vis_loss = {k: float(np.mean(_per_map_means(v, splits))) for k, v in vis.losses().items()}
-    reach_loss = {k: float(np.mean(_per_map_means(v, splits))) for k, v in reach.losses().items()}
-    return HandoverReadings(scores["strict"], scores["lenient"], vis_loss, reach_loss)
 
 
 def score_handover(
