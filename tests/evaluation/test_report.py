@@ -126,3 +126,48 @@ def test_table_command_redraws_and_reports_errors(run_dir, tmp_path, capsys):
     assert "| ours |" in capsys.readouterr().out
     assert cli_main(["table", str(tmp_path / "nowhere")]) == 2
     assert "does not exist" in capsys.readouterr().err
+
+
+def with_readings(e, lenient):
+    v, r = lenient
+    readings = {
+        "strict": {k: e[k] for k in ("visibility", "reachability", "success")},
+        "lenient": {"visibility": v, "reachability": r, "success": v > 0.5 and r > 0.5},
+    }
+    return {
+        **e,
+        "metric_readings": None if e["failure"] else readings,
+        "grasp": {"success": e["failure"] is None, "attempts": [{}]},
+        "handover": None if e["failure"] else {"orientation": {"success": True}},
+    }
+
+
+def test_both_readings_ceilings_and_attribution(tmp_path):
+    episodes = [
+        with_readings(ep("o1", 0, "ours", 0.4, 0.9), (0.8, 0.9)),
+        with_readings(ep("o2", 0, "ours", 0.6, 0.3), (0.9, 0.7)),
+        with_readings(ep("o1", 0, "oracle", 0.7, 0.9), (0.9, 1.0)),
+        {
+            **with_readings(
+                ep("o2", 0, "oracle", 0.0, 0.0, failure="dropped while driving"), (0, 0)
+            ),
+            "grasp": {"success": True, "attempts": [{}]},
+        },
+    ]
+    (tmp_path / "episodes.jsonl").write_text("\n".join(json.dumps(e) for e in episodes) + "\n")
+    paths = write_report(tmp_path)
+    rows = {r["method"]: r for r in read_csv(paths["table.csv"])}
+    assert float(rows["ours"]["success"]) == 0.0
+    assert float(rows["ours"]["lenient_success"]) == 1.0
+    assert float(rows["ours"]["lenient_visibility"]) == pytest.approx(0.85)
+    assert float(rows["oracle"]["lenient_success"]) == pytest.approx(0.5)
+    md = paths["table.md"].read_text()
+    assert "| ours | 50.0 | 85.0 | 71.7 |" in md
+    assert "**Ceilings**" in md and "| oracle (oracle: ceiling) | 35.0 | 45.0 |" in md
+    attribution = {(r["method"], r["reading"]): r for r in read_csv(paths["attribution_csv"])}
+    assert attribution[("ours", "strict")]["visibility"] == "1"
+    assert attribution[("ours", "strict")]["reachability"] == "1"
+    assert attribution[("ours", "lenient")]["none_pct"] == "100.0"
+    assert attribution[("oracle", "strict")]["transport_pct"] == "50.0"
+    assert "oracle (oracle ceiling)" in paths["attribution_md"].read_text()
+    assert paths["attribution.png"].stat().st_size > 5000

@@ -6,7 +6,10 @@ seeds; a failed episode counts as 0), and a 95 % interval across seeds: the t-in
 mean over that seed's objects), clipped to [0, 1]; with one seed there is no interval
 (blank). Files written into the folder: ``table.md``, ``table.csv``, ``per_object.csv``,
 ``methods.png`` (methods side by side, error bars, the paper's figures as markers),
-``success_heatmap.png`` (object x method success rate).
+``success_heatmap.png`` (object x method success rate), ``attribution.csv`` /
+``attribution.md`` / ``attribution.png`` (where each method's episodes were lost, per
+reading). Every table shows the strict and the lenient reading; oracle methods are set
+apart as ceilings.
 """
 
 from __future__ import annotations
@@ -57,6 +60,11 @@ TABLE_COLUMNS = [
     "paper_reachability",
     "paper_success",
     "scored_against",
+    *(
+        f"lenient_{m}{x}"
+        for m in ("visibility", "reachability", "success")
+        for x in ("", "_lo", "_hi")
+    ),
 ]
 # what a row's metrics are computed against when an object has no ground-truth maps (YCB)
 PREDICTED_LABEL = "metrics against the predicted contact cluster, no ground truth"
@@ -93,9 +101,25 @@ def methods_legend(names: Sequence[str]) -> str:
     return "Methods: " + "; ".join(items) + "." + note
 
 
-def _value(record: dict, metric: str) -> float:
-    v = record.get(metric)
-    return 0.0 if v is None or record.get("failure") is not None else float(v)
+def _value(record: dict, metric: str, reading: str = "strict") -> float:
+    """An episode's ``metric`` under ``reading``: the top-level value for strict, the
+    ``metric_readings`` entry for lenient; 0 for a failed episode (NaN for a delivered one
+    recorded before the readings existed, so such a mean is blank rather than wrong)."""
+    if record.get("failure") is not None:
+        return 0.0
+    if reading == "strict":
+        v = record.get(metric)
+    else:
+        v = ((record.get("metric_readings") or {}).get(reading) or {}).get(metric)
+        if v is None:
+            return float("nan")
+    return 0.0 if v is None else float(v)
+
+
+def is_ceiling(method: str) -> bool:
+    """Whether ``method`` is an oracle (category "oracle": a ceiling that reads the ground
+    truth, not a runnable method)."""
+    return method_category(method) == "oracle"
 
 
 def t_interval(values: Sequence[float], level: float = 0.95) -> tuple[float, float]:
@@ -123,17 +147,21 @@ def method_rows(records: list[dict]) -> list[dict]:
         seeds = sorted({int(r["seed"]) for r in recs})
         row["seeds"] = len(seeds)
         row["objects"] = len({r["object"] for r in recs})
-        for metric in METRICS:
-            values = np.array([_value(r, metric) for r in recs])
-            mean = float(values.mean())
-            seed_means = [
-                np.mean([_value(r, metric) for r in recs if int(r["seed"]) == s]) for s in seeds
-            ]
-            lo, hi = t_interval(seed_means)
-            centre_shift = mean - float(np.mean(seed_means))  # 0 when every seed is complete
-            row[metric] = mean
-            row[f"{metric}_lo"] = float(np.clip(lo + centre_shift, 0, 1)) if seeds else np.nan
-            row[f"{metric}_hi"] = float(np.clip(hi + centre_shift, 0, 1)) if seeds else np.nan
+        for reading, prefix in (("strict", ""), ("lenient", "lenient_")):
+            for metric in METRICS:
+                values = np.array([_value(r, metric, reading) for r in recs])
+                mean = float(values.mean())
+                seed_means = [
+                    np.mean([_value(r, metric, reading) for r in recs if int(r["seed"]) == s])
+                    for s in seeds
+                ]
+                lo, hi = t_interval(seed_means)
+                centre_shift = mean - float(np.mean(seed_means))  # 0 when every seed is complete
+                key = f"{prefix}{metric}"
+                row[key] = mean
+                row[f"{key}_lo"] = float(np.clip(lo + centre_shift, 0, 1)) if seeds else np.nan
+                row[f"{key}_hi"] = float(np.clip(hi + centre_shift, 0, 1)) if seeds else np.nan
+        row["ceiling"] = is_ceiling(method)
         sources = sorted(
             {str(r.get("contact_source")) for r in recs if r.get("contact_source") is not None}
         )
@@ -280,6 +308,30 @@ def ground_truth_text(records: list[dict]) -> str:
     return describe_maps(sources[0], counts)  # counts empty: episodes from before the field
 
 
+def _table_lines(rows: list[dict], paper: bool) -> list[str]:
+    """Markdown lines of a Table I: per metric the strict value [interval], the lenient
+    value and (``paper``) the paper's figure."""
+    head = "| method |"
+    rule = "|---|"
+    for metric in METRICS:
+        head += f" {metric} strict | lenient |" + (" paper |" if paper else "")
+        rule += "---|---|" + ("---|" if paper else "")
+    head += " safe % | episodes | failures | contact source |"
+    rule += "---|---|---|---|"
+    lines = [head, rule]
+    for row in rows:
+        cells = f"| {method_label(row['method'])} |"
+        for metric in METRICS:
+            cells += f" {_cell(row, metric)} | {_pct(row[f'lenient_{metric}'])} |"
+            if paper:
+                cells += f" {_pct(row[f'paper_{metric}'])} |"
+        cells += f" {_pct(row.get('safe', float('nan')))} | {row['episodes']} | {row['failures']}"
+        cells += f" | {row['contact_source']}"
+        cells += f"{_predicted_note(row)} |"
+        lines.append(cells)
+    return lines
+
+
 def markdown(rows: list[dict], records: list[dict], title: str) -> str:
     """The ``table.md`` text."""
     sources = sorted({r["contact_source"] for r in rows})
@@ -302,23 +354,24 @@ def markdown(rows: list[dict], records: list[dict], title: str) -> str:
             if any(_predicted(row) for row in rows)
             else []
         ),
-        "Percent; this run's value with its 95 % interval across seeds in brackets, then "
-        "the paper's Table I figure (27 objects).",
+        "Percent; this run's value with its 95 % interval across seeds in brackets under the "
+        "**strict** reading (the headline; `contacthandover.evaluation.metrics`), the "
+        "**lenient** reading of the same delivered states (visibility without the "
+        "self-occlusion test, reachability from the gripper origin), then the paper's "
+        "Table I figure (27 objects).",
         "",
-        "| method | visibility | paper | reachability | paper | success | paper | safe % "
-        "| episodes | failures | contact source |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        *_table_lines([r for r in rows if not r.get("ceiling")], paper=True),
     ]
-    for row in rows:
-        lines.append(
-            f"| {method_label(row['method'])} | {_cell(row, 'visibility')} "
-            f"| {_pct(row['paper_visibility'])} "
-            f"| {_cell(row, 'reachability')} | {_pct(row['paper_reachability'])} "
-            f"| {_cell(row, 'success')} | {_pct(row['paper_success'])} "
-            f"| {_pct(row.get('safe', float('nan')))} | {row['episodes']} "
-            f"| {row['failures']} | {row['contact_source']}"
-            f"{_predicted_note(row)} |"
-        )
+    ceilings = [r for r in rows if r.get("ceiling")]
+    if ceilings:
+        lines += [
+            "",
+            "**Ceilings** (oracle methods: they read the ground-truth maps, so they are not "
+            "methods a robot could run; each shows how far ours' own machinery goes with "
+            "perfect input at one stage):",
+            "",
+            *_table_lines(ceilings, paper=False),
+        ]
     lines += ["", *comparison_lines(rows)]
     lines += ["", methods_legend([row["method"] for row in rows]), ""]
     lines += [
@@ -421,6 +474,38 @@ def plot_success_heatmap(per_object: list[dict], path: Path, title: str) -> None
     plt.close(fig)
 
 
+def plot_attribution(records: list[dict], path: Path, title: str) -> None:
+    """One stacked bar per method and reading: the share of its episodes lost at each
+    stage (`contacthandover.evaluation.attribution`), success ("none") on top."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from contacthandover.evaluation.attribution import STAGES, attribution_rows
+
+    rows = attribution_rows(records, methods=_method_order({r["method"] for r in records}))
+    labels = [
+        f"{r['method']}{'*' if is_ceiling(r['method']) else ''}\n{r['reading']}" for r in rows
+    ]
+    fig, ax = plt.subplots(figsize=(max(6.0, 0.75 * len(rows) + 3.5), 4.4), dpi=120)
+    colors = plt.cm.tab10(np.arange(len(STAGES)) % 10)
+    bottom = np.zeros(len(rows))
+    for k, stage in enumerate(STAGES):
+        pct = np.array([r[f"{stage}_pct"] for r in rows], float)
+        color = (0.2, 0.65, 0.3, 1.0) if stage == "none" else colors[k]
+        ax.bar(np.arange(len(rows)), pct, 0.7, bottom=bottom, color=color, label=stage)
+        bottom += pct
+    ax.set_xticks(np.arange(len(rows)), labels, fontsize=7)
+    ax.set_ylabel("% of episodes")
+    ax.set_ylim(0, 100)
+    ax.set_title(title + "\nwhere the handovers are lost (* oracle ceiling)", fontsize=9)
+    ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.0, 0.5))
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
 def write_report(out_dir: Path) -> dict[str, Path]:
     """Redraw every table and plot of a benchmark folder from its ``episodes.jsonl``."""
     out_dir = Path(out_dir)
@@ -451,5 +536,12 @@ def write_report(out_dir: Path) -> dict[str, Path]:
     )
     plot_methods(rows, paths["methods.png"], title)
     plot_success_heatmap(per_obj, paths["success_heatmap.png"], title)
+    from contacthandover.evaluation.attribution import write_attribution
+
+    order = _method_order({r["method"] for r in records})
+    ceilings = [m for m in order if is_ceiling(m)]
+    paths.update(write_attribution(out_dir, records, order, ceilings))
+    paths["attribution.png"] = out_dir / "attribution.png"
+    plot_attribution(records, paths["attribution.png"], title)
     log.info("wrote %s", ", ".join(str(p) for p in paths.values()))
     return paths
