@@ -40,7 +40,9 @@ def test_handover_report(tmp_path):
     assert index == run / "report" / "index.html"
     page = _check_self_contained(index)
     # the table: this episode's values beside the paper's (ours 71.7 / 90.2 / 68.5)
-    assert re.search(r"<td>ours</td><td>82\.0</td><td class=\"paper\">71\.7</td>", page)
+    assert re.search(
+        r"<td>ours</td><td>82\.0</td><td>[^<]*</td><td class=\"paper\">71\.7</td>", page
+    )
     assert "<td>90.2</td>" not in page and '<td class="paper">90.2</td>' in page
     assert "failed: object dropped during the arm motion" in page  # a4's reason
     assert 'class="badge synthetic"' in page

@@ -270,29 +270,51 @@ def _page(title: str, body: str, root: str = "", scripts: list[str] | None = Non
 
 
 def _results_table(rows: list[dict], caption: str) -> str:
-    head = (
-        "<tr><th>method</th><th>visibility %</th><th>paper</th><th>reachability %</th>"
-        "<th>paper</th><th>success %</th><th>paper</th><th>episodes</th><th>failures</th>"
-        "<th>contacts</th></tr>"
-    )
-    body = []
-    for r in rows:
-        from contacthandover.evaluation.report import method_label
+    """Table I: per metric the strict value (interval), the lenient value and the paper's;
+    oracle methods below, apart, as ceilings."""
+    from contacthandover.evaluation.report import is_ceiling, method_label
 
-        cells = [f"<td>{_e(method_label(r['method']))}</td>"]
+    def table(part: list[dict], paper: bool) -> str:
+        head = "<tr><th>method</th>"
         for m in ("visibility", "reachability", "success"):
-            lo, hi = r.get(f"{m}_lo"), r.get(f"{m}_hi")
-            ci = f' <span class="ci">[{_pct(lo)}, {_pct(hi)}]</span>' if _pct(lo) != "–" else ""
-            cells.append(f"<td>{_pct(r.get(m))}{ci}</td>")
-            cells.append(f'<td class="paper">{_pct(r.get(f"paper_{m}"))}</td>')
-        for k in ("episodes", "failures"):
-            v = r.get(k)
-            cells.append(f"<td>{int(v) if isinstance(v, (int, float)) and v == v else ''}</td>")
-        badge = _source_badge(r.get("contact_source"), r.get("scored_against"), short=True)
-        cells.append(f'<td class="text">{badge}</td>')
-        cls = ' class="ours"' if r["method"] == _paper_method() else ""
-        body.append(f"<tr{cls}>{''.join(cells)}</tr>")
-    return f'<table class="results">{head}{"".join(body)}</table><p class="note">{caption}</p>'
+            head += f"<th>{m} % strict</th><th>lenient</th>" + ("<th>paper</th>" if paper else "")
+        head += "<th>episodes</th><th>failures</th><th>contacts</th></tr>"
+        body = []
+        for r in part:
+            label = method_label(r["method"])
+            cells = [f"<td>{_e(label)}</td>"]
+            for m in ("visibility", "reachability", "success"):
+                lo, hi = r.get(f"{m}_lo"), r.get(f"{m}_hi")
+                ci = f' <span class="ci">[{_pct(lo)}, {_pct(hi)}]</span>' if _pct(lo) != "–" else ""
+                cells.append(f"<td>{_pct(r.get(m))}{ci}</td>")
+                cells.append(f"<td>{_pct(r.get(f'lenient_{m}'))}</td>")
+                if paper:
+                    cells.append(f'<td class="paper">{_pct(r.get(f"paper_{m}"))}</td>')
+            for k in ("episodes", "failures"):
+                v = r.get(k)
+                cells.append(f"<td>{int(v) if isinstance(v, (int, float)) and v == v else ''}</td>")
+            badge = _source_badge(r.get("contact_source"), r.get("scored_against"), short=True)
+            cells.append(f'<td class="text">{badge}</td>')
+            cls = ' class="ours"' if r["method"] == _paper_method() else ""
+            body.append(f"<tr{cls}>{''.join(cells)}</tr>")
+        return f'<table class="results">{head}{"".join(body)}</table>'
+
+    main = [r for r in rows if not is_ceiling(r["method"])]
+    ceilings = [r for r in rows if is_ceiling(r["method"])]
+    html = table(main, paper=True)
+    note = (
+        " Strict: the metric as defined (self-occlusion hides a contact; d2 from the "
+        "gripper's nearest point); lenient: the same states with visibility from the object's "
+        "silhouette and d2 from the gripper origin (see evaluation/metrics.py)."
+    )
+    html += f'<p class="note">{caption}{note}</p>'
+    if ceilings:
+        html += (
+            '<h3>Ceilings</h3><p class="note">Oracle methods read the ground-truth maps: not '
+            "methods a robot could run, but how far ours' own machinery goes with perfect "
+            "input at one stage.</p>" + table(ceilings, paper=False)
+        )
+    return html
 
 
 def _timings_table(stages: list[tuple[str, float, int]]) -> str:
@@ -534,11 +556,16 @@ def _handover_rows(card: Card) -> list[dict]:
         r = card.results[m]
         paper = PAPER.get(m, (np.nan,) * 3)
         failed = r.get("failure") is not None
+        lenient = (r.get("metric_readings") or {}).get("lenient")
         rows.append(
             {
                 "method": m,
                 **{k: (0.0 if failed else r.get(k)) for k in ("visibility", "reachability")},
                 "success": float(bool(r.get("success"))) if r.get("success") is not None else None,
+                **{
+                    f"lenient_{k}": (0.0 if failed else (lenient.get(k) if lenient else None))
+                    for k in ("visibility", "reachability", "success")
+                },
                 "paper_visibility": paper[0],
                 "paper_reachability": paper[1],
                 "paper_success": paper[2],
@@ -671,6 +698,10 @@ def build_report(
         "objects x seeds), for orientation only."
     )
     table_html = _results_table(rows, caption)
+    if is_benchmark and (run_dir / "attribution.md").is_file():
+        from contacthandover.evaluation.attribution import summary_line
+
+        table_html += f'<p class="note">{_e(summary_line(records, "ours"))}</p>'
     if is_benchmark:
         comp = report.comparison_lines(rows)
         table_html += "".join(f'<p class="note">{_e(line)}</p>' for line in comp)
@@ -680,6 +711,7 @@ def build_report(
         for name, cap in (
             ("methods.png", "methods side by side (diamonds: the paper)"),
             ("success_heatmap.png", "success per object and method"),
+            ("attribution.png", "where the handovers are lost: share of episodes per stage"),
         ):
             rel = Path("img") / name
             if _place(run_dir / name, report_dir / rel):
