@@ -4,8 +4,10 @@ benchmark-style folder per value.
 alpha only moves the handover point, so for every (object, seed) the world is prepared once
 (perception, contacts, grasp prediction) and ours' grasp and drive are executed once (the
 pipeline shares them between runs of the same grasp ranking); each alpha then delivers from
-that same state (restored; a discarded warm-up delivery runs first, so every alpha
-starts the same way). Each folder ``OUT/alpha_<a>`` gets ``episodes.jsonl`` (the records
+that same state (the first continues from it, the others restore it). The physics is not
+exactly repeatable across a restore (two deliveries to the same target from the restored
+state end a few degrees apart), so alphas that pick the same point still differ by that
+noise. Each folder ``OUT/alpha_<a>`` gets ``episodes.jsonl`` (the records
 `contacthandover.pipeline.run_method` returns, normalised as the benchmark stores them),
 ``run.json`` (argv, git revision, the alpha) and the benchmark's tables
 (`contacthandover.evaluation.report.write_report`). Tasks run seed-major, so a run stopped
@@ -49,10 +51,6 @@ def run_pair(object_name: str, seed: int, alphas: tuple[float, ...]) -> dict[flo
     prepare_s = time.perf_counter() - t0
     out = {}
     try:
-        # a first delivery continues from the grasp and drive; later ones restore the saved
-        # state, and the physics after a restore differs slightly. So that no alpha gets the
-        # other kind of start, a warm-up delivery (discarded) executes the grasp first.
-        pipeline.run_method(prepared, "ours")
         for alpha in alphas:
             prepared.config = dataclasses.replace(
                 base, position=dataclasses.replace(base.position, alpha=alpha)
