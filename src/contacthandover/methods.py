@@ -225,3 +225,46 @@ def _ours_plus(base: PipelineConfig) -> PipelineConfig:
         _orientation(base, "receiver"),
         receiver_plan=replace(plan, grasp=replace(plan.grasp, delivery_aware=True)),
     )
+
+
+# ---------------------------------------------------------------- ceilings (issue 14)
+
+
+def _majority_contacts(base: PipelineConfig) -> PipelineConfig:
+    return replace(base, contacts=replace(base.contacts, source="ground_truth_majority"))
+
+
+@register(
+    "oracle-contacts",
+    "oracle",
+    "ceiling: ours with the ground-truth majority map (voxels in >= 50 % of the object's maps, "
+    "at its pose) in place of the predicted contacts in the cluster, re-ranking and "
+    "orientation (contacts.source=ground_truth_majority)",
+    "contacts.source",
+)
+def _oracle_contacts(base: PipelineConfig) -> PipelineConfig:
+    return _majority_contacts(base)
+
+
+@register(
+    "oracle-orientation",
+    "oracle",
+    "ceiling: ours' grasp; of ours' reachable orientation candidates, the one the metric "
+    "scores best (orientation.mode=oracle)",
+    "orientation.mode",
+)
+def _oracle_orientation(base: PipelineConfig) -> PipelineConfig:
+    return _orientation(base, "oracle")
+
+
+@register(
+    "oracle",
+    "oracle",
+    "ceiling: both oracles, the ground-truth majority map for contacts "
+    "(contacts.source=ground_truth_majority) and the best-scoring reachable orientation "
+    "(orientation.mode=oracle)",
+    "contacts.source",
+    "orientation.mode",
+)
+def _oracle(base: PipelineConfig) -> PipelineConfig:
+    return _orientation(_majority_contacts(base), "oracle")

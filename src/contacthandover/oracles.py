@@ -50,19 +50,41 @@ def majority_points_world(prepared, T_world_obj: np.ndarray) -> np.ndarray:
     return majority_surface_contacts(gt, T_world_obj).majority_points_world()
 
 
+def majority_points_obj(prepared) -> np.ndarray:
+    """(N, 3) the majority map's voxel centres in the object (mesh) frame."""
+    return majority_points_world(prepared, np.eye(4))
+
+
+def cluster_precision_of(prepared, cluster) -> float | None:
+    """`metrics.cluster_precision` of ``cluster`` (world, resting pose) against the majority
+    map at the resting pose; None without maps or for an empty cluster."""
+    from contacthandover.evaluation.metrics import cluster_precision
+
+    if prepared.ground_truth is None:
+        return None
+    majority = majority_points_world(prepared, prepared.T_world_obj_rest)
+    voxel = float(prepared.ground_truth.frame.voxel_size_m)
+    return cluster_precision(cluster.points_world, majority, voxel)
+
+
 def oracle_orientation_in_world(
     prepared,
     point_world: np.ndarray,
     T_obj_gripper: np.ndarray,
     points_obj: np.ndarray,
+    reachable,
     base_pose: np.ndarray,
-    reading: str = "strict",
+    config,
 ) -> OracleOrientation:
-    """The orientation oracle at the handover point from the current (carried) state:
-    reachability from ``base_pose`` with the robot's IK (a first-attempt IK as the quick
-    test, which implies the full one), each reachable candidate staged and scored by
-    `score_view` under ``reading``; the world is restored to the current state afterwards.
-    ``points_obj`` (P, 3) order the candidates (eye distance) and break ties."""
+    """The orientation oracle at the handover point from the current (carried) state.
+
+    ``reachable``: the robot's reachability test from the delivery base pose ``base_pose``
+    (the one ours' orientation search gets, `motion.reachability_checker`, created in this
+    arm state); its first IK attempt alone
+    (no restarts, the same start) is the quick test, whose success implies the full one's.
+    Each reachable candidate is staged and scored by `contacthandover.pipeline.score_view`
+    under ``config.orientation.oracle_reading``; the world is restored to the current state
+    afterwards. ``points_obj`` (P, 3) order the candidates (eye distance) and break ties."""
     from contacthandover.evaluation.metrics import contact_voxels, reachability_readings
     from contacthandover.pipeline import score_view
     from contacthandover.robot.gripper import pose_gripper_boxes
@@ -70,12 +92,12 @@ def oracle_orientation_in_world(
     from contacthandover.sim.staging import stage_held_object
 
     world = prepared.world
-    cfg = prepared.config
+    reading = config.orientation.oracle_reading
     human = world.human_model()
     saved = world.save_state()
-    ik = motion.DEFAULT_IK  # the IK settings of ours' reachability test (run_method)
-    full = motion.reachability_checker(world, base_pose, ik)
-    quick = motion.reachability_checker(world, base_pose, dataclasses.replace(ik, restarts=0))
+    quick = motion.reachability_checker(
+        world, base_pose, dataclasses.replace(motion.DEFAULT_IK, restarts=0)
+    )
     gt = prepared.ground_truth
     voxels = contact_voxels(gt.labels, gt.frame.resolution) if gt is not None else None
     width = world.fetch.gripper_opening_m()
@@ -86,7 +108,7 @@ def oracle_orientation_in_world(
         t0 = time.perf_counter()
         view = world.render(world.eye_camera(target_world=T_world_obj[:3, 3]))
         t_render[0] += time.perf_counter() - t0
-        s = score_view(prepared, view, T_world_obj, T_world_gripper, voxels)
+        s = score_view(prepared, view, T_world_obj, T_world_gripper, config, voxels)
         r = s["metric_readings"][reading]
         return CandidateScore(bool(r["success"]), float(r["visibility"]), float(r["reachability"]))
 
@@ -105,9 +127,9 @@ def oracle_orientation_in_world(
             T_obj_gripper,
             points_obj,
             human.eye_world,
-            full,
+            reachable,
             score,
-            cfg.orientation,
+            config.orientation,
             reachability=bound,
             quick_reachable=quick,
         )

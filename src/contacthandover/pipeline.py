@@ -40,6 +40,7 @@ from contacthandover.delivery.orientation import (
 )
 from contacthandover.delivery.position import handover_position, load_failure
 from contacthandover.errors import ContactHandoverError
+from contacthandover.evaluation.attribution import failure_stage
 from contacthandover.evaluation.result import EpisodeResult
 from contacthandover.grasping.cluster import largest_contact_cluster
 from contacthandover.grasping.grasps import contacts_on_mask
@@ -126,13 +127,49 @@ class Prepared:
     out_dir: Path | None = None
     carried: dict[tuple, CarriedGrasp] = field(default_factory=dict)
     receiver_cache: dict = field(default_factory=dict)  # receiver-first steps' lazy state
+    # contacts.source "ground_truth_majority": its cluster and rankings (`contact_cluster`)
+    oracle: dict = field(default_factory=dict)
 
     def close(self) -> None:
         self.world.close()
 
-    def ranking(self, rerank: RerankConfig) -> RerankResult:
+    def contact_cluster(self, source: str = "predicted") -> ContactCluster:
+        """The contact cluster of ``contacts.source``: the predicted one, or ours' cluster
+        stage run on the ground-truth majority map (`contacthandover.oracles`; the predicted
+        one for an object without maps, recorded by `cluster_record`)."""
+        if source == "predicted":
+            return self.cluster
+        if "cluster" not in self.oracle:
+            from contacthandover.oracles import majority_cluster
+
+            self.oracle["cluster"] = majority_cluster(self)
+        return self.oracle["cluster"] if self.oracle["cluster"] is not None else self.cluster
+
+    def cluster_record(self, source: str = "predicted") -> dict:
+        """The cluster's JSON record with its ``source`` and ``cluster_precision`` (share of
+        its points within one voxel of the majority map; None without maps)."""
+        from contacthandover.oracles import cluster_precision_of
+
+        cluster = self.contact_cluster(source)
+        used = source if cluster is not self.cluster else "predicted"
+        key = ("precision", used)
+        if key not in self.oracle:
+            self.oracle[key] = cluster_precision_of(self, cluster)
+        record = {**cluster.to_json(), "source": used}
+        if used != source:
+            record["source_fallback"] = f"no ground-truth maps for {self.object_name}"
+        return {"cluster": record, "cluster_precision": self.oracle[key]}
+
+    def ranking(self, rerank: RerankConfig, source: str = "predicted") -> RerankResult:
         """The grasp ranking under ``rerank`` (cached; the occlusion O is reused when only
-        ``lam`` or ``rank_by`` differ from a ranking already computed)."""
+        ``lam`` or ``rank_by`` differ from a ranking already computed) against the contact
+        cluster of ``source``."""
+        if source != "predicted" and self.contact_cluster(source) is not self.cluster:
+            key = ("ranking", rerank)
+            if key not in self.oracle:
+                cluster = self.contact_cluster(source)
+                self.oracle[key] = rerank_grasps(self.grasps, cluster, self.T_world_gripper, rerank)
+            return self.oracle[key]
         if rerank not in self.rankings:
             same_rays = next(
                 (
@@ -341,7 +378,13 @@ class Episode:
 def _grasp_phase_key(cfg: PipelineConfig) -> tuple:
     """What the grasp and the drive depend on: methods with equal keys share them."""
     choice = cfg.receiver_plan.grasp
-    return (cfg.rerank, cfg.grasp, cfg.motion, choice if choice.delivery_aware else None)
+    return (
+        cfg.rerank,
+        cfg.grasp,
+        cfg.motion,
+        choice if choice.delivery_aware else None,
+        cfg.contacts.source,
+    )
 
 
 def _grasp_phase(ep: Episode) -> None:
@@ -350,7 +393,7 @@ def _grasp_phase(ep: Episode) -> None:
     from contacthandover.sim import motion
 
     prepared, cfg = ep.prepared, ep.config
-    ep.ranking = prepared.ranking(cfg.rerank)
+    ep.ranking = prepared.ranking(cfg.rerank, cfg.contacts.source)
     if len(prepared.grasps) == 0:
         ep.fields["grasp"] = {"S": None, "O": None, "C": None, "success": False, "attempts": []}
         raise EpisodeFailed(f"no grasp with S >= {cfg.grasp_filter.min_score}")
@@ -382,7 +425,8 @@ def _grasp_phase(ep: Episode) -> None:
     }
     if not carried.execution.success:
         raise EpisodeFailed(f"grasp failed: {carried.execution.failure}")
-    ep.cluster_obj = to_object_frame(prepared.T_world_obj_rest, prepared.cluster.points_world)
+    cluster = prepared.contact_cluster(cfg.contacts.source)
+    ep.cluster_obj = to_object_frame(prepared.T_world_obj_rest, cluster.points_world)
     ep.human = ep.world.human_model()
     if not carried.moved.object_held:
         raise EpisodeFailed("object dropped while driving to the receiver")
@@ -426,12 +470,34 @@ def _orient_random(ep: Episode, reachable) -> OrientationResult:
     )
 
 
+def _orient_oracle(ep: Episode, reachable) -> OrientationResult:
+    """A ceiling: the reachable candidate the metric scores best (`contacthandover.oracles`);
+    candidates ordered by the majority map's eye distance (the cluster's without maps)."""
+    from contacthandover.oracles import majority_points_obj, oracle_orientation_in_world
+
+    points = majority_points_obj(ep.prepared)
+    if len(points) == 0:
+        points = ep.cluster_obj
+    out = oracle_orientation_in_world(
+        ep.prepared,
+        ep.position.position_world,
+        ep.carried.execution.T_obj_gripper,
+        points,
+        reachable,
+        ep.carried.moved.T_world_base,
+        ep.config,
+    )
+    ep.fields["handover"]["orientation_oracle"] = out.to_json()["oracle"]
+    return out.result
+
+
 # orientation.mode -> how the delivery orientation is chosen; None: keep the post-grasp pose
 ORIENTATION_STEPS: dict[str, Callable[[Episode, Any], OrientationResult] | None] = {
     "contacts": _orient_contacts,
     "random": _orient_random,
     "keep": None,
     "receiver": receiver_steps.orient_for_receiver,
+    "oracle": _orient_oracle,
 }
 
 
@@ -529,7 +595,7 @@ def run_method(prepared: Prepared, method: str) -> EpisodeResult:
             "seed": prepared.seed,
             "method": method,
             "contact_source": prepared.contact_source,
-            "cluster": prepared.cluster.to_json(),
+            **prepared.cluster_record(cfg.contacts.source),
             "config_sha256": config_sha256(cfg),
             "receiver": prepared.world.human.record(),
             "ground_truth_maps": (
@@ -552,6 +618,7 @@ def run_method(prepared: Prepared, method: str) -> EpisodeResult:
         **{f"shared_{k}": v for k, v in prepared.timings_s.items()},
         **ep.timer.seconds,
     }
+    ep.fields["failure_stage"] = failure_stage(ep.fields)
     result = EpisodeResult(**ep.fields)
     if prepared.out_dir is not None:
         from contacthandover.evaluation.episode import write_method

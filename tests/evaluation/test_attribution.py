@@ -57,6 +57,24 @@ CASES = {
         grasp=GRASP_OK,
         handover={"alpha": 0.5, "orientation": {"success": False, "failure": "none"}},
     ),
+    "receiver": failed(
+        "the receiver cannot hold 3.1 kg there",
+        grasp=GRASP_OK,
+        handover={"alpha": 0.5},
+        failure_stage="receiver",
+    ),
+    "planning": failed(
+        "no collision-free path",
+        grasp=GRASP_OK,
+        handover={"alpha": 0.5, "orientation": ORIENT_OK},
+        failure_stage="planning",
+    ),
+    "safety": failed(
+        "unsafe: the robot or the object touched the receiver",
+        grasp=GRASP_OK,
+        handover={"alpha": 0.5, "orientation": ORIENT_OK},
+        failure_stage="safety",
+    ),
     "arm_motion": failed(
         "handover pose not reached: 3 cm off",
         grasp=GRASP_OK,
@@ -101,7 +119,7 @@ def test_readings_attribute_the_metric_stages_separately():
 
 def test_attribution_counts_and_percentages_sum_to_100(tmp_path):
     records = [dict(CASES[s], method="ours") for s in a.STAGES]
-    records += [dict(CASES["visibility"], method="ours")] * 2  # 11 episodes: 1/11 does not round
+    records += [dict(CASES["visibility"], method="ours")] * 2  # 14 episodes: 1/14 does not round
     records += [dict(CASES["none"], method="oracle")] * 2 + [
         dict(CASES["orientation"], method="oracle")
     ]
@@ -113,8 +131,8 @@ def test_attribution_counts_and_percentages_sum_to_100(tmp_path):
         ("oracle", "lenient"),
     ]
     ours = rows[0]
-    assert ours["episodes"] == 11 and ours["visibility"] == 3 and ours["none"] == 1
-    assert sum(ours[s] for s in a.STAGES) == 11
+    assert ours["episodes"] == 14 and ours["visibility"] == 3 and ours["none"] == 1
+    assert sum(ours[s] for s in a.STAGES) == 14
     for r in rows:
         assert sum(r[f"{s}_pct"] for s in a.STAGES) == pytest.approx(100.0, abs=1e-9)
     assert rows[2]["none_pct"] == pytest.approx(66.7) and rows[2]["orientation_pct"] == 33.3
@@ -125,8 +143,8 @@ def test_attribution_counts_and_percentages_sum_to_100(tmp_path):
     md = paths["attribution_md"].read_text()
     assert "oracle (oracle ceiling)" in md and "## lenient reading" in md
     line = a.summary_line(records, "ours")
-    assert line.startswith("ours attribution (strict, 11 episodes): grasp_prediction 1 (9.1 %)")
-    assert "visibility 3 (27.2 %)" in line  # 8 x 9.1 + 27.2 = 100 (largest remainder)
+    assert line.startswith("ours attribution (strict, 14 episodes): grasp_prediction 1 (7.")
+    assert "visibility 3 (21.4 %)" in line  # 1/14 = 7.14: largest remainder keeps the sum 100
     assert a.summary_line(records, "a1") == "ours attribution (strict): no episodes".replace(
         "ours", "a1"
     )

@@ -65,6 +65,7 @@ def main(
             must use the same settings.
     """
     from contacthandover.commands.handover import apply_aliases
+    from contacthandover.evaluation.attribution import summary_line
     from contacthandover.evaluation.benchmark import DEFAULT_EPISODE_MODULE, is_error, run_benchmark
     from contacthandover.evaluation.episodes import read_episodes
     from contacthandover.evaluation.report import method_rows, stage_timings
@@ -122,17 +123,25 @@ def main(
         f"already on file, {summary.failures} failed); {len(records)} in {out}"
     )
     if records:
-        print("method   visibility  reachability  success  episodes")
+        print(
+            "method              visibility  reachability  success  (lenient: v / r / s)  episodes"
+        )
         for row in method_rows(records):
+            lenient = " / ".join(
+                f"{100 * row[f'lenient_{m}']:.1f}"
+                for m in ("visibility", "reachability", "success")
+            )
             print(
-                f"{row['method']:8s} {100 * row['visibility']:9.1f}%  "
+                f"{row['method']:18s} {100 * row['visibility']:9.1f}%  "
                 f"{100 * row['reachability']:11.1f}%  {100 * row['success']:6.1f}%  "
-                f"{row['episodes']:8d}"
+                f"({lenient:>19s})  {row['episodes']:8d}"
             )
         print("per-stage timing medians (s):")
         for stage, med, n in stage_timings(records):
             print(f"  {stage:40s} {med:8.3f}  (n={n})")
-        print(f"tables and plots: {out}/table.md, table.csv, per_object.csv, *.png")
+        print(f"tables and plots: {out}/table.md, table.csv, per_object.csv, attribution.md, *.png")
+        if any(r["method"] == "ours" for r in records):
+            print(summary_line(records, "ours"))
     if errors:
         print(
             f"{errors} episodes ended in an exception (their 'failure' and "

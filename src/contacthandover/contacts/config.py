@@ -6,11 +6,13 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal
+from typing import Literal, get_args
 
 from contacthandover.errors import InputError
 
 CONTACT_DATA_ENV = "CONTACTHANDOVER_CONTACT_DATA"
+ContactSource = Literal["predicted", "ground_truth_majority"]
+CONTACT_SOURCES: tuple[str, ...] = get_args(ContactSource)
 
 
 def contact_data_from_env() -> Path | None:
@@ -25,12 +27,20 @@ class ContactsConfig:
     ``threshold``: contact probability for a surface point to count as contact (None: the
     model card's calibrated one; the value used is recorded with the cluster as derived);
     ``data``: folder of real ContactDB `use` maps for the ground truth (default
-    ``$CONTACTHANDOVER_CONTACT_DATA``; None: the synthetic maps)."""
+    ``$CONTACTHANDOVER_CONTACT_DATA``; None: the synthetic maps); ``source``: the contacts
+    the cluster, re-ranking and orientation use, "predicted" (the model's) or
+    "ground_truth_majority" (an oracle: the ground-truth majority map, voxels in at least
+    half of the object's maps, at the object's pose; `contacthandover.oracles`)."""
 
     model: Literal["all", "heldout"] = "all"
     threshold: float | None = None
     data: Path | None = field(default_factory=contact_data_from_env)
+    source: ContactSource = "predicted"
 
     def __post_init__(self) -> None:
         if self.threshold is not None and not 0.0 <= self.threshold <= 1.0:
             raise InputError(f"contact threshold {self.threshold} is not a probability in [0, 1]")
+        if self.source not in CONTACT_SOURCES:
+            raise InputError(
+                f"unknown contacts source '{self.source}'; use one of {', '.join(CONTACT_SOURCES)}"
+            )

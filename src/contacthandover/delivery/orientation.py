@@ -50,7 +50,7 @@ log = logging.getLogger(__name__)
 LEVELS = ("grid", "finer_rotations", "position_offsets")
 
 
-OrientationMode = Literal["contacts", "random", "keep", "receiver"]
+OrientationMode = Literal["contacts", "random", "keep", "receiver", "oracle"]
 ORIENTATION_MODES: tuple[str, ...] = get_args(OrientationMode)
 
 
@@ -65,7 +65,9 @@ class OrientationConfig:
     to the receiver's eyes, `choose_orientation`), "random" (a seeded random reachable one,
     `random_reachable_orientation`), "keep" (none: the post-grasp pose relative to the base),
     "receiver" (the best predicted visibility and reachability for the receiver under the
-    presentation constraints, `contacthandover.delivery.delivery_pose`; ours+)."""
+    presentation constraints, `contacthandover.delivery.delivery_pose`; ours+),
+    "oracle" (a ceiling: the reachable candidate the metric scores best under
+    ``oracle_reading``, `contacthandover.delivery.oracle`)."""
 
     mode: OrientationMode = "contacts"
     step_deg: float = 45.0
@@ -73,6 +75,7 @@ class OrientationConfig:
     offset_m: float = 0.05
     widen_max_ik_calls: int = 150
     pose_key_decimals: int = 6
+    oracle_reading: Literal["strict", "lenient"] = "strict"
 
     def __post_init__(self) -> None:
         for s in (self.step_deg, self.widen_step_deg):

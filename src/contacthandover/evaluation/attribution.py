@@ -11,9 +11,12 @@ grasp_execution     candidates existed, but every attempt missed, slipped or was
                     unreachable
 transport           grasped, but the object was dropped while driving to the receiver (or
                     the delivery could not start)
+receiver            the receiver cannot hold the load at the handover point
 orientation         no reachable handover orientation (methods that search one)
+planning            the arm's motion planner refused or found no path
 arm_motion          the arm motion dropped the object or did not reach the handover pose
                     (or the delivered state could not be scored)
+safety              the robot or the object touched the receiver (an unsafe delivery)
 visibility          delivered; visibility <= 0.5 and reachability > 0.5
 reachability        delivered; reachability <= 0.5 and visibility > 0.5
 both_metrics        delivered; both <= 0.5
@@ -21,7 +24,9 @@ none                success (both > 0.5)
 ==================  =====================================================================
 
 The stage is read from the record's structured fields (``grasp``, ``handover``,
-``failure``, the scores), not from the wording of ``failure``. The three metric stages
+``failure``, the scores), not from the wording of ``failure``; "receiver", "planning" and
+"safety" are the stages the receiver, planning and safety steps record themselves in
+``failure_stage`` when they stop a failed episode. The three metric stages
 depend on the reading (`contacthandover.evaluation.metrics.READINGS`); ``failure_stage``
 stored in an episode is the strict reading's, the benchmark's headline.
 
@@ -44,15 +49,20 @@ STAGES = (
     "grasp_prediction",
     "grasp_execution",
     "transport",
+    "receiver",
     "orientation",
+    "planning",
     "arm_motion",
+    "safety",
     "visibility",
     "reachability",
     "both_metrics",
     "none",
 )
-PIPELINE_STAGES = STAGES[:5]
-METRIC_STAGES = STAGES[5:]
+PIPELINE_STAGES = STAGES[:8]
+METRIC_STAGES = STAGES[8:]
+# stages the pipeline's own steps record in ``failure_stage`` when they stop an episode
+RECORDED_STAGES = ("receiver", "planning", "safety")
 
 
 def _get(record, key: str):
@@ -99,6 +109,9 @@ def metric_stage(visibility: float, reachability: float) -> str:
 def pipeline_stage(record) -> str | None:
     """The pipeline stage (one of `PIPELINE_STAGES`) an episode was lost at, or None when it
     was delivered (the object held at a reached handover pose and scored)."""
+    recorded = _get(record, "failure_stage")
+    if _get(record, "failure") is not None and recorded in RECORDED_STAGES:
+        return recorded
     grasp = _get(record, "grasp")
     if not isinstance(grasp, Mapping):
         return "grasp_prediction"

@@ -29,10 +29,15 @@ class EpisodeResult:
     "limit"}}`` (`contacthandover.delivery.constraints`); ``receiver``: who received
     (`contacthandover.sim.human.HumanFigure.record`); ``safety``: the motion's safety record
     (`contacthandover.sim.motion.safety_record`; an unsafe episode is failed); ``plan``: the
-    arm's plan; ``failure_stage``: the stage that stopped the episode where it is one of
-    the receiver's load limit, the planner or the safety check; ``ground_truth_maps``:
-    source, number of maps, a description and, for real maps, each file's provenance
-    (file, sha256, participant or null, source, registration)."""
+    arm's plan; ``metric_readings``: the delivered state under both readings,
+    ``{"strict": {...}, "lenient": {...}}`` (`contacthandover.evaluation.metrics`);
+    ``visibility_loss`` / ``reachability_loss``: where the strict reading lost the contact
+    voxels (shares summing to 1); ``cluster_precision``: share of the cluster's points
+    within one voxel of the ground-truth majority map; ``failure_stage``: the one stage the
+    episode was lost at (`contacthandover.evaluation.attribution.STAGES`, strict reading;
+    "receiver", "planning" and "safety" are set by those steps when they stop it);
+    ``ground_truth_maps``: source, number of maps, a description and, for real maps, each
+    file's provenance (file, sha256, participant or null, source, registration)."""
 
     object: str
     seed: int
@@ -56,8 +61,12 @@ class EpisodeResult:
     receiver: dict | None = None  # the receiver: preset, parameters, T_world_base, landmarks
     safety: dict | None = None  # clearance, contacts with the receiver, planning time, path
     plan: dict | None = None  # the arm's motion plan (planner, seconds, length, failure)
-    failure_stage: str | None = None  # "receiver", "planning" or "safety" when they stopped it
     ground_truth_maps: dict | None = None
+    metric_readings: dict | None = None
+    visibility_loss: dict | None = None
+    reachability_loss: dict | None = None
+    cluster_precision: float | None = None
+    failure_stage: str | None = None
 
     def to_json(self) -> dict[str, Any]:
         """result.json: every field, in declaration order (nested records as they are)."""
