@@ -13,6 +13,9 @@ noise. Each folder ``OUT/alpha_<a>`` gets ``episodes.jsonl`` (the records
 (`contacthandover.evaluation.report.write_report`). Tasks run seed-major, so a run stopped
 early leaves whole seeds; a rerun resumes (pairs present in every folder are skipped).
 
+Equivalent to one ``contacthandover benchmark --methods ours --pipeline.position.alpha A``
+per alpha, at a third of the preparation cost.
+
 Usage: python scripts/alpha_sweep.py --out /work/runs/alpha --alphas 0.25,0.5,0.75
     [--objects all] [--seeds 0-4] [--workers 2]
 """
@@ -39,9 +42,10 @@ def _folder(out: Path, alpha: float) -> Path:
 def run_pair(object_name: str, seed: int, alphas: tuple[float, ...]) -> dict[float, dict]:
     """ours at each alpha for one (object, seed): {alpha: normalised record}."""
     from contacthandover import pipeline
+    from contacthandover.config import PipelineConfig
     from contacthandover.evaluation.episodes import failed_episode, normalise_episode
 
-    base = pipeline.PipelineConfig(save_pictures=False)
+    base = PipelineConfig(save_pictures=False)
     t0 = time.perf_counter()
     try:
         prepared = pipeline.prepare(object_name, seed, base)
@@ -57,7 +61,7 @@ def run_pair(object_name: str, seed: int, alphas: tuple[float, ...]) -> dict[flo
             )
             t1 = time.perf_counter()
             try:
-                result = pipeline.run_method(prepared, "ours")
+                result = pipeline.run_method(prepared, "ours").to_json()
             except Exception as exc:
                 result = {"failure": f"error: {type(exc).__name__}: {exc}".splitlines()[0]}
             record = normalise_episode(result, object_name, seed, "ours")
