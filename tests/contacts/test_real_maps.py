@@ -220,3 +220,12 @@ def test_registration_recovers_a_known_move(real_dir, tmp_path):
     ref = data.read_real_map(real_dir / f"{SMALL}.ply", SMALL, mesh, source, vox)
     s = vox.surface
     assert np.mean(real.labels[s] == ref.labels[s]) > 0.97
+
+
+def test_training_on_the_shared_real_maps_is_refused(tmp_path):
+    from contacthandover.commands import train_contacts
+    from contacthandover.contacts.maps import resolve_contact_data
+
+    for folder in ("real", resolve_contact_data("real")):
+        with pytest.raises(InputError, match="evaluation data"):
+            train_contacts.main(out=tmp_path / "m.pt", epochs=1, contact_data=folder)

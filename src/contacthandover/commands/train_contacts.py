@@ -65,6 +65,20 @@ def main(
     out = Path(out)
     if out.suffix != ".pt":
         raise InputError(f"--out must name a .pt weights file, got {out}")
+    if contact_data is not None:
+        from contacthandover.contacts.maps import REAL_CONTACT_DATA, resolve_contact_data
+        from contacthandover.errors import AssetError
+
+        try:
+            real = resolve_contact_data(REAL_CONTACT_DATA).resolve()
+        except AssetError:  # no shared real maps here: nothing to protect
+            real = None
+        if str(contact_data) == REAL_CONTACT_DATA or Path(contact_data).resolve() == real:
+            raise InputError(
+                "--contact-data names the shared real ContactDB maps, which are evaluation "
+                "data (one person per object): train on synthetic maps or your own ContactDB "
+                "folder, and score on the real ones"
+            )
     train_names, held_names = E.split_objects(split, E.contact_objects())
     examples = E.load_examples(train_names, contact_data)
     held = E.load_examples(held_names, contact_data)
