@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import trimesh
+from winter_receiver import winter_human
 
 from contacthandover.delivery import constraints as cons
 from contacthandover.delivery.delivery_pose import (
@@ -24,38 +25,10 @@ from contacthandover.delivery.receiver_view import (
 )
 from contacthandover.errors import InputError
 from contacthandover.evaluation.metrics import reachable_mask
-from contacthandover.human_model import HumanModel
 from contacthandover.transforms import make_T
 
-
-def _receiver(H: float = 1.70, mass: float = 70.0) -> HumanModel:
-    """A receiver from Winter's ratios, body axis at the origin, facing -y (right = -x)."""
-    fwd, right = np.array([0.0, -1.0, 0.0]), np.array([-1.0, 0.0, 0.0])
-    shoulder = 0.129 * H * right + [0, 0, 0.818 * H]
-    L1, L2, Lh = 0.186 * H, 0.146 * H, 0.108 * H
-    return HumanModel(
-        T_world_base=np.eye(4),
-        height_m=H,
-        mass_kg=mass,
-        shoulder_world=shoulder,
-        elbow_world=shoulder - [0, 0, L1],
-        wrist_world=shoulder - [0, 0, L1 + L2],
-        hand_world=shoulder - [0, 0, L1 + L2 + Lh / 2],
-        eye_world=np.array([0.0, 0.0, 0.936 * H]) + 0.05 * fwd,
-        waist_height_m=0.530 * H,
-        shoulder_height_m=0.818 * H,
-        upper_arm_m=L1,
-        forearm_m=L2,
-        hand_m=Lh,
-        upper_arm_kg=0.028 * mass,
-        forearm_kg=0.016 * mass,
-        hand_kg=0.006 * mass,
-        forward_world=fwd,
-        right_world=right,
-    )
-
-
-HUMAN = _receiver()
+# body axis at the origin, facing -y (right = -x)
+HUMAN = winter_human(base_xy=(0.0, 0.0), yaw_forward=(0.0, -1.0))
 POINT = np.array([-0.22, -0.30, 0.95])  # in front of the right shoulder, waist height
 BODY = cons.ReceiverBody(
     lo=np.array([[-0.2, -0.12, 0.0], [-0.1, -0.1, 1.45]]),
