@@ -268,3 +268,18 @@ def _oracle_orientation(base: PipelineConfig) -> PipelineConfig:
 )
 def _oracle(base: PipelineConfig) -> PipelineConfig:
     return _orientation(_majority_contacts(base), "oracle")
+
+
+@register(
+    "oracle-contacts+",
+    "oracle",
+    "ceiling of ours+: its receiver-first delivery (orientation.mode=receiver, "
+    "receiver_plan.grasp.delivery_aware=True) with the ground-truth majority map in place of "
+    "the predicted contacts (contacts.source=ground_truth_majority); what ours+ loses to the "
+    "contact model",
+    "contacts.source",
+    "orientation.mode",
+    "receiver_plan.grasp.delivery_aware",
+)
+def _oracle_contacts_plus(base: PipelineConfig) -> PipelineConfig:
+    return _majority_contacts(_ours_plus(base))

@@ -115,6 +115,33 @@ def test_soft_loss_is_minimal_at_the_soft_target():
     assert float(empty) == 0.0
 
 
+def test_object_norm_weighs_every_object_the_same():
+    # item 0: 8 masked voxels all with loss log 2 (z = 0); item 1: 2 masked voxels, confident
+    # and right (q = 1, z = 20: loss ~0). Voxel norm: (8 log 2 + ~0) / 10; object norm:
+    # (log 2 + ~0) / 2.
+    logits = torch.zeros(2, 2, 8, 1, 1)
+    logits[1, 1] = 20.0
+    q = torch.zeros(2, 8, 1, 1)
+    q[0] = 0.5
+    q[1] = 1.0
+    mask = torch.zeros(2, 8, 1, 1, dtype=bool)
+    mask[0] = True
+    mask[1, :2] = True
+    voxel = T.soft_contact_loss(logits, q, mask, norm="voxel")
+    obj = T.soft_contact_loss(logits, q, mask, norm="object")
+    assert float(voxel) == pytest.approx(8 * math.log(2.0) / 10, rel=1e-4)
+    assert float(obj) == pytest.approx(math.log(2.0) / 2, rel=1e-4)
+    # an item without masked voxels does not dilute the mean
+    mask[1] = False
+    assert float(T.soft_contact_loss(logits, q, mask, norm="object")) == pytest.approx(
+        math.log(2.0), rel=1e-5
+    )
+    with pytest.raises(InputError, match="loss norm"):
+        T.soft_contact_loss(logits, q, mask, norm="pixel")
+    with pytest.raises(InputError, match="loss norm"):
+        T.TrainConfig(loss_norm="pixel")
+
+
 def test_test_time_views_make_the_prediction_equivariant():
     torch.manual_seed(0)
     net = VoxNet(SMALL)
@@ -174,3 +201,14 @@ def test_fused_training_learns_and_writes_a_fused_card(tmp_path):
         T.TrainConfig(train_seeds=(1, 2), val_seeds=(2,))
     with pytest.raises(InputError, match="soft"):
         T.TrainConfig(inputs="mesh", target="soft")
+
+
+def test_cards_written_before_the_loss_norm_option_read_as_voxel_norm():
+    import json
+    from pathlib import Path
+
+    card = json.loads(
+        (Path(T.__file__).parent / "checkpoints" / "heldout.json").read_text(encoding="utf-8")
+    )
+    card["config"].pop("loss_norm", None)
+    assert T.config_from_card(card).loss_norm == "voxel"

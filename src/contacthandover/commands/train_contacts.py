@@ -21,7 +21,8 @@ def main(
     inputs: Literal["fused", "mesh"] = "fused",
     target: Literal["soft", "participant"] = "soft",
     class_weights: tuple[float, float] = (1.0, 1.0),
-    tta_views: int = 4,
+    tta_views: int = 2,
+    loss_norm: Literal["object", "voxel"] = "object",
     fused_cache: Path | None = None,
 ) -> int:
     """Train the contact model and write its weights, model card and loss curve.
@@ -50,6 +51,8 @@ def main(
         class_weights: (no contact, contact) loss weights; the paper's recipe used (1, 10).
         tta_views: test-time views averaged at prediction (quarter turns about z; 8 adds
             mirror images); written into the model card.
+        loss_norm: "object": every object in a batch weighs the same in the loss;
+            "voxel": every surface voxel does (objects with large surfaces dominate).
         fused_cache: folder of the fused-grid cache (default: <user cache>/contacthandover/
             fused_grids).
     """
@@ -93,6 +96,7 @@ def main(
         target=target,
         class_weights=(float(class_weights[0]), float(class_weights[1])),
         tta_views=int(tta_views),
+        loss_norm=loss_norm,
     )
     log.info(
         "training on %d objects (%d held out), %d epochs -> %s",

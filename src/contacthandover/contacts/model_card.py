@@ -63,6 +63,7 @@ def card_markdown(card: dict) -> str:
     recipe = (
         f" --inputs {cfg['inputs']} --target {cfg['target']} --class-weights "
         f"{' '.join(f'{w:g}' for w in cfg['class_weights'])} --tta-views {card['tta_views']}"
+        + (f" --loss-norm {cfg['loss_norm']}" if "loss_norm" in cfg else "")
         if "inputs" in cfg
         else ""
     )

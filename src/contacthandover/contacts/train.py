@@ -96,29 +96,42 @@ def contact_loss(
     return F.cross_entropy(logits, target, weight=weight, ignore_index=IGNORE)
 
 
+LOSS_NORMS = ("voxel", "object")
+
+
 def soft_contact_loss(
     logits: torch.Tensor,
     soft: torch.Tensor,
     mask: torch.Tensor,
     class_weights: Sequence[float] = (1.0, 1.0),
+    norm: str = "voxel",
 ) -> torch.Tensor:
     """Binary cross-entropy against soft targets on the masked voxels.
 
     ``logits`` (B, 2, R, R, R); ``soft`` (B, R, R, R) float in [0, 1] (share of participants
     marking contact); ``mask`` (B, R, R, R) bool. Each voxel's terms are weighted
-    ``w1 * q`` and ``w0 * (1 - q)``; the sum is divided by the summed weights. With weights
-    (1, 1) the minimiser is p = q.
+    ``w1 * q`` and ``w0 * (1 - q)``. ``norm="voxel"``: the sum is divided by the summed
+    weights (objects with many surface voxels weigh more); ``"object"``: each item's weighted
+    mean, then the mean over the items that have masked voxels (every object weighs the
+    same). With weights (1, 1) the minimiser is p = q either way.
     """
+    if norm not in LOSS_NORMS:
+        raise InputError(f"unknown loss norm {norm!r}; choose one of {', '.join(LOSS_NORMS)}")
     m = mask.bool()
     if not m.any():
         return logits.sum() * 0.0
-    z = (logits[:, 1] - logits[:, 0])[m]
-    q = soft[m].to(z.dtype)
+    z = logits[:, 1] - logits[:, 0]
+    q = soft.to(z.dtype)
     w0, w1 = (float(w) for w in class_weights)
-    pos = w1 * q
-    neg = w0 * (1.0 - q)
+    mf = m.to(z.dtype)
+    pos = w1 * q * mf
+    neg = w0 * (1.0 - q) * mf
     loss = pos * F.softplus(-z) + neg * F.softplus(z)
-    return loss.sum() / (pos + neg).sum().clamp_min(1e-8)
+    if norm == "voxel":
+        return loss.sum() / (pos + neg).sum().clamp_min(1e-8)
+    per = loss.flatten(1).sum(1) / (pos + neg).flatten(1).sum(1).clamp_min(1e-8)
+    has = m.flatten(1).any(1)
+    return per[has].mean()
 
 
 # ---------------------------------------------------------------------------------------
@@ -234,6 +247,7 @@ class TrainConfig:
     flip: bool = True
     label_max_dist_vox: float = 2.0
     tta_views: int = 4
+    loss_norm: str = "object"
 
     def __post_init__(self) -> None:
         if self.inputs not in INPUTS:
@@ -242,6 +256,10 @@ class TrainConfig:
             raise InputError(f"unknown target {self.target!r}; choose one of {', '.join(TARGETS)}")
         if self.inputs == "mesh" and self.target == "soft":
             raise InputError("target 'soft' needs inputs 'fused'; use --target participant")
+        if self.loss_norm not in LOSS_NORMS:
+            raise InputError(
+                f"unknown loss norm {self.loss_norm!r}; choose one of {', '.join(LOSS_NORMS)}"
+            )
         if self.tta_views not in (1, 2, 4, 8):
             raise InputError(f"tta_views must be 1, 2, 4 or 8, got {self.tta_views}")
         if set(self.train_seeds) & set(self.val_seeds):
@@ -378,7 +396,7 @@ def _train(examples, cfg, out, resume, eval_examples, progress, extra_card, on_e
                 items = [fused[i][int(rng.integers(len(fused[i])))] for i in idx]
                 if cfg.target == "soft":
                     x, t, m = fused_batch(items, rng, cfg.flip)
-                    loss = soft_contact_loss(net(x), t, m, cfg.class_weights)
+                    loss = soft_contact_loss(net(x), t, m, cfg.class_weights, cfg.loss_norm)
                 else:
                     x, y = fused_participant_batch(items, rng, cfg.flip)
                     loss = contact_loss(net(x), y, class_weights=cfg.class_weights)
@@ -531,6 +549,7 @@ def _model_card(net, cfg, examples, eval_examples, history, wall, extra, root) -
 def config_from_card(card: dict) -> TrainConfig:
     """The `TrainConfig` a model card records (tuples restored)."""
     c = dict(card["config"])
+    c.setdefault("loss_norm", "voxel")  # cards written before the option trained that way
     aug = AugmentConfig(**c.pop("augment"))
     for key in ("class_weights", "widths", "train_seeds", "val_seeds"):
         if key in c:
