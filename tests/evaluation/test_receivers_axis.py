@@ -63,6 +63,7 @@ def test_safety_rows_count_what_they_say():
     assert row["planning_success"] == pytest.approx(2 / 3)
     assert row["contacts"] == 3 and row["min_clearance_m"] == pytest.approx(-0.01)
     assert row["planning_s_median"] == pytest.approx(0.2)
+    assert row["planning_s_max"] == pytest.approx(0.2) and row["episodes_with_contact"] == 1
 
 
 def test_one_table_per_receiver_and_their_mean(tmp_path):

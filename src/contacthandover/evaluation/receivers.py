@@ -78,8 +78,9 @@ def _rate(values: list[bool]) -> float | None:
 
 def safety_rows(records: list[dict]) -> dict[str, dict]:
     """Per method: episodes, safe share (episodes with a safety record whose ``safe`` holds,
-    over the episodes with a record), planning success (over episodes that planned), median
-    planning seconds, total contacts, smallest clearance."""
+    over the episodes with a record), planning success (over episodes that planned), median,
+    90th percentile and largest planning seconds, total contacts, episodes with a contact,
+    smallest clearance."""
     out: dict[str, dict] = {}
     for method in dict.fromkeys(r["method"] for r in records):
         rs = [r for r in records if r["method"] == method]
@@ -92,7 +93,10 @@ def safety_rows(records: list[dict]) -> dict[str, dict]:
             "safe": _rate([bool(s.get("safe")) for s in safety]),
             "planning_success": _rate([bool(s["planning_success"]) for s in planned]),
             "planning_s_median": float(np.median(planning_s)) if planning_s else None,
+            "planning_s_p90": float(np.percentile(planning_s, 90)) if planning_s else None,
+            "planning_s_max": float(max(planning_s)) if planning_s else None,
             "contacts": int(sum(int(s.get("contacts") or 0) for s in safety)),
+            "episodes_with_contact": sum(1 for s in safety if int(s.get("contacts") or 0) > 0),
             "min_clearance_m": float(min(clearances)) if clearances else None,
         }
     return out
