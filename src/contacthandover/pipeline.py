@@ -199,6 +199,19 @@ def _contact_model(split: str) -> ContactModel:
     return _MODELS[("contacts", split)]
 
 
+def artifacts(config: PipelineConfig) -> dict[str, dict]:
+    """The files besides the config whose content shapes the numbers: the contact model's
+    checkpoint, by name and sha256. The benchmark records them in ``artifacts.json`` and
+    refuses to resume a folder whose episodes came from other files under the same names."""
+    import hashlib
+
+    from contacthandover.contacts.voxnet import checkpoint_path
+
+    path = checkpoint_path(config.contacts.model)
+    digest = hashlib.sha256(path.read_bytes()).hexdigest() if path.is_file() else None
+    return {"contact_model": {"name": config.contacts.model, "sha256": digest}}
+
+
 def _grasp_net(config) -> ContactGraspNet:
     from contacthandover.grasping.contact_graspnet import ContactGraspNet
 

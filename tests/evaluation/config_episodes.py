@@ -34,3 +34,10 @@ def run_method(prepared: dict, method: str) -> dict:
         "config_sha256": config_sha256(cfg),
         "worker_pid": os.getpid(),
     }
+
+
+WEIGHTS_SHA256 = {"value": "ab" * 32}  # a test changes it to stand for a retrained file
+
+
+def artifacts(config: PipelineConfig) -> dict:
+    return {"contact_model": {"name": config.contacts.model, "sha256": WEIGHTS_SHA256["value"]}}

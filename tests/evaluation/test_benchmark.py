@@ -500,3 +500,39 @@ def test_a_running_benchmark_holds_its_folder(tmp_path):
     with FolderLock(tmp_path) as held:
         assert json.loads(lock.read_text())["pid"] == os.getpid() and held.held
     assert not lock.exists()
+
+
+def test_resume_refuses_episodes_from_another_checkpoint_under_the_same_name(tmp_path):
+    from contacthandover.evaluation.benchmark.tasks import load_episode_module
+
+    module = load_episode_module(CONFIG_FAKE)
+    kw = dict(
+        out_dir=tmp_path, workers=1, episode_module=CONFIG_FAKE, progress=False,
+        write_report=False,
+    )  # fmt: skip
+    run_benchmark("obj_a", "0", "ours", **kw)
+    on_file = json.loads((tmp_path / "artifacts.json").read_text())
+    assert on_file == {"contact_model": {"name": "all", "sha256": "ab" * 32}}
+    assert json.loads((tmp_path / "run.json").read_text())["runs"][-1]["artifacts"] == on_file
+    run_benchmark("obj_a", "0", "ours", **kw)  # same file: resumes
+    old = module.WEIGHTS_SHA256["value"]
+    module.WEIGHTS_SHA256["value"] = "cd" * 32
+    try:
+        with pytest.raises(InputError, match=r"another contact_model: name=all \(sha256 abab"):
+            run_benchmark("obj_a", "0,1", "ours", **kw)
+    finally:
+        module.WEIGHTS_SHA256["value"] = old
+    assert len(read_episodes(tmp_path / "episodes.jsonl")) == 1
+
+
+def test_the_pipeline_names_its_contact_checkpoint_by_content():
+    import hashlib
+
+    from contacthandover import pipeline
+    from contacthandover.config import PipelineConfig
+    from contacthandover.contacts.voxnet import checkpoint_path
+
+    art = pipeline.artifacts(PipelineConfig())
+    assert art["contact_model"]["name"] == "all"
+    digest = hashlib.sha256(checkpoint_path("all").read_bytes()).hexdigest()
+    assert art["contact_model"]["sha256"] == digest

@@ -23,6 +23,7 @@ from contacthandover.evaluation.benchmark.run_record import (
     FolderLock,
     _now,
     _write_json,
+    check_or_write_artifacts,
     check_or_write_config,
     git_revision,
     package_versions,
@@ -138,6 +139,15 @@ def run_benchmark(
         lock.release()
 
 
+def module_artifacts(spec: str, config: Any) -> dict | None:
+    """The episode module's ``artifacts(config)`` (files whose content shapes the numbers),
+    None when it defines none."""
+    fn = getattr(load_episode_module(spec), "artifacts", None)
+    if not callable(fn) or config is None:
+        return None
+    return fn(config)
+
+
 def resolve_methods(methods: str | Sequence[str], module) -> tuple[str, ...]:
     """The methods to run: the module's ``METHODS`` when it defines them, else the registry's
     (``all``, names and categories, `contacthandover.methods.parse_methods`)."""
@@ -194,6 +204,8 @@ def _run_locked(
             "use another --out folder or the same --episode-module"
         )
     check_or_write_config(out_dir, config_tree, bool(existing))
+    artifacts = module_artifacts(spec, config)
+    check_or_write_artifacts(out_dir, artifacts, bool(existing))
     if retry_errors:
         existing = drop_error_episodes(store, existing)
     done = {episode_key(r) for r in existing}
@@ -236,6 +248,8 @@ def _run_locked(
     if config_tree is not None:
         this_run["pipeline"] = config_tree
         run_doc["pipeline"] = config_tree
+    if artifacts is not None:
+        this_run["artifacts"] = artifacts
     run_doc["config"] = settings
     run_doc["runs"].append(this_run)
     _write_json(run_path, run_doc)

@@ -112,6 +112,49 @@ def check_or_write_config(out_dir: Path, config_tree: dict | None, has_episodes:
     _write_json(path, config_tree)
 
 
+ARTIFACTS_FILENAME = "artifacts.json"
+
+
+def check_or_write_artifacts(out_dir: Path, artifacts: dict | None, has_episodes: bool) -> None:
+    """As `check_or_write_config` for the episode module's artifacts (files whose content
+    shapes the numbers, e.g. ``{"contact_model": {"name": "all", "sha256": ...}}``): written
+    for a new run; on resume, a different file under the same entry is refused, naming it."""
+    path = Path(out_dir) / ARTIFACTS_FILENAME
+    if artifacts is None:
+        return
+    if path.exists():
+        try:
+            on_file = json.loads(path.read_text())
+        except (OSError, json.JSONDecodeError) as exc:
+            raise InputError(
+                f"{path} is unreadable ({exc}); remove it or use another --out"
+            ) from exc
+        for key in sorted(set(on_file) | set(artifacts)):
+            old, new = on_file.get(key), artifacts.get(key)
+            if old != new:
+                raise InputError(
+                    f"{out_dir} was run with another {key}: {_short(old)} there, "
+                    f"{_short(new)} now; resume with the same files, or use another --out folder"
+                )
+        return
+    if has_episodes:
+        log.warning(
+            "%s has episodes but no %s; recording this run's artifacts (the earlier episodes' "
+            "files are unknown)",
+            out_dir,
+            path.name,
+        )
+    _write_json(path, artifacts)
+
+
+def _short(entry) -> str:
+    if not isinstance(entry, dict):
+        return repr(entry)
+    sha = entry.get("sha256")
+    rest = ", ".join(f"{k}={v}" for k, v in entry.items() if k != "sha256")
+    return f"{rest} (sha256 {sha[:12] if sha else None})"
+
+
 # ---------------------------------------------------------------- the lock
 
 
