@@ -15,7 +15,13 @@ margins between
 * the robot against itself: every pair of links that are not neighbours in the kinematic
   chain (parent-child or one link apart) and are apart at the start state (pairs touching at
   the start are the URDF's overlapping convex hulls, e.g. the shoulder inside the torso);
-* the object vs the robot, except the gripper and fingers holding it and the wrist.
+* the object vs the robot, except the gripper and fingers holding it and the wrist;
+* with the object attached (`PlanningConfig.finger_slide`), the fingers and the object once
+  more against the receiver's body at both ends of the slide the pair can make along the
+  closing axis: the two finger joints are driven independently, so under the grip force the
+  fingers and the object between them shift in the hand as one (the opening stays, each
+  finger within 0..`FINGER_MAX_M`) -- a finger at its stop with the object off-centre can
+  move centimetres during the motion, towards the receiver (a seated lap).
 
 **Planning** (`plan_arm_path`): RRT-Connect from the current configuration to the goal within
 `PlanningConfig.time_limit_s`, OMPL's path simplification (shortcutting + B-spline smoothing
@@ -43,7 +49,14 @@ import pybullet as pb
 
 from contacthandover.errors import InputError
 from contacthandover.sim._pb import T_link_inertial, get_T_world_link
-from contacthandover.sim.fetch import ARM_JOINTS, GRIPPER_LINK, IK_JOINTS, TORSO_JOINT
+from contacthandover.sim.fetch import (
+    ARM_JOINTS,
+    FINGER_JOINTS,
+    FINGER_MAX_M,
+    GRIPPER_LINK,
+    IK_JOINTS,
+    TORSO_JOINT,
+)
 from contacthandover.transforms import invert, pos_quat_xyzw_from_T
 
 log = logging.getLogger(__name__)
@@ -101,6 +114,8 @@ class PlanningConfig:
     pre_handover_backoff_m: float = 0.10
     lift_step_m: float = 0.02  # raise a handover pose inside the receiver by these steps...
     max_lift_m: float = 0.10  # ... up to this (0: never)
+    # check the fingers + object against the receiver at both ends of their slide in the hand
+    finger_slide: bool = True
     # Limits of the time parameterisation. The arm's are near the Fetch's (1.3-2.3 rad/s);
     # the torso's is 2.5x the real one (0.1 m/s) so that a delivery costs ~1-2 s of simulated
     # time (each physics step with the grasp's solver settings costs ~5 ms on these CPUs).
@@ -240,6 +255,9 @@ class CollisionChecker:
         self._not_holding = np.array([j not in self.holding for j in self._box_order], bool)
         self._targets = None
         self.checks = 0
+        self._fingers = [fetch.joint_index[n] for n in FINGER_JOINTS]
+        self._finger_links = sorted(set(link(FINGERS)) & shaped)
+        self.slides = self._slides() if (self.obj is not None and config.finger_slide) else []
 
     # ---- setup ---------------------------------------------------------------------------
     def _self_pairs(self) -> list[tuple[int, int]]:
@@ -277,6 +295,61 @@ class CollisionChecker:
                 physicsClientId=self.client,
             )
         )
+
+    def _slides(self) -> list[float]:
+        """The two ends (m, along the left finger's opening axis; 0 ends left out) of the slide
+        the finger pair can make with the opening kept: left ``ql + s``, right ``qr - s``."""
+        ql, qr = (
+            pb.getJointState(self.robot, j, physicsClientId=self.client)[0] for j in self._fingers
+        )
+        ends = (min(FINGER_MAX_M - ql, qr), -min(ql, FINGER_MAX_M - qr))
+        return [float(s) for s in ends if abs(s) > 1e-3]
+
+    def _slid_collision(self, movers, boxes) -> bool:
+        """Whether the fingers or the object come within the human margin of the receiver's
+        body at an end of their slide (current arm state; put back afterwards)."""
+        c, r, o = self.client, self.robot, self.obj
+        reach = max(abs(s) for s in self.slides) + self.config.human_margin_m
+        human = np.array([b == self.human_body for _, b, _ in self._targets], bool)
+        if self.hand_excluded():
+            human &= ~self._is_hand
+        rows = [i for i, (b, j) in enumerate(movers) if b == o or j in self._finger_links]
+        lo, hi = boxes[rows, None, :3], boxes[rows, None, 3:]
+        near = (
+            np.all(
+                (lo - reach <= self._target_boxes[None, :, 3:])
+                & (hi + reach >= self._target_boxes[None, :, :3]),
+                axis=2,
+            )
+            & human[None, :]
+        )
+        if not near.any():
+            return False
+        q = [pb.getJointState(r, j, physicsClientId=c)[0] for j in self._fingers]
+        obj_pose = pb.getBasePositionAndOrientation(o, physicsClientId=c)
+        p_left = np.asarray(pb.getLinkState(r, self._fingers[0], physicsClientId=c)[4])
+        try:
+            for s in self.slides:
+                pb.resetJointState(r, self._fingers[0], q[0] + s, physicsClientId=c)
+                pb.resetJointState(r, self._fingers[1], q[1] - s, physicsClientId=c)
+                shift = np.asarray(pb.getLinkState(r, self._fingers[0], physicsClientId=c)[4])
+                shift -= p_left
+                pb.resetBasePositionAndOrientation(
+                    o, np.asarray(obj_pose[0]) + shift, obj_pose[1], physicsClientId=c
+                )
+                for i, k in zip(*np.nonzero(near), strict=True):
+                    body, link = movers[rows[i]]
+                    _, tb, tl = self._targets[k]
+                    kw = {} if body == o else {"linkIndexA": link}
+                    if pb.getClosestPoints(
+                        body, tb, self.config.human_margin_m, linkIndexB=tl, physicsClientId=c, **kw
+                    ):
+                        return True
+            return False
+        finally:
+            pb.resetJointState(r, self._fingers[0], q[0], physicsClientId=c)
+            pb.resetJointState(r, self._fingers[1], q[1], physicsClientId=c)
+            pb.resetBasePositionAndOrientation(o, *obj_pose, physicsClientId=c)
 
     def add_obstacle(self, name: str, body: int) -> None:
         """An extra (static) body the arm and object must keep `obstacle_margin_m` from."""
@@ -358,6 +431,8 @@ class CollisionChecker:
                 body, tb, float(self._margins[k]), linkIndexA=link, linkIndexB=tl, physicsClientId=c
             ):
                 return what
+        if self.slides and self._slid_collision(movers, boxes):
+            return "the receiver's body"
         # the floor: moving links and the object whose box dips to the floor
         for i in np.nonzero(boxes[:, 2] < cfg.obstacle_margin_m)[0]:
             body, link = movers[i]
