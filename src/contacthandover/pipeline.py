@@ -544,7 +544,13 @@ def _delivery_step(ep: Episode) -> None:
             delivered = motion.keep_post_grasp_pose(world, config=ep.config.motion, base=moved)
         else:
             delivered = motion.move_gripper_to(
-                world, ep.orientation.T_world_gripper, config=ep.config.motion, base=moved
+                world,
+                ep.orientation.T_world_gripper,
+                config=ep.config.motion,
+                base=moved,
+                q_goal=receiver_steps.goal_configuration(ep)
+                if ep.config.orientation.mode == "receiver"
+                else None,
             )
             if ep.config.orientation.mode == "receiver" and ep.config.receiver_plan.correct_slip:
                 delivered = receiver_steps.correct_slip(ep, delivered)

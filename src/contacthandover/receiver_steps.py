@@ -9,10 +9,16 @@ small. Each function takes the pipeline's `Episode` and reads only config switch
 - `same_execution`: the grasp phase of the plain ranking when its attempts are the head of
   the delivery-aware order (then the execution would be the same, so it is shared);
 - `orient_for_receiver`: the delivery pose of the executed grasp (an `ORIENTATION_STEPS`
-  entry);
+  entry); with ``receiver_plan.collision_free_pose`` a candidate counts as reachable only
+  with an arm configuration free of collisions (`motion.collision_free_checker`: the
+  planner's own checks and margins), which the arm motion then takes as its goal
+  (`goal_configuration`);
 - `correct_slip`: after the arm motion, when the object has slipped in the hand so far that a
-  constraint breaks, re-plan once from the realised in-hand pose and move again (the state
-  before is restored if the second motion loses or misses);
+  constraint breaks, re-plan once from the realised in-hand pose (the same collision-free
+  pose test and planner checks as the first plan) and move again -- only when the new pose
+  is predicted to break fewer constraints than the realised state does; the state before is
+  restored if the second motion loses or misses, its contacts with the receiver (if any)
+  kept in the safety record;
 - `realised_constraints`: the presentation constraints at the realised handover state
   (every method), clearances measured by the simulator.
 """
@@ -107,12 +113,34 @@ def same_execution(prepared, key: tuple, order: np.ndarray):
     return carried
 
 
+def _pose_reachable(ep, reachable, ik):
+    """The pose search's reachability test: collision-aware when configured (see the module
+    docstring), else `reachable` as given."""
+    from contacthandover.sim import motion
+
+    if not ep.config.receiver_plan.collision_free_pose:
+        return reachable
+    return motion.collision_free_checker(ep.world, ep.config.motion, ik)
+
+
+def goal_configuration(ep):
+    """The collision-free arm configuration the pose search found for the chosen pose (the
+    arm motion's goal), or None."""
+    pose = ep.orientation
+    res = getattr(pose, "ik_result", None)
+    if not ep.config.receiver_plan.collision_free_pose or res is None:
+        return None
+    return getattr(res, "joint_positions", None)
+
+
 def orient_for_receiver(ep, reachable):
     """The receiver-first delivery pose of the executed grasp (`DeliveryPose`)."""
     from contacthandover.delivery.receiver_plan import plan_delivery
+    from contacthandover.sim import motion
 
     world = ep.world
-    return plan_delivery(
+    reachable = _pose_reachable(ep, reachable, motion.DEFAULT_IK)
+    pose = plan_delivery(
         knowledge(ep.prepared),
         _receiver(world, ep.position.position_world),
         ep.carried.execution.T_obj_gripper,
@@ -120,6 +148,17 @@ def orient_for_receiver(ep, reachable):
         reachable,
         ep.config.receiver_plan,
     )
+    rejected = getattr(reachable, "rejected", None)
+    if rejected is not None:
+        ep.fields["handover"]["orientation_collisions"] = {
+            "rejected": int(rejected),
+            "last": reachable.why,
+        }
+    return pose
+
+
+def _violations(record: dict) -> int:
+    return sum(not c["ok"] for c in record.values())
 
 
 def correct_slip(ep, delivered):
@@ -136,7 +175,8 @@ def correct_slip(ep, delivered):
     if all(c["ok"] for c in before.values()):
         return delivered
     T_obj_gripper = invert(delivered.T_world_obj) @ delivered.T_world_gripper
-    reachable = motion.reachability_checker(world, world.fetch.T_world_base(), ep.config.motion.ik)
+    plain = motion.reachability_checker(world, world.fetch.T_world_base(), ep.config.motion.ik)
+    reachable = _pose_reachable(ep, plain, ep.config.motion.ik)
     pose = plan_delivery(
         knowledge(ep.prepared),
         _receiver(world, ep.position.position_world),
@@ -149,11 +189,29 @@ def correct_slip(ep, delivered):
     ep.fields["handover"]["slip_correction"] = note
     if not pose.success:
         return delivered
+    # move again only for a predicted improvement: a pose that breaks as many constraints as
+    # the realised state (e.g. no pose meets the clearance at this handover point) would
+    # only trade one violation for another, at the price of a second motion near the body
+    predicted = _violations(pose.constraints)
+    note["predicted_violations"] = predicted
+    if predicted >= _violations(before):
+        note["skipped"] = "the re-planned pose breaks as many constraints as the realised one"
+        return delivered
     saved = world.save_state()
-    again = motion.move_gripper_to(world, pose.T_world_gripper, config=ep.config.motion)
+    q_goal = None
+    if ep.config.receiver_plan.collision_free_pose and pose.ik_result is not None:
+        q_goal = pose.ik_result.joint_positions
+    again = motion.move_gripper_to(
+        world, pose.T_world_gripper, config=ep.config.motion, q_goal=q_goal
+    )
+    note["plan"] = None if again.plan is None else again.plan.to_json()
     note["kept"] = bool(again.object_held and again.reached)
     if not note["kept"]:
+        touched = again.safety is not None and not again.safety["safe"]
         world.restore_state(saved)
+        if touched:  # what happened in the second motion is not undone by the restore
+            merged = motion.merged_safety(delivered.safety, again.safety)
+            return dataclasses.replace(delivered, safety=merged)
         return delivered
     note["orientation"] = pose.to_json()
     ep.orientation = pose

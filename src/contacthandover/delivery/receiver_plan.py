@@ -56,6 +56,10 @@ class ReceiverPlanConfig:
     # after the arm motion, re-plan once from the realised in-hand pose when the object has
     # slipped in the hand far enough to break a constraint (the realised state is measured)
     correct_slip: bool = True
+    # the pose search accepts a pose only with an arm configuration free of collisions (the
+    # receiver's body, the chair, the table) with the object in hand, as the planner checks
+    # it; a colliding one falls through to the next candidate instead of failing the plan
+    collision_free_pose: bool = True
 
 
 @dataclass(frozen=True)

@@ -31,11 +31,13 @@ What is physical and what is not (read this before trusting a number):
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+import pybullet as pb
 
 from contacthandover.errors import InputError
 from contacthandover.sim._pb import set_T_world_base
@@ -330,6 +332,98 @@ def reachability_checker(
     return reachable
 
 
+def collision_free_checker(
+    world, config: MotionConfig = MotionConfig(), ik: IkConfig | None = None
+) -> Callable[[np.ndarray], IkResult]:
+    """``reachable(T_world_gripper) -> IkResult`` like `reachability_checker` from the robot's
+    current base pose, but a success only when the IK configuration -- or, as the arm motion
+    does (`plan_to_handover`), one of ``goal_ik_tries - 1`` other IK solutions -- is free of
+    collisions with the held object attached (`CollisionChecker` with the planner's margins
+    and the hand exclusion at the pose: the receiver's body, the chair, the table, itself).
+    The result's ``joint_positions`` is that collision-free configuration (hand it to
+    `move_gripper_to` as ``q_goal``; for a pose that only the planner's lift fallback frees
+    from the receiver's body, the raised configuration, which the motion ignores and finds
+    again by raising the pose). ``reachable.rejected`` counts poses refused only for a
+    collision, ``reachable.why`` the last reason. Pure state; the world is put back."""
+    fetch = world.fetch
+    ik = config.ik if ik is None else ik
+    plain = reachability_checker(world, fetch.T_world_base(), ik)
+    checker = CollisionChecker(world, config.planning)
+    tries_config = dataclasses.replace(config, ik=ik)
+    cache: dict[bytes, IkResult] = {}
+    held = world.obj.body if world.obj is not None else None
+    # the checker's restore zeroes the held object's velocity: put it back as it was, so
+    # that asking leaves the physics exactly where it was
+    velocity = None if held is None else pb.getBaseVelocity(held, physicsClientId=world.client)
+
+    def reachable(T_world_gripper: np.ndarray) -> IkResult:
+        try:
+            return _reachable(T_world_gripper)
+        finally:
+            if velocity is not None:
+                pb.resetBaseVelocity(held, *velocity, physicsClientId=world.client)
+
+    def _reachable(T_world_gripper: np.ndarray) -> IkResult:
+        T = np.asarray(T_world_gripper, float)
+        key = np.round(T, 6).tobytes()
+        if key in cache:
+            return cache[key]
+        res = plain(T)
+        if res.success:
+            checker.goal = T[:3, 3].copy()
+            saved = fetch.save()
+            try:
+                q, why, _ = _collision_free_goal(
+                    world,
+                    checker,
+                    T,
+                    res.joint_positions,
+                    tries_config,
+                    np.random.default_rng(0),
+                    config.goal_ik_tries,
+                )
+            finally:
+                fetch.restore(saved)
+                checker.restore()
+            if q is None and why == "the receiver's body":
+                q = _lifted_goal(world, T, res.joint_positions, tries_config)
+            if q is None:
+                reachable.rejected += 1  # type: ignore[attr-defined]
+                reachable.why = why  # type: ignore[attr-defined]
+                res = dataclasses.replace(res, success=False)
+            else:
+                res = dataclasses.replace(res, joint_positions=np.asarray(q, float))
+        cache[key] = res
+        return res
+
+    def _lifted_goal(world, T, q_seed, config):
+        """The planner's fallback (`plan_to_handover`): the pose raised in `lift_step_m`
+        steps up to `max_lift_m`, one seeded IK solution each; the first collision-free
+        configuration (the motion then raises the pose the same way), else None."""
+        pc = config.planning
+        if pc.lift_step_m <= 0:
+            return None
+        rng = np.random.default_rng(0)
+        for lift in np.arange(pc.lift_step_m, pc.max_lift_m + 1e-9, pc.lift_step_m):
+            T_up = T.copy()
+            T_up[2, 3] += lift
+            ik_up = fetch.solve_ik(T_up, rng, config.ik, q_start=q_seed)
+            if not ik_up.success:
+                continue
+            checker.goal = T_up[:3, 3].copy()
+            why = checker.why(ik_up.joint_positions)
+            if why is None:
+                return ik_up.joint_positions
+            if why != "the receiver's body":
+                return None
+        return None
+
+    reachable.rejected = 0  # type: ignore[attr-defined]
+    reachable.why = None  # type: ignore[attr-defined]
+    reachable.cache = cache  # type: ignore[attr-defined]
+    return reachable
+
+
 # ----------------------------------------------------------------------------- arm
 def safety_record(monitor: SafetyMonitor, plan: PlanResult | None, planner: str) -> dict:
     """The episode's ``safety`` record: smallest clearance (m; None when never measured),
@@ -563,12 +657,14 @@ def move_gripper_to(
     config: MotionConfig = MotionConfig(),
     rng: np.random.Generator | None = None,
     base: BaseMotion | None = None,
+    q_goal: np.ndarray | None = None,
 ) -> Delivery:
     """Move ``gripper_link`` to `T_world_gripper` (4x4, world) from the current base pose,
     holding the object (physics on), and settle. An unreachable target or (planner
     ``rrtconnect``) a target in collision or without a path is a recorded failure
     (``reached=False``, the arm not moved), never an exception. `base`: the drive before it,
-    whose clearance and contacts start the safety record."""
+    whose clearance and contacts start the safety record. `q_goal`: an IK configuration
+    (8,) for the target found before (`collision_free_checker`), the goal tried first."""
     t0 = time.perf_counter()
     fetch = world.fetch
     target = np.asarray(T_world_gripper, float)
@@ -591,6 +687,13 @@ def move_gripper_to(
             world, target, ik, t0, timings, config, failure=why, monitor=monitor
         )
     q1 = ik.joint_positions
+    if q_goal is not None:
+        q_goal = np.asarray(q_goal, float)
+        T_q = fetch.forward_kinematics(q_goal)
+        if np.linalg.norm(T_q[:3, 3] - target[:3, 3]) <= config.ik.tol_position_m and (
+            angle_between_rotations(T_q[:3, :3], target[:3, :3]) <= config.ik.tol_angle_rad
+        ):
+            q1 = q_goal
     plan = None
     if config.planner == "rrtconnect":
         t_plan = time.perf_counter()
