@@ -74,7 +74,23 @@ def _centroid(points: np.ndarray, prob: np.ndarray, normals: np.ndarray, thresho
     return c.centroid_world, c.fallback
 
 
-def evaluate_one(model: ContactModel, ex, fg: FusedGrid) -> tuple[Row, dict]:
+RULES = ("threshold", "expected-share")
+
+
+def rule_threshold(model: ContactModel, p_fused: np.ndarray, rule: str) -> float:
+    """The threshold of ``rule``: "threshold", the model card's; "expected-share", per object
+    the one that marks the share of the surface a participant is expected to touch, the mean
+    predicted probability (the highest-probability voxels up to that share: one plausible
+    participant's extent where they agree most, also where no majority exists)."""
+    if rule == "threshold":
+        return float(model.threshold)
+    share = float(np.mean(p_fused))
+    return float(np.quantile(p_fused, 1.0 - share)) if share > 0 else 1.0
+
+
+def evaluate_one(
+    model: ContactModel, ex, fg: FusedGrid, rule: str = "threshold"
+) -> tuple[Row, dict]:
     t0, c0 = time.perf_counter(), time.process_time()
     prob = model.predict((fg.occupancy, fg.frame))
     dt, dc = time.perf_counter() - t0, time.process_time() - c0
@@ -85,7 +101,7 @@ def evaluate_one(model: ContactModel, ex, fg: FusedGrid) -> tuple[Row, dict]:
     truth_pts = truth_frame.indices_to_points(ex.surface_ijk)
     _, idx = cKDTree(fused_pts).query(truth_pts)
     p_truth = p_fused[idx]
-    t = model.threshold
+    t = rule_threshold(model, p_fused, rule)
     m = surface_metrics(p_truth >= t, ex.labels)
     maj = majority_labels(ex.labels)
     share = float(np.mean(maj[maj != 2] == 1)) if np.any(maj != 2) else 0.0
@@ -193,6 +209,9 @@ def main() -> None:
     ap.add_argument("--contact-data", type=Path, default=None, help="real ContactDB maps folder")
     ap.add_argument("--threshold", type=float, default=None, help="default: the model card's")
     ap.add_argument("--tta-views", type=int, default=None, help="default: the model card's")
+    ap.add_argument(
+        "--rule", choices=RULES, default="threshold", help="how contact voxels are marked"
+    )
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--cache", type=Path, default=None, help="fused-grid cache folder")
     ap.add_argument("--out", type=Path, default=None)
@@ -215,11 +234,17 @@ def main() -> None:
     rows = []
     for ex in examples:
         for s in args.seeds:
-            row, _ = evaluate_one(model, ex, fused_grid(root, ex.name, s))
+            row, _ = evaluate_one(model, ex, fused_grid(root, ex.name, s), args.rule)
             rows.append(row)
     s = summary(rows)
     head = (
-        f"Contact model `{args.model}` (threshold {model.threshold:.3f}, {model.tta_views} "
+        f"Contact model `{args.model}` ("
+        + (
+            f"threshold {model.threshold:.3f}"
+            if args.rule == "threshold"
+            else "per-object threshold at the expected participant share"
+        )
+        + f", {model.tta_views} "
         f"test-time view(s), trained on contact source {model.card.get('contact_source', '?')}, "
         f"data {model.card.get('data_version')}); maps: "
         f"{'real ' + str(args.contact_data) if args.contact_data else 'synthetic'}; fused "
