@@ -70,6 +70,10 @@ def test_unknown_method_names_the_choices():
     assert methods.parse_methods("ablation") == ("a1", "a2", "a3", "a4")
     assert methods.parse_methods("a2,paper") == ("a2", "ours")
     assert methods.parse_methods("all") == methods.names()
+    # "oracle" is a method and a category: the method wins; the category is "oracles"
+    assert methods.parse_methods("ours,oracle") == ("ours", "oracle")
+    assert methods.parse_methods("oracles") == methods.names("oracle")
+    assert "oracle-contacts+" in methods.parse_methods("oracles")
 
 
 def test_register_refuses_duplicates_and_bad_categories():

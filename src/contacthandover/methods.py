@@ -120,17 +120,20 @@ def category_of(name: str) -> str | None:
 def parse_methods(text: str) -> tuple[str, ...]:
     """``"all"``, or a comma list of method names and/or categories (``"paper,ablation"``,
     ``"ours,a2"``), in registry order within each item; unknown names raise with the
-    choices."""
+    choices. A method's name wins over a category of the same name (``"oracle"`` is the
+    method; its category, every ceiling, is ``"oracles"``)."""
     out: list[str] = []
     for item in (s.strip() for s in str(text).split(",")):
         if not item:
             continue
         if item == "all":
             out.extend(REGISTRY)
-        elif item in CATEGORIES:
-            out.extend(names(item))
         elif item in REGISTRY:
             out.append(item)
+        elif item in CATEGORIES:
+            out.extend(names(item))
+        elif item.endswith("s") and item[:-1] in CATEGORIES:
+            out.extend(names(item[:-1]))
         else:
             raise InputError(
                 f"unknown method '{item}'; use all, a category ({', '.join(CATEGORIES)}) or "
