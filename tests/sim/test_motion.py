@@ -8,29 +8,15 @@ import numpy as np
 import pybullet as pb
 import pytest
 
-from contacthandover import assets
-from contacthandover.errors import AssetError
 from contacthandover.transforms import make_T
 
 pytestmark = pytest.mark.sim
 
 
 @pytest.fixture(scope="module")
-def grasped():
-    """The mug world after a successful top-down grasp (lifted and carried), its saved state
-    and the grasp record."""
-    try:
-        assets.assets_root()
-    except AssetError as exc:
-        pytest.skip(f"assets not available: {exc}")
-    from contacthandover.sim.grasp_execution import execute_ranked_grasps, top_down_grasp
-    from contacthandover.sim.world import HandoverWorld
-
-    with HandoverWorld("mug", seed=0) as w:
-        T, width = top_down_grasp(w, depth_m=0.035)
-        res = execute_ranked_grasps(w, T[None], np.array([width]))
-        assert res.success, res.attempts
-        yield w, pb.saveState(physicsClientId=w.client), res
+def grasped(grasped_mug):
+    """The mug world after a successful top-down grasp, its saved state and the grasp."""
+    return grasped_mug
 
 
 def _reset(world, state):

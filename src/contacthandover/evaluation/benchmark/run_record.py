@@ -81,6 +81,14 @@ def _write_json(path: Path, data: dict) -> None:
 CONFIG_FILENAME = "config.json"
 
 
+def _read_on_file(path: Path) -> dict:
+    """A run folder's JSON record; `InputError` naming it when unreadable."""
+    try:
+        return json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise InputError(f"{path} is unreadable ({exc}); remove it or use another --out") from exc
+
+
 def check_or_write_config(out_dir: Path, config_tree: dict | None, has_episodes: bool) -> None:
     """Write ``out_dir/config.json`` (the resolved pipeline config) for a new run; on resume,
     refuse a config that differs from the one on file, naming the first differing field.
@@ -91,12 +99,7 @@ def check_or_write_config(out_dir: Path, config_tree: dict | None, has_episodes:
     if config_tree is None:
         return
     if path.exists():
-        try:
-            on_file = json.loads(path.read_text())
-        except (OSError, json.JSONDecodeError) as exc:
-            raise InputError(
-                f"{path} is unreadable ({exc}); remove it or use another --out"
-            ) from exc
+        on_file = _read_on_file(path)
         field = first_difference(on_file, config_tree)
         if field is not None:
             from contacthandover.config import flatten
@@ -123,12 +126,7 @@ def check_or_write_artifacts(out_dir: Path, artifacts: dict | None, has_episodes
     if artifacts is None:
         return
     if path.exists():
-        try:
-            on_file = json.loads(path.read_text())
-        except (OSError, json.JSONDecodeError) as exc:
-            raise InputError(
-                f"{path} is unreadable ({exc}); remove it or use another --out"
-            ) from exc
+        on_file = _read_on_file(path)
         for key in sorted(set(on_file) | set(artifacts)):
             old, new = on_file.get(key), artifacts.get(key)
             if old != new:
