@@ -134,15 +134,16 @@ def run_benchmark(
             retry_errors,
             config,
             config_tree,
+            module_artifacts(module, config),
         )
     finally:
         lock.release()
 
 
-def module_artifacts(spec: str, config: Any) -> dict | None:
+def module_artifacts(module, config: Any) -> dict | None:
     """The episode module's ``artifacts(config)`` (files whose content shapes the numbers),
     None when it defines none."""
-    fn = getattr(load_episode_module(spec), "artifacts", None)
+    fn = getattr(module, "artifacts", None)
     if not callable(fn) or config is None:
         return None
     return fn(config)
@@ -194,6 +195,7 @@ def _run_locked(
     retry_errors: bool,
     config: Any,
     config_tree: dict | None,
+    artifacts: dict | None,
 ) -> BenchmarkSummary:
     store = out_dir / FILENAME
     existing = read_episodes(store)
@@ -204,7 +206,6 @@ def _run_locked(
             "use another --out folder or the same --episode-module"
         )
     check_or_write_config(out_dir, config_tree, bool(existing))
-    artifacts = module_artifacts(spec, config)
     check_or_write_artifacts(out_dir, artifacts, bool(existing))
     if retry_errors:
         existing = drop_error_episodes(store, existing)
