@@ -1,7 +1,7 @@
 """Overhead of the benchmark machinery per episode, with zero-cost fake episodes.
 
 Runs the 26 x 5 x 5 grid shape (130 (object, seed) tasks x 5 methods = 650 episodes) of
-the fake episode module (tests/evaluation/fake_episodes.py, sleeps set to 0) with each
+the fake episode module (tests/benchmark/fake_episodes.py, sleeps set to 0) with each
 executor, three times each, and prints the median wall time, the per-episode overhead and
 the time to redraw the tables and plots. Usage:
 
@@ -18,10 +18,10 @@ import tempfile
 import time
 from pathlib import Path
 
-from contacthandover.evaluation.benchmark import run_benchmark
-from contacthandover.evaluation.report import write_report
+from contacthandover.benchmark import run_benchmark
+from contacthandover.report.tables import write_report
 
-FAKE = str(Path(__file__).resolve().parents[1] / "tests/evaluation/fake_episodes.py")
+FAKE = str(Path(__file__).resolve().parents[1] / "tests/benchmark/fake_episodes.py")
 
 
 def main() -> None:
@@ -55,7 +55,6 @@ def main() -> None:
                     executor=executor,
                     episode_module=FAKE,
                     progress=False,
-                    write_report=False,
                 )
                 walls.append(time.perf_counter() - t0)
                 inner.append(s.wall_s)

@@ -10,8 +10,8 @@ import time
 import numpy as np
 
 from contacthandover.camera_model import PinholeCamera, RGBDView, intrinsics_from_fov
-from contacthandover.evaluation.metrics import contact_voxels, score_handover
 from contacthandover.human_model import HumanModel
+from contacthandover.metrics import contact_voxels, score_handover
 from contacthandover.transforms import look_at, make_T
 from contacthandover.voxelgrid import frame_cube, surface_of
 

@@ -10,7 +10,7 @@ state end a few degrees apart), so alphas that pick the same point still differ 
 noise. Each folder ``OUT/alpha_<a>`` gets ``episodes.jsonl`` (the records
 `contacthandover.pipeline.run_method` returns, normalised as the benchmark stores them),
 ``run.json`` (argv, git revision, the alpha) and the benchmark's tables
-(`contacthandover.evaluation.report.write_report`). Tasks run seed-major, so a run stopped
+(`contacthandover.report.tables.write_report`). Tasks run seed-major, so a run stopped
 early leaves whole seeds; a rerun resumes (pairs present in every folder are skipped).
 
 Equivalent to one ``contacthandover benchmark --methods ours --pipeline.position.alpha A``
@@ -42,8 +42,8 @@ def _folder(out: Path, alpha: float) -> Path:
 def run_pair(object_name: str, seed: int, alphas: tuple[float, ...]) -> dict[float, dict]:
     """ours at each alpha for one (object, seed): {alpha: normalised record}."""
     from contacthandover import pipeline
+    from contacthandover.benchmark.episodes import failed_episode, normalise_episode
     from contacthandover.config import PipelineConfig
-    from contacthandover.evaluation.episodes import failed_episode, normalise_episode
 
     base = PipelineConfig(save_pictures=False)
     t0 = time.perf_counter()
@@ -106,9 +106,9 @@ def main() -> int:
         logging.getLogger(noisy).setLevel(logging.ERROR)
 
     from contacthandover import assets
-    from contacthandover.evaluation.benchmark import git_revision, parse_seeds
-    from contacthandover.evaluation.episodes import EpisodeWriter, episode_key, read_episodes
-    from contacthandover.evaluation.report import write_report
+    from contacthandover.benchmark import git_revision, parse_seeds
+    from contacthandover.benchmark.episodes import EpisodeWriter, episode_key, read_episodes
+    from contacthandover.report.tables import write_report
 
     alphas = tuple(float(a) for a in args.alphas.split(","))
     objects = (

@@ -1,5 +1,5 @@
 """Planning and safety figures of benchmark runs (issue 18's targets): per run folder, all
-its methods pooled, from `contacthandover.evaluation.receivers.safety_rows`.
+its methods pooled, from `contacthandover.report.receivers.safety_rows`.
 
     .venv/bin/python scripts/planning_stats.py runs/table1 runs/receivers5/receivers/*
 
@@ -13,8 +13,8 @@ import argparse
 import json
 from pathlib import Path
 
-from contacthandover.evaluation.episodes import read_episodes
-from contacthandover.evaluation.receivers import safety_rows
+from contacthandover.benchmark.episodes import read_episodes
+from contacthandover.report.receivers import safety_rows
 
 
 def _f(v, d=3) -> str:

@@ -201,7 +201,7 @@ def test_position_config_reaches_the_position_stage(monkeypatch):
         seen["config"] = config
         return SimpleNamespace(to_json=lambda: {"position_world": [0, 0, 1]})
 
-    monkeypatch.setattr(pipeline, "handover_position", fake_position)
+    monkeypatch.setattr(pipeline.steps, "handover_position", fake_position)
     cfg = dataclasses.replace(
         PipelineConfig(),
         position=dataclasses.replace(PipelineConfig().position, alpha=0.7, step_deg=10.0),
@@ -212,9 +212,9 @@ def test_position_config_reaches_the_position_stage(monkeypatch):
         method="ours",
         config=cfg,
         rng=np.random.default_rng(0),
-        timer=pipeline._Timer(),
+        timer=pipeline.StageTimer(),
         fields={},
     )
-    pipeline._position_step(ep)
+    pipeline.steps.position_step(ep)
     assert seen["config"] is cfg.position
     assert ep.fields["handover"]["alpha"] == 0.7

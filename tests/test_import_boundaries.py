@@ -1,11 +1,16 @@
-"""The simulator behind one door: walk every module's imports (AST, relative imports and
-imports inside functions or ``TYPE_CHECKING`` blocks included) and fail on any crossing.
+"""The house's walls: walk every module's imports (AST, relative imports and imports inside
+functions or ``TYPE_CHECKING`` blocks included) and fail on any crossing.
 
 - only ``contacthandover.sim`` imports ``pybullet``;
-- the stages (perception, contacts, grasping, delivery, evaluation/metrics.py) import
-  neither ``pybullet`` nor ``contacthandover.sim``;
+- the stages (perception, contacts, grasping, delivery, metrics) import neither
+  ``pybullet`` nor ``contacthandover.sim``;
 - ``contacthandover.robot`` (geometry below both the simulator and the stages) imports
-  neither the simulator nor any stage.
+  neither the simulator nor any stage;
+- floors (`FLOORS`): no module imports a module of a higher floor (a stage never reads the
+  config tree, the pipeline, the benchmark, the report or the commands; the benchmark never
+  reads the report);
+- no import circle anywhere in ``src/`` (a module that imports its own package's
+  ``__init__`` while that ``__init__`` imports it is a circle too).
 """
 
 from __future__ import annotations
@@ -18,8 +23,20 @@ import pytest
 import contacthandover
 
 PACKAGE_ROOT = Path(contacthandover.__file__).resolve().parent
-STAGES = ("perception", "contacts", "grasping", "delivery", "evaluation/metrics.py")
-STAGE_PACKAGES = tuple("contacthandover." + s.removesuffix(".py").replace("/", ".") for s in STAGES)
+STAGES = ("perception", "contacts", "grasping", "delivery", "metrics")
+STAGE_PACKAGES = tuple("contacthandover." + s for s in STAGES)
+
+# bottom to top; a module of floor k imports only modules of floors <= k. Modules not named
+# here (errors, transforms, voxelgrid, camera_model, human_model, assets, ...) are floor 0.
+FLOORS = (
+    ("robot",),
+    (*STAGES, "sim"),
+    ("config", "methods"),
+    ("pipeline", "plan"),
+    ("benchmark",),
+    ("report",),
+    ("commands", "cli"),
+)
 
 
 def module_name(path: Path, root: Path = PACKAGE_ROOT) -> str:
@@ -114,3 +131,76 @@ def test_the_walker_sees_relative_and_nested_imports(tmp_path):
 @pytest.mark.parametrize("stage", STAGES)
 def test_every_stage_exists(stage):
     assert (PACKAGE_ROOT / stage).exists(), stage
+
+
+def floor_of(module: str) -> int:
+    """The floor (`FLOORS`, 1-based; 0 for the shared base modules) of a module name."""
+    for k, names in enumerate(FLOORS, start=1):
+        if any(_within(module, f"contacthandover.{n}") for n in names):
+            return k
+    return 0
+
+
+def import_graph(root: Path = PACKAGE_ROOT) -> dict[str, dict[str, int]]:
+    """module -> {imported module of the package: first line}, for modules that exist (a
+    ``from a import b`` of a name b that is not a submodule yields only ``a``)."""
+    names = {module_name(p, root): p for p in sorted(root.rglob("*.py"))}
+    graph: dict[str, dict[str, int]] = {}
+    for name, path in names.items():
+        edges = graph.setdefault(name, {})
+        for line, mod in imported_modules(path, root):
+            if mod in names and mod != name:
+                edges.setdefault(mod, line)
+    return graph
+
+
+def upward_imports(root: Path = PACKAGE_ROOT) -> list[str]:
+    """One line per import statement that reaches a higher floor."""
+    bad: dict[tuple[str, int], str] = {}
+    for name, edges in import_graph(root).items():
+        for mod, line in edges.items():
+            if floor_of(mod) > floor_of(name) and (name, line) not in bad:
+                bad[(name, line)] = f"{name}:{line} imports {mod} (floor {floor_of(mod)})"
+    return sorted(bad.values())
+
+
+def import_circles(root: Path = PACKAGE_ROOT) -> list[list[str]]:
+    """Strongly connected groups of more than one module (each group holds a circle)."""
+    import networkx as nx
+
+    g = nx.DiGraph()
+    for name, edges in import_graph(root).items():
+        g.add_node(name)
+        g.add_edges_from((name, mod) for mod in edges)
+    return sorted(sorted(c) for c in nx.strongly_connected_components(g) if len(c) > 1)
+
+
+def test_no_module_imports_a_floor_above_its_own():
+    assert upward_imports() == []
+
+
+def test_no_import_circle():
+    assert import_circles() == []
+
+
+def test_the_floor_and_circle_rules_catch_a_fake_package(tmp_path):
+    """A stage importing the pipeline, a benchmark importing the report, and a circle
+    through a package's own ``__init__`` are all caught."""
+    pkg = tmp_path / "contacthandover"
+    for d in ("grasping", "pipeline", "benchmark", "report"):
+        (pkg / d).mkdir(parents=True)
+    (pkg / "__init__.py").write_text("")
+    (pkg / "grasping" / "__init__.py").write_text("")
+    (pkg / "grasping" / "rank.py").write_text("from contacthandover.pipeline import steps\n")
+    (pkg / "pipeline" / "__init__.py").write_text("from contacthandover.pipeline.steps import f\n")
+    (pkg / "pipeline" / "steps.py").write_text(
+        "def f():\n    from contacthandover import pipeline\n"
+    )
+    (pkg / "benchmark" / "__init__.py").write_text("")
+    (pkg / "benchmark" / "run.py").write_text("from ..report import tables\n")
+    (pkg / "report" / "__init__.py").write_text("")
+    (pkg / "report" / "tables.py").write_text("")
+    up = upward_imports(pkg)
+    assert len(up) == 2, up
+    assert any("grasping.rank" in u for u in up) and any("benchmark.run" in u for u in up)
+    assert import_circles(pkg) == [["contacthandover.pipeline", "contacthandover.pipeline.steps"]]

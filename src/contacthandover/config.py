@@ -26,10 +26,10 @@ from contacthandover.delivery.orientation import OrientationConfig
 from contacthandover.delivery.position import PositionConfig
 from contacthandover.delivery.receiver_plan import ReceiverPlanConfig
 from contacthandover.errors import InputError
-from contacthandover.evaluation.metrics import VisibilityConfig
 from contacthandover.grasping.cluster import ClusterConfig
-from contacthandover.grasping.contact_graspnet import ContactGraspNetConfig
+from contacthandover.grasping.config import ContactGraspNetConfig
 from contacthandover.grasping.rerank import RerankConfig
+from contacthandover.metrics import VisibilityConfig
 from contacthandover.perception.pointcloud import CloudConfig
 from contacthandover.perception.tsdf import TsdfConfig
 from contacthandover.sim.capture import CaptureSetup

@@ -94,3 +94,21 @@ def surface_of(solid: np.ndarray) -> np.ndarray:
         for shift in (-1, 1):
             interior &= np.roll(padded, shift, axis=axis)[1:-1, 1:-1, 1:-1]
     return solid & ~interior
+
+
+# grid symmetries: exact for a z-up, world-aligned grid
+
+
+def rot_flip(a: np.ndarray, k: int, flip: bool) -> np.ndarray:
+    """``a`` (R, R, R, ...) turned by ``k`` quarter turns about the grid's z axis (axes 0, 1)
+    and, with ``flip``, mirrored along x: exact symmetries of a z-up, world-aligned grid."""
+    out = np.rot90(a, k, axes=(0, 1))
+    if flip:
+        out = out[::-1]
+    return np.ascontiguousarray(out)
+
+
+def unrot_flip(a: np.ndarray, k: int, flip: bool) -> np.ndarray:
+    """The inverse of `rot_flip`."""
+    out = a[::-1] if flip else a
+    return np.ascontiguousarray(np.rot90(out, -k, axes=(0, 1)))

@@ -10,6 +10,7 @@ import pytest
 import torch
 from tests.contacts.test_voxnet import SMALL, box_example
 
+from contacthandover import voxelgrid as VG
 from contacthandover.contacts import fused as FU
 from contacthandover.contacts import train as T
 from contacthandover.contacts.voxnet import ContactModel, VoxNet
@@ -87,9 +88,9 @@ def test_rot_flip_is_inverted_and_is_a_rotation_about_z():
     a = np.random.default_rng(0).random((6, 6, 6))
     for k in range(4):
         for fl in (False, True):
-            assert np.array_equal(FU.unrot_flip(FU.rot_flip(a, k, fl), k, fl), a)
+            assert np.array_equal(VG.unrot_flip(VG.rot_flip(a, k, fl), k, fl), a)
     # one quarter turn (counter-clockwise seen from +z) takes voxel (i, j) to (R-1-j, i)
-    b = FU.rot_flip(a, 1, False)
+    b = VG.rot_flip(a, 1, False)
     assert b[5 - 2, 1, 3] == a[1, 2, 3]
 
 
@@ -151,12 +152,12 @@ def test_test_time_views_make_the_prediction_equivariant():
     m1 = ContactModel(net, {"tta_views": 1})
     m4 = ContactModel(net, {"tta_views": 4})
     p = m4.predict_batch(occ[None], size)[0]
-    p_turned = m4.predict_batch(FU.rot_flip(occ, 1, False)[None], size)[0]
-    assert np.allclose(FU.rot_flip(p, 1, False), p_turned, atol=1e-5)
+    p_turned = m4.predict_batch(VG.rot_flip(occ, 1, False)[None], size)[0]
+    assert np.allclose(VG.rot_flip(p, 1, False), p_turned, atol=1e-5)
     # a single view is not equivariant (the coordinate channels are fixed to the grid)
     q = m1.predict_batch(occ[None], size)[0]
-    q_turned = m1.predict_batch(FU.rot_flip(occ, 1, False)[None], size)[0]
-    assert not np.allclose(FU.rot_flip(q, 1, False), q_turned, atol=1e-5)
+    q_turned = m1.predict_batch(VG.rot_flip(occ, 1, False)[None], size)[0]
+    assert not np.allclose(VG.rot_flip(q, 1, False), q_turned, atol=1e-5)
 
 
 def test_fused_training_learns_and_writes_a_fused_card(tmp_path):

@@ -24,7 +24,7 @@ from contacthandover.delivery.receiver_view import (
     voxel_surface_mesh,
 )
 from contacthandover.errors import InputError
-from contacthandover.evaluation.metrics import reachable_mask
+from contacthandover.metrics import reachable_mask
 from contacthandover.transforms import make_T
 
 # body axis at the origin, facing -y (right = -x)

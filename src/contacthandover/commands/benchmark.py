@@ -47,7 +47,7 @@ def main(
             a local cluster.
         episode_module: (advanced) the episode pipeline: a module name or a .py file defining
             prepare(object_name, seed) and run_method(prepared, method) -> result dict; see
-            contacthandover.evaluation.benchmark. Swap in your own pipeline here.
+            contacthandover.benchmark. Swap in your own pipeline here.
         progress: show a progress bar (episodes, failures, ETA) on stderr.
         retry_errors: rerun the stored episodes that ended in an exception ('error: ...'
             failures, e.g. after fixing a bug); honest failures (no grasp, dropped) are kept.
@@ -64,11 +64,9 @@ def main(
             tree goes to every worker and into OUT/config.json and run.json. A resumed run
             must use the same settings.
     """
+    from contacthandover.benchmark import DEFAULT_EPISODE_MODULE, run_benchmark
     from contacthandover.commands.handover import apply_aliases
-    from contacthandover.evaluation.attribution import summary_line
-    from contacthandover.evaluation.benchmark import DEFAULT_EPISODE_MODULE, is_error, run_benchmark
-    from contacthandover.evaluation.episodes import read_episodes
-    from contacthandover.evaluation.report import method_rows, stage_timings
+    from contacthandover.report.tables import write_report
 
     config = apply_aliases(pipeline, contact_data=contact_data, receiver=receiver)
     if objects.strip() == "real":
@@ -77,45 +75,51 @@ def main(
         objects = ",".join(real_map_objects(config.contacts.data or REAL_CONTACT_DATA))
     if episode_module != DEFAULT_EPISODE_MODULE and config == DEFAULT_PIPELINE:
         config = None  # a custom pipeline: its own default config, if it takes one
-    if receivers is not None:
-        from contacthandover.evaluation.receivers import parse_receivers, run_receiver_axis
-
-        runs = parse_receivers(receivers)
-        if receiver is not None:
-            from contacthandover.errors import InputError
-
-            raise InputError("--receiver and --receivers exclude each other; use one")
-        summaries = run_receiver_axis(
-            runs,
-            objects,
-            seeds,
-            methods,
-            out_dir=out,
-            config=config,
-            workers=workers,
-            executor=executor,
-            episode_module=episode_module,
-            ray_address=ray_address,
-            progress=progress,
-            retry_errors=retry_errors,
-        )
-        written = sum(s.written for s in summaries)
-        print(f"{written} episodes run over {len(runs)} receivers; tables: {out}/receivers.md")
-        print((Path(out) / "receivers.md").read_text())
-        return 0
-    summary = run_benchmark(
-        objects,
-        seeds,
-        methods,
-        out_dir=out,
+    run_settings = dict(
         workers=workers,
         executor=executor,
         episode_module=episode_module,
         ray_address=ray_address,
         progress=progress,
         retry_errors=retry_errors,
-        config=config,
+        on_finish=write_report,
     )
+    if receivers is not None:
+        return _run_receivers(
+            receivers, receiver, objects, seeds, methods, out, config, run_settings
+        )
+    summary = run_benchmark(objects, seeds, methods, out_dir=out, config=config, **run_settings)
+    _print_summary(summary, out)
+    return 0
+
+
+def _run_receivers(receivers, receiver, objects, seeds, methods, out, config, run_settings) -> int:
+    """The receiver axis: one run per receiver, then the per-receiver tables."""
+    from contacthandover.benchmark.receivers import parse_receivers, run_receiver_axis
+    from contacthandover.errors import InputError
+    from contacthandover.report.receivers import receiver_tables
+
+    runs = parse_receivers(receivers)
+    if receiver is not None:
+        raise InputError("--receiver and --receivers exclude each other; use one")
+    summaries = run_receiver_axis(
+        runs, objects, seeds, methods, out_dir=out, config=config, **run_settings
+    )
+    receiver_tables(out, runs)
+    written = sum(s.written for s in summaries)
+    print(f"{written} episodes run over {len(runs)} receivers; tables: {out}/receivers.md")
+    print((Path(out) / "receivers.md").read_text())
+    return 0
+
+
+def _print_summary(summary, out: Path) -> None:
+    """The run's one-screen summary: episodes, Table I under both readings, stage timing
+    medians, where the tables are, ours' attribution line, and the errors' hint."""
+    from contacthandover.benchmark import is_error
+    from contacthandover.benchmark.episodes import read_episodes
+    from contacthandover.metrics.attribution import summary_line
+    from contacthandover.report.tables import method_rows, stage_timings
+
     records = read_episodes(out / "episodes.jsonl")
     errors = sum(is_error(r) for r in records)
     print(
@@ -148,4 +152,3 @@ def main(
             "'bench.traceback' in episodes.jsonl say where); after a fix, rerun with "
             "--retry-errors"
         )
-    return 0

@@ -39,7 +39,7 @@ def main(
     """
     from contacthandover import methods as registry
     from contacthandover import pipeline
-    from contacthandover.evaluation.episode import write_episode
+    from contacthandover.pipeline.episode import write_episode
     from contacthandover.runtime import seed_everything
 
     for name in methods:
@@ -57,7 +57,7 @@ def main(
         print("  " + _line(result))
     print(f"pictures and numbers: {out.resolve()}")
     try:
-        from contacthandover.evaluation.html_report import build_report
+        from contacthandover.report.html import build_report
     except ImportError:
         return 0
     index = build_report(out)

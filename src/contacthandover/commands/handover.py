@@ -82,7 +82,7 @@ def main(
 
     from contacthandover import methods
     from contacthandover import pipeline as episode
-    from contacthandover.evaluation.episode import write_episode
+    from contacthandover.pipeline.episode import write_episode
     from contacthandover.runtime import seed_everything
 
     seed_value = parse_seed(seed)

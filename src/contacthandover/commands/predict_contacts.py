@@ -38,10 +38,10 @@ def main(
 
     import numpy as np
 
+    from contacthandover.benchmark.contact_model import transfer_to_truth
     from contacthandover.contacts.quality import surface_metrics
     from contacthandover.contacts.voxnet import ContactModel
     from contacthandover.errors import ContactHandoverError
-    from contacthandover.evaluation.contact_model import transfer_to_truth
     from contacthandover.perception.tsdf import fuse_object
     from contacthandover.runtime import seed_everything
     from contacthandover.sim.capture import capture_views
@@ -145,9 +145,9 @@ def contacts_figure(
 ):
     """PNG: the object as a shaded surface coloured by the predicted contact probability, the
     ground-truth frequency (when ``truth`` is given) and the real map (when there is one), from
-    two views (`evaluation.pictures.contact_surfaces_figure`)."""
+    two views (`pipeline.pictures.contact_surfaces_figure`)."""
     from contacthandover.contacts.maps import load_object_maps
-    from contacthandover.evaluation.pictures import contact_surfaces_figure
+    from contacthandover.pipeline.pictures import contact_surfaces_figure
 
     name = object_name or title.split(" ")[0]
     maps = load_object_maps(name) if truth is not None else None  # the cached ContactMaps

@@ -26,7 +26,7 @@ def main(
         grasp_pictures: draw the executed grasp of each episode (about 0.3 s each).
         contact_data: the ContactDB folder the run used, for the 3D view's ground truth.
     """
-    from contacthandover.evaluation.html_report import build_report
+    from contacthandover.report.html import build_report
 
     index = build_report(
         dir, max_3d=max_3d, grasp_pictures=grasp_pictures, contact_data=contact_data

@@ -16,7 +16,7 @@ def main(dir: tyro.conf.Positional[Path]) -> int:  # noqa: A002 - the documented
     Args:
         dir: the benchmark folder (the --out of `contacthandover benchmark`).
     """
-    from contacthandover.evaluation.report import write_report
+    from contacthandover.report.tables import write_report
 
     paths = write_report(dir)
     print(paths["table.md"].read_text())

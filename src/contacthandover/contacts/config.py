@@ -30,7 +30,7 @@ class ContactsConfig:
     ``$CONTACTHANDOVER_CONTACT_DATA``; None: the synthetic maps); ``source``: the contacts
     the cluster, re-ranking and orientation use, "predicted" (the model's) or
     "ground_truth_majority" (an oracle: the ground-truth majority map, voxels in at least
-    half of the object's maps, at the object's pose; `contacthandover.oracles`)."""
+    half of the object's maps, at the object's pose; `contacthandover.pipeline.oracle_contacts`)."""
 
     model: Literal["all", "heldout"] = "all"
     threshold: float | None = None

@@ -106,3 +106,14 @@ def data_version(examples: Sequence[ObjectExample]) -> str:
         h.update(np.packbits(ex.solid).tobytes())
         h.update(ex.labels.tobytes())
     return h.hexdigest()[:16]
+
+
+def majority_labels(labels: np.ndarray) -> np.ndarray:
+    """(S,) uint8 majority vote over (P, S) participant labels: 1 where more participants
+    who observed the voxel marked contact than not, 2 where nobody observed it."""
+    labels = np.asarray(labels)
+    n1 = (labels == 1).sum(axis=0)
+    n0 = (labels == 0).sum(axis=0)
+    out = (n1 > n0).astype(np.uint8)
+    out[(n0 + n1) == 0] = IGNORE
+    return out

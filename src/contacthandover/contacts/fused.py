@@ -172,7 +172,7 @@ class FusedExample:
 
 def fused_example(ex, fg: FusedGrid, max_dist_vox: float = 2.0) -> FusedExample:
     """`FusedExample` of fused grid ``fg`` of the object of `ObjectExample` ``ex``."""
-    from contacthandover.contacts.quality import majority_labels
+    from contacthandover.contacts.examples import majority_labels
 
     if fg.object_name != ex.name:
         raise InputError(f"fused grid of {fg.object_name} given with the maps of {ex.name}")
@@ -201,18 +201,3 @@ def target_grids(fx: FusedExample) -> tuple[np.ndarray, np.ndarray]:
     t[i, j, k] = fx.soft
     m[i, j, k] = fx.observed
     return t, m
-
-
-def rot_flip(a: np.ndarray, k: int, flip: bool) -> np.ndarray:
-    """``a`` (R, R, R, ...) turned by ``k`` quarter turns about the grid's z axis (axes 0, 1)
-    and, with ``flip``, mirrored along x: exact symmetries of a z-up, world-aligned grid."""
-    out = np.rot90(a, k, axes=(0, 1))
-    if flip:
-        out = out[::-1]
-    return np.ascontiguousarray(out)
-
-
-def unrot_flip(a: np.ndarray, k: int, flip: bool) -> np.ndarray:
-    """The inverse of `rot_flip`."""
-    out = a[::-1] if flip else a
-    return np.ascontiguousarray(np.rot90(out, -k, axes=(0, 1)))

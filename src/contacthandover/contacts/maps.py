@@ -255,7 +255,7 @@ def real_files(
 ) -> tuple[dict[int, Path], dict[int, dict] | None]:
     """The real map files of an object in ``contact_data`` (participant -> path) and, for a
     manifest folder, their provenance (sha256 checked); `InputError` when it has none."""
-    from contacthandover.contacts import data
+    import contacthandover.contacts.data as data
 
     contact_data = resolve_contact_data(contact_data)
     if data.is_manifest_folder(contact_data):
@@ -293,7 +293,7 @@ def resolve_contact_data(contact_data: Path | str) -> Path:
 
 def real_map_objects(contact_data: Path | str = REAL_CONTACT_DATA) -> tuple[str, ...]:
     """Objects that have a real map in ``contact_data`` (manifest or ContactDB layout)."""
-    from contacthandover.contacts import data
+    import contacthandover.contacts.data as data
 
     root = resolve_contact_data(contact_data)
     if data.is_manifest_folder(root):

@@ -8,19 +8,8 @@ from collections.abc import Sequence
 import numpy as np
 import torch
 
-from contacthandover.contacts.examples import IGNORE, ObjectExample
+from contacthandover.contacts.examples import IGNORE, ObjectExample, majority_labels
 from contacthandover.contacts.voxnet import VoxNet, input_channels
-
-
-def majority_labels(labels: np.ndarray) -> np.ndarray:
-    """(S,) uint8 majority vote over (P, S) participant labels: 1 where more participants
-    who observed the voxel marked contact than not, 2 where nobody observed it."""
-    labels = np.asarray(labels)
-    n1 = (labels == 1).sum(axis=0)
-    n0 = (labels == 0).sum(axis=0)
-    out = (n1 > n0).astype(np.uint8)
-    out[(n0 + n1) == 0] = IGNORE
-    return out
 
 
 def f1_score(pred: np.ndarray, target: np.ndarray) -> float:

@@ -44,7 +44,6 @@ from contacthandover.contacts.fused import (
     FusedExample,
     fused_example,
     load_fused,
-    rot_flip,
     target_grids,
 )
 from contacthandover.contacts.model_card import write_outputs
@@ -65,6 +64,7 @@ from contacthandover.contacts.voxnet import (
     parameter_count,
 )
 from contacthandover.errors import CheckpointError, InputError
+from contacthandover.voxelgrid import rot_flip
 
 log = logging.getLogger(__name__)
 

@@ -345,7 +345,7 @@ class ContactModel:
     def predict_batch(self, occupancies: np.ndarray, voxel_sizes_m: np.ndarray) -> np.ndarray:
         """(B, R, R, R) bool grids + (B,) voxel sizes (m) -> (B, R, R, R) float32 contact
         probabilities (every voxel; meaningful on the surface)."""
-        from contacthandover.contacts.fused import rot_flip, unrot_flip
+        from contacthandover.voxelgrid import rot_flip, unrot_flip
 
         views = TTA_VIEWS[self.tta_views]
         out = []

@@ -7,7 +7,7 @@ the object frame** (one embree ray intersector) and a candidate object pose ``T_
 only moves the receiver: the eye becomes ``T_obj_world @ eye_world``. Rays are cast from the
 eye (object frame) to every cluster point for all K candidates in one batch.
 
-**Predicted visibility** of a cluster point (mirrors `evaluation.metrics.visible_mask`, whose
+**Predicted visibility** of a cluster point (mirrors `metrics.visible_mask`, whose
 strict definition is the ruler): (1) its estimated outward normal faces the eye
 (``cos > min_facing_cos``); (2) the first surface the eye ray meets -- of the object estimate
 (exposed faces of the fused occupancy grid), the gripper boxes or the wrist box -- lies no more
@@ -17,7 +17,7 @@ the gripper's closing volume (the metric's rule: the space between the fingers c
 hand). The arm beyond the wrist is not modelled (its configuration differs per IK solution);
 the wrist box (``wrist_length_m`` behind the palm) stands in for the nearest arm links.
 
-**Predicted reachability** uses the metric's own geometry (`evaluation.metrics.reachable_mask`):
+**Predicted reachability** uses the metric's own geometry (`metrics.reachable_mask`):
 ``d1 = |p - shoulder| < arm length`` and ``d2 < d2_gripper``, d2 the horizontal distance to the
 receiver's body axis, d2_gripper its minimum over the gripper's box surface points (the same
 points the metric uses). Soft versions (for a local optimiser) replace the step functions by
@@ -227,7 +227,7 @@ def build_held_scene(
         )
         boxes.append((T @ Tw, half))
     closing = pose_closing_volumes(T[None], [width_m]).world_boxes(0)
-    from contacthandover.evaluation.metrics import inside_any_box
+    from contacthandover.metrics import inside_any_box
 
     in_closing = inside_any_box(pts, closing)
     obj_pts = np.asarray(rays.mesh_obj.vertices, float)

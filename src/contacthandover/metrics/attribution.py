@@ -1,0 +1,257 @@
+"""Failure attribution: the one stage at which each episode was lost.
+
+`failure_stage(record)` maps an episode record (the ``result.json`` / ``episodes.jsonl``
+dict) to exactly one of `STAGES`, walking the pipeline in the order it runs and stopping at
+the first stage that did not succeed:
+
+==================  =====================================================================
+grasp_prediction    no grasp candidate to execute (none with S >= the threshold, or the
+                    shared stages before grasping did not produce the episode)
+grasp_execution     candidates existed, but every attempt missed, slipped or was
+                    unreachable
+transport           grasped, but the object was dropped while driving to the receiver (or
+                    the delivery could not start)
+receiver            the receiver cannot hold the load at the handover point
+orientation         no reachable handover orientation (methods that search one)
+planning            the arm's motion planner refused or found no path
+arm_motion          the arm motion dropped the object or did not reach the handover pose
+                    (or the delivered state could not be scored)
+safety              the robot or the object touched the receiver (an unsafe delivery)
+visibility          delivered; visibility <= 0.5 and reachability > 0.5
+reachability        delivered; reachability <= 0.5 and visibility > 0.5
+both_metrics        delivered; both <= 0.5
+none                success (both > 0.5)
+==================  =====================================================================
+
+The stage is read from the record's structured fields (``grasp``, ``handover``,
+``failure``, the scores), not from the wording of ``failure``; "receiver", "planning" and
+"safety" are the stages the receiver, planning and safety steps record themselves in
+``failure_stage`` when they stop a failed episode. The three metric stages
+depend on the reading (`contacthandover.metrics.READINGS`); ``failure_stage``
+stored in an episode is the strict reading's, the benchmark's headline.
+
+`attribution_rows` / `write_attribution` count the stages per method (and reading) into
+``attribution.csv`` and ``attribution.md``; each method's percentages sum to 100 (rounded
+by largest remainder, so the printed values do too).
+"""
+
+from __future__ import annotations
+
+import csv
+from collections import Counter, defaultdict
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+from contacthandover.errors import InputError
+from contacthandover.metrics import READINGS, SUCCESS_THRESHOLD
+
+STAGES = (
+    "grasp_prediction",
+    "grasp_execution",
+    "transport",
+    "receiver",
+    "orientation",
+    "planning",
+    "arm_motion",
+    "safety",
+    "visibility",
+    "reachability",
+    "both_metrics",
+    "none",
+)
+PIPELINE_STAGES = STAGES[:8]
+METRIC_STAGES = STAGES[8:]
+# stages the pipeline's own steps record in ``failure_stage`` when they stop an episode
+RECORDED_STAGES = ("receiver", "planning", "safety")
+
+
+def _get(record, key: str):
+    if isinstance(record, Mapping):
+        return record.get(key)
+    return getattr(record, key, None)
+
+
+def reading_scores(record, reading: str = "strict") -> tuple[float, float] | None:
+    """(visibility, reachability) of a delivered episode under ``reading``, or None when the
+    episode was not delivered and scored. Strict falls back to the top-level keys (records
+    written before the readings existed); lenient needs ``metric_readings``."""
+    if reading not in READINGS:
+        raise InputError(f"unknown metric reading '{reading}'; use one of {', '.join(READINGS)}")
+    if _get(record, "failure") is not None:
+        return None
+    readings = _get(record, "metric_readings") or {}
+    scores = readings.get(reading)
+    if scores is None:
+        if reading != "strict":
+            return None
+        scores = {
+            "visibility": _get(record, "visibility"),
+            "reachability": _get(record, "reachability"),
+        }
+    v, r = scores.get("visibility"), scores.get("reachability")
+    if v is None or r is None:
+        return None
+    return float(v), float(r)
+
+
+def metric_stage(visibility: float, reachability: float) -> str:
+    """The metric stage of a delivered episode from its two medians."""
+    v_ok, r_ok = visibility > SUCCESS_THRESHOLD, reachability > SUCCESS_THRESHOLD
+    if v_ok and r_ok:
+        return "none"
+    if r_ok:
+        return "visibility"
+    if v_ok:
+        return "reachability"
+    return "both_metrics"
+
+
+def pipeline_stage(record) -> str | None:
+    """The pipeline stage (one of `PIPELINE_STAGES`) an episode was lost at, or None when it
+    was delivered (the object held at a reached handover pose and scored)."""
+    recorded = _get(record, "failure_stage")
+    if _get(record, "failure") is not None and recorded in RECORDED_STAGES:
+        return recorded
+    grasp = _get(record, "grasp")
+    if not isinstance(grasp, Mapping):
+        return "grasp_prediction"
+    if not grasp.get("success"):
+        return "grasp_execution" if grasp.get("attempts") else "grasp_prediction"
+    handover = _get(record, "handover")
+    if not isinstance(handover, Mapping):
+        return "transport"
+    orientation = handover.get("orientation")
+    if isinstance(orientation, Mapping) and not orientation.get("success", False):
+        return "orientation"
+    if _get(record, "failure") is not None:
+        return "arm_motion"
+    return None
+
+
+def failure_stage(record, reading: str = "strict") -> str:
+    """The one stage (of `STAGES`) at which the episode ``record`` (a dict, or an object
+    with the same attributes) was lost under ``reading``; "none" for a success."""
+    stage = pipeline_stage(record)
+    if stage is not None:
+        return stage
+    scores = reading_scores(record, reading)
+    if scores is None:
+        if reading == "strict":
+            return "arm_motion"  # delivered but without scores: the state was not scored
+        raise InputError(
+            f"episode {_get(record, 'object')}/{_get(record, 'seed')}/{_get(record, 'method')} "
+            f"has no '{reading}' metric reading; rerun it with this version"
+        )
+    return metric_stage(*scores)
+
+
+def _percentages(counts: Sequence[int], decimals: int = 1) -> list[float]:
+    """Percentages of ``counts`` rounded to ``decimals`` by largest remainder: they sum to
+    exactly 100 (for a nonzero total)."""
+    total = sum(counts)
+    if total == 0:
+        return [0.0] * len(counts)
+    scale = 10**decimals
+    raw = [100 * scale * c / total for c in counts]
+    floors = [int(x) for x in raw]
+    short = 100 * scale - sum(floors)
+    for i in sorted(range(len(raw)), key=lambda i: floors[i] - raw[i])[:short]:
+        floors[i] += 1
+    return [f / scale for f in floors]
+
+
+def _has_reading(records: Sequence, reading: str) -> bool:
+    if reading == "strict":
+        return True
+    return all(
+        pipeline_stage(r) is not None or reading_scores(r, reading) is not None for r in records
+    )
+
+
+def attribution_rows(
+    records: Sequence, readings: Sequence[str] = READINGS, methods: Sequence[str] | None = None
+) -> list[dict]:
+    """One row per (method, reading): ``method``, ``reading``, ``episodes``, and per stage
+    ``<stage>`` (count) and ``<stage>_pct`` (percent, the row's sum to 100). Methods in the
+    order of ``methods`` (default: first appearance); a reading some of whose delivered
+    episodes lack it is left out for that method."""
+    by_method: dict[str, list] = defaultdict(list)
+    for r in records:
+        by_method[str(_get(r, "method"))].append(r)
+    order = [m for m in (methods or []) if m in by_method] + [
+        m for m in by_method if m not in (methods or [])
+    ]
+    rows = []
+    for method in order:
+        recs = by_method[method]
+        for reading in readings:
+            if not _has_reading(recs, reading):
+                continue
+            counts = Counter(failure_stage(r, reading) for r in recs)
+            values = [counts.get(s, 0) for s in STAGES]
+            row: dict = {"method": method, "reading": reading, "episodes": len(recs)}
+            for stage, count, pct in zip(STAGES, values, _percentages(values), strict=True):
+                row[stage] = count
+                row[f"{stage}_pct"] = pct
+            rows.append(row)
+    return rows
+
+
+def summary_line(records: Sequence, method: str = "ours", reading: str = "strict") -> str:
+    """One line: where ``method``'s episodes were lost, e.g. ``ours attribution (strict, 130
+    episodes): grasp_execution 12.3 %, ..., none 3.1 %`` (stages with no episode omitted)."""
+    rows = [
+        r
+        for r in attribution_rows(records, (reading,))
+        if r["method"] == method and r["reading"] == reading
+    ]
+    if not rows:
+        return f"{method} attribution ({reading}): no episodes"
+    row = rows[0]
+    parts = [f"{s} {row[s]} ({row[f'{s}_pct']:.1f} %)" for s in STAGES if row[s]]
+    return f"{method} attribution ({reading}, {row['episodes']} episodes): " + ", ".join(parts)
+
+
+def attribution_markdown(rows: Sequence[dict], ceilings: Sequence[str] = ()) -> str:
+    """``attribution.md``: one table per reading, a row per method, count and percent per
+    stage. Methods named in ``ceilings`` are labelled as oracle ceilings."""
+    lines = ["# Where the handovers are lost", ""]
+    lines.append(
+        "Each episode is charged to the first stage that did not succeed (see "
+        "`contacthandover.metrics.attribution`); each row sums to 100 %."
+    )
+    for reading in READINGS:
+        sub = [r for r in rows if r["reading"] == reading]
+        if not sub:
+            continue
+        lines += ["", f"## {reading} reading", ""]
+        lines.append("| method | episodes | " + " | ".join(STAGES) + " |")
+        lines.append("|---|---:|" + "---:|" * len(STAGES))
+        for r in sub:
+            name = r["method"] + (" (oracle ceiling)" if r["method"] in ceilings else "")
+            cells = [f"{r[s]} ({r[f'{s}_pct']:.1f} %)" for s in STAGES]
+            lines.append(f"| {name} | {r['episodes']} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def write_attribution(
+    out_dir: Path,
+    records: Sequence,
+    methods: Sequence[str] | None = None,
+    ceilings: Sequence[str] = (),
+) -> dict[str, Path]:
+    """Write ``attribution.csv`` (one row per method and reading: counts and percents per
+    stage) and ``attribution.md`` into ``out_dir``; returns their paths."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    rows = attribution_rows(records, READINGS, methods)
+    columns = ["method", "reading", "episodes"]
+    columns += [c for s in STAGES for c in (s, f"{s}_pct")]
+    csv_path = out_dir / "attribution.csv"
+    with open(csv_path, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=columns)
+        writer.writeheader()
+        writer.writerows(rows)
+    md_path = out_dir / "attribution.md"
+    md_path.write_text(attribution_markdown(rows, ceilings))
+    return {"attribution_csv": csv_path, "attribution_md": md_path}

@@ -1,0 +1,123 @@
+"""`prepare(object, seed, config)`: build the world for (object, seed) and run the stages
+every method shares (perception, contact prediction and clustering, grasp prediction and
+their occlusion), then save the physics state the methods start from."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from contacthandover.config import PipelineConfig
+from contacthandover.grasping.cluster import largest_contact_cluster
+from contacthandover.grasping.grasps import contacts_on_mask
+from contacthandover.grasping.rerank import RANK_BY, rank_from_scores, rerank_grasps
+from contacthandover.perception.tsdf import fuse_object
+from contacthandover.pipeline.prepared import Prepared, StageTimer, contact_model, grasp_net
+
+if TYPE_CHECKING:
+    from contacthandover.contacts.maps import ContactMaps
+
+
+def _ground_truth(object_name: str, config: PipelineConfig) -> ContactMaps | None:
+    """The object's participant maps, or None for objects without maps (YCB tools)."""
+    from contacthandover.contacts.maps import load_object_maps
+
+    if object_name.startswith("ycb:"):
+        return None
+    return load_object_maps(object_name, contact_data=config.contacts.data)
+
+
+def prepare(
+    object_name: str, seed: int, config: PipelineConfig | None = None, out_dir: Path | None = None
+) -> Prepared:
+    """Build the world for (object, seed) and run the shared stages; see the module doc."""
+    from contacthandover.grasping.frames import panda_to_fetch
+    from contacthandover.perception.pointcloud import partial_cloud, table_workspace
+    from contacthandover.sim.capture import capture_views, head_camera_view
+    from contacthandover.sim.world import HandoverWorld
+
+    config = config or PipelineConfig()
+    timer = StageTimer()
+    rng = np.random.default_rng(seed)
+    with timer("world"):
+        world = HandoverWorld(object_name, seed, config=config.world)
+    try:
+        with timer("ground_truth"):
+            gt = _ground_truth(object_name, config)
+        with timer("capture"):
+            capture = capture_views(world, config.capture)
+        with timer("fusion"):
+            grid = fuse_object(capture.views, capture.object_id, config.tsdf, rng)
+        with timer("contacts"):
+            model = contact_model(config.contacts.model)
+            prob = model.predict(grid)
+            surface = model.surface_contacts(grid, prob, config.contacts.threshold)
+        with timer("cluster"):
+            cluster = largest_contact_cluster(
+                surface.points_world,
+                surface.normals_world,
+                surface.prob_points,
+                config.cluster,
+                default_threshold=surface.threshold,
+            )
+        with timer("cloud"):
+            workspace = table_workspace(world.T_world_table, world.config.table_size_m)
+            head = head_camera_view(world)
+            cloud = partial_cloud(head, world.obj.body, rng, workspace, config.cloud)
+        with timer("grasp_net"):
+            predicted = grasp_net(config.grasp_net).predict(cloud.points_world, rng)
+            # the segment filter of Contact-GraspNet's inference: contacts on the object only
+            on_object = contacts_on_mask(
+                predicted.contact_points_world, cloud.points_world, cloud.object_mask
+            )
+            grasps = predicted.subset(np.nonzero(on_object)[0]).filter(
+                config.grasp_filter.min_score
+            )
+        with timer("rerank"):
+            T_world_gripper = panda_to_fetch(grasps.T_world_grasp)
+            first = rerank_grasps(grasps, cluster, T_world_gripper, config.rerank)
+            rankings = {config.rerank: first}
+            for rank_by in RANK_BY:  # both orders from the one occlusion computation
+                other = dataclasses.replace(config.rerank, rank_by=rank_by)
+                if other not in rankings:
+                    res = rank_from_scores(first.S, first.O, other)
+                    if not first.occlusion_defined:
+                        res = dataclasses.replace(res, occlusion_defined=False)
+                    rankings[other] = res
+        state_id = world.save_state()
+        prepared = Prepared(
+            object_name=object_name,
+            seed=int(seed),
+            config=config,
+            world=world,
+            state_id=state_id,
+            capture_cameras=capture.cameras,
+            grid=grid,
+            contact_prob=prob,
+            surface_contacts=surface,
+            cluster=cluster,
+            grasps=grasps,
+            T_world_gripper=T_world_gripper,
+            rankings=rankings,
+            T_world_obj_rest=world.T_world_obj(),
+            ground_truth=gt,
+            contact_source=gt.contact_source if gt is not None else "predicted",
+            timings_s=timer.seconds,
+            out_dir=Path(out_dir) if out_dir else None,
+        )
+        if prepared.out_dir is not None:
+            from contacthandover.pipeline.run_folder import write_shared
+
+            write_shared(prepared, prepared.out_dir)
+    except BaseException:
+        world.close()
+        raise
+    return prepared
+
+
+def release(prepared: Prepared) -> None:
+    """Free the physics client of `prepared` (the benchmark calls this after the methods)."""
+    prepared.close()

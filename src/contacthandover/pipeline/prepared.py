@@ -1,0 +1,182 @@
+"""What the methods of one (object, seed) share: the `Prepared` record, its caches (grasp
+rankings, carried grasps, the oracle's and receiver steps' lazy state), the loaded models,
+and the per-stage timer."""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from contacthandover.config import PipelineConfig
+from contacthandover.grasping.rerank import (
+    RerankConfig,
+    RerankResult,
+    rank_from_scores,
+    rerank_grasps,
+)
+
+if TYPE_CHECKING:
+    from contacthandover.camera_model import PinholeCamera
+    from contacthandover.contacts.maps import ContactMaps
+    from contacthandover.contacts.voxnet import ContactModel, SurfaceContacts
+    from contacthandover.grasping.cluster import ContactCluster
+    from contacthandover.grasping.contact_graspnet import ContactGraspNet
+    from contacthandover.grasping.grasps import Grasps
+    from contacthandover.perception.grid import ObjectGrid
+    from contacthandover.sim.grasp_execution import GraspExecution
+    from contacthandover.sim.motion import BaseMotion
+    from contacthandover.sim.world import HandoverWorld
+
+
+class StageTimer:
+    """Accumulates wall time per named stage."""
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = {}
+
+    def __call__(self, name: str):
+        timer = self
+
+        class _Span:
+            def __enter__(self):
+                self.t0 = time.perf_counter()
+
+            def __exit__(self, *exc):
+                timer.seconds[name] = timer.seconds.get(name, 0.0) + time.perf_counter() - self.t0
+
+        return _Span()
+
+
+@dataclass(frozen=True)
+class CarriedGrasp:
+    """The grasp phase of one grasp-phase setting, shared by the methods that have it: the
+    execution, the drive to the receiver (None when the grasp failed), the saved physics
+    state after it, and the first method that ran it."""
+
+    execution: GraspExecution
+    moved: BaseMotion | None
+    state_id: int
+    first_method: str
+
+
+@dataclass
+class Prepared:
+    """What the methods of one (object, seed) share. Holds a live world (physics client)."""
+
+    object_name: str
+    seed: int
+    config: PipelineConfig
+    world: HandoverWorld
+    state_id: int
+    capture_cameras: tuple[PinholeCamera, ...]  # the cameras whose views the fusion was handed
+    grid: ObjectGrid
+    contact_prob: np.ndarray
+    surface_contacts: SurfaceContacts
+    cluster: ContactCluster
+    grasps: Grasps  # Contact-GraspNet candidates with S >= min_score (Panda frames)
+    T_world_gripper: np.ndarray  # the same grasps as Fetch gripper_link poses (M, 4, 4)
+    rankings: dict[RerankConfig, RerankResult]  # by the rerank settings that produced them
+    T_world_obj_rest: np.ndarray
+    ground_truth: ContactMaps | None  # None without maps (YCB)
+    contact_source: str
+    timings_s: dict[str, float]
+    out_dir: Path | None = None
+    carried: dict[tuple, CarriedGrasp] = field(default_factory=dict)
+    receiver_cache: dict = field(default_factory=dict)  # receiver-first steps' lazy state
+    # contacts.source "ground_truth_majority": its cluster and rankings (`contact_cluster`)
+    oracle: dict = field(default_factory=dict)
+
+    def close(self) -> None:
+        self.world.close()
+
+    def contact_cluster(self, source: str = "predicted") -> ContactCluster:
+        """The contact cluster of ``contacts.source``: the predicted one, or ours' cluster
+        stage run on the ground-truth majority map (`oracle_contacts`; the predicted one for
+        an object without maps, recorded by `cluster_record`)."""
+        if source == "predicted":
+            return self.cluster
+        if "cluster" not in self.oracle:
+            from contacthandover.pipeline.oracle_contacts import majority_cluster
+
+            self.oracle["cluster"] = majority_cluster(self)
+        return self.oracle["cluster"] if self.oracle["cluster"] is not None else self.cluster
+
+    def cluster_record(self, source: str = "predicted") -> dict:
+        """The cluster's JSON record with its ``source`` and ``cluster_precision`` (share of
+        its points within one voxel of the majority map; None without maps)."""
+        from contacthandover.pipeline.oracle_contacts import cluster_precision_of
+
+        cluster = self.contact_cluster(source)
+        used = source if cluster is not self.cluster else "predicted"
+        key = ("precision", used)
+        if key not in self.oracle:
+            self.oracle[key] = cluster_precision_of(self, cluster)
+        record = {**cluster.to_json(), "source": used}
+        if used != source:
+            record["source_fallback"] = f"no ground-truth maps for {self.object_name}"
+        return {"cluster": record, "cluster_precision": self.oracle[key]}
+
+    def ranking(self, rerank: RerankConfig, source: str = "predicted") -> RerankResult:
+        """The grasp ranking under ``rerank`` (cached; the occlusion O is reused when only
+        ``lam`` or ``rank_by`` differ from a ranking already computed) against the contact
+        cluster of ``source``."""
+        if source != "predicted" and self.contact_cluster(source) is not self.cluster:
+            key = ("ranking", rerank)
+            if key not in self.oracle:
+                cluster = self.contact_cluster(source)
+                self.oracle[key] = rerank_grasps(self.grasps, cluster, self.T_world_gripper, rerank)
+            return self.oracle[key]
+        if rerank not in self.rankings:
+            same_rays = next(
+                (
+                    r
+                    for cfg, r in self.rankings.items()
+                    if (cfg.ray_max_m, cfg.ray_start_offset_m)
+                    == (rerank.ray_max_m, rerank.ray_start_offset_m)
+                ),
+                None,
+            )
+            if same_rays is not None:
+                res = rank_from_scores(same_rays.S, same_rays.O, rerank)
+                if not same_rays.occlusion_defined:
+                    res = dataclasses.replace(res, occlusion_defined=False)
+            else:
+                res = rerank_grasps(self.grasps, self.cluster, self.T_world_gripper, rerank)
+            self.rankings[rerank] = res
+        return self.rankings[rerank]
+
+
+_MODELS: dict[Any, Any] = {}
+
+
+def contact_model(split: str) -> ContactModel:
+    from contacthandover.contacts.voxnet import ContactModel
+
+    if ("contacts", split) not in _MODELS:
+        _MODELS[("contacts", split)] = ContactModel.from_pretrained(split)
+    return _MODELS[("contacts", split)]
+
+
+def artifacts(config: PipelineConfig) -> dict[str, dict]:
+    """The files besides the config whose content shapes the numbers: the contact model's
+    checkpoint, by name and sha256. The benchmark records them in ``artifacts.json`` and
+    refuses to resume a folder whose episodes came from other files under the same names."""
+    from contacthandover.contacts.voxnet import checkpoint_path
+
+    path = checkpoint_path(config.contacts.model)
+    digest = hashlib.sha256(path.read_bytes()).hexdigest() if path.is_file() else None
+    return {"contact_model": {"name": config.contacts.model, "sha256": digest}}
+
+
+def grasp_net(config) -> ContactGraspNet:
+    from contacthandover.grasping.contact_graspnet import ContactGraspNet
+
+    if ("cgn", config) not in _MODELS:
+        _MODELS[("cgn", config)] = ContactGraspNet.from_pretrained(config=config)
+    return _MODELS[("cgn", config)]

@@ -1,0 +1,296 @@
+"""The steps of one episode, in order: the grasp phase (execute the ranked grasps, drive to
+the receiver, or restore both from a method with the same grasp-phase settings), the
+handover position, the receiver's load, the orientation (one function per
+``orientation.mode`` in `ORIENTATION_STEPS`), the delivery and the metrics. Each step reads
+and extends the `Episode`; a step that cannot go on raises `EpisodeFailed` with the one-line
+reason."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+import contacthandover.pipeline.receiver_steps as receiver_steps
+from contacthandover.config import PipelineConfig
+from contacthandover.delivery.orientation import (
+    OrientationResult,
+    choose_orientation,
+    random_reachable_orientation,
+    to_object_frame,
+)
+from contacthandover.delivery.position import handover_position, load_failure
+from contacthandover.errors import ContactHandoverError
+from contacthandover.grasping.rerank import RANK_BY, RerankResult
+from contacthandover.pipeline.pictures import save_pictures
+from contacthandover.pipeline.prepared import CarriedGrasp, Prepared, StageTimer
+from contacthandover.pipeline.scoring import score_episode
+
+if TYPE_CHECKING:
+    from contacthandover.human_model import HumanModel
+    from contacthandover.sim.grasp_execution import GraspExecution
+    from contacthandover.sim.motion import Delivery
+    from contacthandover.sim.world import HandoverWorld
+
+
+class EpisodeFailed(ContactHandoverError):
+    """A step of the episode cannot go on; the message is the episode's ``failure``."""
+
+
+@dataclass
+class Episode:
+    """The state one `run_method` call passes from step to step. ``fields`` collects the
+    `EpisodeResult` fields as the steps produce them; the result is built once from it."""
+
+    prepared: Prepared
+    method: str
+    config: PipelineConfig
+    rng: np.random.Generator
+    timer: StageTimer
+    fields: dict[str, Any]
+    ranking: RerankResult | None = None
+    carried: CarriedGrasp | None = None
+    human: HumanModel | None = None  # the receiver as posed in the world
+    cluster_obj: np.ndarray | None = None  # the contact cluster in the object frame (K, 3)
+    position: Any = None
+    orientation: OrientationResult | None = None
+    delivered: Delivery | None = None
+    grasp_choice: dict | None = None  # the delivery-aware grasp choice's record
+
+    @property
+    def world(self) -> HandoverWorld:
+        return self.prepared.world
+
+
+def execute_grasp(
+    prepared: Prepared, config: PipelineConfig | None = None, order: np.ndarray | None = None
+) -> GraspExecution:
+    """Execute the grasp candidates in the order of ``config.rerank`` (default: the prepared
+    config; ``order`` overrides it) from the world's current state; the rng comes from the
+    seed and the ranking (``rank_by``), so every caller of the same ranking executes the same
+    grasps."""
+    from contacthandover.sim.grasp_execution import execute_ranked_grasps
+
+    config = config if config is not None else prepared.config
+    return execute_ranked_grasps(
+        prepared.world,
+        prepared.T_world_gripper,
+        prepared.grasps.widths_m,
+        prepared.ranking(config.rerank).order if order is None else order,
+        config=config.grasp,
+        rng=np.random.default_rng([prepared.seed, RANK_BY.index(config.rerank.rank_by)]),
+    )
+
+
+def grasp_record(ranking: RerankResult, execution: GraspExecution) -> dict:
+    """The JSON record of an executed grasp: S, O, C of the executed row (None if none),
+    its index, success and every attempt."""
+    k = execution.executed_index
+    return {
+        "S": None if k is None else float(ranking.S[k]),
+        "O": None if k is None else float(ranking.O[k]),
+        "C": None if k is None else float(ranking.C[k]),
+        "executed_index": k,
+        "success": bool(execution.success),
+        "attempts": execution.attempts_json(),
+    }
+
+
+def _grasp_phase_key(cfg: PipelineConfig) -> tuple:
+    """What the grasp and the drive depend on: methods with equal keys share them."""
+    choice = cfg.receiver_plan.grasp
+    return (
+        cfg.rerank,
+        cfg.grasp,
+        cfg.motion,
+        choice if choice.delivery_aware else None,
+        cfg.contacts.source,
+    )
+
+
+def grasp_phase(ep: Episode) -> None:
+    """Phase 1: execute the ranked grasps, then drive to the receiver (or restore both from
+    an earlier method with the same grasp-phase settings)."""
+    from contacthandover.sim import motion
+
+    prepared, cfg = ep.prepared, ep.config
+    ep.ranking = prepared.ranking(cfg.rerank, cfg.contacts.source)
+    if len(prepared.grasps) == 0:
+        ep.fields["grasp"] = {"S": None, "O": None, "C": None, "success": False, "attempts": []}
+        raise EpisodeFailed(f"no grasp with S >= {cfg.grasp_filter.min_score}")
+    if cfg.receiver_plan.grasp.delivery_aware:
+        with ep.timer("grasp_choice"):
+            ep.ranking, ep.grasp_choice = receiver_steps.delivery_ranking(ep)
+    key = _grasp_phase_key(cfg)
+    carried = prepared.carried.get(key)
+    if carried is None and ep.grasp_choice is not None:
+        carried = receiver_steps.same_execution(prepared, key, ep.ranking.order)
+    if carried is None:
+        with ep.timer("grasp_execution"):
+            execution = execute_grasp(prepared, cfg, ep.ranking.order)
+        moved = None
+        if execution.success:
+            with ep.timer("base_motion"):
+                target = motion.delivery_base_pose(ep.world, cfg.motion.distance_to_human_m)
+                moved = motion.drive_to_delivery(ep.world, target, cfg.motion)
+        carried = CarriedGrasp(execution, moved, ep.world.save_state(), ep.method)
+        prepared.carried[key] = carried
+    else:
+        ep.world.restore_state(carried.state_id)
+    ep.carried = carried
+    ep.fields["grasp"] = {
+        "ranking": cfg.rerank.rank_by,
+        **grasp_record(ep.ranking, carried.execution),
+        "shared_with": None if carried.first_method == ep.method else carried.first_method,
+        **({"choice": ep.grasp_choice} if ep.grasp_choice is not None else {}),
+    }
+    if not carried.execution.success:
+        raise EpisodeFailed(f"grasp failed: {carried.execution.failure}")
+    cluster = prepared.contact_cluster(cfg.contacts.source)
+    ep.cluster_obj = to_object_frame(prepared.T_world_obj_rest, cluster.points_world)
+    ep.human = ep.world.human_model()
+    if not carried.moved.object_held:
+        raise EpisodeFailed("object dropped while driving to the receiver")
+
+
+def position_step(ep: Episode) -> None:
+    """The ergonomic handover point (every method hands over there)."""
+    with ep.timer("position"):
+        ep.position = handover_position(ep.human, float(ep.world.obj.mass_kg), ep.config.position)
+    ep.fields["handover"] = {"alpha": ep.config.position.alpha, **ep.position.to_json()}
+
+
+def receiver_load_step(ep: Episode) -> None:
+    """A load the receiver cannot hold at the handover point is a recorded failure."""
+    too_heavy = load_failure(ep.position, ep.human)
+    if too_heavy is not None:
+        ep.fields["failure_stage"] = "receiver"
+        raise EpisodeFailed(too_heavy)
+
+
+def _orient_contacts(ep: Episode, reachable) -> OrientationResult:
+    return choose_orientation(
+        ep.position.position_world,
+        ep.carried.execution.T_obj_gripper,
+        ep.cluster_obj,
+        ep.human.eye_world,
+        reachable,
+        ep.config.orientation,
+    )
+
+
+def _orient_random(ep: Episode, reachable) -> OrientationResult:
+    return random_reachable_orientation(
+        ep.position.position_world,
+        ep.carried.execution.T_obj_gripper,
+        reachable,
+        ep.rng,
+        ep.config.orientation,
+        cluster_points_obj=ep.cluster_obj,
+        eye_world=ep.human.eye_world,
+    )
+
+
+def _orient_oracle(ep: Episode, reachable) -> OrientationResult:
+    """A ceiling: the reachable candidate the metric scores best (`oracle_steps`);
+    candidates ordered by the majority map's eye distance (the cluster's without maps)."""
+    from contacthandover.pipeline.oracle_contacts import majority_points_obj
+    from contacthandover.pipeline.oracle_steps import oracle_orientation_in_world
+
+    points = majority_points_obj(ep.prepared)
+    if len(points) == 0:
+        points = ep.cluster_obj
+    out = oracle_orientation_in_world(
+        ep.prepared,
+        ep.position.position_world,
+        ep.carried.execution.T_obj_gripper,
+        points,
+        reachable,
+        ep.carried.moved.T_world_base,
+        ep.config,
+    )
+    ep.fields["handover"]["orientation_oracle"] = out.to_json()["oracle"]
+    return out.result
+
+
+# orientation.mode -> how the delivery orientation is chosen; None: keep the post-grasp pose
+ORIENTATION_STEPS: dict[str, Callable[[Episode, Any], OrientationResult] | None] = {
+    "contacts": _orient_contacts,
+    "random": _orient_random,
+    "keep": None,
+    "receiver": receiver_steps.orient_for_receiver,
+    "oracle": _orient_oracle,
+}
+
+
+def orientation_step(ep: Episode) -> None:
+    """The delivery orientation of ``orientation.mode`` (none for "keep")."""
+    from contacthandover.sim import motion
+
+    mode = ep.config.orientation.mode
+    choose = ORIENTATION_STEPS[mode]
+    if choose is None:
+        return
+    reachable = motion.reachability_checker(ep.world, ep.carried.moved.T_world_base)
+    with ep.timer("orientation"):
+        ep.orientation = orientation = choose(ep, reachable)
+    handover = ep.fields["handover"]
+    handover["orientation"] = orientation.to_json()
+    handover["orientation_candidates"] = int(sum(orientation.n_candidates.values()))
+    handover["orientation_reachable"] = int(orientation.n_reachable_tested)
+    if not orientation.success:
+        raise EpisodeFailed(f"no reachable orientation: {orientation.failure}")
+
+
+def delivery_step(ep: Episode) -> None:
+    """Move the object to the handover pose (or keep the post-grasp pose) with physics on."""
+    from contacthandover.sim import motion
+
+    world = ep.world
+    with ep.timer("arm_motion"):
+        moved = ep.carried.moved
+        if ep.orientation is None:
+            delivered = motion.keep_post_grasp_pose(world, config=ep.config.motion, base=moved)
+        else:
+            delivered = motion.move_gripper_to(
+                world,
+                ep.orientation.T_world_gripper,
+                config=ep.config.motion,
+                base=moved,
+                q_goal=receiver_steps.goal_configuration(ep)
+                if ep.config.orientation.mode == "receiver"
+                else None,
+            )
+            if ep.config.orientation.mode == "receiver" and ep.config.receiver_plan.correct_slip:
+                delivered = receiver_steps.correct_slip(ep, delivered)
+    ep.delivered = delivered
+    ep.fields["constraints"] = receiver_steps.realised_constraints(ep)
+    ep.fields["safety"] = delivered.safety
+    ep.fields["plan"] = None if delivered.plan is None else delivered.plan.to_json()
+    if delivered.failure_stage == "planning":
+        ep.fields["failure_stage"] = "planning"
+        raise EpisodeFailed(delivered.failure)
+    ep.fields["handover"]["T_world_gripper"] = delivered.T_world_gripper.tolist()
+    ep.fields["robot_T_world_base_at_handover"] = world.fetch.T_world_base().tolist()
+    ep.fields["T_world_obj_at_handover"] = delivered.T_world_obj.tolist()
+    if not delivered.object_held:
+        raise EpisodeFailed("object dropped during the arm motion")
+    if not delivered.reached:
+        raise EpisodeFailed(f"handover pose not reached: {delivered.failure}")
+    if not delivered.safety["safe"]:
+        ep.fields["failure_stage"] = "safety"
+        raise EpisodeFailed("unsafe: the robot or the object touched the receiver")
+
+
+def metrics_step(ep: Episode) -> None:
+    """Visibility, reachability and success at the realised handover state; pictures."""
+    with ep.timer("metrics"):
+        scores = score_episode(
+            ep.prepared, ep.delivered.T_world_obj, ep.delivered.T_world_gripper, ep.config
+        )
+    ep.fields.update(scores)
+    if ep.prepared.out_dir is not None and ep.config.save_pictures:
+        with ep.timer("pictures"):
+            save_pictures(ep.prepared, ep.method, ep.delivered.T_world_obj)

@@ -1,0 +1,87 @@
+"""The oracle methods through the real pipeline: a small benchmark with the oracles in it,
+and the orientation oracle's candidate score reproduced by the metric's own final-state
+scoring at the staged state."""
+
+from __future__ import annotations
+
+import csv
+
+import numpy as np
+import pytest
+
+from contacthandover.benchmark import run_benchmark
+from contacthandover.benchmark.episodes import read_episodes
+from contacthandover.metrics.attribution import STAGES, failure_stage
+
+pytestmark = [pytest.mark.slow, pytest.mark.sim]
+OBJECT = "mug"  # synthetic maps; ours' grasp holds at seed 0
+ORACLES = ("oracle-contacts", "oracle-orientation", "oracle")
+
+
+def test_small_benchmark_with_the_oracles(tmp_path):
+    methods = ("ours", *ORACLES)
+    s = run_benchmark(
+        OBJECT, "0", ",".join(methods), out_dir=tmp_path, executor="serial", progress=False
+    )
+    records = {r["method"]: r for r in read_episodes(tmp_path / "episodes.jsonl")}
+    assert s.written == 4 and set(records) == set(methods)
+    for r in records.values():
+        assert not str(r["failure"] or "").startswith("error:"), r["failure"]
+        assert r["failure_stage"] in STAGES and r["failure_stage"] == failure_stage(r)
+        if r["failure"] is None:
+            strict, lenient = r["metric_readings"]["strict"], r["metric_readings"]["lenient"]
+            assert lenient["visibility"] >= strict["visibility"] == r["visibility"]
+            assert lenient["reachability"] >= strict["reachability"] == r["reachability"]
+            assert sum(r["visibility_loss"].values()) == pytest.approx(1.0)
+            assert sum(r["reachability_loss"].values()) == pytest.approx(1.0)
+    ours, contacts = records["ours"], records["oracle-contacts"]
+    assert ours["cluster"]["source"] == "predicted"
+    assert contacts["cluster"]["source"] == "ground_truth_majority"
+    assert contacts["cluster_precision"] == 1.0  # the majority map's own cluster
+    assert 0.0 <= ours["cluster_precision"] <= 1.0
+    # oracle-orientation keeps ours' grasp; the oracle keeps oracle-contacts' grasp
+    assert records["oracle-orientation"]["grasp"]["shared_with"] == "ours"
+    assert records["oracle"]["grasp"]["shared_with"] == "oracle-contacts"
+    for name in ("oracle-orientation", "oracle"):
+        handover = records[name]["handover"]
+        assert handover["orientation"]["method"] == "oracle"
+        assert handover["orientation_oracle"]["n_scored"] >= 1
+    with open(tmp_path / "attribution.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert {(r["method"], r["reading"]) for r in rows} == {
+        (m, reading) for m in methods for reading in ("strict", "lenient")
+    }
+    assert "Ceilings" in (tmp_path / "table.md").read_text()
+
+
+def test_oracle_candidate_score_is_the_final_state_metric():
+    """Stage the oracle's chosen candidate again and score it with `score_episode` (what
+    scores a final state): the candidate score the oracle recorded comes back exactly."""
+    from contacthandover import pipeline
+    from contacthandover.config import PipelineConfig
+    from contacthandover.sim import motion
+    from contacthandover.sim.staging import stage_held_object
+
+    prepared = pipeline.prepare(OBJECT, 0, PipelineConfig(save_pictures=False))
+    try:
+        result = pipeline.run_method(prepared, "oracle-orientation").to_json()
+        assert result["handover"]["orientation"]["method"] == "oracle", result["failure"]
+        best = result["handover"]["orientation_oracle"]["best"]
+        carried = next(iter(prepared.carried.values()))
+        prepared.world.restore_state(carried.state_id)
+        T_world_obj = np.array(result["handover"]["orientation"]["T_world_obj"])
+        T_world_gripper = np.array(result["handover"]["orientation"]["T_world_gripper"])
+        ik = motion.reachability_checker(prepared.world, carried.moved.T_world_base)(
+            T_world_gripper
+        )
+        assert ik.success
+        stage_held_object(prepared.world, ik.joint_positions, T_world_obj)
+        np.testing.assert_allclose(prepared.world.T_world_obj(), T_world_obj, atol=1e-6)
+        fk = prepared.world.fetch.T_world_gripper()
+        assert np.linalg.norm(fk[:3, 3] - T_world_gripper[:3, 3]) < 0.01  # the IK tolerance
+        scores = pipeline.score_episode(prepared, T_world_obj, T_world_gripper)
+        assert scores["success"] == best["success"]
+        assert scores["visibility"] == pytest.approx(best["visibility"], abs=1e-12)
+        assert scores["reachability"] == pytest.approx(best["reachability"], abs=1e-12)
+    finally:
+        pipeline.release(prepared)
