@@ -11,7 +11,7 @@ import numpy as np
 
 from contacthandover.camera_model import PinholeCamera, RGBDView, intrinsics_from_fov
 from contacthandover.human_model import HumanModel
-from contacthandover.metrics import contact_voxels, score_handover
+from contacthandover.metrics import HandoverScene, contact_voxels, score_handover
 from contacthandover.transforms import look_at, make_T
 from contacthandover.voxelgrid import frame_cube, surface_of
 
@@ -61,14 +61,15 @@ def main() -> None:
     )
     grip = rng.uniform([0.8, -0.1, 1.0], [0.9, 0.1, 1.2], (200, 3))
     boxes = [(make_T(np.eye(3), [0.9, 0, 1.1]), np.array([0.02, 0.04, 0.01]))]
+    scene = HandoverScene(view, 3, human, grip, boxes)
     n_pts = int((labels == 1).sum())
     times, sparse = [], []
     voxels = contact_voxels(labels)
     for _ in range(7):
         t0 = time.perf_counter()
-        score_handover(labels, grid, T_world_obj, view, 3, human, grip, boxes)
+        score_handover(labels, grid, T_world_obj, scene)
         t1 = time.perf_counter()
-        score_handover(voxels, grid, T_world_obj, view, 3, human, grip, boxes)
+        score_handover(voxels, grid, T_world_obj, scene)
         sparse.append(time.perf_counter() - t1)
         times.append(t1 - t0)
     print(

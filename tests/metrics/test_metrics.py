@@ -113,7 +113,7 @@ def test_cluster_inside_gripper_closing_volume_is_not_visible():
     np.testing.assert_array_equal(seen, ~inside)
     # the tuple form is accepted too
     seen_tuple = m.visible_mask(
-        pts, view, OBJ, VOXEL, closing_boxes=[(box.T_world_box, box.half_extents_m)]
+        pts, view, OBJ, VOXEL, closing_boxes=[(box.T_frame_box, box.half_extents_m)]
     )
     np.testing.assert_array_equal(seen_tuple, seen)
 
@@ -249,22 +249,21 @@ def test_score_handover_over_participant_maps():
     eye = T_WORLD_CAM[:3, 3]
     grip = to_world(np.array([[0.0, 0.0, 0.95]]))  # on the optical axis, behind the object
     short = human(shoulder=eye, base=(eye[0], eye[1], 0.0))  # arm 0.6 m < 0.8 m away
-    s = m.score_handover(labels, grid, T_WORLD_CAM, view, OBJ, short, grip)
+    s = m.score_handover(labels, grid, T_WORLD_CAM, m.HandoverScene(view, OBJ, short, grip))
     assert s.visibility_per_map == (1.0, 0.0)
     assert s.reachability_per_map == (0.0, 0.0)
     assert s.visibility == pytest.approx(0.5) and not s.success
     long = dataclasses.replace(short, upper_arm_m=0.5, forearm_m=0.45)  # arm 1.0 m
-    s = m.score_handover(labels, grid, T_WORLD_CAM, view, OBJ, long, grip)
+    s = m.score_handover(labels, grid, T_WORLD_CAM, m.HandoverScene(view, OBJ, long, grip))
     assert s.reachability_per_map == (1.0, 1.0)  # nearer the person than the gripper
     far_grip = to_world(np.array([[0.0, 0.0, 0.7]]))  # gripper in front of the object
-    s = m.score_handover(labels, grid, T_WORLD_CAM, view, OBJ, long, far_grip)
+    far = m.HandoverScene(view, OBJ, long, far_grip)
+    s = m.score_handover(labels, grid, T_WORLD_CAM, far)
     assert s.reachability_per_map == (0.0, 0.0)
-    sparse = m.score_handover(
-        m.contact_voxels(labels), grid, T_WORLD_CAM, view, OBJ, long, far_grip
-    )
+    sparse = m.score_handover(m.contact_voxels(labels), grid, T_WORLD_CAM, far)
     assert sparse == s
     with pytest.raises(InputError, match="no contact voxels|has contact voxels"):
-        m.score_handover(np.zeros_like(labels), grid, T_WORLD_CAM, view, OBJ, long, far_grip)
+        m.score_handover(np.zeros_like(labels), grid, T_WORLD_CAM, far)
 
 
 # ---- the two readings and the loss breakdown ------------------------------------------------
@@ -316,9 +315,8 @@ def test_visibility_loss_charges_each_voxel_to_its_first_failed_criterion():
     labels[16:21, 11:21, 0] = 1  # in front (seen): x in [0, 20) mm, y in [-20, 20) mm
     labels[16:21, 21:26, 12] = 1  # behind the plate: self-occluded
     eye = T_WORLD_CAM[:3, 3]
-    r = m.score_readings(
-        labels, grid, T_WORLD_CAM, view, OBJ, human(eye, (eye[0], eye[1], 0)), eye[None] + 1
-    )
+    scene = m.HandoverScene(view, OBJ, human(eye, (eye[0], eye[1], 0)), eye[None] + 1)
+    r = m.score_readings(labels, grid, T_WORLD_CAM, scene)
     assert r.visibility_loss["seen"] == pytest.approx(50 / 75)
     assert r.visibility_loss["self_occlusion"] == pytest.approx(25 / 75)
     assert sum(r.visibility_loss.values()) == pytest.approx(1.0)
@@ -371,9 +369,10 @@ def test_lenient_is_at_least_strict_on_random_states(rng):
             T_WORLD_CAM @ make_T(np.eye(3), rng.uniform(-0.05, 0.05, 3) + [0, 0, 0.8]),
             rng.uniform(0.005, 0.03, 3),
         )
-        args = (labels, grid, T_WORLD_CAM, view, OBJ, h, grip, [box])
-        r = m.score_readings(*args, gripper_origin_world=origin)
-        assert r.strict == m.score_handover(*args)
+        scene = m.HandoverScene(view, OBJ, h, grip, [box])
+        with_origin = dataclasses.replace(scene, gripper_origin_world=origin)
+        r = m.score_readings(labels, grid, T_WORLD_CAM, with_origin)
+        assert r.strict == m.score_handover(labels, grid, T_WORLD_CAM, scene)
         for a, b in (
             (r.lenient.visibility_per_map, r.strict.visibility_per_map),
             (r.lenient.reachability_per_map, r.strict.reachability_per_map),
@@ -411,7 +410,9 @@ def test_reachability_readings_equal_score_readings(rng):
     h = dataclasses.replace(human(eye, (eye[0], eye[1], 0.0)), upper_arm_m=0.5, forearm_m=0.45)
     grip = to_world(np.array([[0.0, 0.0, 0.86], [0.02, 0.0, 0.9]]))
     origin = to_world(np.array([[0.0, 0.0, 0.95]]))[0]
-    r = m.score_readings(labels, grid, T_WORLD_CAM, view, OBJ, h, grip, gripper_origin_world=origin)
+    r = m.score_readings(
+        labels, grid, T_WORLD_CAM, m.HandoverScene(view, OBJ, h, grip, gripper_origin_world=origin)
+    )
     rr = m.reachability_readings(labels, grid, T_WORLD_CAM, h, grip, origin)
     assert rr == {"strict": r.strict.reachability, "lenient": r.lenient.reachability}
     assert 0 < rr["strict"] < rr["lenient"]

@@ -34,6 +34,7 @@ import numpy as np
 
 from contacthandover.errors import InputError
 from contacthandover.human_model import HumanModel
+from contacthandover.robot.boxes import OrientedBox, inside_any_box
 from contacthandover.robot.gripper import (
     fetch_gripper_geometry,
     pose_closing_volumes,
@@ -151,7 +152,7 @@ class HeldScene:
     """The grasped object as the robot knows it, object frame: ``points_obj`` (P, 3) and
     ``normals_obj`` (P, 3) of the contact cluster (subsampled), ``weights`` (P,) summing to
     1 (the fractions are weighted means), ``object_rays`` the object
-    estimate's ray caster, ``boxes_obj`` the gripper and wrist boxes ((T_obj_box, half) pairs),
+    estimate's ray caster, ``boxes_obj`` the gripper and wrist boxes (`OrientedBox`, object frame),
     ``in_closing`` (P,) bool (inside the closing volume: never seen), ``gripper_points_obj``
     (G, 3) the gripper's box surface points (the metric's reachability points),
     ``object_points_obj`` (N, 3) object-estimate surface points and ``clearance_points_obj``
@@ -225,10 +226,8 @@ def build_held_scene(
         half = np.array(
             [0.5 * config.wrist_length_m, config.wrist_half_width_m, config.wrist_half_width_m]
         )
-        boxes.append((T @ Tw, half))
+        boxes.append(OrientedBox(T @ Tw, half))
     closing = pose_closing_volumes(T[None], [width_m]).world_boxes(0)
-    from contacthandover.metrics import inside_any_box
-
     in_closing = inside_any_box(pts, closing)
     obj_pts = np.asarray(rays.mesh_obj.vertices, float)
     obj_pts = obj_pts[_subsample(len(obj_pts), 200)]

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from contacthandover.errors import InputError
+from contacthandover.metrics.base import check_points
 from contacthandover.transforms import apply
 
 MAJORITY_THRESHOLD = 0.5
@@ -85,3 +86,35 @@ def ground_truth_frequency_world(maps, T_world_obj: np.ndarray) -> tuple[np.ndar
     freq = (maps.labels[:, surface[:, 0], surface[:, 1], surface[:, 2]] == 1).mean(axis=0)
     points_obj = maps.frame.indices_to_points(surface)
     return apply(T_world_obj, points_obj), freq
+
+
+def majority_map(labels: np.ndarray) -> np.ndarray:
+    """(R, R, R) bool: the voxels marked contact (label 1) in at least half of the
+    participant maps ``labels`` (P, R, R, R) (labels 0 and 2, no contact and ignore, both
+    count as not marked)."""
+    labels = np.asarray(labels)
+    if labels.ndim == 3:
+        labels = labels[None]
+    if labels.ndim != 4 or len(labels) == 0:
+        raise InputError(f"participant maps must have shape (P, R, R, R), got {labels.shape}")
+    return (labels == 1).mean(axis=0) >= 0.5
+
+
+def cluster_precision(
+    cluster_points_world: np.ndarray, majority_points_world: np.ndarray, voxel_size_m: float
+) -> float | None:
+    """Share in [0, 1] of the (N, 3) predicted cluster points lying within one voxel
+    (Euclidean distance <= ``voxel_size_m``) of a majority-map voxel centre (M, 3), both in
+    the same frame; None for an empty cluster, 0.0 when the majority map is empty."""
+    cluster = check_points(cluster_points_world, "cluster points")
+    majority = check_points(majority_points_world, "majority-map points")
+    if not voxel_size_m > 0:
+        raise InputError(f"voxel_size_m must be > 0, got {voxel_size_m}")
+    if len(cluster) == 0:
+        return None
+    if len(majority) == 0:
+        return 0.0
+    from scipy.spatial import cKDTree
+
+    dist, _ = cKDTree(majority).query(cluster, k=1)
+    return float(np.mean(dist <= voxel_size_m * (1 + 1e-9)))

@@ -47,45 +47,32 @@ def score_view(
     ``scored_against``. ``contact_voxels``: the ground truth's `ContactVoxels` when the
     caller scores many states. The final state and the orientation oracle's candidates are
     scored by this one function."""
-    from contacthandover.metrics import readings_of_points, score_readings
+    from contacthandover.metrics import HandoverScene, readings_of_points, score_readings
     from contacthandover.robot.gripper import pose_closing_volumes, pose_gripper_boxes
 
-    vis_config = (config if config is not None else prepared.config).visibility
     world = prepared.world
-    human = world.human_model()
     width = world.fetch.gripper_opening_m()
     T_world_gripper = np.asarray(T_world_gripper, float)
-    gripper_points = pose_gripper_boxes(T_world_gripper[None], [width]).surface_points(0)
-    closing = pose_closing_volumes(T_world_gripper[None], [width]).world_boxes(0)
+    scene = HandoverScene(
+        view=view,
+        object_body_id=world.obj.body,
+        human=world.human_model(),
+        gripper_points_world=pose_gripper_boxes(T_world_gripper[None], [width]).surface_points(0),
+        closing_boxes=pose_closing_volumes(T_world_gripper[None], [width]).world_boxes(0),
+        config=(config if config is not None else prepared.config).visibility,
+        gripper_origin_world=T_world_gripper[:3, 3],
+    )
     gt = prepared.ground_truth
     if gt is not None:
-        readings = score_readings(
-            gt.labels if contact_voxels is None else contact_voxels,
-            gt.frame,
-            T_world_obj,
-            view,
-            world.obj.body,
-            human,
-            gripper_points,
-            closing,
-            vis_config,
-            gripper_origin_world=T_world_gripper[:3, 3],
-        )
+        labels = gt.labels if contact_voxels is None else contact_voxels
+        readings = score_readings(labels, gt.frame, T_world_obj, scene)
         against = gt.contact_source
     else:
         # no ground truth: the predicted cluster, carried from the rest pose to the handover
         points_obj = to_object_frame(prepared.T_world_obj_rest, prepared.cluster.points_world)
+        points = apply(T_world_obj, points_obj)
         readings = readings_of_points(
-            apply(T_world_obj, points_obj),
-            np.zeros(0, np.int64),
-            view,
-            world.obj.body,
-            prepared.grid.voxel_size_m,
-            human,
-            gripper_points,
-            closing,
-            vis_config,
-            gripper_origin_world=T_world_gripper[:3, 3],
+            points, np.zeros(0, np.int64), prepared.grid.voxel_size_m, scene
         )
         against = "predicted_cluster"
     return {

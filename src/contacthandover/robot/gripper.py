@@ -25,6 +25,7 @@ from functools import lru_cache
 import numpy as np
 
 from contacthandover.errors import AssetError, InputError
+from contacthandover.robot.boxes import OrientedBox
 from contacthandover.transforms import apply
 
 URDF_RELATIVE = "fetch/robots/fetch_pybullet.urdf"
@@ -34,19 +35,11 @@ PART_NAMES = ("palm", "r_finger", "l_finger")
 
 
 @dataclass(frozen=True)
-class Box:
-    """An oriented box: ``T_frame_box`` (4x4, box centre and axes) and ``half_extents_m`` (3,)."""
-
-    T_frame_box: np.ndarray
-    half_extents_m: np.ndarray
-
-
-@dataclass(frozen=True)
 class FingerSpec:
     """One prismatic finger: its box in the finger link frame, where the link sits on the palm at
     joint position 0 (``origin_m``, gripper_link frame), and the unit joint axis (gripper_link)."""
 
-    box_link: Box
+    box_link: OrientedBox
     origin_m: np.ndarray
     axis: np.ndarray
     lower_m: float
@@ -57,7 +50,7 @@ class FingerSpec:
 class FetchGripperGeometry:
     """Palm box (gripper_link frame) and the two fingers, from the URDF and collision meshes."""
 
-    palm: Box
+    palm: OrientedBox
     fingers: tuple[FingerSpec, FingerSpec]  # (right, left)
 
     @property
@@ -99,17 +92,17 @@ class FetchGripperGeometry:
     def max_width_m(self) -> float:
         return float(self.inner_gap_m(np.array([self.fingers[0].upper_m]))[0])
 
-    def boxes_in_gripper(self, width_m: float) -> list[Box]:
+    def boxes_in_gripper(self, width_m: float) -> list[OrientedBox]:
         """Palm, right and left finger boxes in the gripper_link frame at opening `width_m`."""
         q = float(self.finger_position_for_width(np.array([width_m]))[0])
         out = [self.palm]
         for f in self.fingers:
             T = f.box_link.T_frame_box.copy()
             T[:3, 3] = T[:3, 3] + f.origin_m + q * f.axis
-            out.append(Box(T, f.box_link.half_extents_m))
+            out.append(OrientedBox(T, f.box_link.half_extents_m))
         return out
 
-    def closing_box_in_gripper(self, width_m: float) -> Box:
+    def closing_box_in_gripper(self, width_m: float) -> OrientedBox:
         """The box between the inner finger faces (gripper_link frame) at opening `width_m`."""
         q = float(self.finger_position_for_width(np.array([width_m]))[0])
         gap = float(self.inner_gap_m(np.array([q]))[0])
@@ -121,7 +114,7 @@ class FetchGripperGeometry:
         half[k] = 0.5 * max(gap, 0.0)
         T = fr.T_frame_box.copy()
         T[:3, 3] = c
-        return Box(T, half)
+        return OrientedBox(T, half)
 
 
 def _floats(text: str | None, n: int = 3) -> np.ndarray:
@@ -141,7 +134,7 @@ def _origin_T(elem: ET.Element | None) -> np.ndarray:
     return T
 
 
-def _mesh_box(link: ET.Element, urdf_dir) -> Box:
+def _mesh_box(link: ET.Element, urdf_dir) -> OrientedBox:
     """AABB of a link's collision mesh, in the link frame (collision origin applied)."""
     import trimesh
 
@@ -159,7 +152,7 @@ def _mesh_box(link: ET.Element, urdf_dir) -> Box:
     lo, hi = v.min(0), v.max(0)
     T = np.eye(4)
     T[:3, 3] = 0.5 * (lo + hi)
-    return Box(T, np.asarray(0.5 * (hi - lo), dtype=float))
+    return OrientedBox(T, np.asarray(0.5 * (hi - lo), dtype=float))
 
 
 @lru_cache(maxsize=2)
@@ -209,13 +202,13 @@ class PosedBoxes:
     centre_world: np.ndarray
     half_extents_m: np.ndarray
 
-    def world_boxes(self, m: int = 0) -> list[tuple[np.ndarray, np.ndarray]]:
-        """Grasp `m`'s boxes as ``(T_world_box (4, 4), half_extents_m (3,))`` pairs."""
+    def world_boxes(self, m: int = 0) -> list[OrientedBox]:
+        """Grasp `m`'s boxes, posed in the world."""
         out = []
         for b in range(self.R_world_box.shape[1]):
             T = np.eye(4)
             T[:3, :3], T[:3, 3] = self.R_world_box[m, b], self.centre_world[m, b]
-            out.append((T, self.half_extents_m[m, b].copy()))
+            out.append(OrientedBox(T, self.half_extents_m[m, b].copy()))
         return out
 
     def surface_points(self, m: int = 0, per_edge: int = 6) -> np.ndarray:
@@ -252,7 +245,9 @@ def _check_poses(T_world_gripper: np.ndarray, widths_m: np.ndarray) -> tuple[np.
     return T, w
 
 
-def _pose_boxes(T: np.ndarray, boxes_per_grasp: list[list[Box]], n_boxes: int) -> PosedBoxes:
+def _pose_boxes(
+    T: np.ndarray, boxes_per_grasp: list[list[OrientedBox]], n_boxes: int
+) -> PosedBoxes:
     if len(boxes_per_grasp) == 0:  # no grasps: empty (0, B, ...) arrays
         return PosedBoxes(
             np.zeros((0, n_boxes, 3, 3)), np.zeros((0, n_boxes, 3)), np.zeros((0, n_boxes, 3))
