@@ -62,6 +62,19 @@ def test_table_one_methods_and_their_switches():
     assert [methods.stream_index(m) for m in ("ours", "a2", "a4")] == [0, 2, 4]
 
 
+def test_table_one_rows_live_on_the_registry():
+    """The paper's Table I (fractions) on ours and A1-A4; no other method has a row."""
+    rows = {m: methods.get(m).paper for m in ("ours", "a1", "a2", "a3", "a4")}
+    assert rows["ours"] == methods.PaperRow(0.717, 0.902, 0.685)
+    assert rows["a4"] == methods.PaperRow(0.326, 0.0, 0.0)
+    for row in rows.values():
+        assert all(0.0 <= v <= 1.0 for v in dataclasses.astuple(row))
+    assert [methods.paper_of(m).success for m in rows] == [0.685, 0.630, 0.511, 0.500, 0.0]
+    others = [m for m in methods.names() if m not in rows]
+    assert others and all(methods.get(m).paper is None for m in others)
+    assert methods.paper_of("not-a-method") is None
+
+
 def test_unknown_method_names_the_choices():
     with pytest.raises(InputError, match="unknown method 'ours9'; use one of ours, a1"):
         methods.get("ours9")

@@ -9,6 +9,9 @@ Categories: ``"paper"`` (ContactHandover itself), ``"ablation"`` (the paper's A1
 ``"oracle"`` (ceilings that read the ground truth: not runnable methods in deployment, and
 tables label them so), ``"extension"`` (methods beyond the paper).
 
+The paper's methods (ours, A1-A4) also carry their row of the paper's Table I
+(`PaperRow`, ``paper=``): the figures the tables and the report print beside this run's.
+
 Adding a method is one entry::
 
     @register("a5", "ablation", "grasp by S only (rerank.rank_by=score)", "rerank.rank_by")
@@ -42,15 +45,29 @@ CATEGORY_LABELS = {
 
 
 @dataclass(frozen=True)
+class PaperRow:
+    """A method's row of Table I of Wang et al. 2024 (ContactHandover): the mean visibility,
+    reachability and success over the paper's 27 ContactDB ``use`` objects, scored against
+    the ground-truth participant maps; **fractions** in [0, 1] (the paper prints percent:
+    71.7 % is 0.717)."""
+
+    visibility: float
+    reachability: float
+    success: float
+
+
+@dataclass(frozen=True)
 class Method:
     """A registered method: ``variant(base) -> config``; ``fields`` the dotted config fields
-    the variant changes."""
+    the variant changes; ``paper`` its row of the paper's Table I (None for a method the
+    paper does not report)."""
 
     name: str
     category: Category
     description: str
     fields: tuple[str, ...]
     variant: Callable[[PipelineConfig], PipelineConfig]
+    paper: PaperRow | None = None
 
     def config(self, base: PipelineConfig | None = None) -> PipelineConfig:
         """This method's config built from ``base`` (default `PipelineConfig()`)."""
@@ -75,15 +92,18 @@ class Method:
 REGISTRY: dict[str, Method] = {}
 
 
-def register(name: str, category: Category, description: str, *fields: str):
-    """Decorator: register ``variant`` under ``name`` (see the module docstring)."""
+def register(
+    name: str, category: Category, description: str, *fields: str, paper: PaperRow | None = None
+):
+    """Decorator: register ``variant`` under ``name`` (see the module docstring); ``paper``:
+    its row of the paper's Table I, if the paper reports it."""
     if category not in CATEGORIES:
         raise InputError(f"method {name}: unknown category '{category}'; use one of {CATEGORIES}")
 
     def wrap(variant: Callable[[PipelineConfig], PipelineConfig]):
         if name in REGISTRY:
             raise InputError(f"method '{name}' is registered twice")
-        REGISTRY[name] = Method(name, category, description, tuple(fields), variant)
+        REGISTRY[name] = Method(name, category, description, tuple(fields), variant, paper)
         return variant
 
     return wrap
@@ -117,6 +137,13 @@ def category_of(name: str) -> str | None:
     return method.category if method is not None else None
 
 
+def paper_of(name: str) -> PaperRow | None:
+    """The paper's Table I row of a registered method; None for a method the paper does not
+    report or a name the registry does not know."""
+    method = REGISTRY.get(name)
+    return method.paper if method is not None else None
+
+
 def parse_methods(text: str) -> tuple[str, ...]:
     """``"all"``, or a comma list of method names and/or categories (``"paper,ablation"``,
     ``"ours,a2"``), in registry order within each item; unknown names raise with the
@@ -145,6 +172,7 @@ def parse_methods(text: str) -> tuple[str, ...]:
 
 
 # ---------------------------------------------------------------- the paper's Table I
+# ``paper=``: the method's row of the paper's Table I (`PaperRow`, fractions)
 
 
 def _rank_by_score(base: PipelineConfig) -> PipelineConfig:
@@ -160,6 +188,7 @@ def _orientation(base: PipelineConfig, mode: str) -> PipelineConfig:
     "paper",
     "ContactHandover: grasp re-ranked by C = λS − (1 − λ)O, ergonomic handover position, "
     "contact cluster oriented toward the receiver's eyes (the base config)",
+    paper=PaperRow(0.717, 0.902, 0.685),
 )
 def _ours(base: PipelineConfig) -> PipelineConfig:
     return base
@@ -170,6 +199,7 @@ def _ours(base: PipelineConfig) -> PipelineConfig:
     "ablation",
     "A1: highest-S grasp (rerank.rank_by=score); position and orientation as ours",
     "rerank.rank_by",
+    paper=PaperRow(0.696, 0.880, 0.630),
 )
 def _a1(base: PipelineConfig) -> PipelineConfig:
     return _rank_by_score(base)
@@ -180,6 +210,7 @@ def _a1(base: PipelineConfig) -> PipelineConfig:
     "ablation",
     "A2: re-ranked grasp as ours, random reachable orientation (orientation.mode=random)",
     "orientation.mode",
+    paper=PaperRow(0.620, 0.772, 0.511),
 )
 def _a2(base: PipelineConfig) -> PipelineConfig:
     return _orientation(base, "random")
@@ -192,6 +223,7 @@ def _a2(base: PipelineConfig) -> PipelineConfig:
     "(orientation.mode=random)",
     "rerank.rank_by",
     "orientation.mode",
+    paper=PaperRow(0.652, 0.707, 0.500),
 )
 def _a3(base: PipelineConfig) -> PipelineConfig:
     return _orientation(_rank_by_score(base), "random")
@@ -204,6 +236,7 @@ def _a3(base: PipelineConfig) -> PipelineConfig:
     "pose is kept (orientation.mode=keep)",
     "rerank.rank_by",
     "orientation.mode",
+    paper=PaperRow(0.326, 0.000, 0.000),
 )
 def _a4(base: PipelineConfig) -> PipelineConfig:
     return _orientation(_rank_by_score(base), "keep")

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import csv
-
 import pytest
 
 from contacthandover.errors import InputError
@@ -117,7 +115,7 @@ def test_readings_attribute_the_metric_stages_separately():
     assert a.failure_stage(CASES["transport"], "lenient") == "transport"
 
 
-def test_attribution_counts_and_percentages_sum_to_100(tmp_path):
+def test_attribution_counts_and_percentages_sum_to_100():
     records = [dict(CASES[s], method="ours") for s in a.STAGES]
     records += [dict(CASES["visibility"], method="ours")] * 2  # 14 episodes: 1/14 does not round
     records += [dict(CASES["none"], method="oracle")] * 2 + [
@@ -136,12 +134,6 @@ def test_attribution_counts_and_percentages_sum_to_100(tmp_path):
     for r in rows:
         assert sum(r[f"{s}_pct"] for s in a.STAGES) == pytest.approx(100.0, abs=1e-9)
     assert rows[2]["none_pct"] == pytest.approx(66.7) and rows[2]["orientation_pct"] == 33.3
-    paths = a.write_attribution(tmp_path, records, ["ours", "oracle"], ceilings=["oracle"])
-    with open(paths["attribution_csv"]) as f:
-        back = list(csv.DictReader(f))
-    assert len(back) == 4 and int(back[0]["grasp_execution"]) == 1
-    md = paths["attribution_md"].read_text()
-    assert "oracle (oracle ceiling)" in md and "## lenient reading" in md
     line = a.summary_line(records, "ours")
     assert line.startswith("ours attribution (strict, 14 episodes): grasp_prediction 1 (7.")
     assert "visibility 3 (21.4 %)" in line  # 1/14 = 7.14: largest remainder keeps the sum 100

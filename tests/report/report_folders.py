@@ -152,8 +152,9 @@ def write_episode_folder(folder: Path, object_name: str, seed: int, results: lis
     # the cluster: the top ring, plus one point that lands inside the gripper's closing
     # volume at the handover pose (so the 3D view has a contact of each kind)
     top = np.flatnonzero(prob > 0.9)[:20]
-    closing = pose_closing_volumes(T_WORLD_GRIPPER_HANDOVER[None], [0.017]).world_boxes(0)[0]
-    inside_obj = np.linalg.inv(T_WORLD_OBJ_HANDOVER) @ np.r_[closing[0][:3, 3], 1.0]
+    closing = pose_closing_volumes(T_WORLD_GRIPPER_HANDOVER[None], [0.017]).world_boxes(0)
+    T_world_closing, _ = closing[0]  # a (pose, half extents) box
+    inside_obj = np.linalg.inv(T_WORLD_OBJ_HANDOVER) @ np.r_[T_world_closing[:3, 3], 1.0]
     cluster_rest = np.r_[pts_rest[top], (T_WORLD_OBJ_REST @ inside_obj)[None, :3]]
     np.savez_compressed(
         folder / "cluster.npz",

@@ -107,6 +107,23 @@ def test_table_matches_hand_computation(run_dir):
         assert paths[name].stat().st_size > 5000
 
 
+def test_paper_figures_come_from_the_registry(run_dir, monkeypatch):
+    """Change a1's Table I row on the registry: the csv, the markdown and the comparison
+    follow it."""
+    import dataclasses
+
+    from contacthandover import methods
+
+    a1 = methods.get("a1")
+    row = methods.PaperRow(0.25, 0.5, 0.75)
+    monkeypatch.setitem(methods.REGISTRY, "a1", dataclasses.replace(a1, paper=row))
+    paths = write_report(run_dir)
+    rows = {r["method"]: r for r in read_csv(paths["table.csv"])}
+    assert [float(rows["a1"][f"paper_{m}"]) for m in ("visibility", "reachability")] == [0.25, 0.5]
+    md = paths["table.md"].read_text()
+    assert "paper a1 > ours." in md and "a1 -50.0 (paper +6.5)" in md
+
+
 def test_rows_never_mix_ground_truth_sources(tmp_path, capsys):
     lines = [ep("o1", 0, "ours", 0.4, 0.9), ep("o2", 0, "ours", 0.6, 0.8, source="synthetic")]
     (tmp_path / "episodes.jsonl").write_text("".join(json.dumps(e) + "\n" for e in lines))

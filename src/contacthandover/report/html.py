@@ -549,12 +549,12 @@ def _scene_views(chosen, report_dir: Path, contact_data: Path | None) -> tuple[s
 
 
 def _handover_rows(card: Card) -> list[dict]:
-    from contacthandover.report.tables import PAPER
+    from contacthandover.report.tables import paper_values
 
     rows = []
     for m in card.methods():
         r = card.results[m]
-        paper = PAPER.get(m, (np.nan,) * 3)
+        paper = paper_values(m)
         failed = r.get("failure") is not None
         lenient = (r.get("metric_readings") or {}).get("lenient")
         rows.append(
@@ -602,6 +602,167 @@ def _benchmark_rows(run_dir: Path, records: list[dict]) -> list[dict]:
     return rows
 
 
+@dataclass
+class _Run:
+    """A run folder as the page reads it: ``kind`` ("benchmark" or "handover"), its episode
+    records, cards, results-table rows and per-stage timings."""
+
+    kind: str
+    records: list[dict]
+    cards: list[Card]
+    rows: list[dict]
+    stages: list[tuple[str, float, int]]
+
+    @property
+    def is_benchmark(self) -> bool:
+        return self.kind == "benchmark"
+
+
+def _read_run(run_dir: Path) -> _Run:
+    """A benchmark folder (``episodes.jsonl``; its tables redrawn when stale) or a handover
+    folder (``scene.json``, ``result*.json``); `InputError` for neither."""
+    from contacthandover.benchmark.episodes import FILENAME, read_episodes
+    from contacthandover.report import tables as report
+
+    if (run_dir / FILENAME).is_file():
+        records = read_episodes(run_dir / FILENAME)
+        if not records:
+            raise InputError(f"{run_dir / FILENAME} holds no episodes yet; let the benchmark run")
+        cards = _benchmark_cards(run_dir, records)
+        rows = _benchmark_rows(run_dir, records)
+        return _Run("benchmark", records, cards, rows, report.stage_timings(records))
+    if (run_dir / "scene.json").is_file() or any(run_dir.glob("result*.json")):
+        cards = _handover_cards(run_dir)
+        rows = _handover_rows(cards[0])
+        records = list(cards[0].results.values())
+        stages = [(k, v, 1) for k, v in (records[0].get("timings_s") or {}).items()]
+        return _Run("handover", records, cards, rows, stages)
+    raise InputError(
+        f"{run_dir} is neither a handover folder (scene.json, result.json) nor a benchmark "
+        "folder (episodes.jsonl); run `contacthandover handover --out DIR` or "
+        "`contacthandover benchmark --out DIR` first"
+    )
+
+
+def _run_status(run_dir: Path) -> str:
+    """`` · status … · wall … min · git …`` from the last run in ``run.json``; "" without
+    one (or an unreadable one)."""
+    run_json = run_dir / "run.json"
+    if not run_json.is_file():
+        return ""
+    try:
+        last = (json.loads(run_json.read_text()).get("runs") or [{}])[-1]
+        rev = (last.get("git") or {}).get("commit")
+        text = f" · status {last.get('status')}"
+        if last.get("wall_s") is not None:
+            text += f" · wall {last['wall_s'] / 60:.1f} min"
+        if rev:
+            text += f" · git {str(rev)[:10]}"
+    except (OSError, json.JSONDecodeError, AttributeError):
+        return ""
+    return text
+
+
+def _header(run_dir: Path, run: _Run) -> tuple[str, str]:
+    """(page title, ``<header>``): the folder, episodes, objects, seeds, methods, failures,
+    ground truth and the run's status."""
+    from contacthandover.report.tables import ground_truth_text
+
+    cards, records = run.cards, run.records
+    n_obj = len({c.object for c in cards})
+    n_seed = len({c.seed for c in cards})
+    methods = _order({m for c in cards for m in c.results})
+    n_fail = sum(r.get("failure") is not None for r in records)
+    if run.is_benchmark:
+        title = f"ContactHandover benchmark: {run_dir.name}"
+    else:
+        title = f"ContactHandover handover: {cards[0].object}, seed {cards[0].seed}"
+    gt_text = ground_truth_text(records)
+    sub = (
+        f"{run_dir.resolve()} · {len(records)} episodes · {n_obj} object{'s' * (n_obj != 1)}"
+        f" · {n_seed} seed{'s' * (n_seed != 1)} · methods {', '.join(methods)} · {n_fail} failed"
+        f" · ground truth: {gt_text}"
+    ) + _run_status(run_dir)
+    return (
+        title,
+        f'<header class="top"><h1>{_e(title)}</h1><div class="sub">{_e(sub)}</div></header>',
+    )
+
+
+def _no_ground_truth_warning(records: list[dict]) -> str:
+    """The warning naming the objects scored against the predicted cluster ("" for none)."""
+    predicted = sorted(
+        {
+            str(r["object"])
+            for r in records
+            if r.get("scored_against") == "predicted_cluster"
+            or r.get("contact_source") == "predicted"
+        }
+    )
+    if not predicted:
+        return ""
+    return (
+        f'<div class="warning"><b>No ground truth for {_e(", ".join(predicted))}:</b> '
+        f"their visibility, reachability and success are {PREDICTED_NOTE} (the contacts "
+        "the model predicted, carried to the handover pose), not against human contact "
+        "maps.</div>"
+    )
+
+
+def _benchmark_plots(run_dir: Path, report_dir: Path) -> str:
+    """The benchmark's plots (those on file) copied into ``img/``, as figures."""
+    figs = []
+    for name, cap in (
+        ("methods.png", "methods side by side (diamonds: the paper)"),
+        ("success_heatmap.png", "success per object and method"),
+        ("attribution.png", "where the handovers are lost: share of episodes per stage"),
+    ):
+        rel = Path("img") / name
+        if _place(run_dir / name, report_dir / rel):
+            figs.append(_figure(rel.as_posix(), cap))
+    return f'<div class="plots">{"".join(figs)}</div>'
+
+
+def _results_section(run_dir: Path, report_dir: Path, run: _Run) -> str:
+    """Results: the table beside the paper's Table I, and for a benchmark ours' attribution
+    line, the comparison with the paper and the plots; the timing medians."""
+    from contacthandover.report.tables import comparison_lines
+
+    caption = (
+        "Percent: this run's mean (95 % interval across seeds in brackets) beside the paper's "
+        "Table I (27 ContactDB objects; ground-truth maps). Failed episodes count 0."
+        if run.is_benchmark
+        else "Percent: this single episode's values beside the paper's Table I means (27 "
+        "objects x seeds), for orientation only."
+    )
+    table_html = _results_table(run.rows, caption)
+    plots = ""
+    if run.is_benchmark:
+        if (run_dir / "attribution.md").is_file():
+            from contacthandover.metrics.attribution import summary_line
+
+            table_html += f'<p class="note">{_e(summary_line(run.records, "ours"))}</p>'
+        table_html += "".join(
+            f'<p class="note">{_e(line)}</p>' for line in comparison_lines(run.rows)
+        )
+        plots = _benchmark_plots(run_dir, report_dir)
+    timings = _timings_table(run.stages)
+    return (
+        f'<section><h2>Results</h2><div class="panel">{table_html}{timings}</div>'
+        f"{f'<div class=panel style=margin-top:14px>{plots}</div>' if plots else ''}</section>"
+    )
+
+
+def _episodes_section(
+    cards: list[Card], report_dir: Path, images: _Images, grasp_pictures: bool
+) -> str:
+    """The cards on the index, or (more than `CARDS_ON_INDEX`) links to one page per object."""
+    if len(cards) > CARDS_ON_INDEX:
+        return _object_pages(cards, report_dir, images, grasp_pictures)
+    cards_html = [_card_html(c, images, "", grasp_pictures) for c in cards]
+    return "\n".join(["<section><h2>Episodes</h2>", *cards_html, "</section>"])
+
+
 def build_report(
     run_dir: Path,
     max_3d: int | None = None,
@@ -613,9 +774,6 @@ def build_report(
     ``max_3d``: how many handovers get a 3D view (default: every method of a handover folder,
     one episode of a benchmark); ``grasp_pictures``: draw the executed grasp of each episode;
     ``contact_data``: the ContactDB folder the run used (for the 3D view's ground truth)."""
-    from contacthandover.benchmark.episodes import FILENAME, read_episodes
-    from contacthandover.report import tables as report
-
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
         raise InputError(f"{run_dir} is not a folder; pass a handover or benchmark --out folder")
@@ -623,113 +781,20 @@ def build_report(
         raise InputError(f"max_3d must be >= 0 (0: no 3D view); got {max_3d}")
     report_dir = run_dir / "report"
     images = _Images(report_dir)
-    is_benchmark = (run_dir / FILENAME).is_file()
-    if is_benchmark:
-        records = read_episodes(run_dir / FILENAME)
-        if not records:
-            raise InputError(f"{run_dir / FILENAME} holds no episodes yet; let the benchmark run")
-        cards = _benchmark_cards(run_dir, records)
-        rows = _benchmark_rows(run_dir, records)
-        stages = report.stage_timings(records)
-        kind = "benchmark"
-    elif (run_dir / "scene.json").is_file() or any(run_dir.glob("result*.json")):
-        cards = _handover_cards(run_dir)
-        rows = _handover_rows(cards[0])
-        records = list(cards[0].results.values())
-        stages = [(k, v, 1) for k, v in (records[0].get("timings_s") or {}).items()]
-        kind = "handover"
-    else:
-        raise InputError(
-            f"{run_dir} is neither a handover folder (scene.json, result.json) nor a benchmark "
-            "folder (episodes.jsonl); run `contacthandover handover --out DIR` or "
-            "`contacthandover benchmark --out DIR` first"
-        )
+    run = _read_run(run_dir)
     (report_dir / "assets").mkdir(parents=True, exist_ok=True)
     for name in ("report.css", "viewer.js"):
         shutil.copy2(ASSETS / name, report_dir / "assets" / name)
-    n_obj = len({c.object for c in cards})
-    n_seed = len({c.seed for c in cards})
-    methods = _order({m for c in cards for m in c.results})
-    n_fail = sum(r.get("failure") is not None for r in records)
-    predicted = sorted(
-        {
-            str(r["object"])
-            for r in records
-            if r.get("scored_against") == "predicted_cluster"
-            or r.get("contact_source") == "predicted"
-        }
-    )
-    title = f"ContactHandover {kind}: {run_dir.name}"
-    gt_text = report.ground_truth_text(records)
-    if not is_benchmark:
-        title = f"ContactHandover handover: {cards[0].object}, seed {cards[0].seed}"
-    sub = (
-        f"{run_dir.resolve()} · {len(records)} episodes · {n_obj} object{'s' * (n_obj != 1)}"
-        f" · {n_seed} seed{'s' * (n_seed != 1)} · methods {', '.join(methods)} · {n_fail} failed"
-        f" · ground truth: {gt_text}"
-    )
-    run_json = run_dir / "run.json"
-    if run_json.is_file():
-        try:
-            last = (json.loads(run_json.read_text()).get("runs") or [{}])[-1]
-            rev = (last.get("git") or {}).get("commit")
-            sub += f" · status {last.get('status')}"
-            if last.get("wall_s") is not None:
-                sub += f" · wall {last['wall_s'] / 60:.1f} min"
-            if rev:
-                sub += f" · git {str(rev)[:10]}"
-        except (OSError, json.JSONDecodeError, AttributeError):
-            pass
-    body = [
-        f'<header class="top"><h1>{_e(title)}</h1><div class="sub">{_e(sub)}</div></header><main>'
-    ]
-    if predicted:
-        body.append(
-            f'<div class="warning"><b>No ground truth for {_e(", ".join(predicted))}:</b> '
-            f"their visibility, reachability and success are {PREDICTED_NOTE} (the contacts "
-            "the model predicted, carried to the handover pose), not against human contact "
-            "maps.</div>"
-        )
-    caption = (
-        "Percent: this run's mean (95 % interval across seeds in brackets) beside the paper's "
-        "Table I (27 ContactDB objects; ground-truth maps). Failed episodes count 0."
-        if is_benchmark
-        else "Percent: this single episode's values beside the paper's Table I means (27 "
-        "objects x seeds), for orientation only."
-    )
-    table_html = _results_table(rows, caption)
-    if is_benchmark and (run_dir / "attribution.md").is_file():
-        from contacthandover.metrics.attribution import summary_line
-
-        table_html += f'<p class="note">{_e(summary_line(records, "ours"))}</p>'
-    if is_benchmark:
-        comp = report.comparison_lines(rows)
-        table_html += "".join(f'<p class="note">{_e(line)}</p>' for line in comp)
-    plots = ""
-    if is_benchmark:
-        figs = []
-        for name, cap in (
-            ("methods.png", "methods side by side (diamonds: the paper)"),
-            ("success_heatmap.png", "success per object and method"),
-            ("attribution.png", "where the handovers are lost: share of episodes per stage"),
-        ):
-            rel = Path("img") / name
-            if _place(run_dir / name, report_dir / rel):
-                figs.append(_figure(rel.as_posix(), cap))
-        plots = f'<div class="plots">{"".join(figs)}</div>'
-    body.append(
-        f'<section><h2>Results</h2><div class="panel">{table_html}{_timings_table(stages)}</div>'
-        f"{f'<div class=panel style=margin-top:14px>{plots}</div>' if plots else ''}</section>"
-    )
-    limit = max_3d if max_3d is not None else (5 if not is_benchmark else 1)
-    views_html, scripts = _scene_views(_choose_3d(cards, limit), report_dir, contact_data)
+    title, header = _header(run_dir, run)
+    body = [header + "<main>"]
+    warning = _no_ground_truth_warning(run.records)
+    if warning:
+        body.append(warning)
+    body.append(_results_section(run_dir, report_dir, run))
+    limit = max_3d if max_3d is not None else (5 if not run.is_benchmark else 1)
+    views_html, scripts = _scene_views(_choose_3d(run.cards, limit), report_dir, contact_data)
     body.append(views_html)
-    if len(cards) <= CARDS_ON_INDEX:
-        body.append("<section><h2>Episodes</h2>")
-        body += [_card_html(c, images, "", grasp_pictures) for c in cards]
-        body.append("</section>")
-    else:
-        body.append(_object_pages(cards, report_dir, images, grasp_pictures))
+    body.append(_episodes_section(run.cards, report_dir, images, grasp_pictures))
     body.append("</main>")
     if scripts:
         scripts.append("assets/viewer.js")

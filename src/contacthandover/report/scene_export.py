@@ -133,51 +133,52 @@ def _ground_truth_majority_obj(object_name: str, contact_data: Path | None) -> n
     return pts[freq >= 0.5]
 
 
-def build_scene(episode_dir: Path, method: str, contact_data: Path | None = None):
-    """(trimesh.Scene in world Z-up metres, {layer: count}) of one method's handover state.
-    Raises `InputError` when the episode never reached a handover pose."""
-    import trimesh
+def _colour(layer: str) -> tuple[int, int, int, int]:
+    return LAYERS[layer][0]
 
-    from contacthandover.metrics import inside_any_box
-    from contacthandover.robot.gripper import pose_closing_volumes, pose_gripper_boxes
 
-    episode_dir = Path(episode_dir)
-    result = _load_json(result_path(episode_dir, method))
-    scene_rec = _load_json(episode_dir / "scene.json")
-    T_world_obj = result.get("T_world_obj_at_handover")
-    handover = result.get("handover") or {}
-    if T_world_obj is None or handover.get("T_world_gripper") is None:
-        raise InputError(
-            f"{episode_dir} {method}: no handover state to show ({result.get('failure')})"
-        )
-    T_world_obj = np.asarray(T_world_obj, float)
-    T_world_gripper = np.asarray(handover["T_world_gripper"], float)
-    T_world_obj_rest = np.asarray(scene_rec["T_world_obj"], float)
-    colour = {k: v[0] for k, v in LAYERS.items()}
-    parts: dict[str, object] = {}
-    counts: dict[str, int] = {}
-
+def _object_layer(result: dict, T_world_obj: np.ndarray) -> dict:
+    """``object``: the object's mesh at its handover pose."""
     obj = _object_mesh(result["object"])
     obj.apply_transform(T_world_obj)
-    parts["object"] = _material_mesh(obj, colour["object"])
+    return {"object": _material_mesh(obj, _colour("object"))}
 
-    width = _finger_opening_m(result)
-    boxes = pose_gripper_boxes(T_world_gripper[None], [width])
+
+def _gripper_layer(T_world_gripper: np.ndarray, width_m: float) -> tuple[dict, list]:
+    """(``gripper``: the palm and finger boxes opened to ``width_m``, the world boxes of the
+    gripper's closing volume)."""
+    import trimesh
+
+    from contacthandover.robot.gripper import pose_closing_volumes, pose_gripper_boxes
+
+    boxes = pose_gripper_boxes(T_world_gripper[None], [width_m])
     gripper = trimesh.util.concatenate(
         [trimesh.creation.box(extents=2 * h, transform=T) for T, h in boxes.world_boxes(0)]
     )
-    parts["gripper"] = _material_mesh(gripper, colour["gripper"])
-    closing = pose_closing_volumes(T_world_gripper[None], [width]).world_boxes(0)
+    closing = pose_closing_volumes(T_world_gripper[None], [width_m]).world_boxes(0)
+    return {"gripper": _material_mesh(gripper, _colour("gripper"))}, closing
 
-    def carried(points_obj: np.ndarray) -> np.ndarray:
-        return apply(T_world_obj, points_obj)
 
+def _contact_layers(
+    episode_dir: Path,
+    result: dict,
+    T_world_obj: np.ndarray,
+    T_world_obj_rest: np.ndarray,
+    closing: list,
+    contact_data: Path | None,
+) -> dict:
+    """``contacts_ground_truth`` (the majority map, objects with maps) and
+    ``contacts_predicted`` (``cluster.npz``, taken from the rest pose) carried to the
+    handover pose, less the points inside the closing volume: ``contacts_in_gripper``."""
+    from contacthandover.robot.boxes import inside_any_box
+
+    parts: dict = {}
     in_gripper = []
     gt_obj = _ground_truth_majority_obj(result["object"], contact_data)
     if gt_obj is not None and len(gt_obj):
-        pts = carried(gt_obj)
+        pts = apply(T_world_obj, gt_obj)
         inside = inside_any_box(pts, closing)
-        parts["contacts_ground_truth"] = _points(pts[~inside], colour["contacts_ground_truth"])
+        parts["contacts_ground_truth"] = _points(pts[~inside], _colour("contacts_ground_truth"))
         in_gripper.append(pts[inside])
     cluster_file = episode_dir / "cluster.npz"
     if cluster_file.is_file():
@@ -185,24 +186,31 @@ def build_scene(episode_dir: Path, method: str, contact_data: Path | None = None
             rest = np.asarray(data["points_world"], float)
         if len(rest):
             pts_obj = (rest - T_world_obj_rest[:3, 3]) @ T_world_obj_rest[:3, :3]
-            pts = carried(pts_obj)
+            pts = apply(T_world_obj, pts_obj)
             inside = inside_any_box(pts, closing)
-            parts["contacts_predicted"] = _points(pts[~inside], colour["contacts_predicted"])
+            parts["contacts_predicted"] = _points(pts[~inside], _colour("contacts_predicted"))
             in_gripper.append(pts[inside])
     if in_gripper and sum(len(p) for p in in_gripper):
         parts["contacts_in_gripper"] = _points(
-            np.concatenate(in_gripper), colour["contacts_in_gripper"]
+            np.concatenate(in_gripper), _colour("contacts_in_gripper")
         )
+    return parts
 
-    human = scene_rec.get("human") or {}
+
+def _receiver_layers(human: dict) -> dict:
+    """``eye``, ``shoulder`` and ``receiver`` (the right arm's segments, torso, legs and
+    head) from ``scene.json``'s human record, where it has them."""
+    import trimesh
+
+    parts: dict = {}
     if "eye_world" in human:
         eye = trimesh.creation.icosphere(subdivisions=2, radius=0.03)
         eye.apply_translation(human["eye_world"])
-        parts["eye"] = _material_mesh(eye, colour["eye"])
+        parts["eye"] = _material_mesh(eye, _colour("eye"))
     if "shoulder_world" in human:
         sh = trimesh.creation.icosphere(subdivisions=2, radius=0.035)
         sh.apply_translation(human["shoulder_world"])
-        parts["shoulder"] = _material_mesh(sh, colour["shoulder"])
+        parts["shoulder"] = _material_mesh(sh, _colour("shoulder"))
     body = []
     chain = [human.get(k) for k in ("shoulder_world", "elbow_world", "wrist_world", "hand_world")]
     chain = [np.asarray(p, float) for p in chain if p is not None]
@@ -218,27 +226,66 @@ def build_scene(episode_dir: Path, method: str, contact_data: Path | None = None
             head.apply_translation(np.r_[base[:2], float(human["eye_world"][2]) + 0.02])
             body.append(head)
     if body:
-        parts["receiver"] = _material_mesh(trimesh.util.concatenate(body), colour["receiver"])
+        parts["receiver"] = _material_mesh(trimesh.util.concatenate(body), _colour("receiver"))
+    return parts
+
+
+def _surroundings_layers(handover: dict, scene_rec: dict, result: dict) -> dict:
+    """``handover_point``, ``table`` and ``robot_base`` (at the handover), where recorded."""
+    import trimesh
+
+    parts: dict = {}
     if handover.get("position_world") is not None:
         hp = trimesh.creation.icosphere(subdivisions=1, radius=0.015)
         hp.apply_translation(handover["position_world"])
-        parts["handover_point"] = _material_mesh(hp, colour["handover_point"])
+        parts["handover_point"] = _material_mesh(hp, _colour("handover_point"))
     table = scene_rec.get("table") or {}
     if "T_world_table" in table and "size_m" in table:
         T = np.asarray(table["T_world_table"], float).copy()
         T[2, 3] -= 0.015
         sx, sy = table["size_m"][:2]
         parts["table"] = _material_mesh(
-            trimesh.creation.box(extents=[sx, sy, 0.03], transform=T), colour["table"]
+            trimesh.creation.box(extents=[sx, sy, 0.03], transform=T), _colour("table")
         )
     if result.get("robot_T_world_base_at_handover") is not None:
         Tb = np.asarray(result["robot_T_world_base_at_handover"], float)
         base = trimesh.creation.cylinder(radius=0.28, height=0.36, sections=32)
         base.apply_translation([0, 0, 0.18])
         base.apply_transform(Tb)
-        parts["robot_base"] = _material_mesh(base, colour["robot_base"])
+        parts["robot_base"] = _material_mesh(base, _colour("robot_base"))
+    return parts
+
+
+def build_scene(episode_dir: Path, method: str, contact_data: Path | None = None):
+    """(trimesh.Scene in world Z-up metres, {layer: count}) of one method's handover state,
+    one node per layer (object, gripper, contacts, receiver, surroundings). Raises
+    `InputError` when the episode never reached a handover pose."""
+    import trimesh
+
+    episode_dir = Path(episode_dir)
+    result = _load_json(result_path(episode_dir, method))
+    scene_rec = _load_json(episode_dir / "scene.json")
+    T_world_obj = result.get("T_world_obj_at_handover")
+    handover = result.get("handover") or {}
+    if T_world_obj is None or handover.get("T_world_gripper") is None:
+        raise InputError(
+            f"{episode_dir} {method}: no handover state to show ({result.get('failure')})"
+        )
+    T_world_obj = np.asarray(T_world_obj, float)
+    T_world_gripper = np.asarray(handover["T_world_gripper"], float)
+    T_world_obj_rest = np.asarray(scene_rec["T_world_obj"], float)
+
+    parts = _object_layer(result, T_world_obj)
+    gripper, closing = _gripper_layer(T_world_gripper, _finger_opening_m(result))
+    parts.update(gripper)
+    parts.update(
+        _contact_layers(episode_dir, result, T_world_obj, T_world_obj_rest, closing, contact_data)
+    )
+    parts.update(_receiver_layers(scene_rec.get("human") or {}))
+    parts.update(_surroundings_layers(handover, scene_rec, result))
 
     scene = trimesh.Scene()
+    counts: dict[str, int] = {}
     for name, geom in parts.items():
         scene.add_geometry(geom, node_name=name, geom_name=name)
         counts[name] = int(len(geom.faces) if hasattr(geom, "faces") else len(geom.vertices))

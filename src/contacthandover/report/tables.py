@@ -25,19 +25,11 @@ import numpy as np
 from contacthandover import methods as registry
 from contacthandover.benchmark.episodes import FILENAME, read_episodes
 from contacthandover.errors import InputError
+from contacthandover.report.attribution import write_attribution
 
 log = logging.getLogger(__name__)
 
 METRICS = ("visibility", "reachability", "success")
-# Table I of Wang et al. 2024 (ContactHandover), as fractions: visibility, reachability,
-# success; 27 ContactDB `use` objects, ground-truth participant maps.
-PAPER = {
-    "ours": (0.717, 0.902, 0.685),
-    "a1": (0.696, 0.880, 0.630),
-    "a2": (0.620, 0.772, 0.511),
-    "a3": (0.652, 0.707, 0.500),
-    "a4": (0.326, 0.000, 0.000),
-}
 METHODS = registry.names()  # the registry's order
 TABLE_COLUMNS = [
     "method",
@@ -99,6 +91,15 @@ def methods_legend(names: Sequence[str]) -> str:
         else ""
     )
     return "Methods: " + "; ".join(items) + "." + note
+
+
+def paper_values(method: str) -> tuple[float, float, float]:
+    """The paper's Table I figures of ``method`` (visibility, reachability, success; fractions,
+    from the registry's `PaperRow`); NaNs for a method the paper does not report."""
+    row = registry.paper_of(method)
+    if row is None:
+        return (float("nan"),) * 3
+    return tuple(float(getattr(row, m)) for m in METRICS)
 
 
 def _value(record: dict, metric: str, reading: str = "strict") -> float:
@@ -168,8 +169,7 @@ def method_rows(records: list[dict]) -> list[dict]:
         row["contact_source"] = "+".join(sources) if sources else "unknown"
         scored = sorted({str(r["scored_against"]) for r in recs if r.get("scored_against")})
         row["scored_against"] = "+".join(scored) if scored else "unknown"
-        paper = PAPER.get(method, (np.nan, np.nan, np.nan))
-        for metric, value in zip(METRICS, paper, strict=True):
+        for metric, value in zip(METRICS, paper_values(method), strict=True):
             row[f"paper_{metric}"] = value
         rows.append(row)
     return rows
@@ -254,11 +254,12 @@ def comparison_lines(rows: list[dict]) -> list[str]:
     """Markdown lines comparing with the paper: the methods ordered by success here and
     there, and each method's success gap to ``ours`` (percentage points) here and there."""
     by = {r["method"]: r for r in rows}
-    shared = [m for m in PAPER if m in by]
+    shared = [m for m in registry.names() if registry.paper_of(m) is not None and m in by]
     if len(shared) < 2:
         return []
+    paper_success = {m: registry.paper_of(m).success for m in shared}
     here = _ordering({m: by[m]["success"] for m in shared})
-    paper = _ordering({m: PAPER[m][2] for m in shared})
+    paper = _ordering(paper_success)
     same = " (same)" if here == paper else ""
     out = [f"Ordering by success: this run {here}; paper {paper}{same}."]
     if "ours" in by:
@@ -267,7 +268,7 @@ def comparison_lines(rows: list[dict]) -> list[str]:
             if m == "ours":
                 continue
             g_here = 100 * (by[m]["success"] - by["ours"]["success"])
-            g_paper = 100 * (PAPER[m][2] - PAPER["ours"][2])
+            g_paper = 100 * (paper_success[m] - paper_success["ours"])
             gaps.append(f"{m} {g_here:+.1f} (paper {g_paper:+.1f})")
         out.append("Success gap to ours, percentage points: " + "; ".join(gaps) + ".")
     return out
@@ -536,8 +537,6 @@ def write_report(out_dir: Path) -> dict[str, Path]:
     )
     plot_methods(rows, paths["methods.png"], title)
     plot_success_heatmap(per_obj, paths["success_heatmap.png"], title)
-    from contacthandover.metrics.attribution import write_attribution
-
     order = _method_order({r["method"] for r in records})
     ceilings = [m for m in order if is_ceiling(m)]
     paths.update(write_attribution(out_dir, records, order, ceilings))
