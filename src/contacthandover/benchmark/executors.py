@@ -197,10 +197,15 @@ class _RayBackend:
             self.ray.shutdown()
 
 
-def make_backend(executor: str, spec: str, workers: int, n_tasks: int, ray_address: str | None):
-    """The backend of ``executor`` for ``n_tasks`` tasks."""
+def check_executor(executor: str) -> None:
+    """One-line `InputError` for an executor name that is not in `EXECUTORS`."""
     if executor not in EXECUTORS:
         raise InputError(f"unknown executor '{executor}'; choose from {', '.join(EXECUTORS)}")
+
+
+def make_backend(executor: str, spec: str, workers: int, n_tasks: int, ray_address: str | None):
+    """The backend of ``executor`` for ``n_tasks`` tasks."""
+    check_executor(executor)
     return {
         "serial": lambda: _SerialBackend(spec),
         "local": lambda: _LocalBackend(spec, min(workers, n_tasks)),

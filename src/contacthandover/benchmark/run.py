@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from contacthandover.benchmark.episodes import FILENAME, EpisodeWriter, episode_key, read_episodes
-from contacthandover.benchmark.executors import EXECUTORS, _drive, is_error, make_backend
+from contacthandover.benchmark.executors import _drive, check_executor, is_error, make_backend
 from contacthandover.benchmark.run_record import (
     FolderLock,
     _now,
@@ -87,8 +87,7 @@ def run_benchmark(
     means one per CPU. Raises `BenchmarkIncomplete` (after saving everything) if workers
     died; a second call resumes.
     """
-    if executor not in EXECUTORS:
-        raise InputError(f"unknown executor '{executor}'; choose from {', '.join(EXECUTORS)}")
+    check_executor(executor)
     if int(workers) < 0:
         raise InputError(f"workers must be >= 0, got {workers}")
     workers = int(workers) or (os.cpu_count() or 1)

@@ -13,7 +13,6 @@ which this stage does not import).
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -21,6 +20,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from contacthandover.errors import InputError
+from contacthandover.storage import save_npz_atomic
 from contacthandover.voxelgrid import GridFrame
 
 IGNORE = 2
@@ -75,11 +75,8 @@ class FusedGrid:
         )
 
     def save(self, path: Path) -> Path:
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + f".tmp{os.getpid()}.npz")
-        np.savez_compressed(
-            tmp,
+        return save_npz_atomic(
+            path,
             object_name=self.object_name,
             seed=self.seed,
             occupancy=np.packbits(self.occupancy),
@@ -90,8 +87,6 @@ class FusedGrid:
             T_world_obj=self.T_world_obj,
             yaw_rad=self.yaw_rad,
         )
-        os.replace(tmp, path)
-        return path
 
     @classmethod
     def load(cls, path: Path) -> FusedGrid:

@@ -10,7 +10,6 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -19,6 +18,7 @@ import trimesh
 
 from contacthandover.contacts.voxelize import VoxelizedMesh, voxelize_mesh
 from contacthandover.errors import InputError, UnknownObjectError
+from contacthandover.storage import save_npz_atomic
 from contacthandover.voxelgrid import GridFrame
 
 log = logging.getLogger(__name__)
@@ -81,11 +81,8 @@ class ContactMaps:
     def save_npz(self, path: Path) -> Path:
         """Write ``maps.npz`` (labels, participants, T_obj_grid, voxel_size_m, contact_source,
         solid, surface, object_name)."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + f".tmp{os.getpid()}.npz")
-        np.savez_compressed(
-            tmp,
+        return save_npz_atomic(
+            path,
             labels=self.labels,
             participants=self.participants,
             T_obj_grid=self.T_obj_grid,
@@ -96,8 +93,6 @@ class ContactMaps:
             object_name=self.object_name,
             provenance_json=self.provenance_json,
         )
-        os.replace(tmp, path)
-        return path
 
     @staticmethod
     def load_npz(path: Path) -> ContactMaps:

@@ -33,10 +33,9 @@ def _ground_truth(object_name: str, config: PipelineConfig) -> ContactMaps | Non
 def prepare(
     object_name: str, seed: int, config: PipelineConfig | None = None, out_dir: Path | None = None
 ) -> Prepared:
-    """Build the world for (object, seed) and run the shared stages; see the module doc."""
-    from contacthandover.grasping.frames import panda_to_fetch
-    from contacthandover.perception.pointcloud import partial_cloud, table_workspace
-    from contacthandover.sim.capture import capture_views, head_camera_view
+    """Build the world for (object, seed) and run the shared stages; see the module doc. The
+    stages draw from one rng of the seed, in this order: fusion, the head camera's cloud,
+    the grasp net."""
     from contacthandover.sim.world import HandoverWorld
 
     config = config or PipelineConfig()
@@ -47,53 +46,17 @@ def prepare(
     try:
         with timer("ground_truth"):
             gt = _ground_truth(object_name, config)
-        with timer("capture"):
-            capture = capture_views(world, config.capture)
-        with timer("fusion"):
-            grid = fuse_object(capture.views, capture.object_id, config.tsdf, rng)
-        with timer("contacts"):
-            model = contact_model(config.contacts.model)
-            prob = model.predict(grid)
-            surface = model.surface_contacts(grid, prob, config.contacts.threshold)
-        with timer("cluster"):
-            cluster = largest_contact_cluster(
-                surface.points_world,
-                surface.normals_world,
-                surface.prob_points,
-                config.cluster,
-                default_threshold=surface.threshold,
-            )
-        with timer("cloud"):
-            workspace = table_workspace(world.T_world_table, world.config.table_size_m)
-            head = head_camera_view(world)
-            cloud = partial_cloud(head, world.obj.body, rng, workspace, config.cloud)
-        with timer("grasp_net"):
-            predicted = grasp_net(config.grasp_net).predict(cloud.points_world, rng)
-            # the segment filter of Contact-GraspNet's inference: contacts on the object only
-            on_object = contacts_on_mask(
-                predicted.contact_points_world, cloud.points_world, cloud.object_mask
-            )
-            grasps = predicted.subset(np.nonzero(on_object)[0]).filter(
-                config.grasp_filter.min_score
-            )
+        capture, grid = _perceive(world, config, rng, timer)
+        prob, surface, cluster = _predict_contacts(grid, config, timer)
+        grasps = _predict_grasps(world, config, rng, timer)
         with timer("rerank"):
-            T_world_gripper = panda_to_fetch(grasps.T_world_grasp)
-            first = rerank_grasps(grasps, cluster, T_world_gripper, config.rerank)
-            rankings = {config.rerank: first}
-            for rank_by in RANK_BY:  # both orders from the one occlusion computation
-                other = dataclasses.replace(config.rerank, rank_by=rank_by)
-                if other not in rankings:
-                    res = rank_from_scores(first.S, first.O, other)
-                    if not first.occlusion_defined:
-                        res = dataclasses.replace(res, occlusion_defined=False)
-                    rankings[other] = res
-        state_id = world.save_state()
+            T_world_gripper, rankings = _rank_grasps(grasps, cluster, config)
         prepared = Prepared(
             object_name=object_name,
             seed=int(seed),
             config=config,
             world=world,
-            state_id=state_id,
+            state_id=world.save_state(),
             capture_cameras=capture.cameras,
             grid=grid,
             contact_prob=prob,
@@ -116,6 +79,71 @@ def prepare(
         world.close()
         raise
     return prepared
+
+
+def _perceive(world, config: PipelineConfig, rng: np.random.Generator, timer: StageTimer):
+    """The 16-view capture and its fusion into the object's grid: (capture, `ObjectGrid`)."""
+    from contacthandover.sim.capture import capture_views
+
+    with timer("capture"):
+        capture = capture_views(world, config.capture)
+    with timer("fusion"):
+        grid = fuse_object(capture.views, capture.object_id, config.tsdf, rng)
+    return capture, grid
+
+
+def _predict_contacts(grid, config: PipelineConfig, timer: StageTimer):
+    """The contact model on the grid, its surface contacts and their largest cluster:
+    (probability grid, `SurfaceContacts`, `ContactCluster`), world frame."""
+    with timer("contacts"):
+        model = contact_model(config.contacts.model)
+        prob = model.predict(grid)
+        surface = model.surface_contacts(grid, prob, config.contacts.threshold)
+    with timer("cluster"):
+        cluster = largest_contact_cluster(
+            surface.points_world,
+            surface.normals_world,
+            surface.prob_points,
+            config.cluster,
+            default_threshold=surface.threshold,
+        )
+    return prob, surface, cluster
+
+
+def _predict_grasps(world, config: PipelineConfig, rng: np.random.Generator, timer: StageTimer):
+    """Contact-GraspNet on the head camera's partial cloud: the `Grasps` whose contact lies on
+    the object (the segment filter of its inference) with S >= ``grasp_filter.min_score``."""
+    from contacthandover.perception.pointcloud import partial_cloud, table_workspace
+    from contacthandover.sim.capture import head_camera_view
+
+    with timer("cloud"):
+        workspace = table_workspace(world.T_world_table, world.config.table_size_m)
+        head = head_camera_view(world)
+        cloud = partial_cloud(head, world.obj.body, rng, workspace, config.cloud)
+    with timer("grasp_net"):
+        predicted = grasp_net(config.grasp_net).predict(cloud.points_world, rng)
+        on_object = contacts_on_mask(
+            predicted.contact_points_world, cloud.points_world, cloud.object_mask
+        )
+        return predicted.subset(np.nonzero(on_object)[0]).filter(config.grasp_filter.min_score)
+
+
+def _rank_grasps(grasps, cluster, config: PipelineConfig):
+    """The grasps as Fetch gripper poses (M, 4, 4, world) and their rankings under the
+    configured rerank settings and under every ``rank_by``, from one occlusion computation."""
+    from contacthandover.grasping.frames import panda_to_fetch
+
+    T_world_gripper = panda_to_fetch(grasps.T_world_grasp)
+    first = rerank_grasps(grasps, cluster, T_world_gripper, config.rerank)
+    rankings = {config.rerank: first}
+    for rank_by in RANK_BY:
+        other = dataclasses.replace(config.rerank, rank_by=rank_by)
+        if other not in rankings:
+            res = rank_from_scores(first.S, first.O, other)
+            if not first.occlusion_defined:
+                res = dataclasses.replace(res, occlusion_defined=False)
+            rankings[other] = res
+    return T_world_gripper, rankings
 
 
 def release(prepared: Prepared) -> None:
