@@ -32,10 +32,12 @@ from contacthandover.grasping.rerank import RerankConfig
 from contacthandover.metrics import VisibilityConfig
 from contacthandover.perception.pointcloud import CloudConfig
 from contacthandover.perception.tsdf import TsdfConfig
-from contacthandover.sim.capture import CaptureSetup
-from contacthandover.sim.grasp_execution import GraspExecutionConfig
-from contacthandover.sim.motion import MotionConfig
-from contacthandover.sim.world import WorldConfig
+from contacthandover.sim.config import (
+    CaptureSetup,
+    GraspExecutionConfig,
+    MotionConfig,
+    WorldConfig,
+)
 
 CONFIG_JSON_VERSION = 1
 

@@ -15,10 +15,12 @@ import numpy as np
 import pybullet as pb
 
 from contacthandover.camera_model import PinholeCamera, RGBDView, intrinsics_from_fov
+from contacthandover.sim.config import CaptureConfig
 from contacthandover.transforms import invert, look_at
 
 # opencv camera axes -> OpenGL camera axes (x right, y up, z backward).
 _T_CV_GL = np.diag([1.0, -1.0, -1.0, 1.0])
+_DEFAULT_CAPTURE = CaptureConfig()  # the default of the functions below
 
 
 @dataclass(frozen=True)
@@ -105,24 +107,11 @@ def camera_looking_at(
     )
 
 
-@dataclass(frozen=True)
-class CaptureConfig:
-    """The 16 capture views: rings of `n_per_ring` cameras at `radius_m` around the target,
-    at heights `ring_heights_m` above the table top, looking at the target."""
-
-    radius_m: float = 0.6
-    ring_heights_m: tuple[float, ...] = (0.0, 1.0)
-    n_per_ring: int = 8
-    width: int = 320
-    height: int = 240
-    fov_y_deg: float = 35.0  # at 0.6 m the lower ring sees 0.38 m x 0.50 m around the target
-
-
 def capture_cameras(
     table_centre_world: np.ndarray,
     table_top_height_m: float,
     target_world: np.ndarray,
-    config: CaptureConfig = CaptureConfig(),
+    config: CaptureConfig = _DEFAULT_CAPTURE,
 ) -> list[PinholeCamera]:
     """Ring cameras around the table centre (x, y), ring by ring, azimuth 0 (+x) first, counter
     clockwise; each looks at `target_world` (3,) m (the table centre or the object)."""

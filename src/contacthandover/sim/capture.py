@@ -11,51 +11,17 @@ table.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from contacthandover.camera_model import PinholeCamera, RGBDView
 from contacthandover.errors import InputError
 from contacthandover.sim import cameras
-from contacthandover.sim.cameras import CaptureConfig
+from contacthandover.sim.config import CaptureSetup
 from contacthandover.sim.world import HandoverWorld, WorldConfig
 
 CAPTURE_JSON_VERSION = 1
-
-
-def _low_ring() -> CaptureConfig:
-    return CaptureConfig(
-        radius_m=0.6, ring_heights_m=(0.05,), n_per_ring=8, width=320, height=240, fov_y_deg=35.0
-    )
-
-
-def _high_ring() -> CaptureConfig:
-    return CaptureConfig(
-        radius_m=0.3, ring_heights_m=(0.9,), n_per_ring=8, width=320, height=240, fov_y_deg=35.0
-    )
-
-
-@dataclass(frozen=True)
-class CaptureSetup:
-    """The capture rings (the sim's `CaptureConfig`s: radius around the table centre, height
-    above the table top, image size, FoV) and where they look: `aim_height_m` above the
-    table-top centre.
-
-    Default, 8 + 8 views: a low ring (0.6 m out, 5 cm above the top: the object's outline
-    against the far background, which carves its sides) and a high ring (0.3 m out, 0.9 m up,
-    72 deg elevation: tops, and down into cups and bowls). Chosen by the IoU of
-    benchmarks/bench_perception.py over rings at 0-1 m heights and 0.25-0.7 m radii.
-    """
-
-    low: CaptureConfig = field(default_factory=_low_ring)
-    high: CaptureConfig = field(default_factory=_high_ring)
-    aim_height_m: float = 0.05
-    hide_robot_and_human: bool = True
-
-    @property
-    def rings(self) -> tuple[CaptureConfig, ...]:
-        return (self.low, self.high)
 
 
 @dataclass(frozen=True)

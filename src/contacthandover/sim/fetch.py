@@ -25,6 +25,7 @@ from contacthandover.sim._pb import (
     load_urdf,
     set_T_world_base,
 )
+from contacthandover.sim.config import IkConfig
 from contacthandover.transforms import angle_between_rotations, make_T, rot_z
 
 ARM_JOINTS = (
@@ -45,22 +46,7 @@ HEAD_CAMERA_LINK = "head_camera_rgb_optical_frame"
 FINGER_MAX_M = 0.05
 # The usual Fetch "tucked" arm (radians), torso down: clear of a table in front.
 TUCKED_ARM = (1.32, 1.40, -0.2, 1.72, 0.0, 1.66, 0.0)
-
-
-@dataclass(frozen=True)
-class IkConfig:
-    """IK settings: PyBullet's damped IK called repeatedly from the current state, clamped to
-    the limits, with random restarts; success thresholds on the final pose error."""
-
-    iterations_per_call: int = 100
-    calls: int = 20
-    restarts: int = 4
-    frozen_damping: float = 1e3  # damping of the joints the IK must not move
-    ik_damping: float = 0.05
-    tol_position_m: float = 0.01
-    tol_angle_rad: float = float(np.deg2rad(5.0))
-    converged_position_m: float = 5e-4  # stop early below these
-    converged_angle_rad: float = 5e-3
+_DEFAULT_IK = IkConfig()  # the default of the functions below
 
 
 @dataclass(frozen=True)
@@ -200,7 +186,7 @@ class Fetch:
         self,
         T_world_gripper_target: np.ndarray,
         rng: np.random.Generator,
-        config: IkConfig = IkConfig(),
+        config: IkConfig = _DEFAULT_IK,
         q_start: Sequence[float] | None = None,
         apply: bool = False,
     ) -> IkResult:

@@ -46,50 +46,14 @@ from contacthandover.robot.gripper import (
     pose_gripper_boxes,
 )
 from contacthandover.sim._pb import body_aabb
-from contacthandover.sim.fetch import FINGER_JOINTS, FINGER_MAX_M, IK_JOINTS, IkConfig
+from contacthandover.sim.config import GraspExecutionConfig
+from contacthandover.sim.fetch import FINGER_JOINTS, FINGER_MAX_M, IK_JOINTS
 from contacthandover.transforms import apply, invert, make_T
 
 log = logging.getLogger(__name__)
 
 FINGER_LINKS = ("r_gripper_finger_link", "l_gripper_finger_link")
-
-
-@dataclass(frozen=True)
-class GraspExecutionConfig:
-    """Grasp execution settings (metres, newtons, physics steps of the world's timestep)."""
-
-    max_attempts: int = 10
-    pregrasp_backoff_m: float = 0.10
-    pregrasp_fallback_backoffs_m: tuple[float, ...] = (0.06,)  # tried if the first is out of reach
-    lift_m: float = 0.15
-    carry_m: float = 0.20  # horizontal arm carry towards the robot after the lift
-    # approach opening: max(width + open_margin_m, min_open_m), clamped to the finger range;
-    # 0.08 m = the Panda's full opening, the state Contact-GraspNet's grasps approach in
-    open_margin_m: float = 0.02
-    min_open_m: float = 0.08
-    table_margin_m: float = 0.003  # gripper boxes closer than this to the table: skip
-    # a grasp whose gripper hits the table is first backed off along its approach in steps
-    # of table_backoff_step_m, up to table_backoff_max_m (the contact stays between the pads:
-    # 0.025 m from the pads' middle leaves it 5 mm from the tips)
-    table_backoff_max_m: float = 0.025
-    table_backoff_step_m: float = 0.005
-    off_table_m: float = 0.02  # success: lowest object point above table top + this
-    contact_distance_m: float = 0.003  # finger "touches" the object within this
-    grip_force_n: float = 100.0  # per finger
-    arm_force_n: float = 1000.0  # per arm/torso joint motor during the motion
-    finger_lateral_friction: float = 1.5
-    finger_spinning_friction: float = 0.02
-    object_lateral_friction: float = 1.0
-    object_spinning_friction: float = 0.01
-    solver_iterations: int = 150
-    waypoint_m: float = 0.01  # Cartesian waypoint spacing of approach, lift, carry
-    steps_per_waypoint: int = 8  # 1 cm per 8 steps of 1/240 s: 0.3 m/s
-    settle_steps: int = 60  # physics steps at the end of each motion and after the carry
-    close_steps: int = 360
-    ik: IkConfig = field(default_factory=IkConfig)
-    waypoint_ik: IkConfig = field(
-        default_factory=lambda: IkConfig(calls=5, restarts=0, iterations_per_call=50)
-    )
+_DEFAULT_GRASP = GraspExecutionConfig()  # the default of the functions below
 
 
 @dataclass(frozen=True)
@@ -376,7 +340,7 @@ def execute_ranked_grasps(
     T_world_gripper: np.ndarray,
     widths_m: np.ndarray,
     order: Sequence[int] | None = None,
-    config: GraspExecutionConfig = GraspExecutionConfig(),
+    config: GraspExecutionConfig = _DEFAULT_GRASP,
     rng: np.random.Generator | None = None,
     max_attempts: int | None = None,
     observer: Callable[[str, int], None] | None = None,
@@ -390,15 +354,7 @@ def execute_ranked_grasps(
     t0 = time.perf_counter()
     rng = rng if rng is not None else np.random.default_rng(0)
     limit = int(config.max_attempts if max_attempts is None else max_attempts)
-    T_all = np.asarray(T_world_gripper, dtype=float).reshape(-1, 4, 4)
-    w_all = np.asarray(widths_m, dtype=float).reshape(-1)
-    if T_all.shape[0] != w_all.shape[0]:
-        raise InputError(f"{T_all.shape[0]} grasp poses but {w_all.shape[0]} widths")
-    order = list(range(len(w_all))) if order is None else [int(i) for i in order]
-    if any(i < 0 or i >= len(w_all) for i in order):
-        raise InputError(f"grasp order indexes outside 0..{len(w_all) - 1}")
-    if world.obj is None:
-        raise InputError("the world has no object to grasp; build it with an object name")
+    T_all, w_all, order = _grasp_arrays(world, T_world_gripper, widths_m, order)
 
     fetch, c = world.fetch, world.client
     _prepare_dynamics(world, config)
@@ -413,73 +369,31 @@ def execute_ranked_grasps(
             if tried >= limit:
                 break
             ta = time.perf_counter()
-            T, width = T_all[index], float(w_all[index])
 
             def record(outcome, reason, _i=index, _t=ta, **kw):
                 attempts.append(GraspAttempt(_i, outcome, reason, time.perf_counter() - _t, **kw))
 
-            if not (np.isfinite(T).all() and np.isfinite(width)):
-                record("invalid", "pose or width is not finite")
-                continue
-            open_w = float(
-                min(max(width + config.open_margin_m, config.min_open_m), geometry.max_width_m)
+            check = _check_grasp(
+                world,
+                T_all[index],
+                float(w_all[index]),
+                config,
+                geometry,
+                rng,
+                timings,
+                robot_state,
             )
-            t1 = time.perf_counter()
-            T, shift, where = _clear_of_table(world, T, open_w, config, geometry)
-            timings["checks"] += time.perf_counter() - t1
-            if where:
-                record(
-                    "skipped_table",
-                    f"gripper boxes hit the table at the {where} pose "
-                    f"(also when backed off by up to {config.table_backoff_max_m * 100:.1f} cm)",
-                )
-                continue
-            T_pre = pregrasp_pose(T, config.pregrasp_backoff_m)
-            tried += 1
-            t1 = time.perf_counter()
-            ik_pre = fetch.solve_ik(T_pre, rng, config.ik)
-            for backoff in config.pregrasp_fallback_backoffs_m:
-                if ik_pre.success:
-                    break
-                # a shorter back-off when the far pre-grasp is out of reach (and clear)
-                T_short = pregrasp_pose(T, backoff)
-                if not gripper_hits_table(world, T_short, open_w, config.table_margin_m, geometry):
-                    ik_short = fetch.solve_ik(T_short, rng, config.ik)
-                    if ik_short.success:
-                        T_pre, ik_pre = T_short, ik_short
-            ik_g = fetch.solve_ik(T, rng, config.ik, q_start=ik_pre.joint_positions)
-            timings["ik"] += time.perf_counter() - t1
-            ik_kw = dict(
-                depth_shift_m=shift,
-                ik_position_error_m=max(ik_pre.position_error_m, ik_g.position_error_m),
-                ik_angle_error_rad=max(ik_pre.angle_error_rad, ik_g.angle_error_rad),
-            )
-            if not (ik_pre.success and ik_g.success):
-                bad = "pre-grasp" if not ik_pre.success else "grasp"
-                r = ik_pre if not ik_pre.success else ik_g
-                record(
-                    "ik_failed",
-                    f"no IK solution for the {bad} pose (error "
-                    f"{r.position_error_m * 100:.1f} cm, {np.rad2deg(r.angle_error_rad):.0f} deg)",
-                    **ik_kw,
-                )
-                continue
-            t1 = time.perf_counter()
-            why = _configuration_collisions(
-                world, ik_pre.joint_positions, ik_g.joint_positions, open_w, geometry
-            )
-            timings["checks"] += time.perf_counter() - t1
-            if why:
-                fetch.restore(robot_state)
-                record("collision", why, **ik_kw)
+            tried += check.counted
+            if check.outcome:
+                record(check.outcome, check.reason, **check.ik_kw)
                 continue
             t1 = time.perf_counter()
             observe = (lambda phase, i=index: observer(phase, i)) if observer else None
             outcome, reason, opening = _execute_one(
-                world, T, T_pre, ik_pre.joint_positions, open_w, config, rng, observe
+                world, check.T, check.T_pre, check.q_pre, check.open_w, config, rng, observe
             )
             timings["physics"] += time.perf_counter() - t1
-            record(outcome, reason, finger_opening_m=opening, **ik_kw)
+            record(outcome, reason, finger_opening_m=opening, **check.ik_kw)
             if outcome == "success":
                 T_wg, T_wo = fetch.T_world_gripper(), world.T_world_obj()
                 timings["total"] = time.perf_counter() - t0
@@ -495,16 +409,138 @@ def execute_ranked_grasps(
     fetch.restore(robot_state)
     fetch.hold_position()
     timings["total"] = time.perf_counter() - t0
-    if not order:
-        failure = "no grasp candidates to execute"
-    elif not attempts:
-        failure = "no grasp tried"
-    else:
-        counts: dict[str, int] = {}
-        for a in attempts:
-            counts[a.outcome] = counts.get(a.outcome, 0) + 1
-        failure = "all tried grasps failed: " + ", ".join(f"{v} {k}" for k, v in counts.items())
+    failure = _failure_summary(order, attempts)
     return GraspExecution(False, None, tuple(attempts), None, None, None, failure, timings)
+
+
+def _grasp_arrays(
+    world, T_world_gripper: np.ndarray, widths_m: np.ndarray, order: Sequence[int] | None
+) -> tuple[np.ndarray, np.ndarray, list[int]]:
+    """The checked inputs of `execute_ranked_grasps`: poses (M, 4, 4), widths (M,) metres and
+    the order (indices into them; default 0..M-1). Raises `InputError` for mismatched
+    arrays, an index out of range or a world without an object."""
+    T_all = np.asarray(T_world_gripper, dtype=float).reshape(-1, 4, 4)
+    w_all = np.asarray(widths_m, dtype=float).reshape(-1)
+    if T_all.shape[0] != w_all.shape[0]:
+        raise InputError(f"{T_all.shape[0]} grasp poses but {w_all.shape[0]} widths")
+    order = list(range(len(w_all))) if order is None else [int(i) for i in order]
+    if any(i < 0 or i >= len(w_all) for i in order):
+        raise InputError(f"grasp order indexes outside 0..{len(w_all) - 1}")
+    if world.obj is None:
+        raise InputError("the world has no object to grasp; build it with an object name")
+    return T_all, w_all, order
+
+
+@dataclass(frozen=True)
+class _CheckedGrasp:
+    """What `_check_grasp` found for one grasp. ``outcome`` "" when it may be executed, else
+    why not (invalid / skipped_table / ik_failed / collision) with ``reason``; ``counted``:
+    whether it counts as an attempt (it got past the table check); ``ik_kw``: the IK fields
+    of its `GraspAttempt`. To execute: ``T`` (4x4, world, backed off clear of the table),
+    ``T_pre`` its pre-grasp pose, ``open_w`` the approach opening (m) and ``q_pre`` (8,) the
+    pre-grasp configuration."""
+
+    outcome: str
+    reason: str = ""
+    counted: bool = False
+    ik_kw: dict = field(default_factory=dict)
+    T: np.ndarray | None = None
+    T_pre: np.ndarray | None = None
+    open_w: float = 0.0
+    q_pre: np.ndarray | None = None
+
+
+def _check_grasp(
+    world,
+    T: np.ndarray,
+    width: float,
+    config: GraspExecutionConfig,
+    geometry: FetchGripperGeometry,
+    rng: np.random.Generator,
+    timings: dict,
+    robot_state,
+) -> _CheckedGrasp:
+    """The pure-state part of one attempt at the grasp `T` (4x4 ``T_world_gripper``, world)
+    of opening `width` (m): finite input, the table check (with back-off), IK to the
+    pre-grasp and the grasp, and the robot's links at both configurations. Adds its seconds
+    to ``timings["checks"]`` and ``timings["ik"]``; after a collision the robot is put back
+    to `robot_state`, otherwise it is left at the pre-grasp configuration."""
+    if not (np.isfinite(T).all() and np.isfinite(width)):
+        return _CheckedGrasp("invalid", "pose or width is not finite")
+    open_w = float(min(max(width + config.open_margin_m, config.min_open_m), geometry.max_width_m))
+    t1 = time.perf_counter()
+    T, shift, where = _clear_of_table(world, T, open_w, config, geometry)
+    timings["checks"] += time.perf_counter() - t1
+    if where:
+        return _CheckedGrasp(
+            "skipped_table",
+            f"gripper boxes hit the table at the {where} pose "
+            f"(also when backed off by up to {config.table_backoff_max_m * 100:.1f} cm)",
+        )
+    T_pre = pregrasp_pose(T, config.pregrasp_backoff_m)
+    t1 = time.perf_counter()
+    T_pre, ik_pre, ik_g = _grasp_ik(world, T, T_pre, open_w, config, geometry, rng)
+    timings["ik"] += time.perf_counter() - t1
+    ik_kw = dict(
+        depth_shift_m=shift,
+        ik_position_error_m=max(ik_pre.position_error_m, ik_g.position_error_m),
+        ik_angle_error_rad=max(ik_pre.angle_error_rad, ik_g.angle_error_rad),
+    )
+    if not (ik_pre.success and ik_g.success):
+        return _CheckedGrasp("ik_failed", _ik_failure(ik_pre, ik_g), True, ik_kw)
+    t1 = time.perf_counter()
+    why = _configuration_collisions(
+        world, ik_pre.joint_positions, ik_g.joint_positions, open_w, geometry
+    )
+    timings["checks"] += time.perf_counter() - t1
+    if why:
+        world.fetch.restore(robot_state)
+        return _CheckedGrasp("collision", why, True, ik_kw)
+    return _CheckedGrasp("", "", True, ik_kw, T, T_pre, open_w, ik_pre.joint_positions)
+
+
+def _grasp_ik(world, T, T_pre, open_w, config, geometry, rng):
+    """IK (`GraspExecutionConfig.ik`) to the pre-grasp `T_pre` (4x4, world) -- if out of
+    reach, to the first of the shorter fallback back-offs whose gripper boxes (opened to
+    `open_w` m) clear the table and that is reachable -- then to the grasp `T` (4x4) seeded
+    at the pre-grasp solution: ``(T_pre used, pre-grasp IkResult, grasp IkResult)``."""
+    fetch = world.fetch
+    ik_pre = fetch.solve_ik(T_pre, rng, config.ik)
+    for backoff in config.pregrasp_fallback_backoffs_m:
+        if ik_pre.success:
+            break
+        # a shorter back-off when the far pre-grasp is out of reach (and clear)
+        T_short = pregrasp_pose(T, backoff)
+        if not gripper_hits_table(world, T_short, open_w, config.table_margin_m, geometry):
+            ik_short = fetch.solve_ik(T_short, rng, config.ik)
+            if ik_short.success:
+                T_pre, ik_pre = T_short, ik_short
+    ik_g = fetch.solve_ik(T, rng, config.ik, q_start=ik_pre.joint_positions)
+    return T_pre, ik_pre, ik_g
+
+
+def _ik_failure(ik_pre, ik_g) -> str:
+    """The reason of an ``ik_failed`` attempt: the first pose (pre-grasp, then grasp) without
+    an IK solution and its remaining error (cm, deg)."""
+    bad = "pre-grasp" if not ik_pre.success else "grasp"
+    r = ik_pre if not ik_pre.success else ik_g
+    return (
+        f"no IK solution for the {bad} pose (error "
+        f"{r.position_error_m * 100:.1f} cm, {np.rad2deg(r.angle_error_rad):.0f} deg)"
+    )
+
+
+def _failure_summary(order: list[int], attempts: list[GraspAttempt]) -> str:
+    """`GraspExecution.failure` when no grasp succeeded: no candidates, none tried, or the
+    count of each outcome in the order first met."""
+    if not order:
+        return "no grasp candidates to execute"
+    if not attempts:
+        return "no grasp tried"
+    counts: dict[str, int] = {}
+    for a in attempts:
+        counts[a.outcome] = counts.get(a.outcome, 0) + 1
+    return "all tried grasps failed: " + ", ".join(f"{v} {k}" for k, v in counts.items())
 
 
 def _configuration_collisions(world, q_pre, q_grasp, open_w, geometry) -> str:

@@ -34,23 +34,21 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import pybullet as pb
 
 from contacthandover.errors import InputError
 from contacthandover.sim._pb import set_T_world_base
-from contacthandover.sim.fetch import IK_JOINTS, IkConfig, IkResult
+from contacthandover.sim.config import IkConfig, MotionConfig, PlanningConfig
+from contacthandover.sim.fetch import IK_JOINTS, IkResult
 from contacthandover.sim.grasp_execution import (
-    GraspExecutionConfig,
     command_arm,
     object_grip_state,
 )
 from contacthandover.sim.planning import (
-    PLANNERS,
     CollisionChecker,
-    PlanningConfig,
     PlanResult,
     clearance_to_human,
     human_contacts,
@@ -60,36 +58,7 @@ from contacthandover.sim.planning import (
 from contacthandover.transforms import angle_between_rotations, invert, make_T, rot_z
 
 DEFAULT_IK = IkConfig()
-
-
-@dataclass(frozen=True)
-class MotionConfig:
-    """Delivery motion settings (metres, radians, newtons, physics steps)."""
-
-    distance_to_human_m: float = 1.2  # robot base origin to the receiver's base, horizontal
-    base_step_m: float = 0.05
-    base_step_rad: float = 0.1
-    steps_per_base_waypoint: int = 3
-    joint_step_rad: float = 0.02  # joint-space waypoint spacing of the arm motion
-    steps_per_arm_waypoint: int = 2
-    settle_steps: int = 120
-    grip_force_n: float = 100.0
-    arm_force_n: float = 1000.0
-    reach_tol_m: float = 0.02  # realised vs target gripper pose, after settling
-    reach_tol_rad: float = float(np.deg2rad(5.0))
-    held_max_distance_m: float = 0.15  # object's centre within this of gripper_link
-    planner: str = "rrtconnect"  # "rrtconnect" (planned, checked) or "interpolate" (unchecked)
-    goal_ik_tries: int = 4  # IK solutions tried for a collision-free handover configuration
-    clearance_every_steps: int = 8  # physics steps between clearance measurements (30 Hz)
-    ik: IkConfig = field(default_factory=IkConfig)
-    grip: GraspExecutionConfig = field(default_factory=GraspExecutionConfig)
-    planning: PlanningConfig = field(default_factory=PlanningConfig)
-
-    def __post_init__(self) -> None:
-        if self.planner not in PLANNERS:
-            raise InputError(
-                f"unknown motion planner {self.planner!r}; use one of {', '.join(PLANNERS)}"
-            )
+_DEFAULT_MOTION = MotionConfig()  # the default of the functions below
 
 
 class SafetyMonitor:
@@ -97,7 +66,7 @@ class SafetyMonitor:
     module docstring); `goal_position_world` (3,) switches the hand exclusion on near it."""
 
     def __init__(
-        self, world, config: MotionConfig = MotionConfig(), min_clearance_m=None, contacts: int = 0
+        self, world, config: MotionConfig = _DEFAULT_MOTION, min_clearance_m=None, contacts: int = 0
     ):
         self.world, self.config = world, config
         self.goal: np.ndarray | None = None
@@ -223,7 +192,7 @@ def _xy_yaw(T: np.ndarray) -> tuple[float, float, float]:
     return float(T[0, 3]), float(T[1, 3]), float(np.arctan2(T[1, 0], T[0, 0]))
 
 
-def object_held(world, config: MotionConfig = MotionConfig()) -> tuple[bool, str]:
+def object_held(world, config: MotionConfig = _DEFAULT_MOTION) -> tuple[bool, str]:
     """Whether the object is between the fingers and near ``gripper_link`` (current state)."""
     _, between, why = object_grip_state(world, config.grip)
     centre = world.object_centre_world()
@@ -238,7 +207,7 @@ def object_held(world, config: MotionConfig = MotionConfig()) -> tuple[bool, str
 
 
 def drive_to_delivery(
-    world, T_world_base_target: np.ndarray | None = None, config: MotionConfig = MotionConfig()
+    world, T_world_base_target: np.ndarray | None = None, config: MotionConfig = _DEFAULT_MOTION
 ) -> BaseMotion:
     """Turn, drive and turn the base to `T_world_base_target` (default `delivery_base_pose`)
     carrying the grasped object (see the module docstring for what is simulated)."""
@@ -333,7 +302,7 @@ def reachability_checker(
 
 
 def collision_free_checker(
-    world, config: MotionConfig = MotionConfig(), ik: IkConfig | None = None
+    world, config: MotionConfig = _DEFAULT_MOTION, ik: IkConfig | None = None
 ) -> Callable[[np.ndarray], IkResult]:
     """``reachable(T_world_gripper) -> IkResult`` like `reachability_checker` from the robot's
     current base pose, but a success only when the IK configuration -- or, as the arm motion
@@ -370,23 +339,7 @@ def collision_free_checker(
             return cache[key]
         res = plain(T)
         if res.success:
-            checker.goal = T[:3, 3].copy()
-            saved = fetch.save()
-            try:
-                q, why, _ = _collision_free_goal(
-                    world,
-                    checker,
-                    T,
-                    res.joint_positions,
-                    tries_config,
-                    np.random.default_rng(0),
-                    config.goal_ik_tries,
-                )
-            finally:
-                fetch.restore(saved)
-                checker.restore()
-            if q is None and why == "the receiver's body":
-                q = _lifted_goal(world, T, res.joint_positions, tries_config)
+            q, why = _free_configuration(world, checker, T, res.joint_positions, tries_config)
             if q is None:
                 reachable.rejected += 1  # type: ignore[attr-defined]
                 reachable.why = why  # type: ignore[attr-defined]
@@ -396,32 +349,66 @@ def collision_free_checker(
         cache[key] = res
         return res
 
-    def _lifted_goal(world, T, q_seed, config):
-        """The planner's fallback (`plan_to_handover`): the pose raised in `lift_step_m`
-        steps up to `max_lift_m`, one seeded IK solution each; the first collision-free
-        configuration (the motion then raises the pose the same way), else None."""
-        pc = config.planning
-        if pc.lift_step_m <= 0:
-            return None
-        rng = np.random.default_rng(0)
-        for lift in np.arange(pc.lift_step_m, pc.max_lift_m + 1e-9, pc.lift_step_m):
-            T_up = T.copy()
-            T_up[2, 3] += lift
-            ik_up = fetch.solve_ik(T_up, rng, config.ik, q_start=q_seed)
-            if not ik_up.success:
-                continue
-            checker.goal = T_up[:3, 3].copy()
-            why = checker.why(ik_up.joint_positions)
-            if why is None:
-                return ik_up.joint_positions
-            if why != "the receiver's body":
-                return None
-        return None
-
     reachable.rejected = 0  # type: ignore[attr-defined]
     reachable.why = None  # type: ignore[attr-defined]
     reachable.cache = cache  # type: ignore[attr-defined]
     return reachable
+
+
+def _free_configuration(
+    world, checker: CollisionChecker, T: np.ndarray, q_ik: np.ndarray, config: MotionConfig
+) -> tuple[np.ndarray | None, str | None]:
+    """`collision_free_checker`'s answer for the reachable pose `T` (4x4 ``T_world_gripper``,
+    world) with IK solution `q_ik` (8,): a collision-free configuration (8,) -- `q_ik` or one
+    of ``goal_ik_tries - 1`` other IK solutions (rng seeded 0), else the lift fallback
+    (`_lifted_goal`) when the receiver's body is in the way -- or None, and the first
+    reason of the unraised pose (None: free). The robot's state and the checker's are put
+    back."""
+    fetch = world.fetch
+    checker.goal = T[:3, 3].copy()
+    saved = fetch.save()
+    try:
+        q, why, _ = _collision_free_goal(
+            world,
+            checker,
+            T,
+            q_ik,
+            config,
+            np.random.default_rng(0),
+            config.goal_ik_tries,
+        )
+    finally:
+        fetch.restore(saved)
+        checker.restore()
+    if q is None and why == "the receiver's body":
+        q = _lifted_goal(fetch, checker, T, q_ik, config)
+    return q, why
+
+
+def _lifted_goal(
+    fetch, checker: CollisionChecker, T: np.ndarray, q_seed: np.ndarray, config: MotionConfig
+) -> np.ndarray | None:
+    """The planner's fallback (`plan_to_handover`): the pose `T` (4x4, world) raised in
+    `lift_step_m` steps up to `max_lift_m`, one IK solution each (seeded at `q_seed` (8,),
+    rng seeded 0); the first collision-free configuration (8,) (the motion then raises the
+    pose the same way), else None. Leaves ``checker.goal`` at the last raised pose."""
+    pc = config.planning
+    if pc.lift_step_m <= 0:
+        return None
+    rng = np.random.default_rng(0)
+    for lift in np.arange(pc.lift_step_m, pc.max_lift_m + 1e-9, pc.lift_step_m):
+        T_up = T.copy()
+        T_up[2, 3] += lift
+        ik_up = fetch.solve_ik(T_up, rng, config.ik, q_start=q_seed)
+        if not ik_up.success:
+            continue
+        checker.goal = T_up[:3, 3].copy()
+        why = checker.why(ik_up.joint_positions)
+        if why is None:
+            return ik_up.joint_positions
+        if why != "the receiver's body":
+            return None
+    return None
 
 
 # ----------------------------------------------------------------------------- arm
@@ -564,12 +551,44 @@ def plan_to_handover(
     `PlanningConfig.max_lift_m`. Returns the plan (its path ends at the chosen goal), the goal
     configuration and the (possibly raised) ``T_world_gripper`` target."""
     fetch = world.fetch
-    pc = config.planning
     t0 = time.perf_counter()
     q0 = fetch.joint_positions(IK_JOINTS)
     target = np.asarray(target, float)
+    q_seed = np.asarray(q_goal, float)
+    q1, target, lifted, checker, why = _handover_goal(world, target, q_seed, config, rng)
+    if q1 is None:
+        failed = PlanResult.failed(config.planner, why, seconds=time.perf_counter() - t0)
+        return failed, q_seed, target
+    via = _pre_handover_via(world, target, q1, checker, config, rng)
+    legs = [q1] if via is None else [via, q1]
+    path, length, attempts, why = _plan_legs(world, q0, legs, checker, rng, config.planning)
+    if path is None:
+        failed = PlanResult.failed(
+            config.planner,
+            why,
+            seconds=time.perf_counter() - t0,
+            attempts=attempts,
+            lifted_m=lifted,
+        )
+        return failed, q1, target
+    plan = PlanResult(
+        path, time.perf_counter() - t0, length, config.planner, attempts, None, lifted
+    )
+    return plan, q1, target
+
+
+def _handover_goal(
+    world, target: np.ndarray, q_seed: np.ndarray, config: MotionConfig, rng: np.random.Generator
+) -> tuple[np.ndarray | None, np.ndarray, float, CollisionChecker | None, str | None]:
+    """The collision-free handover configuration of `plan_to_handover`: the pose `target`
+    (4x4 ``T_world_gripper``, world) with `goal_ik_tries` IK solutions from `q_seed` (8,),
+    then, while only the receiver's body is in the way, raised by `PlanningConfig.lift_step_m`
+    up to `max_lift_m` with one IK solution each. ``(q1 (8,), the chosen pose (4x4), its
+    raise (m), the checker built for it, None)``, or ``(None, target, 0.0, None, why)``."""
+    fetch = world.fetch
+    pc = config.planning
     lifts = np.arange(0.0, pc.max_lift_m + 1e-9, pc.lift_step_m) if pc.lift_step_m > 0 else [0.0]
-    first_why, tries_total, q_seed = None, 0, np.asarray(q_goal, float)
+    first_why, tries_total = None, 0
     for lift in lifts:
         T = target.copy()
         T[2, 3] += lift
@@ -587,74 +606,62 @@ def plan_to_handover(
         tries_total += tries
         first_why = first_why or why
         if q1 is not None:
-            target, lifted = T, float(lift)
-            break
+            return q1, T, float(lift), checker, None
         if why != "the receiver's body":
             break  # only the receiver's body is avoided by raising the pose
-    else:
-        q1 = None
-    if q1 is None:
-        return (
-            PlanResult(
-                None,
-                time.perf_counter() - t0,
-                0.0,
-                config.planner,
-                0,
-                f"handover pose in collision with {first_why} ({tries_total} IK solutions tried)",
-            ),
-            q_seed,
-            target,
-        )
-    # pre-handover: backed off along the gripper's approach axis (its x), IK seeded at q1
+    why = f"handover pose in collision with {first_why} ({tries_total} IK solutions tried)"
+    return None, target, 0.0, None, why
+
+
+def _pre_handover_via(
+    world,
+    target: np.ndarray,
+    q1: np.ndarray,
+    checker: CollisionChecker,
+    config: MotionConfig,
+    rng: np.random.Generator,
+) -> np.ndarray | None:
+    """The pre-handover configuration (8,): `target` (4x4, world) backed off
+    `PlanningConfig.pre_handover_backoff_m` along the gripper's approach axis (its x), IK
+    seeded at `q1` (8,); None when unreachable or in collision. The checker's state is put
+    back."""
     T_pre = np.array(target, float)
-    T_pre[:3, 3] -= pc.pre_handover_backoff_m * T_pre[:3, 0]
-    pre = fetch.solve_ik(T_pre, rng, config.ik, q_start=q1)
+    T_pre[:3, 3] -= config.planning.pre_handover_backoff_m * T_pre[:3, 0]
+    pre = world.fetch.solve_ik(T_pre, rng, config.ik, q_start=q1)
     via = None
     if pre.success and checker.why(pre.joint_positions) is None:
         via = pre.joint_positions
     checker.restore()
-    legs = [q1] if via is None else [via, q1]
+    return via
+
+
+def _plan_legs(
+    world,
+    q0: np.ndarray,
+    legs: list[np.ndarray],
+    checker: CollisionChecker,
+    rng: np.random.Generator,
+    config: PlanningConfig,
+) -> tuple[np.ndarray | None, float, int, str | None]:
+    """RRT-Connect from `q0` (8,) through each configuration of `legs` (8,) in turn, every
+    leg starting where the last ended: ``(path (K, 8), joint-space length, planner attempts,
+    None)``, or ``(None, 0.0, attempts so far, why)`` at the first leg without a path."""
     path, start, attempts, length = [q0], q0, 0, 0.0
     for q in legs:
-        res = plan_arm_path(world, q, checker, rng, pc, "rrtconnect", q_start=start)
+        res = plan_arm_path(world, q, checker, rng, config, "rrtconnect", q_start=start)
         attempts += res.attempts
         if not res.success:
-            return (
-                PlanResult(
-                    None,
-                    time.perf_counter() - t0,
-                    0.0,
-                    config.planner,
-                    attempts,
-                    res.failure,
-                    lifted,
-                ),
-                q1,
-                target,
-            )
+            return None, 0.0, attempts, res.failure
         path.extend(res.path[1:])
         length += res.length
         start = q
-    return (
-        PlanResult(
-            np.array(path),
-            time.perf_counter() - t0,
-            length,
-            config.planner,
-            attempts,
-            None,
-            lifted,
-        ),
-        q1,
-        target,
-    )
+    return np.array(path), length, attempts, None
 
 
 def move_gripper_to(
     world,
     T_world_gripper: np.ndarray,
-    config: MotionConfig = MotionConfig(),
+    config: MotionConfig = _DEFAULT_MOTION,
     rng: np.random.Generator | None = None,
     base: BaseMotion | None = None,
     q_goal: np.ndarray | None = None,
@@ -735,7 +742,7 @@ def move_gripper_to(
 def keep_post_grasp_pose(
     world,
     T_world_base: np.ndarray | None = None,
-    config: MotionConfig = MotionConfig(),
+    config: MotionConfig = _DEFAULT_MOTION,
     base: BaseMotion | None = None,
 ) -> Delivery:
     """Ablation A4: the arm keeps its post-grasp joint configuration (so the end effector keeps

@@ -11,7 +11,6 @@ the volume is the mesh's own when it is watertight, else the summed hull volume.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import logging
 import os
@@ -26,30 +25,10 @@ from contacthandover import assets
 from contacthandover.assets import file_sha256
 from contacthandover.errors import AssetError
 from contacthandover.sim._pb import get_T_world_base, load_urdf
+from contacthandover.sim.config import DecompositionConfig
 
 log = logging.getLogger(__name__)
-
-
-@dataclass(frozen=True)
-class DecompositionConfig:
-    """CoACD settings (chosen for speed: a few seconds per object) and mass rule."""
-
-    threshold: float = 0.08  # concavity tolerance; smaller = more hulls, slower
-    max_convex_hull: int = 16
-    resolution: int = 1000
-    mcts_iterations: int = 50
-    mcts_max_depth: int = 2
-    mcts_nodes: int = 10
-    max_faces: int = 2000  # meshes above this are decimated (quadric) before decomposition
-    preprocess_mode: str = "off"  # CoACD's manifold remeshing: "auto" is ~5x slower
-    density_kg_m3: float = 1000.0
-    min_mass_kg: float = 0.05
-    max_mass_kg: float = 1.5
-    refit_tolerance_m: float = 0.002
-    version: int = 4  # bump to invalidate the cache when these settings change
-
-    def key(self) -> str:
-        return hashlib.sha256(json.dumps(asdict(self), sort_keys=True).encode()).hexdigest()[:8]
+_DEFAULT_DECOMPOSITION = DecompositionConfig()  # the default of the functions below
 
 
 @dataclass(frozen=True)
@@ -127,49 +106,101 @@ def _refit_to(hull_points: np.ndarray, mesh, tol_m: float = 0.002) -> np.ndarray
 
 
 def convex_decomposition(
-    mesh_path: Path, config: DecompositionConfig = DecompositionConfig()
+    mesh_path: Path, config: DecompositionConfig = _DEFAULT_DECOMPOSITION
 ) -> ConvexDecomposition:
     """Convex hulls and mass properties of a mesh, computed once and cached by its sha256."""
-    import trimesh
-
     mesh_path = Path(mesh_path)
     if not mesh_path.is_file():
         raise AssetError(f"asset missing: {mesh_path}; run `contacthandover assets --check`")
     folder = assets.cache_dir() / "convex"
     stem = f"{file_sha256(mesh_path)}_{config.key()}"
     obj_path, meta_path = folder / f"{stem}.obj", folder / f"{stem}.json"
-    if obj_path.is_file() and meta_path.is_file():
-        try:
-            meta = json.loads(meta_path.read_text())
-            return ConvexDecomposition(
-                tuple(_read_hulls_obj(obj_path)),
-                meta["mass_kg"],
-                meta["volume_m3"],
-                np.asarray(meta["com_mesh"]),
-                np.asarray(meta["inertia_diag_kg_m2"]),
-                meta["seconds"],
-                obj_path,
-                meta.get("cpu_seconds", float("nan")),
-            )
-        except (json.JSONDecodeError, KeyError, IndexError, ValueError):
-            log.warning("corrupt convex-decomposition cache %s; recomputing", obj_path)
+    cached = _cached_decomposition(obj_path, meta_path)
+    if cached is not None:
+        return cached
 
     import coacd
 
     mesh = _load_mesh(mesh_path)
-    work = mesh
-    if len(work.faces) > config.max_faces:
-        try:
-            work = mesh.simplify_quadric_decimation(face_count=config.max_faces)
-        except Exception as exc:  # noqa: BLE001 - needs fast-simplification; fall back
-            log.warning(
-                "could not decimate %s (%s); decomposing all %d faces (slow)",
-                mesh_path.name,
-                exc,
-                len(mesh.faces),
-            )
+    work = _decimated(mesh, config.max_faces, mesh_path.name)
     coacd.set_log_level("error")
     t0, c0 = time.perf_counter(), time.process_time()
+    hulls = _solid_hulls(work, mesh, config)
+    seconds, cpu_seconds = time.perf_counter() - t0, time.process_time() - c0
+    if not hulls:
+        raise AssetError(
+            f"convex decomposition of {mesh_path} produced no solid hull; "
+            "the mesh may be degenerate"
+        )
+    mass, volume, com, inertia = _mass_properties(mesh, hulls, config)
+    deco = ConvexDecomposition(
+        tuple(np.asarray(h.vertices) for h in hulls),
+        mass,
+        volume,
+        com,
+        inertia,
+        seconds,
+        obj_path,
+        cpu_seconds,
+    )
+    _write_cache(deco, hulls, meta_path, mesh_path, len(mesh.faces), len(work.faces), config)
+    log.info(
+        "convex decomposition of %s: %d hulls in %.1f s (%.1f s CPU; cached at %s)",
+        mesh_path.name,
+        len(hulls),
+        seconds,
+        cpu_seconds,
+        obj_path,
+    )
+    return deco
+
+
+def _cached_decomposition(obj_path: Path, meta_path: Path) -> ConvexDecomposition | None:
+    """The decomposition cached at `obj_path` (hulls, mesh frame, metres) and `meta_path`
+    (mass properties); None when either file is missing or unreadable (a warning then)."""
+    if not (obj_path.is_file() and meta_path.is_file()):
+        return None
+    try:
+        meta = json.loads(meta_path.read_text())
+        return ConvexDecomposition(
+            tuple(_read_hulls_obj(obj_path)),
+            meta["mass_kg"],
+            meta["volume_m3"],
+            np.asarray(meta["com_mesh"]),
+            np.asarray(meta["inertia_diag_kg_m2"]),
+            meta["seconds"],
+            obj_path,
+            meta.get("cpu_seconds", float("nan")),
+        )
+    except (json.JSONDecodeError, KeyError, IndexError, ValueError):
+        log.warning("corrupt convex-decomposition cache %s; recomputing", obj_path)
+        return None
+
+
+def _decimated(mesh, max_faces: int, name: str):
+    """`mesh` quadric-decimated to `max_faces` faces when it has more (the mesh itself when
+    not, or when decimation is unavailable: a warning naming the file `name` then)."""
+    if len(mesh.faces) <= max_faces:
+        return mesh
+    try:
+        return mesh.simplify_quadric_decimation(face_count=max_faces)
+    except Exception as exc:  # noqa: BLE001 - needs fast-simplification; fall back
+        log.warning(
+            "could not decimate %s (%s); decomposing all %d faces (slow)",
+            name,
+            exc,
+            len(mesh.faces),
+        )
+        return mesh
+
+
+def _solid_hulls(work, mesh, config: DecompositionConfig) -> list:
+    """CoACD's convex parts of `work` (the mesh or its decimated copy, mesh frame, metres),
+    refitted to the real `mesh` when `work` is a decimation of a watertight one, as trimesh
+    hulls with positive volume (slivers and flat parts dropped)."""
+    import coacd
+    import trimesh
+
     parts = coacd.run_coacd(
         coacd.Mesh(np.asarray(work.vertices), np.asarray(work.faces)),
         threshold=config.threshold,
@@ -194,12 +225,15 @@ def convex_decomposition(
             continue
         if hull.volume > 1e-9:
             hulls.append(hull)
-    seconds, cpu_seconds = time.perf_counter() - t0, time.process_time() - c0
-    if not hulls:
-        raise AssetError(
-            f"convex decomposition of {mesh_path} produced no solid hull; "
-            "the mesh may be degenerate"
-        )
+    return hulls
+
+
+def _mass_properties(
+    mesh, hulls: list, config: DecompositionConfig
+) -> tuple[float, float, np.ndarray, np.ndarray]:
+    """(mass kg, volume m^3, centre of mass (3,) mesh frame, principal moments (3,) kg m^2
+    about it in mesh axes). Volume and centre are the mesh's own when it is watertight, else
+    the hulls'; mass = volume x density, clamped; inertia that of the mesh's bounding box."""
     hull_volume = float(sum(h.volume for h in hulls))
     if mesh.is_watertight and mesh.volume > 0:
         volume, com = float(mesh.volume), np.asarray(mesh.center_mass)
@@ -217,42 +251,41 @@ def convex_decomposition(
             [ext[1] ** 2 + ext[2] ** 2, ext[0] ** 2 + ext[2] ** 2, ext[0] ** 2 + ext[1] ** 2]
         )
     )
-    folder.mkdir(parents=True, exist_ok=True)
+    return mass, volume, com, inertia
+
+
+def _write_cache(
+    deco: ConvexDecomposition,
+    hulls: list,
+    meta_path: Path,
+    mesh_path: Path,
+    faces_in: int,
+    faces_decomposed: int,
+    config: DecompositionConfig,
+) -> None:
+    """Write the cache entry of `deco`: its trimesh `hulls` as one OBJ (``deco.cache_path``,
+    one ``o`` group per hull) and the mass properties, timings and settings as JSON at
+    `meta_path`."""
+    deco.cache_path.parent.mkdir(parents=True, exist_ok=True)
     _write_hulls_obj(
-        obj_path, [np.asarray(h.vertices) for h in hulls], [np.asarray(h.faces) for h in hulls]
+        deco.cache_path,
+        [np.asarray(h.vertices) for h in hulls],
+        [np.asarray(h.faces) for h in hulls],
     )
     meta = {
         "mesh": str(mesh_path),
         "hulls": len(hulls),
-        "mass_kg": mass,
-        "volume_m3": volume,
-        "com_mesh": com.tolist(),
-        "inertia_diag_kg_m2": inertia.tolist(),
-        "seconds": seconds,
-        "cpu_seconds": cpu_seconds,
-        "faces_in": len(mesh.faces),
-        "faces_decomposed": len(work.faces),
+        "mass_kg": deco.mass_kg,
+        "volume_m3": deco.volume_m3,
+        "com_mesh": deco.com_mesh.tolist(),
+        "inertia_diag_kg_m2": deco.inertia_diag_kg_m2.tolist(),
+        "seconds": deco.seconds,
+        "cpu_seconds": deco.cpu_seconds,
+        "faces_in": faces_in,
+        "faces_decomposed": faces_decomposed,
         "config": asdict(config),
     }
     _atomic_write(meta_path, json.dumps(meta, indent=1))
-    log.info(
-        "convex decomposition of %s: %d hulls in %.1f s (%.1f s CPU; cached at %s)",
-        mesh_path.name,
-        len(hulls),
-        seconds,
-        cpu_seconds,
-        obj_path,
-    )
-    return ConvexDecomposition(
-        tuple(np.asarray(h.vertices) for h in hulls),
-        mass,
-        volume,
-        com,
-        inertia,
-        seconds,
-        obj_path,
-        cpu_seconds,
-    )
 
 
 @dataclass(frozen=True)
@@ -277,7 +310,7 @@ OBJECT_FRICTION = {"lateralFriction": 0.8, "rollingFriction": 1e-3, "spinningFri
 
 
 def load_object(
-    asset: assets.ObjectAsset, client: int, config: DecompositionConfig = DecompositionConfig()
+    asset: assets.ObjectAsset, client: int, config: DecompositionConfig = _DEFAULT_DECOMPOSITION
 ) -> LoadedObject:
     """Create the object body at the origin (mesh frame = link frame for ContactDB)."""
     if asset.source == "ycb":

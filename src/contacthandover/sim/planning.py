@@ -49,6 +49,7 @@ import pybullet as pb
 
 from contacthandover.errors import InputError
 from contacthandover.sim._pb import T_link_inertial, get_T_world_link
+from contacthandover.sim.config import PLANNERS, PlanningConfig
 from contacthandover.sim.fetch import (
     ARM_JOINTS,
     FINGER_JOINTS,
@@ -60,8 +61,8 @@ from contacthandover.sim.fetch import (
 from contacthandover.transforms import invert, pos_quat_xyzw_from_T
 
 log = logging.getLogger(__name__)
+_DEFAULT_PLANNING = PlanningConfig()  # the default of the functions below
 
-PLANNERS = ("rrtconnect", "interpolate")
 # links that hold or carry the object: never checked against it
 HOLDING_LINKS = (
     "gripper_link",
@@ -96,50 +97,6 @@ STATIC_LINKS = (
 
 
 @dataclass(frozen=True)
-class PlanningConfig:
-    """Planner settings (seconds, metres, radians): RRT-Connect time limit and range, the
-    collision margins, the hand-exclusion radius, the resolution of edge and final path checks,
-    and the speed/acceleration limits of the time parameterisation."""
-
-    time_limit_s: float = 1.0
-    attempts: int = 3
-    range_rad: float = 0.0  # RRT-Connect's maximum step; 0: OMPL's default (20 % of extent)
-    edge_resolution: float = 0.004  # OMPL validity-checking resolution, fraction of extent
-    check_step_rad: float = 0.02  # dense re-check of the final path (largest joint change)
-    simplify: bool = True
-    simplify_time_s: float = 0.2
-    human_margin_m: float = 0.02
-    obstacle_margin_m: float = 0.005
-    hand_exclusion_m: float = 0.05
-    pre_handover_backoff_m: float = 0.10
-    lift_step_m: float = 0.02  # raise a handover pose inside the receiver by these steps...
-    max_lift_m: float = 0.10  # ... up to this (0: never)
-    # check the fingers + object against the receiver at both ends of their slide in the hand
-    finger_slide: bool = True
-    # Limits of the time parameterisation. The arm's are near the Fetch's (1.3-2.3 rad/s);
-    # the torso's is 2.5x the real one (0.1 m/s) so that a delivery costs ~1-2 s of simulated
-    # time (each physics step with the grasp's solver settings costs ~5 ms on these CPUs).
-    max_joint_speed_rad_s: float = 2.0
-    max_joint_accel_rad_s2: float = 4.0
-    max_torso_speed_m_s: float = 0.25
-    max_torso_accel_m_s2: float = 0.5
-
-    def __post_init__(self) -> None:
-        for name in (
-            "time_limit_s",
-            "check_step_rad",
-            "max_joint_speed_rad_s",
-            "max_joint_accel_rad_s2",
-            "max_torso_speed_m_s",
-            "max_torso_accel_m_s2",
-        ):
-            if not getattr(self, name) > 0:
-                raise InputError(f"PlanningConfig.{name} must be > 0, got {getattr(self, name)}")
-        if self.attempts < 1:
-            raise InputError(f"PlanningConfig.attempts must be >= 1, got {self.attempts}")
-
-
-@dataclass(frozen=True)
 class PlanResult:
     """`path` (K, 8) joint waypoints for `IK_JOINTS` from start to goal (None on failure),
     planning seconds, joint-space path length (rad, torso metres counted as radians), the
@@ -152,6 +109,19 @@ class PlanResult:
     attempts: int
     failure: str | None = None
     lifted_m: float = 0.0  # how far the handover pose was raised to clear the receiver
+
+    @classmethod
+    def failed(
+        cls,
+        planner: str,
+        failure: str,
+        seconds: float = 0.0,
+        attempts: int = 0,
+        lifted_m: float = 0.0,
+    ) -> PlanResult:
+        """A failed plan: no path, length 0, `failure` saying why, after `seconds` of
+        planning and `attempts` planner attempts (`lifted_m`: the handover pose's raise, m)."""
+        return cls(None, seconds, 0.0, planner, attempts, failure, lifted_m)
 
     @property
     def success(self) -> bool:
@@ -197,7 +167,7 @@ class CollisionChecker:
     def __init__(
         self,
         world,
-        config: PlanningConfig = PlanningConfig(),
+        config: PlanningConfig = _DEFAULT_PLANNING,
         goal_position_world: np.ndarray | None = None,
         attach_object: bool = True,
     ):
@@ -506,7 +476,7 @@ def plan_arm_path(
     q_goal: np.ndarray,
     checker: CollisionChecker,
     rng: np.random.Generator,
-    config: PlanningConfig = PlanningConfig(),
+    config: PlanningConfig = _DEFAULT_PLANNING,
     planner: str = "rrtconnect",
     q_start: np.ndarray | None = None,
 ) -> PlanResult:
@@ -524,89 +494,98 @@ def plan_arm_path(
     try:
         if q1.shape != (len(IK_JOINTS),) or not np.isfinite(q1).all():
             raise InputError(f"q_goal must be a finite ({len(IK_JOINTS)},) vector")
-        why = checker.why(np.clip(q0, lo, hi))
-        if why is not None:
-            return PlanResult(
-                None,
-                time.perf_counter() - t0,
-                0.0,
-                planner,
-                0,
-                f"start state in collision with {why}",
-            )
-        why = checker.why(q1)
-        if why is not None:
-            return PlanResult(
-                None,
-                time.perf_counter() - t0,
-                0.0,
-                planner,
-                0,
-                f"handover pose in collision with {why}",
-            )
+        refused = _refused_endpoints(checker, q0, q1, lo, hi)
+        if refused is not None:
+            return PlanResult.failed(planner, refused, seconds=time.perf_counter() - t0)
         line = np.stack([q0, q1])
         if checker.first_invalid(line, config.check_step_rad) is None:
             return PlanResult(line, time.perf_counter() - t0, path_length(line), planner, 0)
         if planner == "interpolate":
-            return PlanResult(
-                None,
-                time.perf_counter() - t0,
-                0.0,
+            return PlanResult.failed(
                 planner,
-                0,
                 "the straight joint path is in collision",
+                seconds=time.perf_counter() - t0,
             )
         ob, og, ou = _ompl()
         failure = "no path found"
         for attempt in range(1, config.attempts + 1):
             ou.RNG.setSeed(int(rng.integers(1, 2**31 - 1)))
-            space = ob.RealVectorStateSpace(len(IK_JOINTS))
-            bounds = ob.RealVectorBounds(len(IK_JOINTS))
-            for i, (a, b) in enumerate(zip(lo, hi, strict=True)):
-                bounds.setLow(i, float(a))
-                bounds.setHigh(i, float(b))
-            space.setBounds(bounds)
-            ss = og.SimpleSetup(space)
-            ss.setStateValidityChecker(
-                lambda s: checker.valid(np.array([s[i] for i in range(len(IK_JOINTS))]))
-            )
-            si = ss.getSpaceInformation()
-            si.setStateValidityCheckingResolution(config.edge_resolution)
-            start, goal = space.allocState(), space.allocState()
-            for i in range(len(IK_JOINTS)):
-                start[i] = float(np.clip(q0[i], lo[i], hi[i]))
-                goal[i] = float(q1[i])
-            ss.setStartAndGoalStates(start, goal)
-            rrt = og.RRTConnect(si)
-            if config.range_rad > 0:
-                rrt.setRange(config.range_rad)
-            ss.setPlanner(rrt)
-            status = ss.solve(config.time_limit_s)
-            if not (status and ss.haveExactSolutionPath()):
-                failure = f"RRT-Connect found no path in {config.time_limit_s:g} s"
-                continue
-            if config.simplify:
-                ss.simplifySolution(config.simplify_time_s)
-            sol = ss.getSolutionPath()
-            path = np.array(
-                [
-                    [sol.getState(k)[i] for i in range(len(IK_JOINTS))]
-                    for k in range(sol.getStateCount())
-                ]
-            )
-            path[0], path[-1] = q0, q1
-            bad = checker.first_invalid(path, config.check_step_rad)
-            if bad is not None:
-                failure = "the simplified path failed the dense collision check"
+            path, why = _rrt_connect_attempt(ob, og, checker, q0, q1, lo, hi, config)
+            if path is None:
+                failure = why
                 continue
             return PlanResult(path, time.perf_counter() - t0, path_length(path), planner, attempt)
-        return PlanResult(None, time.perf_counter() - t0, 0.0, planner, config.attempts, failure)
+        return PlanResult.failed(
+            planner, failure, seconds=time.perf_counter() - t0, attempts=config.attempts
+        )
     finally:
         checker.restore()
 
 
+def _refused_endpoints(
+    checker: CollisionChecker, q0: np.ndarray, q1: np.ndarray, lo: np.ndarray, hi: np.ndarray
+) -> str | None:
+    """Why planning from `q0` to `q1` (8,) is refused before it starts: the start state
+    (clipped to the joint limits `lo`, `hi`) or the goal state in collision; None if neither
+    is. The checker's state at construction is put back after each query."""
+    why = checker.why(np.clip(q0, lo, hi))
+    if why is not None:
+        return f"start state in collision with {why}"
+    why = checker.why(q1)
+    if why is not None:
+        return f"handover pose in collision with {why}"
+    return None
+
+
+def _rrt_connect_attempt(
+    ob,
+    og,
+    checker: CollisionChecker,
+    q0: np.ndarray,
+    q1: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    config: PlanningConfig,
+) -> tuple[np.ndarray | None, str | None]:
+    """One RRT-Connect attempt (OMPL modules `ob`, `og`; seed already set) in the box of the
+    joint limits `lo`, `hi` (8,) from `q0` (clipped to them) to `q1`, simplified when
+    `PlanningConfig.simplify`, its ends set to exactly `q0` and `q1`, then re-checked densely:
+    ``(path (K, 8), None)``, or ``(None, why)`` when no path was found or it failed the check."""
+    n = len(IK_JOINTS)
+    space = ob.RealVectorStateSpace(n)
+    bounds = ob.RealVectorBounds(n)
+    for i, (a, b) in enumerate(zip(lo, hi, strict=True)):
+        bounds.setLow(i, float(a))
+        bounds.setHigh(i, float(b))
+    space.setBounds(bounds)
+    ss = og.SimpleSetup(space)
+    ss.setStateValidityChecker(lambda s: checker.valid(np.array([s[i] for i in range(n)])))
+    si = ss.getSpaceInformation()
+    si.setStateValidityCheckingResolution(config.edge_resolution)
+    start, goal = space.allocState(), space.allocState()
+    for i in range(n):
+        start[i] = float(np.clip(q0[i], lo[i], hi[i]))
+        goal[i] = float(q1[i])
+    ss.setStartAndGoalStates(start, goal)
+    rrt = og.RRTConnect(si)
+    if config.range_rad > 0:
+        rrt.setRange(config.range_rad)
+    ss.setPlanner(rrt)
+    status = ss.solve(config.time_limit_s)
+    if not (status and ss.haveExactSolutionPath()):
+        return None, f"RRT-Connect found no path in {config.time_limit_s:g} s"
+    if config.simplify:
+        ss.simplifySolution(config.simplify_time_s)
+    sol = ss.getSolutionPath()
+    path = np.array([[sol.getState(k)[i] for i in range(n)] for k in range(sol.getStateCount())])
+    path[0], path[-1] = q0, q1
+    if checker.first_invalid(path, config.check_step_rad) is not None:
+        return None, "the simplified path failed the dense collision check"
+    return path, None
+
+
 def time_parameterise(
-    path: np.ndarray, dt_s: float, config: PlanningConfig = PlanningConfig()
+    path: np.ndarray, dt_s: float, config: PlanningConfig = _DEFAULT_PLANNING
 ) -> np.ndarray:
     """(K, 8) waypoints -> (T, 8) joint targets every `dt_s` seconds, each segment a
     rest-to-rest trapezoidal profile limited by the slowest joint (torso: m/s, arm: rad/s)."""

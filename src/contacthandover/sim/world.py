@@ -23,7 +23,7 @@ import logging
 import os
 import sys
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import pybullet as pb
@@ -35,37 +35,17 @@ from contacthandover.human_model import HumanModel
 from contacthandover.sim import cameras
 from contacthandover.sim._pb import body_aabb, get_T_world_base, set_T_world_base
 from contacthandover.sim.cameras import RenderConfig
+from contacthandover.sim.config import WorldConfig
 from contacthandover.sim.fetch import Fetch
-from contacthandover.sim.human import HumanFigure, ReceiverConfig
-from contacthandover.sim.objects import DecompositionConfig, LoadedObject, load_object
+from contacthandover.sim.human import HumanFigure
+from contacthandover.sim.objects import LoadedObject, load_object
 from contacthandover.transforms import angle_between_rotations, make_T, rot_z
 
 log = logging.getLogger(__name__)
 
 TABLE_RGBA = (0.55, 0.38, 0.24, 1.0)
 FLOOR_RGBA = (0.80, 0.80, 0.78, 1.0)
-
-
-@dataclass(frozen=True)
-class WorldConfig:
-    """Geometry of the scene and the physics settings (see the module docstring)."""
-
-    table_size_m: tuple[float, float] = (0.50, 0.80)  # depth (x), width (y)
-    table_top_height_m: float = 0.73
-    table_near_edge_m: float = 0.40  # robot base origin to the table's near edge, along +x
-    object_offset_m: float = 0.04  # max |dx|, |dy| of the object from the table centre
-    drop_clearance_m: float = 0.002
-    timestep_s: float = 1.0 / 240.0
-    settle_max_s: float = 3.0
-    settle_min_s: float = 0.25
-    rest_speed_m_s: float = 2e-3
-    rest_angular_rad_s: float = 2e-2
-    receiver: ReceiverConfig = field(default_factory=ReceiverConfig)
-    decomposition: DecompositionConfig = field(default_factory=DecompositionConfig)
-
-    @property
-    def table_centre_xy(self) -> np.ndarray:
-        return np.array([self.table_near_edge_m + self.table_size_m[0] / 2, 0.0])
+_DEFAULT_WORLD = WorldConfig()  # the default of the functions below
 
 
 @dataclass(frozen=True)
@@ -88,7 +68,7 @@ class HandoverWorld:
         self,
         object_name: str | None = None,
         seed: int = 0,
-        config: WorldConfig = WorldConfig(),
+        config: WorldConfig = _DEFAULT_WORLD,
         gui: bool = False,
     ):
         if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool):

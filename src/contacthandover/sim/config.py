@@ -1,0 +1,262 @@
+"""The simulator's frozen settings, free of pybullet: what the pipeline config tree
+(`contacthandover.config.PipelineConfig`) holds from the simulator.
+
+Each dataclass is documented where its stage runs and is importable from there too:
+`IkConfig` (`sim.fetch`), `GraspExecutionConfig` (`sim.grasp_execution`), `PLANNERS` and
+`PlanningConfig` (`sim.planning`), `MotionConfig` (`sim.motion`), `DecompositionConfig`
+(`sim.objects`), `WorldConfig` (`sim.world`), `CaptureConfig` (`sim.cameras`) and
+`CaptureSetup` (`sim.capture`). This module imports neither pybullet nor a module that does,
+so reading or writing a config never starts the simulator.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from contacthandover.errors import InputError
+from contacthandover.human_model import ReceiverConfig
+
+PLANNERS = ("rrtconnect", "interpolate")
+
+
+# ----------------------------------------------------------------------------- robot
+@dataclass(frozen=True)
+class IkConfig:
+    """IK settings: PyBullet's damped IK called repeatedly from the current state, clamped to
+    the limits, with random restarts; success thresholds on the final pose error."""
+
+    iterations_per_call: int = 100
+    calls: int = 20
+    restarts: int = 4
+    frozen_damping: float = 1e3  # damping of the joints the IK must not move
+    ik_damping: float = 0.05
+    tol_position_m: float = 0.01
+    tol_angle_rad: float = float(np.deg2rad(5.0))
+    converged_position_m: float = 5e-4  # stop early below these
+    converged_angle_rad: float = 5e-3
+
+
+# ----------------------------------------------------------------------------- grasp
+@dataclass(frozen=True)
+class GraspExecutionConfig:
+    """Grasp execution settings (metres, newtons, physics steps of the world's timestep)."""
+
+    max_attempts: int = 10
+    pregrasp_backoff_m: float = 0.10
+    pregrasp_fallback_backoffs_m: tuple[float, ...] = (0.06,)  # tried if the first is out of reach
+    lift_m: float = 0.15
+    carry_m: float = 0.20  # horizontal arm carry towards the robot after the lift
+    # approach opening: max(width + open_margin_m, min_open_m), clamped to the finger range;
+    # 0.08 m = the Panda's full opening, the state Contact-GraspNet's grasps approach in
+    open_margin_m: float = 0.02
+    min_open_m: float = 0.08
+    table_margin_m: float = 0.003  # gripper boxes closer than this to the table: skip
+    # a grasp whose gripper hits the table is first backed off along its approach in steps
+    # of table_backoff_step_m, up to table_backoff_max_m (the contact stays between the pads:
+    # 0.025 m from the pads' middle leaves it 5 mm from the tips)
+    table_backoff_max_m: float = 0.025
+    table_backoff_step_m: float = 0.005
+    off_table_m: float = 0.02  # success: lowest object point above table top + this
+    contact_distance_m: float = 0.003  # finger "touches" the object within this
+    grip_force_n: float = 100.0  # per finger
+    arm_force_n: float = 1000.0  # per arm/torso joint motor during the motion
+    finger_lateral_friction: float = 1.5
+    finger_spinning_friction: float = 0.02
+    object_lateral_friction: float = 1.0
+    object_spinning_friction: float = 0.01
+    solver_iterations: int = 150
+    waypoint_m: float = 0.01  # Cartesian waypoint spacing of approach, lift, carry
+    steps_per_waypoint: int = 8  # 1 cm per 8 steps of 1/240 s: 0.3 m/s
+    settle_steps: int = 60  # physics steps at the end of each motion and after the carry
+    close_steps: int = 360
+    ik: IkConfig = field(default_factory=IkConfig)
+    waypoint_ik: IkConfig = field(
+        default_factory=lambda: IkConfig(calls=5, restarts=0, iterations_per_call=50)
+    )
+
+
+# ----------------------------------------------------------------------------- motion
+@dataclass(frozen=True)
+class PlanningConfig:
+    """Planner settings (seconds, metres, radians): RRT-Connect time limit and range, the
+    collision margins, the hand-exclusion radius, the resolution of edge and final path checks,
+    and the speed/acceleration limits of the time parameterisation."""
+
+    time_limit_s: float = 1.0
+    attempts: int = 3
+    range_rad: float = 0.0  # RRT-Connect's maximum step; 0: OMPL's default (20 % of extent)
+    edge_resolution: float = 0.004  # OMPL validity-checking resolution, fraction of extent
+    check_step_rad: float = 0.02  # dense re-check of the final path (largest joint change)
+    simplify: bool = True
+    simplify_time_s: float = 0.2
+    human_margin_m: float = 0.02
+    obstacle_margin_m: float = 0.005
+    hand_exclusion_m: float = 0.05
+    pre_handover_backoff_m: float = 0.10
+    lift_step_m: float = 0.02  # raise a handover pose inside the receiver by these steps...
+    max_lift_m: float = 0.10  # ... up to this (0: never)
+    # check the fingers + object against the receiver at both ends of their slide in the hand
+    finger_slide: bool = True
+    # Limits of the time parameterisation. The arm's are near the Fetch's (1.3-2.3 rad/s);
+    # the torso's is 2.5x the real one (0.1 m/s) so that a delivery costs ~1-2 s of simulated
+    # time (each physics step with the grasp's solver settings costs ~5 ms on these CPUs).
+    max_joint_speed_rad_s: float = 2.0
+    max_joint_accel_rad_s2: float = 4.0
+    max_torso_speed_m_s: float = 0.25
+    max_torso_accel_m_s2: float = 0.5
+
+    def __post_init__(self) -> None:
+        for name in (
+            "time_limit_s",
+            "check_step_rad",
+            "max_joint_speed_rad_s",
+            "max_joint_accel_rad_s2",
+            "max_torso_speed_m_s",
+            "max_torso_accel_m_s2",
+        ):
+            if not getattr(self, name) > 0:
+                raise InputError(f"PlanningConfig.{name} must be > 0, got {getattr(self, name)}")
+        if self.attempts < 1:
+            raise InputError(f"PlanningConfig.attempts must be >= 1, got {self.attempts}")
+
+
+@dataclass(frozen=True)
+class MotionConfig:
+    """Delivery motion settings (metres, radians, newtons, physics steps)."""
+
+    distance_to_human_m: float = 1.2  # robot base origin to the receiver's base, horizontal
+    base_step_m: float = 0.05
+    base_step_rad: float = 0.1
+    steps_per_base_waypoint: int = 3
+    joint_step_rad: float = 0.02  # joint-space waypoint spacing of the arm motion
+    steps_per_arm_waypoint: int = 2
+    settle_steps: int = 120
+    grip_force_n: float = 100.0
+    arm_force_n: float = 1000.0
+    reach_tol_m: float = 0.02  # realised vs target gripper pose, after settling
+    reach_tol_rad: float = float(np.deg2rad(5.0))
+    held_max_distance_m: float = 0.15  # object's centre within this of gripper_link
+    planner: str = "rrtconnect"  # "rrtconnect" (planned, checked) or "interpolate" (unchecked)
+    goal_ik_tries: int = 4  # IK solutions tried for a collision-free handover configuration
+    clearance_every_steps: int = 8  # physics steps between clearance measurements (30 Hz)
+    ik: IkConfig = field(default_factory=IkConfig)
+    grip: GraspExecutionConfig = field(default_factory=GraspExecutionConfig)
+    planning: PlanningConfig = field(default_factory=PlanningConfig)
+
+    def __post_init__(self) -> None:
+        if self.planner not in PLANNERS:
+            raise InputError(
+                f"unknown motion planner {self.planner!r}; use one of {', '.join(PLANNERS)}"
+            )
+
+
+# ----------------------------------------------------------------------------- world
+@dataclass(frozen=True)
+class DecompositionConfig:
+    """CoACD settings (chosen for speed: a few seconds per object) and mass rule."""
+
+    threshold: float = 0.08  # concavity tolerance; smaller = more hulls, slower
+    max_convex_hull: int = 16
+    resolution: int = 1000
+    mcts_iterations: int = 50
+    mcts_max_depth: int = 2
+    mcts_nodes: int = 10
+    max_faces: int = 2000  # meshes above this are decimated (quadric) before decomposition
+    preprocess_mode: str = "off"  # CoACD's manifold remeshing: "auto" is ~5x slower
+    density_kg_m3: float = 1000.0
+    min_mass_kg: float = 0.05
+    max_mass_kg: float = 1.5
+    refit_tolerance_m: float = 0.002
+    version: int = 4  # bump to invalidate the cache when these settings change
+
+    def key(self) -> str:
+        return hashlib.sha256(json.dumps(asdict(self), sort_keys=True).encode()).hexdigest()[:8]
+
+
+@dataclass(frozen=True)
+class WorldConfig:
+    """Geometry of the scene and the physics settings (see the `sim.world` docstring)."""
+
+    table_size_m: tuple[float, float] = (0.50, 0.80)  # depth (x), width (y)
+    table_top_height_m: float = 0.73
+    table_near_edge_m: float = 0.40  # robot base origin to the table's near edge, along +x
+    object_offset_m: float = 0.04  # max |dx|, |dy| of the object from the table centre
+    drop_clearance_m: float = 0.002
+    timestep_s: float = 1.0 / 240.0
+    settle_max_s: float = 3.0
+    settle_min_s: float = 0.25
+    rest_speed_m_s: float = 2e-3
+    rest_angular_rad_s: float = 2e-2
+    receiver: ReceiverConfig = field(default_factory=ReceiverConfig)
+    decomposition: DecompositionConfig = field(default_factory=DecompositionConfig)
+
+    @property
+    def table_centre_xy(self) -> np.ndarray:
+        return np.array([self.table_near_edge_m + self.table_size_m[0] / 2, 0.0])
+
+
+# ----------------------------------------------------------------------------- capture
+@dataclass(frozen=True)
+class CaptureConfig:
+    """The 16 capture views: rings of `n_per_ring` cameras at `radius_m` around the target,
+    at heights `ring_heights_m` above the table top, looking at the target."""
+
+    radius_m: float = 0.6
+    ring_heights_m: tuple[float, ...] = (0.0, 1.0)
+    n_per_ring: int = 8
+    width: int = 320
+    height: int = 240
+    fov_y_deg: float = 35.0  # at 0.6 m the lower ring sees 0.38 m x 0.50 m around the target
+
+
+def _low_ring() -> CaptureConfig:
+    """`CaptureSetup.low`: 8 cameras 0.6 m out, 5 cm above the table top, 320x240, 35 deg."""
+    return CaptureConfig(
+        radius_m=0.6, ring_heights_m=(0.05,), n_per_ring=8, width=320, height=240, fov_y_deg=35.0
+    )
+
+
+def _high_ring() -> CaptureConfig:
+    """`CaptureSetup.high`: 8 cameras 0.3 m out, 0.9 m above the table top, 320x240, 35 deg."""
+    return CaptureConfig(
+        radius_m=0.3, ring_heights_m=(0.9,), n_per_ring=8, width=320, height=240, fov_y_deg=35.0
+    )
+
+
+@dataclass(frozen=True)
+class CaptureSetup:
+    """The capture rings (the sim's `CaptureConfig`s: radius around the table centre, height
+    above the table top, image size, FoV) and where they look: `aim_height_m` above the
+    table-top centre.
+
+    Default, 8 + 8 views: a low ring (0.6 m out, 5 cm above the top: the object's outline
+    against the far background, which carves its sides) and a high ring (0.3 m out, 0.9 m up,
+    72 deg elevation: tops, and down into cups and bowls). Chosen by the IoU of
+    benchmarks/bench_perception.py over rings at 0-1 m heights and 0.25-0.7 m radii.
+    """
+
+    low: CaptureConfig = field(default_factory=_low_ring)
+    high: CaptureConfig = field(default_factory=_high_ring)
+    aim_height_m: float = 0.05
+    hide_robot_and_human: bool = True
+
+    @property
+    def rings(self) -> tuple[CaptureConfig, ...]:
+        return (self.low, self.high)
+
+
+__all__ = [
+    "PLANNERS",
+    "CaptureConfig",
+    "CaptureSetup",
+    "DecompositionConfig",
+    "GraspExecutionConfig",
+    "IkConfig",
+    "MotionConfig",
+    "PlanningConfig",
+    "WorldConfig",
+]
