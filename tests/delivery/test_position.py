@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -16,9 +17,16 @@ G = 9.81
 
 def _arm():
     # round numbers for the hand calculation
-    return PlanarArm(
-        0.30, 0.25, 0.20, 2.0, 1.2, 0.4, np.array([0.0, 0.0, 1.4]), np.array([1.0, 0.0, 0.0]), 1.0
+    human = SimpleNamespace(
+        upper_arm_m=0.30,
+        forearm_m=0.25,
+        hand_m=0.20,
+        upper_arm_kg=2.0,
+        forearm_kg=1.2,
+        hand_kg=0.4,
+        shoulder_world=np.array([0.0, 0.0, 1.4]),
     )
+    return PlanarArm(human, np.array([1.0, 0.0, 0.0]), 1.0)
 
 
 def test_torques_arm_horizontal_forward():

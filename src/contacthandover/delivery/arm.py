@@ -65,19 +65,18 @@ class ArmConfig:
 
 @dataclass(frozen=True)
 class PlanarArm:
-    """Segment lengths (m) and masses (kg) of the right arm, and where its plane sits in the
-    world: ``shoulder_world`` (3,), ``forward_world`` (3,) unit horizontal; plus the waist
-    height in world z (m), the lower bound for handover candidates."""
+    """The receiver's reaching arm in its plane: the segments (lengths in m, masses in kg) are
+    the `HumanModel`'s own (``human``, the one definition of the arm), the plane sits at its
+    shoulder and faces ``forward_world`` (3,) unit horizontal; ``waist_z_world``: the lower
+    bound for handover candidates, world z (m)."""
 
-    upper_arm_m: float
-    forearm_m: float
-    hand_m: float
-    upper_arm_kg: float
-    forearm_kg: float
-    hand_kg: float
-    shoulder_world: np.ndarray
+    human: HumanModel
     forward_world: np.ndarray
     waist_z_world: float
+
+    @property
+    def shoulder_world(self) -> np.ndarray:
+        return np.asarray(self.human.shoulder_world, dtype=float)
 
     @classmethod
     def from_human(cls, human: HumanModel, lap_clearance_m: float = 0.03) -> PlanarArm:
@@ -90,8 +89,7 @@ class PlanarArm:
         norm = np.linalg.norm(fwd)
         if norm < 1e-9:
             raise InputError("human forward_world is vertical or zero; it must be horizontal")
-        shoulder = np.asarray(human.shoulder_world, dtype=float)
-        floor_z = shoulder[2] - human.shoulder_height_m
+        floor_z = float(human.shoulder_world[2]) - human.shoulder_height_m
         lengths = (human.upper_arm_m, human.forearm_m, human.hand_m)
         masses = (human.upper_arm_kg, human.forearm_kg, human.hand_kg)
         if min(lengths) <= 0 or min(masses) < 0:
@@ -99,7 +97,7 @@ class PlanarArm:
         lower = human.waist_height_m
         if human.lap_height_m is not None:
             lower = max(lower, human.lap_height_m + lap_clearance_m)
-        return cls(*lengths, *masses, shoulder, fwd / norm, float(floor_z + lower))
+        return cls(human, fwd / norm, float(floor_z + lower))
 
     def joint_points(self, theta_s: np.ndarray, theta_e: np.ndarray) -> dict[str, np.ndarray]:
         """Planar (u, z) positions relative to the shoulder, each (..., 2) metres: ``elbow``,
@@ -108,9 +106,9 @@ class PlanarArm:
         phi = theta_s + np.asarray(theta_e, dtype=float)
         a = np.stack([np.sin(theta_s), -np.cos(theta_s)], -1)  # upper arm direction
         b = np.stack([np.sin(phi), -np.cos(phi)], -1)  # forearm and hand direction
-        elbow = self.upper_arm_m * a
-        wrist = elbow + self.forearm_m * b
-        return {"elbow": elbow, "wrist": wrist, "hand": wrist + 0.5 * self.hand_m * b}
+        elbow = self.human.upper_arm_m * a
+        wrist = elbow + self.human.forearm_m * b
+        return {"elbow": elbow, "wrist": wrist, "hand": wrist + 0.5 * self.human.hand_m * b}
 
     def to_world(self, uz: np.ndarray) -> np.ndarray:
         """(..., 2) planar points -> (..., 3) world points."""
@@ -132,18 +130,20 @@ class PlanarArm:
         theta_s = np.asarray(theta_s, dtype=float)
         phi = theta_s + np.asarray(theta_e, dtype=float)
         su, fu = np.sin(theta_s), np.sin(phi)  # horizontal components of the unit segments
-        L1, L2, Lh = self.upper_arm_m, self.forearm_m, self.hand_m
+        h = self.human
+        L1, L2, Lh = h.upper_arm_m, h.forearm_m, h.hand_m
+        m1, m2, mh = h.upper_arm_kg, h.forearm_kg, h.hand_kg
         # horizontal lever arms from the elbow
         u_forearm = config.com_forearm * L2 * fu
         u_hand = (L2 + config.com_hand * Lh) * fu
         u_object = (L2 + 0.5 * Lh) * fu
-        tau_e = self.forearm_kg * u_forearm + self.hand_kg * u_hand + object_mass_kg * u_object
-        u_elbow = L1 * su
-        tau_s = (
-            self.upper_arm_kg * config.com_upper_arm * L1 * su
-            + tau_e
-            + (self.forearm_kg + self.hand_kg + object_mass_kg) * u_elbow
+        tau_e = (
+            self.human.forearm_kg * u_forearm
+            + self.human.hand_kg * u_hand
+            + object_mass_kg * u_object
         )
+        u_elbow = L1 * su
+        tau_s = m1 * config.com_upper_arm * L1 * su + tau_e + (m2 + mh + object_mass_kg) * u_elbow
         g = config.gravity_m_s2
         return g * tau_s, g * tau_e
 
