@@ -127,8 +127,9 @@ def describe_maps(contact_source: str, maps_per_object: set[int]) -> str:
     return str(contact_source)
 
 
-def load_mesh(object_name: str) -> tuple[trimesh.Trimesh, str, Path]:
-    """The object's mesh (mesh-file frame), its asset source and file path."""
+def resolve_map_object(object_name: str, asset=None):
+    """The `assets.ObjectAsset` of an object that has contact maps (``asset``: the caller's
+    already-resolved one, e.g. the world's); `UnknownObjectError` when it has none."""
     from contacthandover import assets
     from contacthandover.contacts.synthetic import unavailable_objects
 
@@ -137,11 +138,20 @@ def load_mesh(object_name: str) -> tuple[trimesh.Trimesh, str, Path]:
         raise UnknownObjectError(
             f"object '{object_name}' has no contact maps: {missing[object_name]}"
         )
-    asset = assets.resolve_object(object_name)
-    mesh = trimesh.load(asset.mesh_path, force="mesh")
+    return asset if asset is not None else assets.resolve_object(object_name)
+
+
+def _read_mesh(object_name: str, mesh_path: Path) -> trimesh.Trimesh:
+    mesh = trimesh.load(mesh_path, force="mesh")
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
-        raise InputError(f"mesh of '{object_name}' ({asset.mesh_path}) is empty")
-    return mesh, asset.source, asset.mesh_path
+        raise InputError(f"mesh of '{object_name}' ({mesh_path}) is empty")
+    return mesh
+
+
+def load_mesh(object_name: str, asset=None) -> tuple[trimesh.Trimesh, str, Path]:
+    """The object's mesh (mesh-file frame), its asset source and file path."""
+    asset = resolve_map_object(object_name, asset)
+    return _read_mesh(object_name, asset.mesh_path), asset.source, asset.mesh_path
 
 
 def use_participants(object_name: str) -> np.ndarray:
@@ -297,16 +307,18 @@ def real_map_objects(contact_data: Path | str = REAL_CONTACT_DATA) -> tuple[str,
 
 
 def load_object_maps(
-    object_name: str, contact_data: Path | str | None = None, cache: bool = True
+    object_name: str, contact_data: Path | str | None = None, cache: bool = True, asset=None
 ) -> ContactMaps:
     """The `use` contact maps of an object: real ones from ``contact_data`` (a manifest folder,
     a ContactDB folder, or ``"real"``) when given, synthetic ones otherwise; cached on disk
-    (see module doc)."""
+    (see module doc). ``asset``: the object's `assets.ObjectAsset` when the caller has
+    resolved it already; the mesh is read only when the maps are built."""
     from contacthandover import assets
     from contacthandover.assets import _normalise
 
     object_name = _normalise(object_name)
-    mesh, source, mesh_path = load_mesh(object_name)
+    asset = resolve_map_object(object_name, asset)
+    mesh_path = asset.mesh_path
     files, provenance = (None, None)
     if contact_data is not None:
         files, provenance = real_files(object_name, contact_data)
@@ -317,11 +329,12 @@ def load_object_maps(
             return ContactMaps.load_npz(path)
         except (OSError, ValueError, KeyError) as exc:
             log.warning("unreadable cached maps %s (%s): rebuilding", path, exc)
+    mesh = _read_mesh(object_name, mesh_path)
     vox = voxelize_mesh(mesh, name=object_name)
     if files is None:
         maps = build_synthetic(object_name, vox)
     else:
-        maps = build_real(object_name, files, mesh, source, vox, provenance)
+        maps = build_real(object_name, files, mesh, asset.source, vox, provenance)
     if cache:
         maps.save_npz(path)
     return maps

@@ -21,13 +21,14 @@ if TYPE_CHECKING:
     from contacthandover.contacts.maps import ContactMaps
 
 
-def _ground_truth(object_name: str, config: PipelineConfig) -> ContactMaps | None:
-    """The object's participant maps, or None for objects without maps (YCB tools)."""
+def _ground_truth(object_name: str, config: PipelineConfig, asset) -> ContactMaps | None:
+    """The object's participant maps, or None for objects without maps (YCB tools);
+    ``asset``: the object as the world resolved it (resolved once per episode)."""
     from contacthandover.contacts.maps import load_object_maps
 
     if object_name.startswith("ycb:"):
         return None
-    return load_object_maps(object_name, contact_data=config.contacts.data)
+    return load_object_maps(object_name, contact_data=config.contacts.data, asset=asset)
 
 
 def prepare(
@@ -45,7 +46,7 @@ def prepare(
         world = HandoverWorld(object_name, seed, config=config.world)
     try:
         with timer("ground_truth"):
-            gt = _ground_truth(object_name, config)
+            gt = _ground_truth(object_name, config, world.asset)
         capture, grid = _perceive(world, config, rng, timer)
         prob, surface, cluster = _predict_contacts(grid, config, timer)
         grasps = _predict_grasps(world, config, rng, timer)
