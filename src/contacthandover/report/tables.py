@@ -8,8 +8,9 @@ mean over that seed's objects), clipped to [0, 1]; with one seed there is no int
 ``methods.png`` (methods side by side, error bars, the paper's figures as markers),
 ``success_heatmap.png`` (object x method success rate), ``attribution.csv`` /
 ``attribution.md`` / ``attribution.png`` (where each method's episodes were lost, per
-reading). Every table shows the strict and the lenient reading; oracle methods are set
-apart as ceilings.
+reading), ``agreement.md`` / ``agreement.csv`` (strict, lenient and take against each
+other, when the episodes have the take reading). Every table shows the strict and the
+lenient reading; oracle methods are set apart as ceilings.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ import numpy as np
 from contacthandover import methods as registry
 from contacthandover.benchmark.episodes import FILENAME, read_episodes
 from contacthandover.errors import InputError
+from contacthandover.report.agreement import write_agreement
 from contacthandover.report.attribution import write_attribution
 
 log = logging.getLogger(__name__)
@@ -542,5 +544,6 @@ def write_report(out_dir: Path) -> dict[str, Path]:
     paths.update(write_attribution(out_dir, records, order, ceilings))
     paths["attribution.png"] = out_dir / "attribution.png"
     plot_attribution(records, paths["attribution.png"], title)
+    paths.update(write_agreement(out_dir, records))
     log.info("wrote %s", ", ".join(str(p) for p in paths.values()))
     return paths
