@@ -177,15 +177,9 @@ def decode_inferno(rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return idx / 255.0, d
 
 
-def read_contact_ply(path: Path, colour_map: str | None = None) -> VertexMap:
-    """Read a ContactDB per-vertex PLY (binary little-endian, see module doc); `InputError`
-    naming the problem for other layouts (no colours, ASCII, missing properties, colour-mapped
-    renders). ``colour_map="inferno"`` instead decodes a colour-mapped render approximately
-    (`decode_inferno`)."""
-    path = Path(path)
-    if colour_map is not None and colour_map not in COLOUR_MAPS:
-        raise InputError(f"unknown colour map '{colour_map}'; use one of {', '.join(COLOUR_MAPS)}")
-    raw = path.read_bytes()
+def _split_ply(path: Path, raw: bytes) -> tuple[list[str], bytes]:
+    """The header lines and the body bytes of a PLY file's contents ``raw``; `InputError`
+    unless it is a PLY in binary little-endian format."""
     end = raw.find(b"end_header\n")
     if not raw.startswith(b"ply") or end < 0:
         raise InputError(f"{path.name}: not a PLY file (no 'ply' magic / end_header)")
@@ -196,7 +190,16 @@ def read_contact_ply(path: Path, colour_map: str | None = None) -> VertexMap:
         raise InputError(
             f"{path.name}: PLY format '{fmt}', expected binary_little_endian (as written by Open3D)"
         )
-    elements: list[tuple[str, int, list[list[str]]]] = []
+    return header, body
+
+
+# a PLY element: (name, count, its properties, each the words after "property")
+_PlyElement = tuple[str, int, list[list[str]]]
+
+
+def _ply_elements(header: list[str]) -> list[_PlyElement]:
+    """The elements a PLY header declares, in file order, with their properties."""
+    elements: list[_PlyElement] = []
     for ln in header:
         parts = ln.split()
         if not parts:
@@ -205,6 +208,12 @@ def read_contact_ply(path: Path, colour_map: str | None = None) -> VertexMap:
             elements.append((parts[1], int(parts[2]), []))
         elif parts[0] == "property" and elements:
             elements[-1][2].append(parts[1:])
+    return elements
+
+
+def _vertex_properties(path: Path, elements: list[_PlyElement]) -> list[tuple[str, str]]:
+    """(name, PLY type) of each vertex property; `InputError` unless there are vertices with
+    x, y, z and uchar red, green, blue, all scalars of known types."""
     by_name = {e[0]: e for e in elements}
     if "vertex" not in by_name:
         raise InputError(f"{path.name}: PLY has no vertex element")
@@ -226,6 +235,15 @@ def read_contact_ply(path: Path, colour_map: str | None = None) -> VertexMap:
             raise InputError(f"{path.name}: unknown PLY type '{t}' of vertex property '{n}'")
     if dict(props)["red"] not in ("uchar", "uint8"):
         raise InputError(f"{path.name}: colour 'red' is {dict(props)['red']}, expected uchar")
+    return props
+
+
+def _read_ply_body(
+    path: Path, body: bytes, elements: list[_PlyElement], props: list[tuple[str, str]]
+) -> dict[str, np.ndarray]:
+    """The elements' data from the ``body`` bytes: "vertex" a structured (N,) array of the
+    vertex properties ``props``, "face" (F, 3) int64 vertex indices (when present);
+    `InputError` for truncated data, non-triangle faces or other elements."""
     offset = 0
     vertex_dtype = np.dtype([(n, "<" + _PLY_TYPES[t]) for n, t in props])
     out: dict[str, np.ndarray] = {}
@@ -251,13 +269,21 @@ def read_contact_ply(path: Path, colour_map: str | None = None) -> VertexMap:
             offset += size
         else:
             raise InputError(f"{path.name}: unexpected PLY element '{name}'")
-    v = out["vertex"]
+    return out
+
+
+def _vertex_map(path: Path, data: dict[str, np.ndarray], colour_map: str | None) -> VertexMap:
+    """The `VertexMap` of the read elements ``data``: vertices (N, 3) m, faces (F, 3), and
+    values red / 255 (raw thermal maps, red = green = blue) or, with ``colour_map``
+    "inferno", decoded from the colours; `InputError` for empty or invalid geometry and for
+    colours that are neither."""
+    v = data["vertex"]
     if len(v) == 0:
         raise InputError(f"{path.name}: PLY has no vertices")
     vertices = np.stack([v["x"], v["y"], v["z"]], axis=1).astype(float)
     if not np.all(np.isfinite(vertices)):
         raise InputError(f"{path.name}: non-finite vertex coordinates")
-    faces = out.get("face", np.zeros((0, 3), np.int64))
+    faces = data.get("face", np.zeros((0, 3), np.int64))
     if len(faces) and (faces.min() < 0 or faces.max() >= len(vertices)):
         raise InputError(f"{path.name}: face indices out of range")
     red, green, blue = v["red"], v["green"], v["blue"]
@@ -279,6 +305,20 @@ def read_contact_ply(path: Path, colour_map: str | None = None) -> VertexMap:
             "approximately (manifest format ply_inferno_approx)"
         )
     return VertexMap(vertices, red.astype(float) / 255.0, faces)
+
+
+def read_contact_ply(path: Path, colour_map: str | None = None) -> VertexMap:
+    """Read a ContactDB per-vertex PLY (binary little-endian, see module doc); `InputError`
+    naming the problem for other layouts (no colours, ASCII, missing properties, colour-mapped
+    renders). ``colour_map="inferno"`` instead decodes a colour-mapped render approximately
+    (`decode_inferno`)."""
+    path = Path(path)
+    if colour_map is not None and colour_map not in COLOUR_MAPS:
+        raise InputError(f"unknown colour map '{colour_map}'; use one of {', '.join(COLOUR_MAPS)}")
+    header, body = _split_ply(path, path.read_bytes())
+    elements = _ply_elements(header)
+    props = _vertex_properties(path, elements)
+    return _vertex_map(path, _read_ply_body(path, body, elements, props), colour_map)
 
 
 @dataclass(frozen=True)
@@ -484,6 +524,104 @@ class MeshFramePoints:
     residual_m: float
 
 
+def _accept_registration(
+    centred: np.ndarray, reg: Registration, d_undo: float, object_name: str, label: str
+) -> MeshFramePoints:
+    """``centred`` (N, 3) m (the file's frame after the undo translation) moved by the ICP
+    registration ``reg`` into the mesh frame, logged with its rotation (deg) and translation
+    (mm); `InputError` when its residual exceeds `REGISTRATION_MAX_RESIDUAL_M`. ``d_undo``:
+    the median fit distance before ICP (m, for the messages)."""
+    angle = np.degrees(np.arccos(np.clip((np.trace(reg.T_mesh_file[:3, :3]) - 1) / 2, -1.0, 1.0)))
+    if reg.residual_m > REGISTRATION_MAX_RESIDUAL_M:
+        raise InputError(
+            f"{label}: points do not fit the '{object_name}' mesh (median distance "
+            f"{1000 * d_undo:.1f} mm; after ICP {1000 * reg.residual_m:.1f} mm "
+            f"> {1000 * REGISTRATION_MAX_RESIDUAL_M:.0f} mm); is it another object's file?"
+        )
+    log.warning(
+        "%s: registered onto the '%s' mesh by ICP: %.1f mm -> %.2f mm median residual, "
+        "rotation %.1f deg, translation %s mm",
+        label,
+        object_name,
+        1000 * d_undo,
+        1000 * reg.residual_m,
+        angle,
+        np.round(1000 * reg.T_mesh_file[:3, 3], 1).tolist(),
+    )
+    moved = centred @ reg.T_mesh_file[:3, :3].T + reg.T_mesh_file[:3, 3]
+    return MeshFramePoints(moved, "registered", reg.T_mesh_file, reg.residual_m)
+
+
+def _contactdb_to_mesh_frame(
+    points: np.ndarray,
+    centred: np.ndarray,
+    tree: cKDTree,
+    object_name: str,
+    mesh: trimesh.Trimesh,
+    tolerance_m: float,
+    label: str,
+) -> MeshFramePoints:
+    """A map of a ContactDB mesh into its frame. ``centred`` (N, 3) m (``points`` (N, 3) m
+    minus the undo translation) when it fits within ``tolerance_m`` (m), unless its median
+    surface distance exceeds `REFINE_ABOVE_M` and an ICP registration at least halves it
+    (within `REGISTRATION_MAX_RESIDUAL_M`); else ``points`` as they are when those fit;
+    else the ICP registration (`_accept_registration`). ``tree``: mesh surface samples."""
+    d_undo = _fit_distance(tree, centred)
+    if d_undo <= tolerance_m:
+        d_exact = _median_mesh_distance(mesh, centred)
+        if d_exact <= REFINE_ABOVE_M:
+            return MeshFramePoints(centred, "undo_translation", None, d_exact)
+        reg = register_to_mesh(centred, mesh)
+        if reg.residual_m > 0.5 * d_exact or reg.residual_m > REGISTRATION_MAX_RESIDUAL_M:
+            log.info(
+                "%s: fits after the undo translation (median %.2f mm); ICP gives %.2f mm, not kept",
+                label,
+                1000 * d_exact,
+                1000 * reg.residual_m,
+            )
+            return MeshFramePoints(centred, "undo_translation", None, d_exact)
+        d_undo = d_exact
+    else:
+        d_raw = _fit_distance(tree, points)
+        if d_raw <= tolerance_m:
+            log.info("%s: points already fit the centred mesh; undo translation not applied", label)
+            return MeshFramePoints(points, "already_centred", None, d_raw)
+        reg = register_to_mesh(centred, mesh)
+        d_undo = min(d_undo, d_raw)
+    return _accept_registration(centred, reg, d_undo, object_name, label)
+
+
+def _stand_in_to_mesh_frame(
+    centred: np.ndarray,
+    tree: cKDTree,
+    object_name: str,
+    mesh: trimesh.Trimesh,
+    source: str,
+    tolerance_m: float,
+    label: str,
+) -> MeshFramePoints:
+    """A map onto a ``source`` stand-in mesh (another frame): ``centred`` (N, 3) m registered
+    by PCA + ICP (`_icp_register`), logged as approximate; `InputError` when the median
+    residual exceeds 3 ``tolerance_m``. ``tree``: samples of the mesh surface."""
+    T, _ = _icp_register(centred, mesh)
+    moved = centred @ T[:3, :3].T + T[:3, 3]
+    d = _fit_distance(tree, moved)
+    log.warning(
+        "%s: '%s' mesh is a %s stand-in; map registered to it by ICP (approximate, "
+        "median residual %.1f mm)",
+        label,
+        object_name,
+        source,
+        1000 * d,
+    )
+    if d > 3 * tolerance_m:
+        raise InputError(
+            f"{label}: could not register the map onto the {source} stand-in "
+            f"mesh of '{object_name}' (residual {1000 * d:.1f} mm)"
+        )
+    return MeshFramePoints(moved, "stand_in_icp", np.asarray(T, float), d)
+
+
 def to_mesh_frame_info(
     points: np.ndarray,
     object_name: str,
@@ -507,69 +645,10 @@ def to_mesh_frame_info(
     )
     centred = points - shift
     if source == "contactdb":
-        d_undo = _fit_distance(tree, centred)
-        if d_undo <= tolerance_m:
-            d_exact = _median_mesh_distance(mesh, centred)
-            if d_exact <= REFINE_ABOVE_M:
-                return MeshFramePoints(centred, "undo_translation", None, d_exact)
-            reg = register_to_mesh(centred, mesh)
-            if reg.residual_m > 0.5 * d_exact or reg.residual_m > REGISTRATION_MAX_RESIDUAL_M:
-                log.info(
-                    "%s: fits after the undo translation (median %.2f mm); ICP gives %.2f mm, "
-                    "not kept",
-                    label,
-                    1000 * d_exact,
-                    1000 * reg.residual_m,
-                )
-                return MeshFramePoints(centred, "undo_translation", None, d_exact)
-            d_undo = d_exact
-        else:
-            d_raw = _fit_distance(tree, points)
-            if d_raw <= tolerance_m:
-                log.info(
-                    "%s: points already fit the centred mesh; undo translation not applied", label
-                )
-                return MeshFramePoints(points, "already_centred", None, d_raw)
-            reg = register_to_mesh(centred, mesh)
-            d_undo = min(d_undo, d_raw)
-        angle = np.degrees(
-            np.arccos(np.clip((np.trace(reg.T_mesh_file[:3, :3]) - 1) / 2, -1.0, 1.0))
+        return _contactdb_to_mesh_frame(
+            points, centred, tree, object_name, mesh, tolerance_m, label
         )
-        if reg.residual_m > REGISTRATION_MAX_RESIDUAL_M:
-            raise InputError(
-                f"{label}: points do not fit the '{object_name}' mesh (median distance "
-                f"{1000 * d_undo:.1f} mm; after ICP {1000 * reg.residual_m:.1f} mm "
-                f"> {1000 * REGISTRATION_MAX_RESIDUAL_M:.0f} mm); is it another object's file?"
-            )
-        log.warning(
-            "%s: registered onto the '%s' mesh by ICP: %.1f mm -> %.2f mm median residual, "
-            "rotation %.1f deg, translation %s mm",
-            label,
-            object_name,
-            1000 * d_undo,
-            1000 * reg.residual_m,
-            angle,
-            np.round(1000 * reg.T_mesh_file[:3, 3], 1).tolist(),
-        )
-        moved = centred @ reg.T_mesh_file[:3, :3].T + reg.T_mesh_file[:3, 3]
-        return MeshFramePoints(moved, "registered", reg.T_mesh_file, reg.residual_m)
-    T, _ = _icp_register(centred, mesh)
-    moved = centred @ T[:3, :3].T + T[:3, 3]
-    d = _fit_distance(tree, moved)
-    log.warning(
-        "%s: '%s' mesh is a %s stand-in; map registered to it by ICP (approximate, "
-        "median residual %.1f mm)",
-        label,
-        object_name,
-        source,
-        1000 * d,
-    )
-    if d > 3 * tolerance_m:
-        raise InputError(
-            f"{label}: could not register the map onto the {source} stand-in "
-            f"mesh of '{object_name}' (residual {1000 * d:.1f} mm)"
-        )
-    return MeshFramePoints(moved, "stand_in_icp", np.asarray(T, float), d)
+    return _stand_in_to_mesh_frame(centred, tree, object_name, mesh, source, tolerance_m, label)
 
 
 def to_mesh_frame(

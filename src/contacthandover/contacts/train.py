@@ -339,6 +339,92 @@ def train(
         )
 
 
+@dataclass(frozen=True)
+class _TrainRun:
+    """What every epoch of one training run shares: the net and its optimiser, the
+    settings, the training objects, their fused examples per object (None for mesh
+    inputs), the optimiser steps per epoch and in the whole run (for the schedule)."""
+
+    net: VoxNet
+    opt: torch.optim.Optimizer
+    cfg: TrainConfig
+    examples: Sequence[ObjectExample]
+    fused: list[list[FusedExample]] | None
+    steps_per_epoch: int
+    total: int
+
+
+def _resume_state(
+    path: Path,
+    net: VoxNet,
+    opt: torch.optim.Optimizer,
+    cfg: TrainConfig,
+    extra_card: dict | None,
+) -> tuple[int, list[dict], float, dict | None]:
+    """Load the state file ``path`` into ``net`` and ``opt``. Returns (the epoch to start
+    at, the loss history so far, the wall time spent so far (s), ``extra_card`` with a
+    record added when the run was planned for another number of epochs)."""
+    start_epoch, history, wall_before, planned = _load_state(path, net, opt, cfg)
+    log.info("resuming from %s at epoch %d", path, start_epoch)
+    if planned != cfg.epochs:
+        # allowed (e.g. to finish sooner on a busy machine) but recorded: the learning
+        # rate schedule then differs from an uninterrupted run of cfg.epochs
+        log.warning("resuming a run planned for %d epochs with %d", planned, cfg.epochs)
+        extra_card = {
+            **(extra_card or {}),
+            "resumed_with_changed_epochs": {
+                "planned": planned,
+                "at_epoch": start_epoch,
+                "now": cfg.epochs,
+            },
+        }
+    return start_epoch, history, wall_before, extra_card
+
+
+def _batch_loss(run: _TrainRun, idx: np.ndarray, rng: np.random.Generator) -> torch.Tensor:
+    """The loss of the batch of training objects ``idx`` (indices into ``run.examples``),
+    drawn with ``rng`` (augmentation, or one fused pose per object, turns and mirrors)."""
+    cfg, net, fused = run.cfg, run.net, run.fused
+    if fused is None:
+        x, y = make_batch([run.examples[i] for i in idx], rng, cfg.augment)
+        return contact_loss(net(x), y, class_weights=cfg.class_weights)
+    items = [fused[i][int(rng.integers(len(fused[i])))] for i in idx]
+    if cfg.target == "soft":
+        x, t, m = fused_batch(items, rng, cfg.flip)
+        return soft_contact_loss(net(x), t, m, cfg.class_weights, cfg.loss_norm)
+    x, y = fused_participant_batch(items, rng, cfg.flip)
+    return contact_loss(net(x), y, class_weights=cfg.class_weights)
+
+
+def _train_epoch(run: _TrainRun, epoch: int) -> dict:
+    """One epoch (0-based ``epoch``): every training object once, in an order drawn from
+    the epoch's generator, the learning rate set per step. Returns its history row (epoch
+    1-based, mean loss, the last step's learning rate, seconds)."""
+    cfg, net, opt = run.cfg, run.net, run.opt
+    rng = np.random.default_rng([cfg.seed, epoch])
+    torch.manual_seed(cfg.seed * 100003 + epoch)
+    order = rng.permutation(len(run.examples))
+    net.train()
+    losses = []
+    t_epoch = time.perf_counter()
+    for b in range(run.steps_per_epoch):
+        step = epoch * run.steps_per_epoch + b
+        for g in opt.param_groups:
+            g["lr"] = lr_at(step, run.total, cfg)
+        idx = order[b * cfg.batch_size : (b + 1) * cfg.batch_size]
+        loss = _batch_loss(run, idx, rng)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        losses.append(float(loss.detach()))
+    return {
+        "epoch": epoch + 1,
+        "loss": float(np.mean(losses)),
+        "lr": lr_at((epoch + 1) * run.steps_per_epoch - 1, run.total, cfg),
+        "seconds": time.perf_counter() - t_epoch,
+    }
+
+
 def _train(examples, cfg, out, resume, eval_examples, progress, extra_card, on_epoch, root):
     from tqdm import tqdm
 
@@ -352,23 +438,13 @@ def _train(examples, cfg, out, resume, eval_examples, progress, extra_card, on_e
     opt = torch.optim.AdamW(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     steps_per_epoch = math.ceil(len(examples) / cfg.batch_size)
     total = steps_per_epoch * cfg.epochs
+    run = _TrainRun(net, opt, cfg, examples, fused, steps_per_epoch, total)
     history: list[dict] = []
     start_epoch, wall_before = 0, 0.0
     if resume and out is not None and state_path(out).is_file():
-        start_epoch, history, wall_before, planned = _load_state(state_path(out), net, opt, cfg)
-        log.info("resuming from %s at epoch %d", state_path(out), start_epoch)
-        if planned != cfg.epochs:
-            # allowed (e.g. to finish sooner on a busy machine) but recorded: the learning
-            # rate schedule then differs from an uninterrupted run of cfg.epochs
-            log.warning("resuming a run planned for %d epochs with %d", planned, cfg.epochs)
-            extra_card = {
-                **(extra_card or {}),
-                "resumed_with_changed_epochs": {
-                    "planned": planned,
-                    "at_epoch": start_epoch,
-                    "now": cfg.epochs,
-                },
-            }
+        start_epoch, history, wall_before, extra_card = _resume_state(
+            state_path(out), net, opt, cfg, extra_card
+        )
     t_start = time.perf_counter()
     bar = tqdm(
         range(start_epoch, cfg.epochs),
@@ -378,38 +454,7 @@ def _train(examples, cfg, out, resume, eval_examples, progress, extra_card, on_e
         total=cfg.epochs,
     )
     for epoch in bar:
-        rng = np.random.default_rng([cfg.seed, epoch])
-        torch.manual_seed(cfg.seed * 100003 + epoch)
-        order = rng.permutation(len(examples))
-        net.train()
-        losses = []
-        t_epoch = time.perf_counter()
-        for b in range(steps_per_epoch):
-            step = epoch * steps_per_epoch + b
-            for g in opt.param_groups:
-                g["lr"] = lr_at(step, total, cfg)
-            idx = order[b * cfg.batch_size : (b + 1) * cfg.batch_size]
-            if fused is None:
-                x, y = make_batch([examples[i] for i in idx], rng, cfg.augment)
-                loss = contact_loss(net(x), y, class_weights=cfg.class_weights)
-            else:
-                items = [fused[i][int(rng.integers(len(fused[i])))] for i in idx]
-                if cfg.target == "soft":
-                    x, t, m = fused_batch(items, rng, cfg.flip)
-                    loss = soft_contact_loss(net(x), t, m, cfg.class_weights, cfg.loss_norm)
-                else:
-                    x, y = fused_participant_batch(items, rng, cfg.flip)
-                    loss = contact_loss(net(x), y, class_weights=cfg.class_weights)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
-            losses.append(float(loss.detach()))
-        row = {
-            "epoch": epoch + 1,
-            "loss": float(np.mean(losses)),
-            "lr": lr_at((epoch + 1) * steps_per_epoch - 1, total, cfg),
-            "seconds": time.perf_counter() - t_epoch,
-        }
+        row = _train_epoch(run, epoch)
         history.append(row)
         bar.set_postfix(loss=f"{row['loss']:.3f}")
         wall = wall_before + time.perf_counter() - t_start

@@ -41,7 +41,7 @@ from contacthandover.delivery.orientation import (
     object_poses,
     orientation_candidates,
 )
-from contacthandover.delivery.receiver_view import HeldScene, predict_scores
+from contacthandover.delivery.receiver_view import HeldScene, PredictedScores, predict_scores
 from contacthandover.errors import InputError
 from contacthandover.human_model import HumanModel
 
@@ -189,6 +189,81 @@ def _refine(
     return _pose(R0, np.concatenate([x[:3], x[3:] + shift]), problem), -float(res.fun)
 
 
+@dataclass(frozen=True)
+class _SearchRun:
+    """The state shared by one delivery pose search: the problem, the grasp ``T_og`` (4, 4,
+    gripper in the object frame), the IK cache, the settings, whether to refine, the
+    candidate counts per level (filled as levels are reached), the cache's call count at
+    the start and the start time (`time.perf_counter`, s)."""
+
+    problem: DeliveryProblem
+    T_og: np.ndarray
+    cache: ReachabilityCache
+    config: DeliveryPoseConfig
+    refine: bool
+    n_cand: dict[str, int]
+    calls0: int
+    t0: float
+
+
+def _checked_grasp(T_obj_gripper: np.ndarray) -> np.ndarray:
+    """The grasp as a float (4, 4) pose; `InputError` unless it is a finite 4x4."""
+    T_og = np.asarray(T_obj_gripper, float)
+    if T_og.shape != (4, 4) or not np.isfinite(T_og).all():
+        raise InputError(f"T_obj_gripper must be a finite 4x4 pose, got {T_og.shape}")
+    return T_og
+
+
+def _search_levels(config: DeliveryPoseConfig) -> list[tuple[str, np.ndarray, int]]:
+    """(name, rotations (K, 3, 3), IK call budget) of each level: the main set, then the
+    finer one when ``widen_step_deg`` is finer."""
+    levels = [("grid", orientation_candidates(config.step_deg), config.max_ik_calls)]
+    if config.widen_step_deg is not None and config.widen_step_deg < config.step_deg:
+        levels.append(
+            (
+                "finer_rotations",
+                orientation_candidates(config.widen_step_deg),
+                config.widen_max_ik_calls,
+            )
+        )
+    return levels
+
+
+def _feasible_candidates(
+    run: _SearchRun,
+    T_obj: np.ndarray,
+    ok: np.ndarray,
+    key: np.ndarray,
+    budget: int,
+    keep: int,
+    has_fallback: bool,
+) -> tuple[list[tuple[int, Any]], int | None, Any]:
+    """IK-test the K candidates ``T_obj`` (K, 4, 4) world in ranking order (constraint-
+    satisfying ones, ``ok`` (K,) bool, first, then by ``key`` (K,)) within ``budget`` new
+    IK calls. Returns the first ``keep`` feasible satisfying ones as (index, IK answer), and
+    the index and IK answer of the first feasible violating one, where the testing stops
+    (None, None when none is met; with ``has_fallback`` a violating one is already known
+    and the testing stops at the first violating candidate)."""
+    cache, T_og = run.cache, run.T_og
+    order = np.lexsort((-key, ~ok))  # constraint-satisfying first, then by key
+    kept: list[tuple[int, Any]] = []
+    spent0 = cache.calls
+    for i in order:
+        if cache.calls - spent0 >= budget and not cache.known(T_obj[i] @ T_og):
+            break
+        if not ok[i] and has_fallback:
+            break  # a violating fallback is already known; the rest are worse
+        feasible, res = cache(T_obj[i] @ T_og)
+        if not feasible:
+            continue
+        if not ok[i]:
+            return kept, i, res
+        kept.append((int(i), res))
+        if len(kept) >= keep:
+            break
+    return kept, None, None
+
+
 def search_delivery_pose(
     problem: DeliveryProblem,
     T_obj_gripper: np.ndarray,
@@ -204,81 +279,62 @@ def search_delivery_pose(
     t0 = time.perf_counter()
     cache = reachable if isinstance(reachable, ReachabilityCache) else ReachabilityCache(reachable)
     calls0 = cache.calls
-    T_og = np.asarray(T_obj_gripper, float)
-    if T_og.shape != (4, 4) or not np.isfinite(T_og).all():
-        raise InputError(f"T_obj_gripper must be a finite 4x4 pose, got {T_og.shape}")
-    levels = [("grid", orientation_candidates(config.step_deg), config.max_ik_calls)]
-    if config.widen_step_deg is not None and config.widen_step_deg < config.step_deg:
-        levels.append(
-            (
-                "finer_rotations",
-                orientation_candidates(config.widen_step_deg),
-                config.widen_max_ik_calls,
-            )
-        )
+    T_og = _checked_grasp(T_obj_gripper)
+    levels = _search_levels(config)
     n_cand: dict[str, int] = {}
+    run = _SearchRun(problem, T_og, cache, config, refine, n_cand, calls0, t0)
     keep = 1 if not refine else max(1, config.refine_top)
     fallback = None  # best feasible pose violating a constraint: (T, scores, c, i, level, res)
     for level, rotations, budget in levels:
         T_obj = object_poses(rotations, problem.point_world, problem.anchor_obj)
         n_cand[level] = len(T_obj)
         scores, c, ok, key = problem.evaluate(T_obj, config)
-        order = np.lexsort((-key, ~ok))  # constraint-satisfying first, then by key
-        kept: list[tuple[int, Any]] = []
-        spent0 = cache.calls
-        for i in order:
-            if cache.calls - spent0 >= budget and not cache.known(T_obj[i] @ T_og):
-                break
-            if not ok[i] and fallback is not None:
-                break  # a violating fallback is already known; the rest are worse
-            feasible, res = cache(T_obj[i] @ T_og)
-            if not feasible:
-                continue
-            if not ok[i]:
-                fallback = (T_obj[i], scores, c, i, level, res)
-                break
-            kept.append((int(i), res))
-            if len(kept) >= keep:
-                break
+        kept, i, res = _feasible_candidates(run, T_obj, ok, key, budget, keep, fallback is not None)
+        if i is not None:
+            fallback = (T_obj[i], scores, c, i, level, res)
         if kept:
-            return _finish(
-                problem,
-                T_og,
-                cache,
-                config,
-                T_obj,
-                scores,
-                c,
-                key,
-                kept,
-                level,
-                refine,
-                n_cand,
-                calls0,
-                t0,
-            )
+            return _finish(run, T_obj, key, kept, level)
     if fallback is not None:
-        T, scores, c, i, level, res = fallback
-        log.warning("no IK-feasible delivery pose meets the constraints; best violating one taken")
-        return DeliveryPose(
-            True,
-            T,
-            T @ T_og,
-            float(scores.visibility[i]),
-            float(scores.reachability[i]),
-            float(scores.margin[i]),
-            None,
-            cons.record(c, i),
-            False,
-            level,
-            False,
-            n_cand,
-            cache.calls - calls0,
-            time.perf_counter() - t0,
-            None,
-            res,
-        )
-    n_total, n_ik = sum(n_cand.values()), cache.calls - calls0
+        return _fallback_pose(run, *fallback)
+    return _failed_pose(run)
+
+
+def _fallback_pose(
+    run: _SearchRun,
+    T: np.ndarray,
+    scores: PredictedScores,
+    c: dict,
+    i: int,
+    level: str,
+    res: Any,
+) -> DeliveryPose:
+    """The best feasible pose violating a constraint, ``T`` (4, 4) world (candidate ``i`` of
+    ``level``, its ``scores`` and constraint record ``c``, IK answer ``res``), recorded as
+    such."""
+    log.warning("no IK-feasible delivery pose meets the constraints; best violating one taken")
+    return DeliveryPose(
+        True,
+        T,
+        T @ run.T_og,
+        float(scores.visibility[i]),
+        float(scores.reachability[i]),
+        float(scores.margin[i]),
+        None,
+        cons.record(c, i),
+        False,
+        level,
+        False,
+        run.n_cand,
+        run.cache.calls - run.calls0,
+        time.perf_counter() - run.t0,
+        None,
+        res,
+    )
+
+
+def _failed_pose(run: _SearchRun) -> DeliveryPose:
+    """The recorded failure when no candidate of any level is IK-feasible."""
+    n_total, n_ik = sum(run.n_cand.values()), run.cache.calls - run.calls0
     why = f"none of the {n_total} delivery candidates is IK-feasible ({n_ik} IK calls)"
     log.warning("delivery pose search failed: %s", why)
     return DeliveryPose(
@@ -293,19 +349,27 @@ def search_delivery_pose(
         False,
         None,
         False,
-        n_cand,
-        cache.calls - calls0,
-        time.perf_counter() - t0,
+        run.n_cand,
+        run.cache.calls - run.calls0,
+        time.perf_counter() - run.t0,
         why,
     )
 
 
 def _finish(
-    problem, T_og, cache, config, T_obj, scores, c, key, kept, level, refine, n_cand, calls0, t0
+    run: _SearchRun,
+    T_obj: np.ndarray,
+    key: np.ndarray,
+    kept: list[tuple[int, Any]],
+    level: str,
 ) -> DeliveryPose:
+    """The pose of the first ``kept`` (index, IK answer) candidate of ``T_obj`` (K, 4, 4)
+    world, or, with ``run.refine``, the best refined pose of the kept ones when it is
+    feasible and beats it; its predicted scores and constraints re-evaluated."""
+    problem, T_og, cache, config = run.problem, run.T_og, run.cache, run.config
     i, res = kept[0]
     best_T, best_key, refined = T_obj[i], float(key[i]), False
-    if refine:
+    if run.refine:
         tried = []
         for j, _ in kept:
             T_ref, k_ref = _refine(T_obj[j], problem, config)
@@ -330,9 +394,9 @@ def _finish(
         bool(ok[0]),
         level,
         refined,
-        n_cand,
-        cache.calls - calls0,
-        time.perf_counter() - t0,
+        run.n_cand,
+        cache.calls - run.calls0,
+        time.perf_counter() - run.t0,
         None,
         res,
     )

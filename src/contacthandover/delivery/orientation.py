@@ -294,6 +294,100 @@ def _levels(config: OrientationConfig):
         yield "position_offsets", main, offs
 
 
+def _level_order(
+    method: str,
+    cost: np.ndarray | None,
+    n_rotations: int,
+    n_offsets: int,
+    rng: np.random.Generator | None,
+) -> np.ndarray:
+    """(K,) the order in which a level's K = n_rotations x n_offsets candidates (offset-major)
+    are tested: a permutation from ``rng`` for "random", else by ``cost`` (K,) m (stable;
+    each offset in its own cost order, interleaved, when there are several), or as listed
+    when there is no cost."""
+    n = n_rotations * n_offsets
+    if method == "random":
+        return rng.permutation(n)
+    if cost is None:
+        return np.arange(n)  # no contact points: every orientation costs the same
+    if n_offsets > 1:
+        # interleave the offsets, each in its own cost order, so that a limited budget
+        # tries every moved position with its best orientations first
+        per = [
+            k * n_rotations
+            + np.argsort(cost[k * n_rotations : (k + 1) * n_rotations], kind="stable")
+            for k in range(n_offsets)
+        ]
+        return np.stack(per, 1).reshape(-1)
+    return np.argsort(cost, kind="stable")
+
+
+def _first_reachable(
+    name: str,
+    T_grip: np.ndarray,
+    order: np.ndarray,
+    cache: ReachabilityCache,
+    config: OrientationConfig,
+) -> tuple[int | None, Any, int, bool]:
+    """Test the gripper poses ``T_grip`` (K, 4, 4) world in ``order`` until one is reachable;
+    a widening level stops when its ``widen_max_ik_calls`` new IK calls are spent. Returns
+    (the reachable candidate's index or None, its reachability answer, poses tested,
+    whether the budget stopped the level)."""
+    tested = 0
+    calls_before = cache.calls
+    for i in order:
+        spent = cache.calls - calls_before
+        if name != "grid" and spent >= config.widen_max_ik_calls:
+            if not cache.known(T_grip[i]):
+                return None, None, tested, True
+        ok, res = cache(T_grip[i])
+        tested += 1
+        if ok:
+            return i, res, tested, False
+    return None, None, tested, False
+
+
+@dataclass(frozen=True)
+class _SearchRecord:
+    """What every result of one search records: the method, the candidate counts per level
+    (filled as levels are reached), the cache and its counters at the start, the start time."""
+
+    method: str
+    n_candidates: dict[str, int]
+    cache: ReachabilityCache
+    calls0: int
+    hits0: int
+    t0: float
+
+    def finish(self, tested: int, reachable_tested: int, **kw) -> OrientationResult:
+        """The `OrientationResult` with these counts and the pose fields ``kw``."""
+        return OrientationResult(
+            method=self.method,
+            n_candidates=self.n_candidates,
+            n_tested=tested,
+            n_reachable_tested=reachable_tested,
+            ik_calls=self.cache.calls - self.calls0,
+            cache_hits=self.cache.hits - self.hits0,
+            seconds=time.perf_counter() - self.t0,
+            **kw,
+        )
+
+
+def _failure_reason(
+    tested: int, n_cand: dict[str, int], budget_hit: list[str], config: OrientationConfig
+) -> str:
+    """Why no pose was found: how many were tested of how many candidates, and the levels
+    whose IK budget ran out."""
+    total = sum(n_cand.values())
+    why = f"none of {tested} tested poses is reachable ({total} candidates in {', '.join(n_cand)}"
+    why += (
+        f"; IK budget of {config.widen_max_ik_calls} spent in {', '.join(budget_hit)})"
+        if (budget_hit)
+        else ")"
+    )
+    return why
+
+
 def _search(
     method: str,
     point_world: np.ndarray,
@@ -305,80 +399,48 @@ def _search(
     anchor_obj: np.ndarray | None,
     rng: np.random.Generator | None,
 ) -> OrientationResult:
+    """The search shared by `choose_orientation` and `random_reachable_orientation`: the
+    levels in turn, each's candidates ordered (`_level_order`) and tested until one is
+    reachable (`_first_reachable`); a recorded failure when none is."""
     t0 = time.perf_counter()
     point, T_og, pts, eye, anchor = _check_inputs(
         point_world, T_obj_gripper, points_obj, eye_world, anchor_obj
     )
-    calls0, hits0 = cache.calls, cache.hits
     n_cand: dict[str, int] = {}
-    tested = reachable_tested = 0
+    record = _SearchRecord(method, n_cand, cache, cache.calls, cache.hits, t0)
+    tested = 0
     budget_hit: list[str] = []
-
-    def finish(**kw) -> OrientationResult:
-        base = dict(
-            method=method,
-            n_candidates=n_cand,
-            n_tested=tested,
-            n_reachable_tested=reachable_tested,
-            ik_calls=cache.calls - calls0,
-            cache_hits=cache.hits - hits0,
-            seconds=time.perf_counter() - t0,
-        )
-        return OrientationResult(**base, **kw)
-
     for name, rotations, offsets in _levels(config):
         T_obj = np.concatenate([object_poses(rotations, point + o, anchor) for o in offsets])
         off = np.repeat(np.array(offsets), len(rotations), axis=0)
         n_cand[name] = len(T_obj)
         cost = eye_distance_cost(T_obj, pts, eye) if len(pts) else None
-        if method == "random":
-            order = rng.permutation(len(T_obj))
-        elif cost is None:
-            order = np.arange(len(T_obj))  # no contact points: every orientation costs the same
-        elif len(offsets) > 1:
-            # interleave the offsets, each in its own cost order, so that a limited budget
-            # tries every moved position with its best orientations first
-            per = [
-                k * len(rotations)
-                + np.argsort(cost[k * len(rotations) : (k + 1) * len(rotations)], kind="stable")
-                for k in range(len(offsets))
-            ]
-            order = np.stack(per, 1).reshape(-1)
-        else:
-            order = np.argsort(cost, kind="stable")
+        order = _level_order(method, cost, len(rotations), len(offsets), rng)
         T_grip = T_obj @ T_og
-        calls_before = cache.calls
-        for i in order:
-            spent = cache.calls - calls_before
-            if name != "grid" and spent >= config.widen_max_ik_calls:
-                if not cache.known(T_grip[i]):
-                    budget_hit.append(name)
-                    break
-            ok, res = cache(T_grip[i])
-            tested += 1
-            if ok:
-                reachable_tested += 1
-                if name != "grid":
-                    log.warning("handover orientation found only after widening: %s", name)
-                return finish(
-                    success=True,
-                    T_world_obj=T_obj[i],
-                    T_world_gripper=T_grip[i],
-                    cost_m=None if cost is None else float(cost[i]),
-                    level=name,
-                    offset_world=off[i],
-                    failure=None,
-                    ik_result=res,
-                )
-    total = sum(n_cand.values())
-    why = f"none of {tested} tested poses is reachable ({total} candidates in {', '.join(n_cand)}"
-    why += (
-        f"; IK budget of {config.widen_max_ik_calls} spent in {', '.join(budget_hit)})"
-        if (budget_hit)
-        else ")"
-    )
+        i, res, n_tested, hit = _first_reachable(name, T_grip, order, cache, config)
+        tested += n_tested
+        if hit:
+            budget_hit.append(name)
+        if i is not None:
+            if name != "grid":
+                log.warning("handover orientation found only after widening: %s", name)
+            return record.finish(
+                tested,
+                1,
+                success=True,
+                T_world_obj=T_obj[i],
+                T_world_gripper=T_grip[i],
+                cost_m=None if cost is None else float(cost[i]),
+                level=name,
+                offset_world=off[i],
+                failure=None,
+                ik_result=res,
+            )
+    why = _failure_reason(tested, n_cand, budget_hit, config)
     log.warning("handover orientation failed: %s", why)
-    return finish(
+    return record.finish(
+        tested,
+        0,
         success=False,
         T_world_obj=None,
         T_world_gripper=None,

@@ -278,20 +278,11 @@ def _voxel_centres_T(frame: GridFrame) -> np.ndarray:
     return T[:3, :3] @ ((ijk + 0.5) * frame.voxel_size_m) + T[:3, 3:4]
 
 
-def fuse_object(
-    views: Sequence[RGBDView],
-    object_id: int,
-    config: TsdfConfig = TsdfConfig(),
-    rng: np.random.Generator | None = None,
-) -> ObjectGrid:
-    """Fuse RGB-D views (depth, segmentation, cameras) into the grid of body `object_id`.
-
-    `rng` drives the support-plane RANSAC (default: a fixed seed, so fusion is
-    deterministic). Returns an `ObjectGrid` (world frame). Raises `InputError` when no view
-    shows the object.
-    """
-    rng = np.random.default_rng(0) if rng is None else rng
-    views = list(views)
+def _usable_views(
+    views: list[RGBDView], object_id: int, config: TsdfConfig
+) -> tuple[list[_ViewData], list[int]]:
+    """The views showing the object (checked, with their masks) and the indices of those
+    skipped; `InputError` when there is no view or none shows the object."""
     if not views:
         raise InputError("no views to fuse; render the capture views first")
     used, skipped = _prepare(views, int(object_id), config)
@@ -308,29 +299,55 @@ def fuse_object(
             len(views),
             skipped,
         )
-    object_points = np.concatenate([backproject_world(vd.view, vd.object_valid) for vd in used])
-    frame = frame_cube(object_points, config.resolution, config.pad_voxels)
-    s = frame.voxel_size_m
-    tol, trunc = config.carve_tolerance_voxels * s, config.truncation_voxels * s
-    R = config.resolution
-    centres_T = _voxel_centres_T(frame)  # (3, N) world
-    n_vox = centres_T.shape[1]
-    maps = [_view_maps(vd, s, config.footprint_scale) for vd in used]
+    return used, skipped
 
-    # Space carving, over the voxels still alive (most die in the first views).
+
+@dataclass(frozen=True)
+class _FusionGrid:
+    """The grid being fused: its ``frame``, ``centres_T`` (3, N) world voxel centres (m,
+    N = R^3, C order of ijk), the per-view ``maps``, the depth slack ``tol`` of the
+    supported / carved tests and the TSDF truncation ``trunc`` (both m)."""
+
+    frame: GridFrame
+    centres_T: np.ndarray
+    maps: list[_Maps]
+    tol: float
+    trunc: float
+
+
+def _plane_cut(
+    used: list[_ViewData],
+    grid: _FusionGrid,
+    object_points: np.ndarray,
+    config: TsdfConfig,
+    rng: np.random.Generator,
+) -> tuple[np.ndarray | None, np.ndarray]:
+    """The supporting plane (4,) ``(n, d)`` world (None: none fitted or none asked for) and
+    the flat indices (into N) of the voxels not below it, where carving starts;
+    ``object_points`` (M, 3) world."""
     plane = None
-    alive = np.arange(n_vox)
+    alive = np.arange(grid.centres_T.shape[1])
     if config.support_plane:
-        plane = _support_plane(used, frame, object_points, config, rng)
+        plane = _support_plane(used, grid.frame, object_points, config, rng)
         if plane is None:
             log.info("no supporting plane found under the object; none cut")
         else:
-            height = plane[:3] @ centres_T + plane[3]
-            alive = np.flatnonzero(height >= -config.plane_tolerance_voxels * s)
-    C = centres_T[:, alive].astype(np.float32)
+            height = plane[:3] @ grid.centres_T + plane[3]
+            alive = np.flatnonzero(
+                height >= -config.plane_tolerance_voxels * grid.frame.voxel_size_m
+            )
+    return plane, alive
+
+
+def _carve(grid: _FusionGrid, alive: np.ndarray, config: TsdfConfig) -> np.ndarray:
+    """(R, R, R) bool solid occupancy: of the voxels ``alive`` (flat indices), those
+    supported in at least one view and carved in at most ``max_carving_views`` (space
+    carving over the survivors; most die in the first views)."""
+    tol = grid.tol
+    C = grid.centres_T[:, alive].astype(np.float32)
     carved = np.zeros(len(alive), np.int16)
     supported = np.zeros(len(alive), np.int16)
-    for m in maps:
+    for m in grid.maps:
         z, u, v, ok = _project(m, C)
         win = _window_index(m, u, v)
         sup = ok & (z + tol >= m.obj_min[win])
@@ -340,20 +357,27 @@ def fuse_object(
         if np.count_nonzero(keep) < 0.8 * len(keep):  # compact the survivors
             C, alive, carved, supported = C[:, keep], alive[keep], carved[keep], supported[keep]
     solid = alive[(carved <= config.max_carving_views) & (supported >= 1)]
-    occupancy = np.zeros(n_vox, bool)
+    R = config.resolution
+    occupancy = np.zeros(grid.centres_T.shape[1], bool)
     occupancy[solid] = True
-    occupancy = occupancy.reshape(R, R, R)
+    return occupancy.reshape(R, R, R)
 
-    # TSDF in a band around the solid's surface (enough for the normals).
+
+def _fuse_tsdf(grid: _FusionGrid, occupancy: np.ndarray, config: TsdfConfig) -> np.ndarray:
+    """(R, R, R) float32 TSDF (in [-1, 1], truncation units; NaN where unobserved), fused
+    from each voxel's centre pixel in a band around the surface of ``occupancy`` (R, R, R)
+    bool (enough for the normals; NaN outside the band)."""
+    tol, trunc = grid.tol, grid.trunc
+    R = config.resolution
     grow = int(np.ceil(config.truncation_voxels)) + 1
     band = ndimage.binary_dilation(occupancy, iterations=grow) & ~ndimage.binary_erosion(
         occupancy, iterations=grow
     )
     band_idx = np.flatnonzero(band)
-    C = centres_T[:, band_idx].astype(np.float32)
+    C = grid.centres_T[:, band_idx].astype(np.float32)
     tsdf_sum = np.zeros(len(band_idx), np.float32)
     weight = np.zeros(len(band_idx), np.float32)
-    for m in maps:
+    for m in grid.maps:
         z, u, v, ok = _project(m, C)
         pix = _pixel_index(m, u, v)
         is_obj = m.object_valid[pix]
@@ -363,10 +387,39 @@ def fuse_object(
             upd_free = ok & ~is_obj & (m.d_reach[pix] >= z - tol)
         tsdf_sum += np.where(upd_obj, np.clip(sdf / trunc, -1.0, 1.0), upd_free)
         weight += upd_obj | upd_free
-    tsdf_flat = np.full(n_vox, np.nan, np.float32)
+    tsdf_flat = np.full(grid.centres_T.shape[1], np.nan, np.float32)
     with np.errstate(invalid="ignore", divide="ignore"):
         tsdf_flat[band_idx] = np.where(weight > 0, tsdf_sum / weight, np.nan)
-    tsdf = tsdf_flat.reshape(R, R, R)
+    return tsdf_flat.reshape(R, R, R)
+
+
+def fuse_object(
+    views: Sequence[RGBDView],
+    object_id: int,
+    config: TsdfConfig = TsdfConfig(),
+    rng: np.random.Generator | None = None,
+) -> ObjectGrid:
+    """Fuse RGB-D views (depth, segmentation, cameras) into the grid of body `object_id`.
+
+    `rng` drives the support-plane RANSAC (default: a fixed seed, so fusion is
+    deterministic). Returns an `ObjectGrid` (world frame). Raises `InputError` when no view
+    shows the object.
+    """
+    rng = np.random.default_rng(0) if rng is None else rng
+    used, skipped = _usable_views(list(views), object_id, config)
+    object_points = np.concatenate([backproject_world(vd.view, vd.object_valid) for vd in used])
+    frame = frame_cube(object_points, config.resolution, config.pad_voxels)
+    s = frame.voxel_size_m
+    grid = _FusionGrid(
+        frame=frame,
+        centres_T=_voxel_centres_T(frame),
+        maps=[_view_maps(vd, s, config.footprint_scale) for vd in used],
+        tol=config.carve_tolerance_voxels * s,
+        trunc=config.truncation_voxels * s,
+    )
+    plane, alive = _plane_cut(used, grid, object_points, config, rng)
+    occupancy = _carve(grid, alive, config)
+    tsdf = _fuse_tsdf(grid, occupancy, config)
     surface = surface_of(occupancy)
     ijk = np.argwhere(surface)
     normals_grid = _surface_normals(tsdf, occupancy, ijk)
