@@ -7,7 +7,7 @@ import numpy as np
 import pybullet as pb
 import pytest
 
-from contacthandover.delivery.position import handover_position, load_failure
+from contacthandover.delivery.position import PositionConfig, handover_position, load_failure
 from contacthandover.errors import InputError
 from contacthandover.sim.human import (
     HEIGHT_RANGE_M,
@@ -94,11 +94,14 @@ def test_seated_preset_sits_on_the_chair(receivers):
     assert hm.arm_length_m == pytest.approx(standing.arm_length_m, abs=1e-6)
     assert standing.shoulder_height_m - hm.shoulder_height_m > 0.3
     assert standing.eye_world[2] - hm.eye_world[2] > 0.3
-    # the target: >= 0.25 m lower than standing, between the waist and the shoulder
+    # the target: lower than standing (the band above the thighs, issue 23, lifts it from
+    # 4 cm to 15 cm above the lap), between the waist and the shoulder
     p, q = _point(hm), _point(standing)
-    assert q[2] - p[2] >= 0.25
+    assert q[2] - p[2] >= 0.1
     assert hm.waist_height_m < p[2] < hm.shoulder_height_m
-    assert p[2] > hm.lap_height_m  # not inside the lap
+    # a band above the thighs with room for half an object, 5 cm clearance and a hand
+    assert p[2] >= hm.lap_height_m + PositionConfig().lap_clearance_m - 1e-9
+    assert PositionConfig().lap_clearance_m >= 0.12
     assert rec["receiver"]["seat_height_m"] == SEAT_HEIGHT_M
 
 

@@ -36,7 +36,9 @@ class PositionConfig:
 
     alpha: float = 0.5
     step_deg: float = 5.0
-    lap_clearance_m: float = 0.03  # seated: hand centre at least this above the thighs
+    # seated: the hand centre (the handover point) at least this above the thighs, room for
+    # half a held object (~7 cm), the 5 cm body clearance and a receiver's hand beneath it
+    lap_clearance_m: float = 0.15
     arm: ArmConfig = field(default_factory=ArmConfig)
 
     def __post_init__(self) -> None:
