@@ -32,6 +32,8 @@ from contacthandover.report.attribution import write_attribution
 log = logging.getLogger(__name__)
 
 METRICS = ("visibility", "reachability", "success")
+# the take reading (a receiver hand takes the object, `metrics.take`): its own three numbers
+TAKE_METRICS = ("graspable", "held", "success")
 METHODS = registry.names()  # the registry's order
 TABLE_COLUMNS = [
     "method",
@@ -59,6 +61,7 @@ TABLE_COLUMNS = [
         for m in ("visibility", "reachability", "success")
         for x in ("", "_lo", "_hi")
     ),
+    *(f"take_{m}{x}" for m in TAKE_METRICS for x in ("", "_lo", "_hi")),
 ]
 # what a row's metrics are computed against when an object has no ground-truth maps (YCB)
 PREDICTED_LABEL = "metrics against the predicted contact cluster, no ground truth"
@@ -150,8 +153,12 @@ def method_rows(records: list[dict]) -> list[dict]:
         seeds = sorted({int(r["seed"]) for r in recs})
         row["seeds"] = len(seeds)
         row["objects"] = len({r["object"] for r in recs})
-        for reading, prefix in (("strict", ""), ("lenient", "lenient_")):
-            for metric in METRICS:
+        for reading, prefix, metrics in (
+            ("strict", "", METRICS),
+            ("lenient", "lenient_", METRICS),
+            ("take", "take_", TAKE_METRICS),
+        ):
+            for metric in metrics:
                 values = np.array([_value(r, metric, reading) for r in recs])
                 mean = float(values.mean())
                 seed_means = [
@@ -237,10 +244,11 @@ def _pct(x: float) -> str:
     return "" if x is None or not np.isfinite(x) else f"{100 * x:.1f}"
 
 
-def _cell(row: dict, metric: str) -> str:
-    lo, hi = row[f"{metric}_lo"], row[f"{metric}_hi"]
+def _cell(row: dict, metric: str, prefix: str = "") -> str:
+    key = f"{prefix}{metric}"
+    lo, hi = row[f"{key}_lo"], row[f"{key}_hi"]
     ci = f" [{_pct(lo)}, {_pct(hi)}]" if np.isfinite(lo) else ""
-    return f"{_pct(row[metric])}{ci}"
+    return f"{_pct(row[key])}{ci}"
 
 
 def _ordering(values: dict[str, float]) -> str:
@@ -319,6 +327,10 @@ def _table_lines(rows: list[dict], paper: bool) -> list[str]:
     for metric in METRICS:
         head += f" {metric} strict | lenient |" + (" paper |" if paper else "")
         rule += "---|---|" + ("---|" if paper else "")
+    take = any(np.isfinite(r.get("take_success", float("nan"))) for r in rows)
+    if take:
+        head += " take success [interval] | graspable | held |"
+        rule += "---|---|---|"
     head += " safe % | episodes | failures | contact source |"
     rule += "---|---|---|---|"
     lines = [head, rule]
@@ -328,6 +340,9 @@ def _table_lines(rows: list[dict], paper: bool) -> list[str]:
             cells += f" {_cell(row, metric)} | {_pct(row[f'lenient_{metric}'])} |"
             if paper:
                 cells += f" {_pct(row[f'paper_{metric}'])} |"
+        if take:
+            cells += f" {_cell(row, 'success', 'take_')} | {_pct(row['take_graspable'])} |"
+            cells += f" {_pct(row['take_held'])} |"
         cells += f" {_pct(row.get('safe', float('nan')))} | {row['episodes']} | {row['failures']}"
         cells += f" | {row['contact_source']}"
         cells += f"{_predicted_note(row)} |"
