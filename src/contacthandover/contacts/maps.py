@@ -18,7 +18,7 @@ import trimesh
 
 from contacthandover.contacts.voxelize import VoxelizedMesh, voxelize_mesh
 from contacthandover.errors import InputError, UnknownObjectError
-from contacthandover.storage import save_npz_atomic
+from contacthandover.storage import CACHE_READ_ERRORS, load_npz_checked, one_line, save_npz_atomic
 from contacthandover.voxelgrid import GridFrame
 
 log = logging.getLogger(__name__)
@@ -96,20 +96,61 @@ class ContactMaps:
 
     @staticmethod
     def load_npz(path: Path) -> ContactMaps:
-        with np.load(path, allow_pickle=False) as z:
-            frame = GridFrame(
-                z["T_obj_grid"].astype(float), float(z["voxel_size_m"]), int(z["labels"].shape[-1])
-            )
-            return ContactMaps(
-                str(z["object_name"]),
-                z["labels"],
-                z["participants"],
-                frame,
-                z["solid"],
-                z["surface"],
-                str(z["contact_source"]),
-                str(z["provenance_json"]) if "provenance_json" in z.files else "[]",
-            )
+        """The maps of a ``maps.npz`` (`save_npz`); `InputError` naming the file when it is
+        unreadable, cut short, lacks a key or holds inconsistent arrays."""
+        try:
+            with open(path, "rb") as f, np.load(f, allow_pickle=False) as z:
+                return _maps_from_arrays({k: z[k] for k in z.files})
+        except CACHE_READ_ERRORS as exc:
+            raise InputError(
+                f"unreadable contact maps {path} ({type(exc).__name__}: {one_line(exc)[:200]})"
+            ) from exc
+
+
+MAPS_KEYS = (
+    "labels",
+    "participants",
+    "T_obj_grid",
+    "voxel_size_m",
+    "contact_source",
+    "solid",
+    "surface",
+    "object_name",
+)
+
+
+def _maps_from_arrays(z: dict[str, np.ndarray]) -> ContactMaps:
+    """`ContactMaps` from the arrays of a ``maps.npz``; ValueError (KeyError for a missing
+    key) when they do not fit together: labels (P, R, R, R) with values 0..2, solid and
+    surface (R, R, R), participants (P,), a finite 4x4 pose and a positive voxel size."""
+    labels, solid, surface = z["labels"], z["solid"], z["surface"]
+    T = np.asarray(z["T_obj_grid"], float)
+    voxel_size_m = float(z["voxel_size_m"])
+    res = labels.shape[-1] if labels.ndim == 4 else -1
+    if labels.ndim != 4 or labels.shape[1:] != (res,) * 3 or len(labels) == 0:
+        raise ValueError(f"labels of shape {labels.shape}, not (P, R, R, R)")
+    if solid.shape != labels.shape[1:] or surface.shape != labels.shape[1:]:
+        raise ValueError(f"solid {solid.shape} / surface {surface.shape} vs labels {labels.shape}")
+    if z["participants"].shape != (len(labels),):
+        raise ValueError(f"participants {z['participants'].shape} for {len(labels)} maps")
+    if T.shape != (4, 4) or not np.isfinite(T).all():
+        raise ValueError("T_obj_grid is not a finite 4x4 matrix")
+    if not (np.isfinite(voxel_size_m) and voxel_size_m > 0):
+        raise ValueError(f"voxel_size_m {voxel_size_m}")
+    if int(labels.max()) > 2:
+        raise ValueError(f"label value {int(labels.max())} (0, 1, 2 allowed)")
+    prov = str(z["provenance_json"]) if "provenance_json" in z else "[]"
+    json.loads(prov)  # JSONDecodeError is a ValueError
+    return ContactMaps(
+        str(z["object_name"]),
+        labels,
+        z["participants"],
+        GridFrame(T, voxel_size_m, res),
+        solid.astype(bool),
+        surface.astype(bool),
+        str(z["contact_source"]),
+        prov,
+    )
 
 
 def describe_maps(contact_source: str, maps_per_object: set[int]) -> str:
@@ -324,11 +365,11 @@ def load_object_maps(
         files, provenance = real_files(object_name, contact_data)
     key = _cache_key(object_name, mesh_path, files, json.dumps(provenance, sort_keys=True))
     path = assets.cache_dir() / "contact_maps" / f"{object_name}-{key}.npz"
-    if cache and path.is_file():
-        try:
-            return ContactMaps.load_npz(path)
-        except (OSError, ValueError, KeyError) as exc:
-            log.warning("unreadable cached maps %s (%s): rebuilding", path, exc)
+    if cache:
+        # a cut or garbled file (a crash, a full disk) is rebuilt and overwritten, one warning
+        cached = load_npz_checked(path, MAPS_KEYS, _maps_from_arrays)
+        if cached is not None:
+            return cached
     mesh = _read_mesh(object_name, mesh_path)
     vox = voxelize_mesh(mesh, name=object_name)
     if files is None:
