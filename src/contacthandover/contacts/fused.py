@@ -13,6 +13,7 @@ which this stage does not import).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,7 +21,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from contacthandover.errors import InputError
-from contacthandover.storage import save_npz_atomic
+from contacthandover.storage import CACHE_READ_ERRORS, load_npz_checked, save_npz_atomic
 from contacthandover.voxelgrid import GridFrame
 
 IGNORE = 2
@@ -90,38 +91,102 @@ class FusedGrid:
 
     @classmethod
     def load(cls, path: Path) -> FusedGrid:
+        """The grid saved at ``path``; `InputError` naming the file and the fix when it is
+        unreadable, cut short, lacks a key or holds inconsistent arrays."""
         try:
-            with np.load(path, allow_pickle=False) as z:
-                shape = tuple(int(s) for s in z["shape"])
-                occ = np.unpackbits(z["occupancy"])[: int(np.prod(shape))].reshape(shape)
-                return cls(
-                    str(z["object_name"]),
-                    int(z["seed"]),
-                    occ.astype(bool),
-                    z["surface_ijk"].astype(np.int16),
-                    GridFrame(z["T_world_grid"].astype(float), float(z["voxel_size_m"]), shape[0]),
-                    z["T_world_obj"].astype(float),
-                    float(z["yaw_rad"]),
-                )
-        except (OSError, KeyError, ValueError) as exc:
+            with open(path, "rb") as f, np.load(f, allow_pickle=False) as z:
+                return _grid_from_arrays({k: z[k] for k in z.files})
+        except CACHE_READ_ERRORS as exc:
             raise InputError(
                 f"unreadable fused grid {path} ({type(exc).__name__}); delete it and re-run "
                 "scripts/cache_fused_grids.py"
             ) from exc
 
+    @classmethod
+    def load_checked(cls, path: Path, action: str = "rebuilding it") -> FusedGrid | None:
+        """The grid cached at ``path``, or None when it is missing or damaged (one warning
+        line naming the file and ``action`` then, `storage.load_npz_checked`)."""
+        return load_npz_checked(path, FUSED_KEYS, _grid_from_arrays, action)
 
-def load_fused(root: Path, object_name: str, seeds) -> list[FusedGrid]:
-    """The cached grids of ``object_name`` at ``seeds`` (`InputError` naming the fix when one
-    is missing)."""
+
+FUSED_KEYS = (
+    "object_name",
+    "seed",
+    "occupancy",
+    "shape",
+    "surface_ijk",
+    "T_world_grid",
+    "voxel_size_m",
+    "T_world_obj",
+    "yaw_rad",
+)
+
+
+def _grid_from_arrays(z: dict[str, np.ndarray]) -> FusedGrid:
+    """`FusedGrid` from the arrays of its file; ValueError (KeyError for a missing key) when
+    they do not fit together: a cubic shape, enough occupancy bits, (M, 3) surface voxels
+    inside the grid, finite 4x4 poses, a positive voxel size."""
+    shape = tuple(int(s) for s in z["shape"])
+    if len(shape) != 3 or len(set(shape)) != 1 or shape[0] < 1:
+        raise ValueError(f"grid shape {shape} is not (R, R, R)")
+    bits = np.unpackbits(z["occupancy"])
+    if bits.size < int(np.prod(shape)):
+        raise ValueError(f"{bits.size} occupancy bits for a {shape} grid")
+    ijk = z["surface_ijk"]
+    if (
+        ijk.ndim != 2
+        or ijk.shape[1] != 3
+        or (ijk.size and (ijk.min() < 0 or ijk.max() >= shape[0]))
+    ):
+        raise ValueError(f"surface_ijk of shape {ijk.shape} outside the {shape} grid")
+    T_world_grid, T_world_obj = (np.asarray(z[k], float) for k in ("T_world_grid", "T_world_obj"))
+    for T in (T_world_grid, T_world_obj):
+        if T.shape != (4, 4) or not np.isfinite(T).all():
+            raise ValueError("a pose is not a finite 4x4 matrix")
+    voxel_size_m, yaw_rad = float(z["voxel_size_m"]), float(z["yaw_rad"])
+    if not (np.isfinite(voxel_size_m) and voxel_size_m > 0 and np.isfinite(yaw_rad)):
+        raise ValueError(f"voxel_size_m {voxel_size_m}, yaw_rad {yaw_rad}")
+    return FusedGrid(
+        str(z["object_name"]),
+        int(z["seed"]),
+        bits[: int(np.prod(shape))].reshape(shape).astype(bool),
+        ijk.astype(np.int16),
+        GridFrame(T_world_grid, voxel_size_m, shape[0]),
+        T_world_obj,
+        yaw_rad,
+    )
+
+
+REMOVED = "removing it; render it again with scripts/cache_fused_grids.py"
+
+
+def load_fused(
+    root: Path,
+    object_name: str,
+    seeds,
+    build: Callable[[str, int], FusedGrid] | None = None,
+) -> list[FusedGrid]:
+    """The cached grids of ``object_name`` at ``seeds``. A missing or damaged grid (one
+    warning line naming a damaged file) is rendered by ``build(object_name, seed)`` and
+    cached when a builder is given (this stage cannot run the simulator itself); without
+    one, a damaged file is removed, so that ``scripts/cache_fused_grids.py`` renders it
+    again, and `InputError` names that fix."""
     out = []
     for s in seeds:
         p = fused_path(root, object_name, s)
-        if not p.is_file():
+        grid = FusedGrid.load_checked(p, "rebuilding it" if build else REMOVED)
+        if grid is None and build is not None:
+            grid = build(object_name, int(s))
+            grid.save(p)
+        if grid is None:
+            damaged = p.is_file()
+            p.unlink(missing_ok=True)
             raise InputError(
-                f"no fused grid for {object_name} seed {s} under {root}; render it with "
+                f"{'damaged (removed)' if damaged else 'no'} fused grid for {object_name} "
+                f"seed {s} under {root}; render it with "
                 f"scripts/cache_fused_grids.py --objects {object_name} --seeds {s}"
             )
-        out.append(FusedGrid.load(p))
+        out.append(grid)
     return out
 
 
