@@ -7,13 +7,16 @@ convex hull, so each mesh is decomposed with CoACD once and the hulls are cached
 a ``.json`` holding the mass properties. Mass = volume x `DecompositionConfig.density_kg_m3`
 (1000 kg/m^3, household plastic/ceramic average), clamped to [`min_mass_kg`, `max_mass_kg`];
 the volume is the mesh's own when it is watertight, else the summed hull volume.
+Both files are written atomically, the JSON last with the OBJ's sha256 and hull count; an
+entry that fails those checks when read (a cut or garbled file, a missing companion) is
+recomputed and overwritten with one warning line naming the file.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import logging
-import os
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -26,6 +29,7 @@ from contacthandover.assets import file_sha256
 from contacthandover.errors import AssetError
 from contacthandover.sim._pb import get_T_world_base, load_urdf
 from contacthandover.sim.config import DecompositionConfig
+from contacthandover.storage import warn_damaged, write_text_atomic
 
 log = logging.getLogger(__name__)
 _DEFAULT_DECOMPOSITION = DecompositionConfig()  # the default of the functions below
@@ -57,32 +61,50 @@ def _load_mesh(path: Path):
     return mesh
 
 
-def _write_hulls_obj(path: Path, hulls: list[np.ndarray], faces: list[np.ndarray]) -> None:
+def _write_hulls_obj(path: Path, hulls: list[np.ndarray], faces: list[np.ndarray]) -> str:
+    """Write the hulls (one ``o`` group each, mesh frame, metres) atomically as one OBJ;
+    returns the sha256 of its bytes (recorded in the cache entry's JSON)."""
     lines, offset = [], 1
     for i, (v, f) in enumerate(zip(hulls, faces, strict=True)):
         lines.append(f"o hull_{i}")
         lines += [f"v {x:.7f} {y:.7f} {z:.7f}" for x, y, z in v]
         lines += [f"f {a + offset} {b + offset} {c + offset}" for a, b, c in f]
         offset += len(v)
-    _atomic_write(path, "\n".join(lines) + "\n")
-
-
-def _atomic_write(path: Path, text: str) -> None:
-    """Write via a per-process temporary file and rename, so that concurrent builders of the
-    same cache entry never leave a half-written file."""
-    tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
+    text = "\n".join(lines) + "\n"
+    write_text_atomic(path, text)
+    return hashlib.sha256(text.encode()).hexdigest()
 
 
 def _read_hulls_obj(path: Path) -> list[np.ndarray]:
+    """The hulls of an OBJ written by `_write_hulls_obj`, each (V, 3) metres; ValueError when
+    the file is cut short or garbled (no final newline, a vertex before the first group, a
+    bad number, a face index outside the file's vertices, a hull with < 4 finite vertices
+    or no face)."""
+    text = path.read_text()
+    if not text.endswith("\n"):
+        raise ValueError("cut short (no final newline)")
     hulls: list[list[list[float]]] = []
-    for line in path.read_text().splitlines():
+    n_faces: list[int] = []
+    n_vertices = 0
+    for line in text.splitlines():
         if line.startswith("o "):
             hulls.append([])
+            n_faces.append(0)
+        elif line.startswith(("v ", "f ")) and not hulls:
+            raise ValueError("geometry before the first hull group")
         elif line.startswith("v "):
             hulls[-1].append([float(x) for x in line.split()[1:4]])
-    return [np.asarray(h, float) for h in hulls]
+            n_vertices += 1
+        elif line.startswith("f "):
+            idx = [int(x.split("/")[0]) for x in line.split()[1:]]
+            if len(idx) < 3 or min(idx) < 1 or max(idx) > n_vertices:
+                raise ValueError(f"face {line!r} outside the {n_vertices} vertices")
+            n_faces[-1] += 1
+    out = [np.asarray(h, float).reshape(-1, 3) for h in hulls]
+    for i, (h, nf) in enumerate(zip(out, n_faces, strict=True)):
+        if len(h) < 4 or nf == 0 or not np.isfinite(h).all():
+            raise ValueError(f"hull {i}: {len(h)} vertices, {nf} faces")
+    return out
 
 
 def _refit_to(hull_points: np.ndarray, mesh, tol_m: float = 0.002) -> np.ndarray:
@@ -157,24 +179,56 @@ def convex_decomposition(
 
 def _cached_decomposition(obj_path: Path, meta_path: Path) -> ConvexDecomposition | None:
     """The decomposition cached at `obj_path` (hulls, mesh frame, metres) and `meta_path`
-    (mass properties); None when either file is missing or unreadable (a warning then)."""
-    if not (obj_path.is_file() and meta_path.is_file()):
+    (mass properties, the OBJ's sha256 and hull count); None when neither file exists (a
+    first build) or the entry is damaged: one file without its companion, a cut or garbled
+    file, a checksum or hull count that does not match (one warning line naming the file;
+    the caller recomputes the entry and overwrites both files)."""
+    if not (obj_path.is_file() or meta_path.is_file()):
         return None
+    bad = obj_path
     try:
+        if not meta_path.is_file():
+            raise FileNotFoundError(f"its companion {meta_path.name} is missing")
+        bad = meta_path
         meta = json.loads(meta_path.read_text())
-        return ConvexDecomposition(
-            tuple(_read_hulls_obj(obj_path)),
-            meta["mass_kg"],
-            meta["volume_m3"],
-            np.asarray(meta["com_mesh"]),
-            np.asarray(meta["inertia_diag_kg_m2"]),
-            meta["seconds"],
-            obj_path,
-            meta.get("cpu_seconds", float("nan")),
-        )
-    except (json.JSONDecodeError, KeyError, IndexError, ValueError):
-        log.warning("corrupt convex-decomposition cache %s; recomputing", obj_path)
+        bad = obj_path
+        if not obj_path.is_file():
+            raise FileNotFoundError(f"missing; its companion {meta_path.name} is there")
+        digest = meta.get("obj_sha256")  # entries from before the checksum: the load test only
+        if digest is not None and file_sha256(obj_path) != digest:
+            raise ValueError("sha256 differs from the one recorded in its JSON")
+        hulls = tuple(_read_hulls_obj(obj_path))
+        if len(hulls) != int(meta["hulls"]):
+            raise ValueError(f"{len(hulls)} hulls, its JSON records {meta['hulls']}")
+        bad = meta_path
+        return _decomposition_from_meta(hulls, meta, obj_path)
+    except (OSError, json.JSONDecodeError, KeyError, IndexError, ValueError, TypeError) as exc:
+        warn_damaged(bad, f"{type(exc).__name__}: {exc}", "recomputing the decomposition")
         return None
+
+
+def _decomposition_from_meta(
+    hulls: tuple[np.ndarray, ...], meta: dict, obj_path: Path
+) -> ConvexDecomposition:
+    """`ConvexDecomposition` from the hulls and the JSON record of a cache entry; ValueError
+    when a mass property is not finite (or not positive) or has the wrong shape."""
+    com = np.asarray(meta["com_mesh"], float)
+    inertia = np.asarray(meta["inertia_diag_kg_m2"], float)
+    mass, volume = float(meta["mass_kg"]), float(meta["volume_m3"])
+    if com.shape != (3,) or inertia.shape != (3,):
+        raise ValueError(f"com_mesh {com.shape} / inertia_diag_kg_m2 {inertia.shape}, not (3,)")
+    if not (np.isfinite([mass, volume, *com, *inertia]).all() and mass > 0 and volume > 0):
+        raise ValueError("mass properties not finite and positive")
+    return ConvexDecomposition(
+        hulls,
+        mass,
+        volume,
+        com,
+        inertia,
+        float(meta["seconds"]),
+        obj_path,
+        float(meta.get("cpu_seconds", float("nan"))),
+    )
 
 
 def _decimated(mesh, max_faces: int, name: str):
@@ -263,11 +317,10 @@ def _write_cache(
     faces_decomposed: int,
     config: DecompositionConfig,
 ) -> None:
-    """Write the cache entry of `deco`: its trimesh `hulls` as one OBJ (``deco.cache_path``,
-    one ``o`` group per hull) and the mass properties, timings and settings as JSON at
-    `meta_path`."""
-    deco.cache_path.parent.mkdir(parents=True, exist_ok=True)
-    _write_hulls_obj(
+    """Write the cache entry of `deco`, each file atomically: its trimesh `hulls` as one OBJ
+    (``deco.cache_path``, one ``o`` group per hull), then the OBJ's sha256, the mass
+    properties, timings and settings as JSON at `meta_path`."""
+    digest = _write_hulls_obj(
         deco.cache_path,
         [np.asarray(h.vertices) for h in hulls],
         [np.asarray(h.faces) for h in hulls],
@@ -275,6 +328,7 @@ def _write_cache(
     meta = {
         "mesh": str(mesh_path),
         "hulls": len(hulls),
+        "obj_sha256": digest,
         "mass_kg": deco.mass_kg,
         "volume_m3": deco.volume_m3,
         "com_mesh": deco.com_mesh.tolist(),
@@ -285,7 +339,7 @@ def _write_cache(
         "faces_decomposed": faces_decomposed,
         "config": asdict(config),
     }
-    _atomic_write(meta_path, json.dumps(meta, indent=1))
+    write_text_atomic(meta_path, json.dumps(meta, indent=1))  # after the OBJ: the entry's seal
 
 
 @dataclass(frozen=True)
