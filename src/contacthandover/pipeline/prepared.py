@@ -9,7 +9,7 @@ import hashlib
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
@@ -35,7 +35,11 @@ if TYPE_CHECKING:
 
 
 class StageTimer:
-    """Accumulates wall time per named stage."""
+    """Accumulates wall time per named stage. ``StageTimer.active`` is the stack of the
+    stage names being timed in this process, innermost last, for a profiler to attribute
+    the calls it sees to a stage (``benchmarks/profile_sweep.py``)."""
+
+    active: ClassVar[list[str]] = []
 
     def __init__(self) -> None:
         self.seconds: dict[str, float] = {}
@@ -45,10 +49,12 @@ class StageTimer:
 
         class _Span:
             def __enter__(self):
+                StageTimer.active.append(name)
                 self.t0 = time.perf_counter()
 
             def __exit__(self, *exc):
                 timer.seconds[name] = timer.seconds.get(name, 0.0) + time.perf_counter() - self.t0
+                StageTimer.active.pop()
 
         return _Span()
 
