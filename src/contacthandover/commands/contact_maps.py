@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from contacthandover.commands._flags import output_folder
+
 NAME = "contact-maps"
 
 
@@ -46,7 +48,7 @@ def main(
 
         found = real_map_objects(contact_data)
         names = [n for n in names if n in found]
-    out = Path(out)
+    out = output_folder(out)
     rows = []
     for name in tqdm(names, desc="contact maps", unit="object", disable=len(names) == 1):
         t0 = time.perf_counter()
@@ -72,7 +74,6 @@ def main(
             seconds,
             folder,
         )
-    out.mkdir(parents=True, exist_ok=True)
     (out / "contact_maps.json").write_text(json.dumps(rows, indent=1))
     for row in rows:
         print(f"{row['object']}: {row['maps']} maps, {row['contact_source']}, {row['seconds']} s")

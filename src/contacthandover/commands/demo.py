@@ -5,6 +5,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from contacthandover.commands._flags import check_seed, known_object, output_folder
+
 NAME = "demo"
 
 
@@ -42,10 +44,12 @@ def main(
     from contacthandover.pipeline.episode import write_episode
     from contacthandover.runtime import seed_everything
 
+    check_seed(seed)
+    known_object(object)
     for name in methods:
         registry.get(name)
+    out = output_folder(out)
     seed_everything(seed)
-    out = Path(out)
     prepared = pipeline.prepare(object, seed, pipeline.PipelineConfig(), out_dir=out)
     try:
         results = [write_episode(prepared, methods[0], out)]

@@ -12,16 +12,14 @@ from __future__ import annotations
 
 import logging
 from pathlib import Path
-from typing import Annotated
 
 import numpy as np
-import tyro
+
+from contacthandover.commands._flags import Seed, known_object, output_folder, parse_seed
 
 NAME = "grasps"
 
 log = logging.getLogger(__name__)
-
-Seed = Annotated[str, tyro.conf.arg(metavar="INT")]
 
 
 def load_cloud_npz(path: Path) -> np.ndarray:
@@ -75,12 +73,15 @@ def contact_guided_grasp(
 
     from PIL import Image
 
-    from contacthandover import methods, pipeline
+    from contacthandover import methods
+
+    methods.get(method)  # a bad name or OUT stops here, before the simulator is loaded
+    out = output_folder(out)
+
+    from contacthandover import pipeline
     from contacthandover.grasping.grasp_plot import draw_grasps_png
     from contacthandover.sim.cameras import camera_looking_at
 
-    methods.get(method)
-    out = Path(out)
     prepared = pipeline.prepare(object_name, seed, out_dir=out)
     try:
         cfg = methods.method_config(method, prepared.config)
@@ -166,20 +167,19 @@ def main(
         top: how many of the best grasps to draw.
         threads: torch threads (default: torch's setting, at most the CPUs this process may use).
     """
-    from contacthandover.commands.scene import parse_seed
     from contacthandover.errors import InputError
-    from contacthandover.grasping.contact_graspnet import ContactGraspNet, ContactGraspNetConfig
-    from contacthandover.grasping.grasp_plot import draw_grasps_png
     from contacthandover.runtime import seed_everything
 
     if (cloud is None) == (object is None):
         raise InputError("give exactly one of --cloud PATH.npz or --object NAME")
     seed_value = parse_seed(seed)
+    if method is not None and object is None:
+        raise InputError("--method needs --object (the grasp is executed in the simulator)")
+    if object is not None:
+        known_object(object)
     rng = seed_everything(seed_value)
     if method is not None:
-        if object is None:
-            raise InputError("--method needs --object (the grasp is executed in the simulator)")
-        record = contact_guided_grasp(object, seed_value, method, Path(out), top)
+        record = contact_guided_grasp(object, seed_value, method, out, top)
         log.info(
             "%s seed %d %s: grasp %s (executed row %s, S %s, O %s); wrote %s",
             object,
@@ -192,13 +192,34 @@ def main(
             out,
         )
         return 0
-    object_mask = None
-    if cloud is not None:
-        points_world = load_cloud_npz(cloud)
-        source = str(cloud)
+    if cloud is not None:  # a bad file stops before OUT is made; a bad OUT before the world
+        points_world, object_mask, source = load_cloud_npz(cloud), None, str(cloud)
+        out = output_folder(out)
     else:
+        out = output_folder(out)
         points_world, object_mask = simulated_cloud(object, seed_value, rng)
         source = f"{object} (seed {seed_value}), head camera"
+    cloud_grasps(points_world, object_mask, source, out, min_score, top, threads, rng, seed_value)
+    return 0
+
+
+def cloud_grasps(
+    points_world: np.ndarray,
+    object_mask: np.ndarray | None,
+    source: str,
+    out: Path,
+    min_score: float,
+    top: int,
+    threads: int | None,
+    rng: np.random.Generator,
+    seed: int,
+) -> None:
+    """Contact-GraspNet on one cloud: write OUT/grasps.npz (every prediction, the cloud, and
+    with ``object_mask`` which contacts lie on the object) and OUT/grasps.png (the best
+    grasps; with ``object_mask`` only those on the object); log the count."""
+    from contacthandover.grasping.contact_graspnet import ContactGraspNet, ContactGraspNetConfig
+    from contacthandover.grasping.grasp_plot import draw_grasps_png
+
     net = ContactGraspNet.from_pretrained(config=ContactGraspNetConfig(num_threads=threads))
     grasps = net.predict(points_world, rng)
     extra: dict[str, np.ndarray] = {}
@@ -210,8 +231,6 @@ def main(
         extra = {"object_mask": object_mask, "contact_on_object": on_object}
         shown, label = grasps.subset(on_object), f"{source}, contacts on the object"
     good = shown.filter(min_score)
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     np.savez_compressed(
         out / "grasps.npz",
         **grasps.to_npz_dict(),
@@ -226,7 +245,7 @@ def main(
         top_k=top,
         min_score=min_score,
         title=label,
-        rng=np.random.default_rng(seed_value),
+        rng=np.random.default_rng(seed),
     )
     t = net.last_timings_s
     log.info(
@@ -240,4 +259,3 @@ def main(
         t.get("total", float("nan")),
         out,
     )
-    return 0

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Literal
 
-from contacthandover.commands.scene import Seed, parse_seed
+from contacthandover.commands._flags import Seed, known_object, output_folder, parse_seed
 from contacthandover.config import PipelineConfig
 
 NAME = "handover"
@@ -86,10 +86,11 @@ def main(
     from contacthandover.runtime import seed_everything
 
     seed_value = parse_seed(seed)
+    known_object(object)
     methods.get(method)
     seed_everything(seed_value)
     config = apply_aliases(pipeline, contact_data, alpha, contact_model, receiver)
-    out = Path(out)
+    out = output_folder(out)
     prepared = episode.prepare(object, seed_value, config, out_dir=out)
     try:
         result = write_episode(prepared, method, out)

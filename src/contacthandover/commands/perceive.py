@@ -3,13 +3,22 @@ camera's partial cloud, and write them with pictures."""
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
+from typing import TYPE_CHECKING, NamedTuple
 
-from contacthandover.commands.scene import Seed, parse_seed
+from contacthandover.commands._flags import Seed, known_object, output_folder, parse_seed
 from contacthandover.config import PipelineConfig
+
+if TYPE_CHECKING:
+    from contacthandover.perception.grid import ObjectGrid
+    from contacthandover.perception.pointcloud import PartialCloud
+    from contacthandover.sim.capture import Capture
 
 NAME = "perceive"
 DEFAULT_PIPELINE = PipelineConfig()
+
+log = logging.getLogger(__name__)
 
 
 def main(
@@ -36,36 +45,82 @@ def main(
         pipeline: the settings (world, capture, tsdf and cloud are used here); the resolved
             tree is written to OUT/config.json.
     """
-    import dataclasses
     import json
-    import logging
-    import time
-
-    from PIL import Image
 
     from contacthandover.config import write_config_json
+    from contacthandover.runtime import seed_everything
+
+    seed_value = parse_seed(seed)
+    known_object(object)
+    pipeline = with_points(pipeline, points)
+    rng = seed_everything(seed_value)
+    out = output_folder(out)
+    seen = perceive(object, seed_value, pipeline, rng)  # an unknown object stops here
+    write_config_json(pipeline, out / "config.json")
+    write_perception(seen, out, title=f"{object} (seed {seed_value})")
+    grid, cloud, capture = seen.grid, seen.cloud, seen.capture
+    log.info(
+        "perceived %s (seed %d): %d solid voxels of %.2f mm, %d/%d views, renders %.2f s, "
+        "fusion %.2f s, cloud %d points; written to %s",
+        object,
+        seed_value,
+        int(grid.occupancy.sum()),
+        1000 * grid.voxel_size_m,
+        len(grid.views_used),
+        len(capture.views),
+        capture.seconds,
+        seen.fuse_s,
+        len(cloud.points_world),
+        out,
+    )
+    print(
+        json.dumps(
+            {
+                "out": str(out),
+                "solid_voxels": int(grid.occupancy.sum()),
+                "views_used": len(grid.views_used),
+                "cloud_points": len(cloud.points_world),
+            }
+        )
+    )
+    return 0
+
+
+def with_points(pipeline: PipelineConfig, points: int | None) -> PipelineConfig:
+    """The settings with the --points alias applied (--pipeline.cloud.n-points)."""
+    import dataclasses
+
     from contacthandover.errors import InputError
-    from contacthandover.perception.figures import cloud_figure, grid_figure
+
+    if points is None:
+        return pipeline
+    if points < 1:
+        raise InputError(f"--points must be positive, got {points}")
+    return dataclasses.replace(pipeline, cloud=dataclasses.replace(pipeline.cloud, n_points=points))
+
+
+class Perceived(NamedTuple):
+    """What `perceive` saw: the 16 views, the fused grid (and its fusion time), the head
+    camera's partial cloud and the scene record (with its "perception" entry)."""
+
+    capture: Capture
+    grid: ObjectGrid
+    fuse_s: float
+    cloud: PartialCloud
+    record: dict
+
+
+def perceive(object: str, seed: int, pipeline: PipelineConfig, rng) -> Perceived:
+    """Build the world, render and fuse the capture views, and take the head camera's cloud."""
+    import time
+
     from contacthandover.perception.pointcloud import partial_cloud, table_workspace
     from contacthandover.perception.tsdf import fuse_object
-    from contacthandover.runtime import seed_everything
     from contacthandover.sim.capture import capture_views, head_camera_view
-    from contacthandover.sim.scene import contact_sheet, scene_record, write_scene_json
+    from contacthandover.sim.scene import scene_record
     from contacthandover.sim.world import HandoverWorld
 
-    log = logging.getLogger(__name__)
-    seed_value = parse_seed(seed)
-    if points is not None:
-        if points < 1:
-            raise InputError(f"--points must be positive, got {points}")
-        pipeline = dataclasses.replace(
-            pipeline, cloud=dataclasses.replace(pipeline.cloud, n_points=points)
-        )
-    rng = seed_everything(seed_value)
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    write_config_json(pipeline, out / "config.json")
-    with HandoverWorld(object, seed=seed_value, config=pipeline.world) as world:
+    with HandoverWorld(object, seed=seed, config=pipeline.world) as world:
         capture = capture_views(world, pipeline.capture)
         t0 = time.perf_counter()
         grid = fuse_object(capture.views, capture.object_id, pipeline.tsdf)
@@ -86,7 +141,19 @@ def main(
             "cloud_object_points": int(cloud.object_mask.sum()),
             "cloud_camera": cloud.camera.to_json(),
         }
-    write_scene_json(record, out / "scene.json")
+    return Perceived(capture, grid, fuse_s, cloud, record)
+
+
+def write_perception(seen: Perceived, out: Path, title: str) -> None:
+    """Write scene.json, capture.json, grid.npz, cloud.npz, grid.png, cloud.png and
+    capture_views.png into ``out``; ``title`` ("mug (seed 0)") heads the pictures."""
+    from PIL import Image
+
+    from contacthandover.perception.figures import cloud_figure, grid_figure
+    from contacthandover.sim.scene import contact_sheet, write_scene_json
+
+    capture, grid, cloud = seen.capture, seen.grid, seen.cloud
+    write_scene_json(seen.record, out / "scene.json")
     write_scene_json(capture.to_json(), out / "capture.json")
     grid.save_npz(out / "grid.npz")
     cloud.save_npz(out / "cloud.npz")
@@ -95,43 +162,12 @@ def main(
     used = [capture.views[i] for i in grid.views_used]
     high = [v for v in used if v.camera.T_world_camera[2, 3] > centre_z + 0.3] or used
     shown = max(high, key=lambda v: int((v.segmentation == capture.object_id).sum()))
-    grid_figure(
-        grid,
-        shown,
-        capture.object_id,
-        out / "grid.png",
-        title=f"{object} (seed {seed_value}): fused grid",
-    )
+    grid_figure(grid, shown, capture.object_id, out / "grid.png", title=f"{title}: fused grid")
     cloud_figure(
         cloud,
         out / "cloud.png",
-        title=f"{object} (seed {seed_value}): head camera "
+        title=f"{title}: head camera "
         f"cloud, {len(cloud.points_world)} points, {int(cloud.object_mask.sum())} on "
         "the object",
     )
     Image.fromarray(contact_sheet([v.rgb for v in capture.views])).save(out / "capture_views.png")
-    log.info(
-        "perceived %s (seed %d): %d solid voxels of %.2f mm, %d/%d views, renders %.2f s, "
-        "fusion %.2f s, cloud %d points; written to %s",
-        object,
-        seed_value,
-        int(grid.occupancy.sum()),
-        1000 * grid.voxel_size_m,
-        len(grid.views_used),
-        len(capture.views),
-        capture.seconds,
-        fuse_s,
-        len(cloud.points_world),
-        out,
-    )
-    print(
-        json.dumps(
-            {
-                "out": str(out),
-                "solid_voxels": int(grid.occupancy.sum()),
-                "views_used": len(grid.views_used),
-                "cloud_points": len(cloud.points_world),
-            }
-        )
-    )
-    return 0

@@ -6,7 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Literal
 
-from contacthandover.commands.scene import Seed, parse_seed
+from contacthandover.commands._flags import Seed, known_object, output_folder, parse_seed
 
 NAME = "predict-contacts"
 
@@ -34,48 +34,23 @@ def main(
         checkpoint: a .pt file from train-contacts to use instead of the shipped model.
     """
     import json
-    import logging
 
-    import numpy as np
-
-    from contacthandover.benchmark.contact_model import transfer_to_truth
-    from contacthandover.contacts.quality import surface_metrics
     from contacthandover.contacts.voxnet import ContactModel
-    from contacthandover.errors import ContactHandoverError
-    from contacthandover.perception.tsdf import fuse_object
     from contacthandover.runtime import seed_everything
-    from contacthandover.sim.capture import capture_views
-    from contacthandover.sim.scene import scene_record, write_scene_json
-    from contacthandover.sim.world import HandoverWorld
 
-    log = logging.getLogger(__name__)
     seed_value = parse_seed(seed)
+    known_object(object)
     seed_everything(seed_value)
-    out = Path(out)
     net = (
         ContactModel.from_checkpoint(checkpoint)
         if checkpoint is not None
         else ContactModel.from_pretrained(model)
     )
-    with HandoverWorld(object, seed=seed_value) as world:
-        capture = capture_views(world)
-        grid = fuse_object(capture.views, capture.object_id)
-        record = scene_record(world, capture=capture.cameras)
-        T_world_obj = world.T_world_obj()
-        name = world.asset.name if world.asset is not None else object
+    out = output_folder(out)
+    grid, record, T_world_obj, name = fused_grid(object, seed_value)
     prob = net.predict(grid)
     sc = net.surface_contacts(grid, prob)
-
-    truth, truth_note = None, ""
-    try:
-        from contacthandover.contacts.examples import example_from_maps
-        from contacthandover.contacts.maps import load_object_maps
-
-        truth = example_from_maps(load_object_maps(name))
-    except ContactHandoverError as exc:
-        truth_note = str(exc)
-        log.info("no ground-truth maps for %s: %s", name, exc)
-
+    truth, truth_note = ground_truth(name)
     info = {
         "model": str(checkpoint) if checkpoint is not None else model,
         "model_data_version": net.card.get("data_version"),
@@ -86,31 +61,11 @@ def main(
         "ground_truth": None,
     }
     if truth is not None:
-        p_truth, dist = transfer_to_truth(prob, grid, truth, T_world_obj)
-        m = surface_metrics(p_truth >= sc.threshold, truth.labels)
-        info["ground_truth"] = {
-            "contact_source": truth.contact_source,
-            "participants": len(truth.participants),
-            "match_dist_vox": dist,
-            **m,
-        }
+        info["ground_truth"] = truth_scores(prob, grid, truth, T_world_obj, sc.threshold)
     else:
         info["ground_truth_note"] = truth_note
     record["contacts"] = info
-    out.mkdir(parents=True, exist_ok=True)
-    write_scene_json(record, out / "scene.json")
-    np.savez_compressed(
-        out / "contacts.npz",
-        prob=prob.astype(np.float32),
-        T_world_grid=grid.T_world_grid,
-        voxel_size_m=np.float64(grid.voxel_size_m),
-        points_world=sc.points_world,
-        normals_world=sc.normals_world,
-        prob_points=sc.prob_points,
-        is_contact=sc.is_contact,
-        threshold=np.float64(sc.threshold),
-        contact_source=truth.contact_source if truth is not None else "none",
-    )
+    write_contacts(out, record, grid, prob, sc, truth)
     contacts_figure(
         sc.points_world,
         sc.prob_points,
@@ -131,6 +86,75 @@ def main(
         )
     )
     return 0
+
+
+def fused_grid(object: str, seed: int):
+    """Build the world and fuse its 16 capture views: (the object's grid, the scene record,
+    T_world_obj, the object's catalogue name)."""
+    from contacthandover.perception.tsdf import fuse_object
+    from contacthandover.sim.capture import capture_views
+    from contacthandover.sim.scene import scene_record
+    from contacthandover.sim.world import HandoverWorld
+
+    with HandoverWorld(object, seed=seed) as world:
+        capture = capture_views(world)
+        grid = fuse_object(capture.views, capture.object_id)
+        record = scene_record(world, capture=capture.cameras)
+        T_world_obj = world.T_world_obj()
+        name = world.asset.name if world.asset is not None else object
+    return grid, record, T_world_obj, name
+
+
+def ground_truth(name: str):
+    """(the object's ground-truth `ObjectExample`, "") from its contact maps, or (None, why
+    not) when it has none."""
+    import logging
+
+    from contacthandover.contacts.examples import example_from_maps
+    from contacthandover.contacts.maps import load_object_maps
+    from contacthandover.errors import ContactHandoverError
+
+    try:
+        return example_from_maps(load_object_maps(name)), ""
+    except ContactHandoverError as exc:
+        logging.getLogger(__name__).info("no ground-truth maps for %s: %s", name, exc)
+        return None, str(exc)
+
+
+def truth_scores(prob, grid, truth, T_world_obj, threshold: float) -> dict:
+    """The prediction scored on the ground-truth surface: its source, participants, the
+    fused-to-truth matching distance (voxels) and `surface_metrics` at ``threshold``."""
+    from contacthandover.benchmark.contact_model import transfer_to_truth
+    from contacthandover.contacts.quality import surface_metrics
+
+    p_truth, dist = transfer_to_truth(prob, grid, truth, T_world_obj)
+    return {
+        "contact_source": truth.contact_source,
+        "participants": len(truth.participants),
+        "match_dist_vox": dist,
+        **surface_metrics(p_truth >= threshold, truth.labels),
+    }
+
+
+def write_contacts(out: Path, record: dict, grid, prob, sc, truth) -> None:
+    """Write scene.json (``record``, with its "contacts" entry) and contacts.npz."""
+    import numpy as np
+
+    from contacthandover.sim.scene import write_scene_json
+
+    write_scene_json(record, out / "scene.json")
+    np.savez_compressed(
+        out / "contacts.npz",
+        prob=prob.astype(np.float32),
+        T_world_grid=grid.T_world_grid,
+        voxel_size_m=np.float64(grid.voxel_size_m),
+        points_world=sc.points_world,
+        normals_world=sc.normals_world,
+        prob_points=sc.prob_points,
+        is_contact=sc.is_contact,
+        threshold=np.float64(sc.threshold),
+        contact_source=truth.contact_source if truth is not None else "none",
+    )
 
 
 def contacts_figure(

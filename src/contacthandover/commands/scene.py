@@ -3,25 +3,10 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
 
-import tyro
+from contacthandover.commands._flags import Seed, known_object, output_folder, parse_seed
 
 NAME = "scene"
-
-
-def parse_seed(text: str) -> int:
-    """An integer seed from the command line; `InputError` (one line, exit 2) otherwise."""
-    from contacthandover.errors import InputError
-
-    try:
-        return int(text)
-    except (TypeError, ValueError):
-        raise InputError(f"--seed must be an integer, got {text!r}") from None
-
-
-# Parsed by `parse_seed` rather than tyro so that a bad value is a one-line error.
-Seed = Annotated[str, tyro.conf.arg(metavar="INT")]
 
 
 def main(object: str, out: Path, seed: Seed = "0", gui: bool = False) -> int:
@@ -36,11 +21,14 @@ def main(object: str, out: Path, seed: Seed = "0", gui: bool = False) -> int:
     """
     import logging
 
+    seed_value = parse_seed(seed)  # the flags first: a bad one stops before the simulator loads
+    known_object(object)
+    out = output_folder(out)
+
     from contacthandover.runtime import seed_everything
     from contacthandover.sim.scene import write_scene
     from contacthandover.sim.world import HandoverWorld
 
-    seed_value = parse_seed(seed)
     seed_everything(seed_value)
     with HandoverWorld(object, seed=seed_value, gui=gui) as world:
         record = write_scene(world, out)

@@ -5,6 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Literal
 
+from contacthandover.commands._flags import check_seed, output_folder
+
 NAME = "train-contacts"
 
 
@@ -56,18 +58,54 @@ def main(
         fused_cache: folder of the fused-grid cache (default: <user cache>/contacthandover/
             fused_grids).
     """
-    import logging
-
-    from contacthandover.contacts import examples as E
     from contacthandover.contacts import train as T
+
+    check_counts(epochs, batch_size, threads, widths, seed)
+    out = weights_file(out)
+    check_training_data(contact_data, inputs, fused_cache)
+    cfg = T.TrainConfig(
+        split=split,
+        epochs=epochs,
+        seed=seed,
+        batch_size=batch_size,
+        threads=threads,
+        widths=tuple(int(w) for w in widths),
+        inputs=inputs,
+        target=target,
+        class_weights=(float(class_weights[0]), float(class_weights[1])),
+        tta_views=int(tta_views),
+        loss_norm=loss_norm,
+    )
+    result, held = train_split(cfg, out, resume, contact_data, fused_cache)
+    print_metrics(result, out, held)
+    return 0
+
+
+def check_counts(epochs: int, batch_size: int, threads: int, widths, seed: int) -> None:
+    """`InputError` unless the counts are >= 1 and the seed an integer >= 0."""
     from contacthandover.errors import InputError
 
-    log = logging.getLogger(__name__)
     if epochs < 1 or batch_size < 1 or threads < 1 or min(widths) < 1:
         raise InputError("--epochs, --batch-size, --threads and --widths must be at least 1")
+    check_seed(seed)
+
+
+def weights_file(out: Path) -> Path:
+    """``out`` if it names a .pt file in a folder that can be written (created if missing)."""
+    from contacthandover.errors import InputError
+
     out = Path(out)
     if out.suffix != ".pt":
         raise InputError(f"--out must name a .pt weights file, got {out}")
+    output_folder(out.parent)
+    return out
+
+
+def check_training_data(contact_data: Path | None, inputs: str, fused_cache: Path | None) -> None:
+    """`InputError` when --contact-data is not a folder or names the shared real maps (the
+    evaluation data), or when --inputs fused has no fused-grid cache folder."""
+    from contacthandover.errors import InputError
+
     if contact_data is not None:
         from contacthandover.contacts.maps import REAL_CONTACT_DATA, resolve_contact_data
         from contacthandover.errors import AssetError
@@ -82,32 +120,46 @@ def main(
                 "data (one person per object): train on synthetic maps or your own ContactDB "
                 "folder, and score on the real ones"
             )
-    train_names, held_names = E.split_objects(split, E.contact_objects())
+        if not Path(contact_data).is_dir():
+            raise InputError(f"--contact-data {contact_data}: not a folder")
+    if inputs == "fused":
+        from contacthandover.contacts.fused import default_cache_dir
+
+        root = default_cache_dir() if fused_cache is None else Path(fused_cache)
+        if not root.is_dir():
+            raise InputError(
+                f"--fused-cache {root}: no such folder; render the grids with "
+                "scripts/cache_fused_grids.py, or train with --inputs mesh"
+            )
+
+
+def train_split(cfg, out: Path, resume: bool, contact_data: Path | None, fused_cache):
+    """Load the split's training and held-out examples and train on them: (the
+    `contacts.train` result, the held-out examples)."""
+    import logging
+
+    from contacthandover.contacts import examples as E
+    from contacthandover.contacts import train as T
+
+    train_names, held_names = E.split_objects(cfg.split, E.contact_objects())
     examples = E.load_examples(train_names, contact_data)
     held = E.load_examples(held_names, contact_data)
-    cfg = T.TrainConfig(
-        split=split,
-        epochs=epochs,
-        seed=seed,
-        batch_size=batch_size,
-        threads=threads,
-        widths=tuple(int(w) for w in widths),
-        inputs=inputs,
-        target=target,
-        class_weights=(float(class_weights[0]), float(class_weights[1])),
-        tta_views=int(tta_views),
-        loss_norm=loss_norm,
-    )
-    log.info(
+    logging.getLogger(__name__).info(
         "training on %d objects (%d held out), %d epochs -> %s",
         len(examples),
         len(held),
-        epochs,
+        cfg.epochs,
         out,
     )
     result = T.train(
         examples, cfg, out=out, resume=resume, eval_examples=held, fused_root=fused_cache
     )
+    return result, held
+
+
+def print_metrics(result, out: Path, held) -> None:
+    """The run's lines: where the weights went, the threshold and the train (and held-out)
+    error and F1 from the model card."""
     m = result.card["metrics"]["calibrated"]
     print(f"wrote {out} ({result.card['wall_time_s'] / 60:.1f} min)")
     print(
@@ -119,4 +171,3 @@ def main(
             f"held out: error {m['heldout_mean_error_best']:.3f}, "
             f"F1 {m['heldout_mean_f1_majority']:.3f}"
         )
-    return 0
