@@ -35,6 +35,14 @@ FULL = [
         "Perception: IoU / Chamfer over the objects + capture time",
         ["-m", "benchmarks.bench_perception", "--repeats", "3"],
     ),
+    (
+        "Contact cluster: scikit-learn's DBSCAN vs dbscan_labels (same clusters)",
+        ["-m", "benchmarks.bench_cluster"],
+    ),
+    (
+        "Sweep profile: 4 objects x 2 seeds x all methods, share of wall time per stage",
+        ["-m", "benchmarks.profile_sweep", "--out", "runs/profile"],
+    ),
 ]
 LONG = """
 Longer measurements (minutes to tens of minutes):

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from contacthandover.errors import InputError
-from contacthandover.grasping.cluster import ClusterConfig, largest_contact_cluster
+from contacthandover.grasping.cluster import ClusterConfig, dbscan_labels, largest_contact_cluster
 from contacthandover.grasping.grasps import Grasps
 from contacthandover.grasping.rerank import (
     RerankConfig,
@@ -152,3 +152,125 @@ def test_rerank_with_no_grasps_is_empty_not_a_crash():
     none = Grasps(np.zeros((0, 4, 4)), np.zeros(0), np.zeros(0), np.zeros((0, 3)))
     res = rerank_grasps(none, cluster, np.zeros((0, 4, 4)))
     assert res.S.shape == res.O.shape == res.order.shape == (0,)
+
+
+# ---------------------------------------------------------------- DBSCAN as scikit-learn's
+
+
+def _sklearn_dbscan(points, eps, min_samples):
+    """scikit-learn's plain DBSCAN: (labels, core mask), the reference."""
+    from sklearn.cluster import DBSCAN
+
+    db = DBSCAN(eps=eps, min_samples=min_samples).fit(points)
+    core = np.zeros(len(points), bool)
+    core[db.core_sample_indices_] = True
+    return db.labels_, core
+
+
+def _assert_same_dbscan(points, eps=0.01, min_samples=5):
+    labels, core = dbscan_labels(points, eps, min_samples)
+    ref_labels, ref_core = _sklearn_dbscan(points, eps, min_samples)
+    np.testing.assert_array_equal(core, ref_core)  # same core points
+    np.testing.assert_array_equal(labels, ref_labels)  # same labels, same numbering
+
+
+def _shell(rng, spacing, kind):
+    """Voxel-centre surface points of a sphere or box (the shape of a fused grid's surface),
+    rigidly moved to a random pose: (N, 3) metres."""
+    from scipy.spatial.transform import Rotation
+
+    from contacthandover.transforms import apply
+
+    r = int(round(0.04 / spacing))
+    ijk = np.argwhere(np.ones((2 * r + 1,) * 3, bool)) - r
+    d = np.linalg.norm(ijk, axis=1) if kind == "sphere" else np.abs(ijk).max(1)
+    pts = ijk[(d <= r) & (d > r - 1)] * spacing
+    T = make_T(Rotation.random(random_state=rng).as_matrix(), rng.uniform(-0.5, 0.5, 3))
+    return apply(T, pts)
+
+
+def test_dbscan_labels_equal_sklearn_on_random_clouds(rng):
+    for _ in range(40):
+        n = int(rng.integers(1, 1500))
+        points = rng.uniform(-0.08, 0.08, (n, 3)) * rng.uniform(0.2, 1.5)
+        eps, min_samples = float(rng.uniform(0.004, 0.02)), int(rng.integers(1, 12))
+        _assert_same_dbscan(points, eps, min_samples)
+    duplicated = np.repeat(rng.uniform(-0.05, 0.05, (60, 3)), 3, axis=0)
+    _assert_same_dbscan(duplicated)
+    _assert_same_dbscan(rng.uniform(-0.01, 0.01, (7, 3)))  # scikit-learn's brute-force size
+
+
+@pytest.mark.parametrize("kind", ["sphere", "box"])
+@pytest.mark.parametrize("spacing", [0.002, 0.003, 0.004])
+def test_dbscan_labels_equal_sklearn_on_surfaces(rng, kind, spacing):
+    """Surface point sets of the grids' voxel sizes, thinned at random to a few patches
+    (the thresholded contacts), with border and noise points."""
+    points = _shell(rng, spacing, kind)
+    centre = points[rng.integers(len(points))]
+    near = np.linalg.norm(points - centre, axis=1) < 0.035
+    keep = near & (rng.random(len(points)) < 0.6) | (rng.random(len(points)) < 0.02)
+    labels, core = dbscan_labels(points[keep], 0.01, 5)
+    assert (labels >= 0).any() and (~core & (labels >= 0)).any() and (labels == -1).any()
+    _assert_same_dbscan(points[keep])
+    _assert_same_dbscan(points)
+
+
+def test_dbscan_labels_ties_at_eps_go_to_sklearn(monkeypatch):
+    """Points exactly eps apart: the distance test is scikit-learn's to decide."""
+    from contacthandover.grasping import cluster as module
+
+    calls = []
+    real = module._dbscan_sklearn
+    monkeypatch.setattr(
+        module, "_dbscan_sklearn", lambda *a: calls.append(1) or real(*a), raising=True
+    )
+    line = np.stack([np.arange(20) * 0.005, np.zeros(20), np.zeros(20)], axis=1)
+    _assert_same_dbscan(line, eps=0.01, min_samples=5)
+    assert calls
+
+
+@pytest.fixture(scope="module")
+def predicted_contacts():
+    """The contact model's predictions on the surfaces of four objects (their mesh
+    voxelization, moved to a random world pose): object -> (points (N, 3), prob (N,),
+    the model's threshold)."""
+    from scipy.spatial.transform import Rotation
+
+    from contacthandover.contacts.examples import example_from_maps
+    from contacthandover.contacts.maps import load_object_maps
+    from contacthandover.contacts.voxnet import ContactModel
+    from contacthandover.transforms import apply
+
+    model = ContactModel.from_pretrained("all")
+    rng = np.random.default_rng(1)
+    out = {}
+    for name in ("mug", "apple", "flashlight", "scissors"):
+        ex = example_from_maps(load_object_maps(name))
+        prob = model.predict((ex.solid, ex.frame))
+        i, j, k = ex.surface_ijk.T.astype(np.int64)
+        T = make_T(Rotation.random(random_state=rng).as_matrix(), rng.uniform(-1.0, 1.0, 3))
+        points = apply(T, ex.frame.indices_to_points(ex.surface_ijk))
+        out[name] = (points, prob[i, j, k].astype(np.float64), model.threshold)
+    return out
+
+
+def test_largest_cluster_equals_sklearns_on_predicted_contacts(predicted_contacts):
+    """On real predictions, at the model's threshold and around it: the same labels, core
+    points and largest cluster as scikit-learn's plain DBSCAN."""
+    for name, (points, prob, threshold) in predicted_contacts.items():
+        for t in (threshold - 0.15, threshold, threshold + 0.1):
+            above = np.nonzero(prob >= t)[0]
+            if len(above) == 0:
+                continue
+            _assert_same_dbscan(points[above])
+            ref, _ = _sklearn_dbscan(points[above], 0.01, 5)
+            ids = np.unique(ref[ref >= 0])
+            c = largest_contact_cluster(points, np.ones_like(points), prob, ClusterConfig(t))
+            if ids.size == 0:
+                assert c.fallback == "dbscan_noise", name
+                continue
+            sizes = np.array([(ref == i).sum() for i in ids])
+            mass = np.array([prob[above][ref == i].sum() for i in ids])
+            order = np.lexsort((ids, -mass, -sizes))
+            assert c.fallback is None and c.cluster_sizes == tuple(sizes[order]), name
+            np.testing.assert_array_equal(c.indices, above[ref == ids[order[0]]])

@@ -1,8 +1,11 @@
 """The largest cluster of predicted contacts, ``C_pred``, which drives occlusion and orientation.
 
 Surface points whose predicted contact probability is at least ``threshold`` are clustered with
-DBSCAN (scikit-learn, Euclidean, ``eps_m`` metres); the cluster with most points is kept (ties:
-the larger summed probability, then the lower label). Recorded fallbacks, never silent:
+DBSCAN (Euclidean, ``eps_m`` metres); the cluster with most points is kept (ties: the larger
+summed probability, then the lower label). `dbscan_labels` gives scikit-learn's DBSCAN labels
+exactly (same numbering, same core, border and noise points) from a k-d tree pair search and
+connected components, in milliseconds and without importing scikit-learn; the rare inputs it
+cannot decide exactly go to scikit-learn itself. Recorded fallbacks, never silent:
 
 - ``"below_threshold"``: no point reaches the threshold -> the ``top_k`` most probable points;
 - ``"dbscan_noise"``: points pass but DBSCAN labels them all noise -> the ``top_k`` most probable
@@ -111,6 +114,88 @@ def _check(points: np.ndarray, normals: np.ndarray, prob: np.ndarray) -> tuple[n
     return p, n, q
 
 
+# a pair whose squared distance lies this close (relative) to eps^2 could fall on either
+# side of scikit-learn's k-d tree test (a node's bound is compared as a distance, a point's as
+# a squared distance): such inputs are clustered by scikit-learn itself
+_TIE_RTOL = 1e-9
+# scikit-learn's NearestNeighbors ('auto', 5 neighbours) searches brute force (another
+# rounding of the distances) below this many points: those go to scikit-learn too
+_SKLEARN_BRUTE_BELOW = 12
+
+
+def _dbscan_sklearn(points: np.ndarray, eps: float, min_samples: int):
+    """scikit-learn's DBSCAN: (labels (N,) int, -1 noise; core (N,) bool)."""
+    from sklearn.cluster import DBSCAN
+
+    db = DBSCAN(eps=eps, min_samples=min_samples).fit(points)
+    core = np.zeros(len(points), bool)
+    core[db.core_sample_indices_] = True
+    return db.labels_.astype(np.int64), core
+
+
+def _neighbour_pairs(points: np.ndarray, eps: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """Index pairs (i < j) within ``eps`` under scikit-learn's k-d tree test (squared
+    distance summed coordinate by coordinate, <= eps^2); None when a pair lies within the
+    rounding band of eps (`_TIE_RTOL`)."""
+    from scipy.spatial import cKDTree
+
+    pairs = cKDTree(points).query_pairs(eps * (1.0 + 1e-6), output_type="ndarray")
+    i, j = pairs[:, 0].astype(np.int64), pairs[:, 1].astype(np.int64)
+    diff = points[i] - points[j]
+    rdist = diff[:, 0] * diff[:, 0]
+    rdist += diff[:, 1] * diff[:, 1]
+    rdist += diff[:, 2] * diff[:, 2]
+    eps2 = eps * eps
+    if np.any(np.abs(rdist - eps2) <= _TIE_RTOL * eps2):
+        return None
+    keep = rdist <= eps2
+    return i[keep], j[keep]
+
+
+def dbscan_labels(points: np.ndarray, eps: float, min_samples: int):
+    """DBSCAN of (N, 3) points (metres), exactly as scikit-learn's
+    ``DBSCAN(eps, min_samples).fit`` labels them: returns (labels (N,) int64, -1 for noise,
+    clusters numbered in the order of their first core point; core (N,) bool).
+
+    A point is core when at least ``min_samples`` points (itself included) lie within
+    ``eps``; clusters are the connected components of the core points; a border point
+    (not core, a core point within ``eps``) joins the lowest-numbered cluster among its core
+    neighbours (scikit-learn expands the clusters one after the other, in that order)."""
+    p = np.ascontiguousarray(points, dtype=np.float64)
+    n = p.shape[0]
+    if n == 0:
+        return np.zeros(0, np.int64), np.zeros(0, bool)
+    pairs = _neighbour_pairs(p, eps) if n >= _SKLEARN_BRUTE_BELOW else None
+    if pairs is None:
+        return _dbscan_sklearn(p, eps, min_samples)
+    i, j = pairs
+    count = 1 + np.bincount(i, minlength=n) + np.bincount(j, minlength=n)
+    core = count >= min_samples
+    labels = np.full(n, -1, np.int64)
+    core_idx = np.nonzero(core)[0]
+    if core_idx.size == 0:
+        return labels, core
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    both = core[i] & core[j]
+    graph = coo_matrix((np.ones(int(both.sum()), np.int8), (i[both], j[both])), shape=(n, n))
+    _, component = connected_components(graph, directed=False)
+    first = np.full(n, n, np.int64)  # the lowest core index of each component
+    np.minimum.at(first, component[core_idx], core_idx)
+    rank = np.full(n, -1, np.int64)
+    used = np.unique(component[core_idx])
+    rank[used[np.argsort(first[used], kind="stable")]] = np.arange(used.size)
+    labels[core_idx] = rank[component[core_idx]]
+    border = np.full(n, n, np.int64)
+    for a, b in ((i, j), (j, i)):  # a border, b core
+        m = ~core[a] & core[b]
+        np.minimum.at(border, a[m], labels[b[m]])
+    reached = border < n
+    labels[reached] = border[reached]
+    return labels, core
+
+
 def largest_contact_cluster(
     points_world: np.ndarray,
     normals_world: np.ndarray,
@@ -121,8 +206,6 @@ def largest_contact_cluster(
     """``C_pred`` from N surface points (N, 3) world metres, their outward normals (N, 3) and
     predicted contact probabilities (N,). The threshold is ``config.threshold``, or, when that
     is None, ``default_threshold`` (the contact stage's; recorded as derived)."""
-    from sklearn.cluster import DBSCAN
-
     p, n, q = _check(points_world, normals_world, probabilities)
     N = p.shape[0]
     derived = config.threshold is None
@@ -157,7 +240,7 @@ def largest_contact_cluster(
     above = np.nonzero(q >= threshold)[0]
     if above.size == 0:
         return record(top_k(np.arange(N)), "below_threshold", 0)
-    labels = DBSCAN(eps=config.eps_m, min_samples=config.min_samples).fit_predict(p[above])
+    labels, _ = dbscan_labels(p[above], config.eps_m, config.min_samples)
     ids = np.unique(labels[labels >= 0])
     if ids.size == 0:
         return record(top_k(above), "dbscan_noise", above.size)
