@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import Literal
 
 from contacthandover.config import PipelineConfig
 
 NAME = "benchmark"
-DEFAULT_PIPELINE = PipelineConfig()  # the defaults every --pipeline.* flag shows
+# the defaults every --pipeline.* flag shows; a sweep draws no episode pictures (--pictures)
+DEFAULT_PIPELINE = dataclasses.replace(PipelineConfig(), save_pictures=False)
 
 
 def main(
@@ -25,6 +27,7 @@ def main(
     contact_data: Path | None = None,
     receiver: str | None = None,
     receivers: str | None = None,
+    pictures: bool = False,
     pipeline: PipelineConfig = DEFAULT_PIPELINE,
 ) -> int:
     """Run the paper's Table I benchmark into OUT (episodes.jsonl, run.json, tables, plots).
@@ -60,6 +63,11 @@ def main(
             each run into OUT/receivers/<name>/, or random:N (seeds 0..N-1, each with a
             receiver sampled from its seed); OUT/receivers.md holds one table per receiver
             plus their mean.
+        pictures: draw the episode pictures into OUT/episodes/<object>_s<seed>/ (each
+            method's third-person, eye and eye-contacts PNGs, and contacts.png); off by
+            default in a sweep (about half a second an episode): the tables and the HTML
+            report are drawn from the recorded states and arrays, which are always written.
+            Sets --pipeline.save-pictures; a folder run with pictures resumes only with them.
         pipeline: every stage's settings (the base config of every method); the resolved
             tree goes to every worker and into OUT/config.json and run.json. A resumed run
             must use the same settings.
@@ -69,6 +77,8 @@ def main(
     from contacthandover.report.tables import write_report
 
     config = apply_aliases(pipeline, contact_data=contact_data, receiver=receiver)
+    if pictures:
+        config = dataclasses.replace(config, save_pictures=True)
     if objects.strip() == "real":
         from contacthandover.contacts.maps import REAL_CONTACT_DATA, real_map_objects
 

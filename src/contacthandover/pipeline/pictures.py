@@ -104,10 +104,13 @@ def contact_surfaces_figure(
     return Path(path)
 
 
-def contacts_figure(prepared, path: Path) -> Path:
+def contacts_figure(prepared, path: Path) -> Path | None:
     """contacts.png of an episode: predicted contact probability on the fused surface, the
     ground truth and (if any) the real map, and the chosen cluster, as shaded surfaces at the
-    object's resting pose (`contact_surfaces_figure`)."""
+    object's resting pose (`contact_surfaces_figure`). None, nothing drawn, when the prepared
+    config draws no pictures (``save_pictures`` off: a benchmark sweep without --pictures)."""
+    if not prepared.config.save_pictures:
+        return None
     sc = prepared.surface_contacts
     member = np.zeros(len(sc.points_world), bool)
     member[prepared.cluster.indices] = True
