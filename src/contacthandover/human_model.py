@@ -102,22 +102,23 @@ class ReceiverConfig:
             )
         if self.hand not in HANDS:
             raise InputError(f"receiver hand {self.hand!r} unknown; use one of {', '.join(HANDS)}")
-        _check_range("height", self.height_m, HEIGHT_RANGE_M, "m")
-        _check_range("mass", self.mass_kg, MASS_RANGE_KG, "kg")
-        _check_range("distance", self.distance_m, DISTANCE_RANGE_M, "m")
-        _check_range("bearing", self.bearing_deg, BEARING_RANGE_DEG, "deg")
+        _check_range("height_m", self.height_m, HEIGHT_RANGE_M, "m")
+        _check_range("mass_kg", self.mass_kg, MASS_RANGE_KG, "kg")
+        _check_range("distance_m", self.distance_m, DISTANCE_RANGE_M, "m")
+        _check_range("bearing_deg", self.bearing_deg, BEARING_RANGE_DEG, "deg")
         if not (
             np.isfinite(self.facing_deg)
             and FACING_RANGE_DEG[0] <= self.facing_deg <= FACING_RANGE_DEG[1]
         ):
             raise InputError(
-                f"receiver facing {self.facing_deg} deg is outside {FACING_RANGE_DEG[0]:g}.."
+                f"receiver facing_deg {self.facing_deg} deg is outside {FACING_RANGE_DEG[0]:g}.."
                 f"{FACING_RANGE_DEG[1]:g} deg of facing the robot (a receiver facing away "
                 "cannot take the object)"
             )
-        if not self.max_shoulder_torque_nm > 0:
+        if not (np.isfinite(self.max_shoulder_torque_nm) and self.max_shoulder_torque_nm > 0):
             raise InputError(
-                f"receiver max_shoulder_torque_nm {self.max_shoulder_torque_nm} must be > 0"
+                f"receiver max_shoulder_torque_nm {self.max_shoulder_torque_nm} must be a finite "
+                "number > 0"
             )
 
     def to_json(self) -> dict:

@@ -113,13 +113,32 @@ class PlanningConfig:
         for name in (
             "time_limit_s",
             "check_step_rad",
+            "lift_step_m",
             "max_joint_speed_rad_s",
             "max_joint_accel_rad_s2",
             "max_torso_speed_m_s",
             "max_torso_accel_m_s2",
         ):
-            if not getattr(self, name) > 0:
-                raise InputError(f"PlanningConfig.{name} must be > 0, got {getattr(self, name)}")
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise InputError(f"PlanningConfig.{name} must be a finite number > 0, got {v}")
+        for name in (
+            "range_rad",
+            "simplify_time_s",
+            "human_margin_m",
+            "obstacle_margin_m",
+            "hand_exclusion_m",
+            "pre_handover_backoff_m",
+            "max_lift_m",
+        ):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v >= 0):
+                raise InputError(f"PlanningConfig.{name} must be a finite number >= 0, got {v}")
+        if not 0 < self.edge_resolution <= 1:
+            raise InputError(
+                f"PlanningConfig.edge_resolution must be in (0, 1] (a fraction of the extent), "
+                f"got {self.edge_resolution}"
+            )
         if self.attempts < 1:
             raise InputError(f"PlanningConfig.attempts must be >= 1, got {self.attempts}")
 
@@ -152,12 +171,42 @@ class MotionConfig:
             raise InputError(
                 f"unknown motion planner {self.planner!r}; use one of {', '.join(PLANNERS)}"
             )
+        for name in (
+            "distance_to_human_m",
+            "base_step_m",
+            "base_step_rad",
+            "joint_step_rad",
+            "grip_force_n",
+            "arm_force_n",
+            "reach_tol_m",
+            "reach_tol_rad",
+            "held_max_distance_m",
+        ):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise InputError(f"MotionConfig.{name} must be a finite number > 0, got {v}")
+        for name in (
+            "steps_per_base_waypoint",
+            "steps_per_arm_waypoint",
+            "goal_ik_tries",
+            "clearance_every_steps",
+        ):
+            if getattr(self, name) < 1:
+                raise InputError(f"MotionConfig.{name} must be >= 1, got {getattr(self, name)}")
+        if self.settle_steps < 0:
+            raise InputError(f"MotionConfig.settle_steps must be >= 0, got {self.settle_steps}")
 
 
 # ----------------------------------------------------------------------------- world
+PREPROCESS_MODES = ("auto", "on", "off")  # CoACD's manifold preprocessing
+
+
 @dataclass(frozen=True)
 class DecompositionConfig:
-    """CoACD settings (chosen for speed: a few seconds per object) and mass rule."""
+    """CoACD settings (chosen for speed: a few seconds per object) and mass rule: the
+    concavity threshold in (0, 1], hull, sampling and search sizes >= 1, ``max_faces`` >= 4,
+    ``preprocess_mode`` one of `PREPROCESS_MODES`, a positive density (kg/m^3) and mass range
+    (kg), the refit tolerance (m) >= 0."""
 
     threshold: float = 0.08  # concavity tolerance; smaller = more hulls, slower
     max_convex_hull: int = 16
@@ -172,6 +221,42 @@ class DecompositionConfig:
     max_mass_kg: float = 1.5
     refit_tolerance_m: float = 0.002
     version: int = 4  # bump to invalidate the cache when these settings change
+
+    def __post_init__(self) -> None:
+        if not 0 < self.threshold <= 1:
+            raise InputError(
+                f"DecompositionConfig.threshold (CoACD's concavity) must be in (0, 1], got "
+                f"{self.threshold}"
+            )
+        for name in ("max_convex_hull", "resolution", "mcts_iterations", "mcts_max_depth"):
+            if getattr(self, name) < 1:
+                raise InputError(
+                    f"DecompositionConfig.{name} must be >= 1, got {getattr(self, name)}"
+                )
+        for name, low in (("mcts_nodes", 1), ("max_faces", 4), ("version", 1)):
+            if getattr(self, name) < low:
+                raise InputError(
+                    f"DecompositionConfig.{name} must be >= {low}, got {getattr(self, name)}"
+                )
+        if self.preprocess_mode not in PREPROCESS_MODES:
+            raise InputError(
+                f"unknown DecompositionConfig.preprocess_mode {self.preprocess_mode!r}; use one "
+                f"of {', '.join(PREPROCESS_MODES)}"
+            )
+        for name in ("density_kg_m3", "min_mass_kg"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise InputError(f"DecompositionConfig.{name} must be a finite number > 0, got {v}")
+        if not (np.isfinite(self.max_mass_kg) and self.max_mass_kg >= self.min_mass_kg):
+            raise InputError(
+                f"DecompositionConfig.max_mass_kg {self.max_mass_kg} must be finite and >= "
+                f"min_mass_kg {self.min_mass_kg}"
+            )
+        if not (np.isfinite(self.refit_tolerance_m) and self.refit_tolerance_m >= 0):
+            raise InputError(
+                "DecompositionConfig.refit_tolerance_m must be a finite number >= 0, got "
+                f"{self.refit_tolerance_m}"
+            )
 
     def key(self) -> str:
         return hashlib.sha256(json.dumps(asdict(self), sort_keys=True).encode()).hexdigest()[:8]
@@ -194,6 +279,35 @@ class WorldConfig:
     receiver: ReceiverConfig = field(default_factory=ReceiverConfig)
     decomposition: DecompositionConfig = field(default_factory=DecompositionConfig)
 
+    def __post_init__(self) -> None:
+        size = self.table_size_m
+        if len(size) != 2 or not all(np.isfinite(v) and v > 0 for v in size):
+            raise InputError(
+                f"WorldConfig.table_size_m must be (depth, width), two finite lengths > 0, "
+                f"got {size}"
+            )
+        positive = ("table_top_height_m", "table_near_edge_m", "timestep_s", "settle_max_s")
+        for name in (*positive, "rest_speed_m_s", "rest_angular_rad_s"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise InputError(f"WorldConfig.{name} must be a finite number > 0, got {v}")
+        for name in ("object_offset_m", "drop_clearance_m", "settle_min_s"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v >= 0):
+                raise InputError(f"WorldConfig.{name} must be a finite number >= 0, got {v}")
+        if self.timestep_s > 0.1:
+            raise InputError(f"WorldConfig.timestep_s {self.timestep_s} s is above 0.1 s")
+        if self.settle_min_s > self.settle_max_s:
+            raise InputError(
+                f"WorldConfig.settle_min_s {self.settle_min_s} is above settle_max_s "
+                f"{self.settle_max_s}"
+            )
+        if self.object_offset_m > min(size) / 2:
+            raise InputError(
+                f"WorldConfig.object_offset_m {self.object_offset_m} would put the object off "
+                f"the table (table_size_m {size[0]} x {size[1]} m)"
+            )
+
     @property
     def table_centre_xy(self) -> np.ndarray:
         return np.array([self.table_near_edge_m + self.table_size_m[0] / 2, 0.0])
@@ -211,6 +325,27 @@ class CaptureConfig:
     width: int = 320
     height: int = 240
     fov_y_deg: float = 35.0  # at 0.6 m the lower ring sees 0.38 m x 0.50 m around the target
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.radius_m) and self.radius_m > 0):
+            raise InputError(
+                f"CaptureConfig.radius_m must be a finite number > 0, got {self.radius_m}"
+            )
+        heights = self.ring_heights_m
+        if len(heights) == 0 or not all(np.isfinite(h) and h >= 0 for h in heights):
+            raise InputError(
+                f"CaptureConfig.ring_heights_m must be one or more finite heights >= 0 (m above "
+                f"the table top), got {heights}"
+            )
+        if self.n_per_ring < 1:
+            raise InputError(f"CaptureConfig.n_per_ring must be >= 1, got {self.n_per_ring}")
+        for name in ("width", "height"):
+            if not 1 <= getattr(self, name) <= 8192:
+                raise InputError(
+                    f"CaptureConfig.{name} must be 1..8192 pixels, got {getattr(self, name)}"
+                )
+        if not 0 < self.fov_y_deg < 180:
+            raise InputError(f"CaptureConfig.fov_y_deg must be in (0, 180), got {self.fov_y_deg}")
 
 
 def _low_ring() -> CaptureConfig:
@@ -243,6 +378,13 @@ class CaptureSetup:
     high: CaptureConfig = field(default_factory=_high_ring)
     aim_height_m: float = 0.05
     hide_robot_and_human: bool = True
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.aim_height_m) and self.aim_height_m >= 0):
+            raise InputError(
+                f"CaptureSetup.aim_height_m must be a finite height >= 0 (m above the table "
+                f"top), got {self.aim_height_m}"
+            )
 
     @property
     def rings(self) -> tuple[CaptureConfig, ...]:
