@@ -31,6 +31,16 @@ class CloudConfig:
     discontinuity_ratio: float = 0.02  # neighbours whose depths differ by > ratio x depth
     min_points: int = 100  # fewer valid points in the workspace is an error
 
+    def __post_init__(self) -> None:
+        for name in ("n_points", "min_points"):
+            if getattr(self, name) < 1:
+                raise InputError(f"CloudConfig.{name} must be >= 1, got {getattr(self, name)}")
+        if not 0 < self.discontinuity_ratio <= 1:
+            raise InputError(
+                f"CloudConfig.discontinuity_ratio must be in (0, 1] (of the depth), got "
+                f"{self.discontinuity_ratio}"
+            )
+
 
 @dataclass(frozen=True)
 class WorkspaceBox:

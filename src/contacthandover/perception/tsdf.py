@@ -57,7 +57,9 @@ log = logging.getLogger(__name__)
 
 @dataclass(frozen=True)
 class TsdfConfig:
-    """Fusion settings; lengths are in voxels of the object's grid."""
+    """Fusion settings; lengths are in voxels of the object's grid. Checked on creation: a
+    4..256 grid with room left by the padding, positive truncation and footprint, tolerances
+    and margins >= 0, counts >= 0 (a plane needs >= 3 inliers, within ``max_plane_points``)."""
 
     resolution: int = RESOLUTION
     pad_voxels: int = PAD_VOXELS
@@ -74,6 +76,36 @@ class TsdfConfig:
     min_plane_inliers: int = 200
     ransac_iterations: int = 100
     max_plane_points: int = 5000
+
+    def __post_init__(self) -> None:
+        if not 4 <= self.resolution <= 256:
+            raise InputError(f"TsdfConfig.resolution must be 4..256 voxels, got {self.resolution}")
+        if not 0 <= 2 * self.pad_voxels < self.resolution:
+            raise InputError(
+                f"TsdfConfig.pad_voxels must be >= 0 and leave room in the {self.resolution}^3 "
+                f"grid, got {self.pad_voxels}"
+            )
+        for name in ("truncation_voxels", "footprint_scale"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise InputError(f"TsdfConfig.{name} must be a finite number > 0, got {v}")
+        for name in ("carve_tolerance_voxels", "plane_tolerance_voxels", "plane_search_margin"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v >= 0):
+                raise InputError(f"TsdfConfig.{name} must be a finite number >= 0, got {v}")
+        for name, low in (
+            ("max_carving_views", 0),
+            ("min_object_pixels", 0),
+            ("min_plane_inliers", 3),
+            ("ransac_iterations", 1),
+        ):
+            if getattr(self, name) < low:
+                raise InputError(f"TsdfConfig.{name} must be >= {low}, got {getattr(self, name)}")
+        if self.max_plane_points < self.min_plane_inliers:
+            raise InputError(
+                f"TsdfConfig.max_plane_points {self.max_plane_points} is below min_plane_inliers "
+                f"{self.min_plane_inliers}: the supporting plane could never be found"
+            )
 
 
 @dataclass(frozen=True)
