@@ -49,6 +49,12 @@ class GraspFilterConfig:
 
     min_score: float = 0.23
 
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.min_score <= 1.0:
+            raise InputError(
+                f"grasp_filter min_score {self.min_score} is not a confidence in [0, 1]"
+            )
+
 
 @dataclass(frozen=True)
 class PipelineConfig:
@@ -79,6 +85,27 @@ class PipelineConfig:
     receiver_plan: ReceiverPlanConfig = field(default_factory=ReceiverPlanConfig)
     visibility: VisibilityConfig = field(default_factory=VisibilityConfig)
     save_pictures: bool = True
+
+    def __post_init__(self) -> None:
+        # each stage checks its own fields; here only that each stage is its own config type
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            kind = _STAGE_TYPES.get(f.name)
+            if kind is not None and not isinstance(value, kind):
+                raise InputError(
+                    f"PipelineConfig.{f.name} must be a {kind.__name__}, got {type(value).__name__}"
+                )
+        if not isinstance(self.save_pictures, bool):
+            raise InputError(
+                f"PipelineConfig.save_pictures must be true or false, got {self.save_pictures!r}"
+            )
+
+
+_STAGE_TYPES: dict[str, type] = {
+    f.name: type(f.default_factory())
+    for f in dataclasses.fields(PipelineConfig)
+    if f.default_factory is not dataclasses.MISSING
+}
 
 
 # ---------------------------------------------------------------- JSON form

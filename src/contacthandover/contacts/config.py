@@ -13,6 +13,7 @@ from contacthandover.errors import InputError
 CONTACT_DATA_ENV = "CONTACTHANDOVER_CONTACT_DATA"
 ContactSource = Literal["predicted", "ground_truth_majority"]
 CONTACT_SOURCES: tuple[str, ...] = get_args(ContactSource)
+CONTACT_MODELS = ("all", "heldout")  # ContactsConfig.model's choices
 
 
 def contact_data_from_env() -> Path | None:
@@ -38,6 +39,10 @@ class ContactsConfig:
     source: ContactSource = "predicted"
 
     def __post_init__(self) -> None:
+        if self.model not in CONTACT_MODELS:
+            raise InputError(
+                f"unknown contacts model {self.model!r}; use one of {', '.join(CONTACT_MODELS)}"
+            )
         if self.threshold is not None and not 0.0 <= self.threshold <= 1.0:
             raise InputError(f"contact threshold {self.threshold} is not a probability in [0, 1]")
         if self.source not in CONTACT_SOURCES:

@@ -41,11 +41,11 @@ class ClusterConfig:
     def __post_init__(self) -> None:
         if self.threshold is not None and not 0.0 <= self.threshold <= 1.0:
             raise InputError(f"cluster threshold {self.threshold} is not a probability in [0, 1]")
-        if self.eps_m <= 0 or self.min_samples < 1 or self.fallback_top_k < 1:
-            raise InputError(
-                "cluster config needs eps_m > 0, min_samples >= 1 and fallback_top_k >= 1; got "
-                f"{self.eps_m}, {self.min_samples}, {self.fallback_top_k}"
-            )
+        if not (np.isfinite(self.eps_m) and self.eps_m > 0):
+            raise InputError(f"cluster eps_m must be a finite radius > 0 (m), got {self.eps_m}")
+        for name in ("min_samples", "fallback_top_k"):
+            if getattr(self, name) < 1:
+                raise InputError(f"cluster {name} must be >= 1, got {getattr(self, name)}")
 
 
 @dataclass(frozen=True)

@@ -50,6 +50,15 @@ class RerankConfig:
             raise InputError(f"rerank lam {self.lam} must lie in [0, 1]")
         if self.rank_by not in RANK_BY:
             raise InputError(f"unknown rerank rank_by '{self.rank_by}'; use one of {RANK_BY}")
+        if not (self.ray_max_m > 0):  # +inf: any distance; NaN fails here
+            raise InputError(
+                f"rerank ray_max_m must be > 0 (m, inf: no limit), got {self.ray_max_m}"
+            )
+        if not (np.isfinite(self.ray_start_offset_m) and self.ray_start_offset_m >= 0):
+            raise InputError(
+                f"rerank ray_start_offset_m must be a finite number >= 0 (m), got "
+                f"{self.ray_start_offset_m}"
+            )
 
 
 def occlusion(
