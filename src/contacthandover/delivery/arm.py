@@ -44,8 +44,9 @@ GRAVITY_M_S2 = 9.81
 
 @dataclass(frozen=True)
 class ArmConfig:
-    """Joint ranges and mid-range angles (degrees), Winter's centre-of-mass fractions (from the
-    proximal end) and gravity (m/s^2)."""
+    """Joint ranges and mid-range angles (degrees, each in -180..180, lower <= upper),
+    Winter's centre-of-mass fractions (from the proximal end, in [0, 1]) and gravity (m/s^2,
+    > 0)."""
 
     shoulder_range_deg: tuple[float, float] = (0.0, 180.0)
     elbow_range_deg: tuple[float, float] = (0.0, 145.0)
@@ -57,10 +58,32 @@ class ArmConfig:
     gravity_m_s2: float = GRAVITY_M_S2
 
     def __post_init__(self) -> None:
-        for name in ("shoulder_range_deg", "elbow_range_deg"):
-            lo, hi = getattr(self, name)
+        for name, mid in (
+            ("shoulder_range_deg", "shoulder_mid_deg"),
+            ("elbow_range_deg", "elbow_mid_deg"),
+        ):
+            bounds = getattr(self, name)
+            if len(bounds) != 2 or not all(np.isfinite(v) and -180 <= v <= 180 for v in bounds):
+                raise InputError(
+                    f"ArmConfig.{name} must be (lower, upper), two angles in -180..180 deg, "
+                    f"got {bounds}"
+                )
+            lo, hi = bounds
             if not lo <= hi:
                 raise InputError(f"ArmConfig.{name} = {(lo, hi)}: lower bound above upper")
+            v = getattr(self, mid)
+            if not (np.isfinite(v) and -180 <= v <= 180):
+                raise InputError(f"ArmConfig.{mid} must be an angle in -180..180 deg, got {v}")
+        for name in ("com_upper_arm", "com_forearm", "com_hand"):
+            if not 0 <= getattr(self, name) <= 1:
+                raise InputError(
+                    f"ArmConfig.{name} must be a fraction of the segment in [0, 1], got "
+                    f"{getattr(self, name)}"
+                )
+        if not (np.isfinite(self.gravity_m_s2) and self.gravity_m_s2 > 0):
+            raise InputError(
+                f"ArmConfig.gravity_m_s2 must be a finite number > 0, got {self.gravity_m_s2}"
+            )
 
 
 @dataclass(frozen=True)

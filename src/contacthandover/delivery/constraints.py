@@ -30,11 +30,25 @@ RULES_PATH = Path(__file__).with_name("presentation.yaml")
 
 @dataclass(frozen=True)
 class ConstraintConfig:
-    """Limits: container tilt (deg), blade-to-body angle (deg), body clearance (m)."""
+    """Limits: container tilt (deg, 0..180), blade-to-body angle (deg, 0..180), body
+    clearance (m, >= 0)."""
 
     upright_max_deg: float = 30.0
     blade_min_deg: float = 90.0
     clearance_min_m: float = 0.05
+
+    def __post_init__(self) -> None:
+        for name in ("upright_max_deg", "blade_min_deg"):
+            if not 0 <= getattr(self, name) <= 180:
+                raise InputError(
+                    f"ConstraintConfig.{name} must be an angle in 0..180 deg, got "
+                    f"{getattr(self, name)}"
+                )
+        if not (np.isfinite(self.clearance_min_m) and self.clearance_min_m >= 0):
+            raise InputError(
+                f"ConstraintConfig.clearance_min_m must be a finite number >= 0 (m), got "
+                f"{self.clearance_min_m}"
+            )
 
 
 @dataclass(frozen=True)

@@ -38,6 +38,7 @@ from scipy.spatial.transform import Rotation
 from contacthandover.delivery import constraints as cons
 from contacthandover.delivery.orientation import (
     ReachabilityCache,
+    check_orientation_steps,
     object_poses,
     orientation_candidates,
 )
@@ -50,10 +51,11 @@ log = logging.getLogger(__name__)
 
 @dataclass(frozen=True)
 class DeliveryPoseConfig:
-    """Search settings (see the module docstring): the candidate set, IK budgets, the
-    refinement's size and bounds, the weight of the soft score in the ranking key, the
-    constraint limits and the planning margins inside them (the predicted constraint record
-    of a `DeliveryPose` shows the tightened planning limits)."""
+    """Search settings (see the module docstring): the candidate set (steps of 90 or 45 / k
+    deg, k in 1..8), IK budgets, the refinement's size and bounds, the weight of the soft
+    score in the ranking key, the constraint limits and the planning margins inside them
+    (each >= 0 and leaving a limit in 0..180 deg; the predicted constraint record of a
+    `DeliveryPose` shows the tightened planning limits)."""
 
     step_deg: float = 45.0
     widen_step_deg: float | None = 22.5
@@ -81,10 +83,41 @@ class DeliveryPoseConfig:
         )
 
     def __post_init__(self) -> None:
-        if self.refine_top < 0 or self.max_ik_calls < 1 or self.refine_max_offset_m < 0:
+        check_orientation_steps("delivery pose", self.step_deg, self.widen_step_deg)
+        for name, low in (
+            ("max_ik_calls", 1),
+            ("widen_max_ik_calls", 0),
+            ("refine_top", 0),
+            ("refine_max_evals", 1),
+        ):
+            if getattr(self, name) < low:
+                raise InputError(
+                    f"delivery pose {name} must be >= {low}, got {getattr(self, name)}"
+                )
+        for name in (
+            "refine_max_offset_m",
+            "soft_weight",
+            "upright_margin_deg",
+            "blade_margin_deg",
+            "clearance_margin_m",
+        ):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v >= 0):
+                raise InputError(f"delivery pose {name} must be a finite number >= 0, got {v}")
+        if not 0 <= self.refine_max_deg <= 180:
             raise InputError(
-                "delivery pose search needs refine_top >= 0, max_ik_calls >= 1 and "
-                "refine_max_offset_m >= 0"
+                f"delivery pose refine_max_deg must be in 0..180 deg, got {self.refine_max_deg}"
+            )
+        c = self.constraints
+        if self.upright_margin_deg > c.upright_max_deg:
+            raise InputError(
+                f"delivery pose upright_margin_deg {self.upright_margin_deg} is above the "
+                f"limit upright_max_deg {c.upright_max_deg}"
+            )
+        if c.blade_min_deg + self.blade_margin_deg > 180:
+            raise InputError(
+                f"delivery pose blade_margin_deg {self.blade_margin_deg} takes blade_min_deg "
+                f"{c.blade_min_deg} past 180 deg"
             )
 
 

@@ -40,11 +40,13 @@ class GraspChoiceConfig:
     ik_calls: int = 10
 
     def __post_init__(self) -> None:
-        if self.top_k < 1 or not 0.0 <= self.weight_score <= 1.0:
+        if not 0.0 <= self.weight_score <= 1.0:
             raise InputError(
-                f"grasp choice needs top_k >= 1 and weight_score in [0, 1], got {self.top_k}, "
-                f"{self.weight_score}"
+                f"grasp choice weight_score must be in [0, 1], got {self.weight_score}"
             )
+        for name, low in (("top_k", 1), ("max_ik_calls", 1), ("ik_restarts", 0), ("ik_calls", 1)):
+            if getattr(self, name) < low:
+                raise InputError(f"grasp choice {name} must be >= {low}, got {getattr(self, name)}")
 
 
 @dataclass(frozen=True)

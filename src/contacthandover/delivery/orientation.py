@@ -78,14 +78,39 @@ class OrientationConfig:
     oracle_reading: Literal["strict", "lenient"] = "strict"
 
     def __post_init__(self) -> None:
-        for s in (self.step_deg, self.widen_step_deg):
-            if s is not None and not _is_divisor_of_90(s):
-                raise InputError(f"orientation step {s} deg must be 90 or 45 / k, k integer")
-        if self.offset_m < 0 or self.widen_max_ik_calls < 0:
-            raise InputError("orientation offset_m and widen_max_ik_calls must be >= 0")
+        check_orientation_steps("orientation", self.step_deg, self.widen_step_deg)
+        if not (np.isfinite(self.offset_m) and self.offset_m >= 0):
+            raise InputError(
+                f"orientation offset_m must be a finite number >= 0, got {self.offset_m}"
+            )
+        if self.widen_max_ik_calls < 0:
+            raise InputError(
+                f"orientation widen_max_ik_calls must be >= 0, got {self.widen_max_ik_calls}"
+            )
+        if not 0 <= self.pose_key_decimals <= 15:
+            raise InputError(
+                f"orientation pose_key_decimals must be 0..15, got {self.pose_key_decimals}"
+            )
         if self.mode not in ORIENTATION_MODES:
             raise InputError(
                 f"unknown orientation mode '{self.mode}'; use one of {', '.join(ORIENTATION_MODES)}"
+            )
+        if self.oracle_reading not in ("strict", "lenient"):
+            raise InputError(
+                f"unknown orientation oracle_reading {self.oracle_reading!r}; use strict or lenient"
+            )
+
+
+MIN_STEP_DEG = 45.0 / 8  # finer sets grow as (45 / step)^3: 24,576 orientations here
+
+
+def check_orientation_steps(owner: str, step_deg: float, widen_step_deg: float | None) -> None:
+    """`InputError` naming the field unless ``step_deg`` and ``widen_step_deg`` (None: no
+    finer level) are 90 or 45 / k deg for an integer k in 1..8."""
+    for name, s in (("step_deg", step_deg), ("widen_step_deg", widen_step_deg)):
+        if s is not None and not (s >= MIN_STEP_DEG - 1e-9 and _is_divisor_of_90(s)):
+            raise InputError(
+                f"{owner} {name} {s} deg must be 90 or 45 / k deg for an integer k in 1..8"
             )
 
 

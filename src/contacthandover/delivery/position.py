@@ -31,8 +31,9 @@ BOUNDARY_M = 1e-9
 
 @dataclass(frozen=True)
 class PositionConfig:
-    """``alpha`` weighs displacement against torque (the paper does not give it; 0.5);
-    ``step_deg`` the grid step of both angles; ``arm`` the joint ranges and anthropometry."""
+    """``alpha`` weighs displacement against torque (in [0, 1]; the paper does not give it;
+    0.5); ``step_deg`` the grid step of both angles (0.1..90 deg); ``lap_clearance_m`` (>= 0,
+    see below); ``arm`` the joint ranges and anthropometry."""
 
     alpha: float = 0.5
     step_deg: float = 5.0
@@ -44,8 +45,13 @@ class PositionConfig:
     def __post_init__(self) -> None:
         if not 0.0 <= self.alpha <= 1.0:
             raise InputError(f"handover alpha {self.alpha} must lie in [0, 1]")
-        if not self.step_deg > 0:
-            raise InputError(f"handover grid step {self.step_deg} deg must be > 0")
+        if not 0.1 <= self.step_deg <= 90:  # 0.1 deg: a 1,800 x 1,450 grid already
+            raise InputError(f"handover grid step_deg {self.step_deg} deg must be in 0.1..90")
+        if not (np.isfinite(self.lap_clearance_m) and self.lap_clearance_m >= 0):
+            raise InputError(
+                f"handover lap_clearance_m must be a finite number >= 0 (m), got "
+                f"{self.lap_clearance_m}"
+            )
 
 
 @dataclass(frozen=True)

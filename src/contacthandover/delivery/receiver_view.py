@@ -60,6 +60,28 @@ class ViewConfig:
     soft_m: float = 0.01
     reach_margin_m: float = 0.02
 
+    def __post_init__(self) -> None:
+        for name in ("tol_voxels", "tol_abs_m", "wrist_length_m", "wrist_half_width_m"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v >= 0):
+                raise InputError(f"receiver view {name} must be a finite number >= 0, got {v}")
+        if not (np.isfinite(self.reach_margin_m) and self.reach_margin_m >= 0):
+            raise InputError(
+                f"receiver view reach_margin_m must be a finite number >= 0 (m), got "
+                f"{self.reach_margin_m}"
+            )
+        if not (np.isfinite(self.soft_m) and self.soft_m > 0):
+            raise InputError(
+                f"receiver view soft_m must be a finite width > 0 (m), got {self.soft_m}"
+            )
+        if not -1 <= self.min_facing_cos <= 1:
+            raise InputError(
+                f"receiver view min_facing_cos must be a cosine in [-1, 1], got "
+                f"{self.min_facing_cos}"
+            )
+        if self.max_points < 1:
+            raise InputError(f"receiver view max_points must be >= 1, got {self.max_points}")
+
 
 def voxel_surface_mesh(occupancy: np.ndarray, T_frame_grid: np.ndarray, voxel_size_m: float):
     """The exposed faces of a solid voxel grid as a trimesh (two triangles per face between an

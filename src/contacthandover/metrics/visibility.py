@@ -18,11 +18,23 @@ from contacthandover.robot.boxes import inside_any_box
 
 @dataclass(frozen=True)
 class VisibilityConfig:
-    """Tolerances of the visibility test (see the module docstring for their reasoning)."""
+    """Tolerances of the visibility test (see the module docstring for their reasoning):
+    depth slack in voxels and metres (>= 0), the cap of the slope factor (>= 1)."""
 
     depth_tol_voxels: float = 1.0
     depth_tol_abs_m: float = 0.001
     max_slope_factor: float = 8.0
+
+    def __post_init__(self) -> None:
+        for name in ("depth_tol_voxels", "depth_tol_abs_m"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v >= 0):
+                raise InputError(f"visibility {name} must be a finite number >= 0, got {v}")
+        if not (np.isfinite(self.max_slope_factor) and self.max_slope_factor >= 1):
+            raise InputError(
+                "visibility max_slope_factor must be a finite number >= 1 (the flat-surface "
+                f"factor), got {self.max_slope_factor}"
+            )
 
 
 def _one_sided_slope(z: np.ndarray, axis: int) -> np.ndarray:
