@@ -30,6 +30,11 @@ SOURCES = {
         "commit": "de71485f9d582d8d59fd8721442260ead15729b4",
         "upstream_prefix": "ycb/",
     },
+    "mpl_hand/": {
+        "repo": "bulletphysics/bullet3",
+        "commit": "6c888f4",
+        "upstream_prefix": "data/MPL/",
+    },
     "contactdb/meshes/": {
         "repo": "KKXiaoKang/Gendexgrasp_ros_ok",
         "commit": "280e814647dd7ab73dea677a2cc67d5bc9bd13d5",

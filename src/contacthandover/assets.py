@@ -29,6 +29,10 @@ REQUIRED_FILES = (
     "contactdb/undo_translation.json",
 )
 
+# The receiver's hand (the MPL hand's MJCF; its meshes beside it in mesh/): needed by the take
+# only, so not a required file; `receiver_hand_mjcf` names the download when it is missing.
+RECEIVER_HAND_MJCF = "mpl_hand/MPL.xml"
+
 # ContactDB `use` objects without a mesh here and what stands in for them.
 CONTACTDB_STAND_INS = {"banana": "ycb:banana"}
 CONTACTDB_UNAVAILABLE = {
@@ -113,6 +117,22 @@ def asset_path(relative: str) -> Path:
     path = assets_root() / relative
     if not path.exists():
         raise AssetError(f"asset missing: {relative} (looked in {assets_root()})")
+    return path
+
+
+def receiver_hand_mjcf() -> Path:
+    """The MPL hand's ``MPL.xml`` (`RECEIVER_HAND_MJCF`); a one-line `AssetError` naming
+    ``contacthandover assets --download`` when it (or the assets folder) is missing."""
+    try:
+        path = assets_root() / RECEIVER_HAND_MJCF
+    except AssetError:
+        path = None
+    if path is None or not path.is_file():
+        where = f" (looked in {path.parent})" if path is not None else ""
+        raise AssetError(
+            f"receiver hand {RECEIVER_HAND_MJCF} not found{where}; run "
+            "`contacthandover assets --download`"
+        )
     return path
 
 
@@ -256,6 +276,8 @@ def check_assets() -> list[tuple[str, str]]:
     except AssetError:
         return [(f, "MISSING") for f in REQUIRED_FILES]
     rows = [(f, "ok" if (root / f).is_file() else "MISSING") for f in REQUIRED_FILES]
+    hand = root / RECEIVER_HAND_MJCF
+    rows.append((f"receiver hand: {RECEIVER_HAND_MJCF}", "ok" if hand.is_file() else "MISSING"))
     for name in contactdb_use_objects():
         if name in CONTACTDB_UNAVAILABLE:
             rows.append((f"object {name}: {CONTACTDB_UNAVAILABLE[name]}", "unavailable"))

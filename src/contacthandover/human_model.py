@@ -70,6 +70,7 @@ DISTANCE_RANGE_M = (1.5, 3.0)
 BEARING_RANGE_DEG = (-45.0, 45.0)
 FACING_RANGE_DEG = (-45.0, 45.0)
 MASS_RANGE_KG = (35.0, 150.0)
+HAND_RATIO_RANGE = (0.09, 0.13)  # hand length / stature (Winter: 0.108)
 
 
 def _check_range(name: str, value: float, bounds: tuple[float, float], unit: str) -> None:
@@ -82,8 +83,9 @@ def _check_range(name: str, value: float, bounds: tuple[float, float], unit: str
 class ReceiverConfig:
     """Who receives the object and where they are (see the module docstring): stature (m),
     posture, reaching hand, body mass (kg), position relative to the robot's start (metres,
-    degrees) and the load limit (N m). ``preset`` names where the values came from
-    (a `RECEIVER_PRESETS` key, ``"random"`` or ``"custom"``); it is recorded, never read."""
+    degrees), the load limit (N m) and the hand length as a fraction of stature. ``preset``
+    names where the values came from (a `RECEIVER_PRESETS` key, ``"random"`` or
+    ``"custom"``); it is recorded, never read."""
 
     preset: str = "standing"
     height_m: float = 1.70
@@ -94,6 +96,9 @@ class ReceiverConfig:
     bearing_deg: float = 0.0
     facing_deg: float = 0.0
     max_shoulder_torque_nm: float = 20.0
+    # hand length (wrist crease to the middle fingertip) over stature: Winter's 0.108; the
+    # simulated receiver hand (`sim.receiver_hand`) is scaled to ``hand_length_ratio * height_m``
+    hand_length_ratio: float = 0.108
 
     def __post_init__(self) -> None:
         if self.posture not in POSTURES:
@@ -115,6 +120,7 @@ class ReceiverConfig:
                 f"{FACING_RANGE_DEG[1]:g} deg of facing the robot (a receiver facing away "
                 "cannot take the object)"
             )
+        _check_range("hand_length_ratio", self.hand_length_ratio, HAND_RATIO_RANGE, "of stature")
         if not (np.isfinite(self.max_shoulder_torque_nm) and self.max_shoulder_torque_nm > 0):
             raise InputError(
                 f"receiver max_shoulder_torque_nm {self.max_shoulder_torque_nm} must be a finite "

@@ -3,10 +3,10 @@
 
 Each dataclass is documented where its stage runs and is importable from there too:
 `IkConfig` (`sim.fetch`), `GraspExecutionConfig` (`sim.grasp_execution`), `PLANNERS` and
-`PlanningConfig` (`sim.planning`), `MotionConfig` (`sim.motion`), `DecompositionConfig`
-(`sim.objects`), `WorldConfig` (`sim.world`), `CaptureConfig` (`sim.cameras`) and
-`CaptureSetup` (`sim.capture`). This module imports neither pybullet nor a module that does,
-so reading or writing a config never starts the simulator.
+`PlanningConfig` (`sim.planning`), `MotionConfig` (`sim.motion`), `TakeConfig` (`sim.take`),
+`DecompositionConfig` (`sim.objects`), `WorldConfig` (`sim.world`), `CaptureConfig`
+(`sim.cameras`) and `CaptureSetup` (`sim.capture`). This module imports neither pybullet nor
+a module that does, so reading or writing a config never starts the simulator.
 """
 
 from __future__ import annotations
@@ -195,6 +195,98 @@ class MotionConfig:
                 raise InputError(f"MotionConfig.{name} must be >= 1, got {getattr(self, name)}")
         if self.settle_steps < 0:
             raise InputError(f"MotionConfig.settle_steps must be >= 0, got {self.settle_steps}")
+
+
+# ----------------------------------------------------------------------------- take
+@dataclass(frozen=True)
+class TakeConfig:
+    """The receiver hand's take (`sim.take`): metres, seconds, newtons, N m, radians and
+    physics steps of the world's timestep (1/240 s).
+
+    Approach: the hand starts ``approach_back_m`` back along its approach direction (the
+    palm normal) with the fingers open and moves in waypoints of ``approach_step_m``; every
+    waypoint is checked (``path_clearance_m``) against the robot, the table and the person's
+    body. Close: the fingers and thumb go to the target angles under position control with
+    ``finger_torque_nm`` per joint (the wrist joints with ``wrist_torque_nm``) for
+    ``close_steps``. Release: the robot opens its gripper (``release_steps``) and retracts
+    ``retract_m`` along its approach axis. Hold: ``hold_s`` of physics; held when the object,
+    still touching the hand, moved less than ``max_drift_m`` and turned less than
+    ``max_drift_rad`` relative to the palm over the hold. Reach: the hand's wrist at most the
+    receiver's upper arm + forearm + ``reach_margin_m`` from the shoulder."""
+
+    approach_back_m: float = 0.10
+    approach_step_m: float = 0.005
+    steps_per_approach_waypoint: int = 4  # 5 mm per 4 steps: 0.3 m/s
+    settle_steps: int = 24
+    path_clearance_m: float = 0.0  # a path pose collides closer than this (0: touching)
+    reach_margin_m: float = 0.0
+    preshape: float = 0.0  # approach finger angles: this fraction of the closed ones
+    close_steps: int = 240
+    finger_torque_nm: float = 1.0
+    wrist_torque_nm: float = 10.0
+    finger_max_speed_rad_s: float = 3.0
+    base_max_force_n: float = 500.0  # the constraint that moves the hand
+    hand_armature_kgm2: float = 1e-4  # added link inertia (`sim.receiver_hand.ARMATURE_KGM2`)
+    hand_lateral_friction: float = 1.0
+    hand_spinning_friction: float = 0.01
+    gripper_force_n: float = 60.0  # the robot's fingers while opening
+    release_steps: int = 120
+    retract_m: float = 0.10
+    retract_step_m: float = 0.01
+    steps_per_retract_waypoint: int = 8
+    arm_force_n: float = 1000.0
+    hold_s: float = 1.0
+    max_drift_m: float = 0.02
+    max_drift_rad: float = float(np.deg2rad(15.0))
+    retract_ik: IkConfig = field(
+        default_factory=lambda: IkConfig(calls=5, restarts=0, iterations_per_call=50)
+    )
+
+    def __post_init__(self) -> None:
+        positive = (
+            "approach_step_m",
+            "finger_torque_nm",
+            "wrist_torque_nm",
+            "finger_max_speed_rad_s",
+            "base_max_force_n",
+            "gripper_force_n",
+            "retract_step_m",
+            "arm_force_n",
+            "hold_s",
+            "max_drift_m",
+            "max_drift_rad",
+        )
+        for name in positive:
+            _check_number("TakeConfig", name, getattr(self, name), strict=True)
+        for name in (
+            "approach_back_m",
+            "retract_m",
+            "path_clearance_m",
+            "reach_margin_m",
+            "hand_armature_kgm2",
+            "hand_lateral_friction",
+            "hand_spinning_friction",
+        ):
+            _check_number("TakeConfig", name, getattr(self, name), strict=False)
+        if not 0.0 <= self.preshape <= 1.0:
+            raise InputError(f"TakeConfig.preshape must be in 0..1, got {self.preshape}")
+        for name, least in (
+            ("steps_per_approach_waypoint", 1),
+            ("settle_steps", 0),
+            ("close_steps", 1),
+            ("release_steps", 0),
+            ("steps_per_retract_waypoint", 1),
+        ):
+            if not getattr(self, name) >= least:
+                raise InputError(f"TakeConfig.{name} must be >= {least}, got {getattr(self, name)}")
+
+
+def _check_number(owner: str, name: str, value: float, strict: bool) -> None:
+    """A finite number > 0 (`strict`) or >= 0; `InputError` naming ``owner.name`` otherwise."""
+    ok = np.isfinite(value) and (value > 0 if strict else value >= 0)
+    if not ok:
+        bound = "> 0" if strict else ">= 0"
+        raise InputError(f"{owner}.{name} must be a finite number {bound}, got {value}")
 
 
 # ----------------------------------------------------------------------------- world
@@ -400,5 +492,6 @@ __all__ = [
     "IkConfig",
     "MotionConfig",
     "PlanningConfig",
+    "TakeConfig",
     "WorldConfig",
 ]

@@ -1,0 +1,296 @@
+"""The receiver's MPL hand (`sim.receiver_hand`) and the take (`sim.take`): the scaled and
+mirrored copies against `robot.hand`'s kinematics, the loaded hand's length, a box held in the
+air by a constraint (the stand-in robot) taken and held, the failure reasons, and a
+left-handed receiver's left hand at the left wrist."""
+
+from __future__ import annotations
+
+import numpy as np
+import pybullet as pb
+import pytest
+
+from contacthandover import assets
+from contacthandover.errors import AssetError
+
+BOX_HALF_M = (0.02, 0.02, 0.05)  # a 4 x 4 x 10 cm box ...
+BOX_KG = 0.2  # ... of 0.2 kg
+# The box in the (right) hand frame for a closed power grasp: its long axis across the palm
+# (hand x), in front of the palm (hand -z) over the finger roots, the thumb on its near face.
+P_HAND_BOX = np.array([0.02, -0.135, -0.044])
+
+
+def _require_assets() -> None:
+    try:
+        assets.receiver_hand_mjcf()
+    except AssetError as exc:
+        pytest.skip(f"assets not available: {exc}")
+
+
+@pytest.fixture(scope="module")
+def right_world():
+    _require_assets()
+    from contacthandover.sim.world import HandoverWorld
+
+    with HandoverWorld(None) as w:
+        yield w
+
+
+@pytest.fixture(scope="module")
+def left_world():
+    _require_assets()
+    from contacthandover.human_model import ReceiverConfig
+    from contacthandover.sim.config import WorldConfig
+    from contacthandover.sim.world import HandoverWorld
+
+    with HandoverWorld(None, config=WorldConfig(receiver=ReceiverConfig(hand="left"))) as w:
+        yield w
+
+
+def closing_angles(names) -> np.ndarray:
+    """A simple power grasp from the ranges: fingers flexed at MCP 1.4 / PIP 1.5 / DIP 1.2
+    rad (past contact: position targets the force limit stops), thumb opposed (ABD 1.3) and
+    lightly flexed, wrist straight."""
+    q = np.zeros(len(names))
+    for k, n in enumerate(names):
+        finger, _, joint = n.partition("_")
+        if finger in ("index", "middle", "ring", "pinky"):
+            q[k] = {"MCP": 1.4, "PIP": 1.5, "DIP": 1.2}.get(joint, 0.0)
+        elif finger == "thumb":
+            q[k] = {"ABD": 1.3, "MCP": 0.5, "PIP": 0.5, "DIP": 0.3}[joint]
+    return q
+
+
+def box_in_air(world, centre_world):
+    """A free 4 x 4 x 10 cm, 0.2 kg box, upright, held at `centre_world` by a fixed
+    constraint; returns (body, constraint)."""
+    c = world.client
+    col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=BOX_HALF_M, physicsClientId=c)
+    vis = pb.createVisualShape(
+        pb.GEOM_BOX, halfExtents=BOX_HALF_M, rgbaColor=[0.2, 0.4, 0.9, 1], physicsClientId=c
+    )
+    body = pb.createMultiBody(BOX_KG, col, vis, list(centre_world), physicsClientId=c)
+    pb.changeDynamics(body, -1, lateralFriction=1.0, spinningFriction=0.01, physicsClientId=c)
+    cid = pb.createConstraint(
+        body,
+        -1,
+        -1,
+        -1,
+        pb.JOINT_FIXED,
+        [0, 0, 0],
+        [0, 0, 0],
+        list(centre_world),
+        physicsClientId=c,
+    )
+    pb.changeConstraint(cid, maxForce=200.0, physicsClientId=c)
+    return body, cid
+
+
+def take_pose(box_world, side: str) -> np.ndarray:
+    """T_world_hand for the grasp of `P_HAND_BOX` on an upright box, palm facing +x (the
+    robot), thumb up: hand x = world z (left hand: -z, its thumb lies on -x), approach +x."""
+    from contacthandover.transforms import make_T
+
+    s = 1.0 if side == "right" else -1.0
+    R = np.array([[0.0, 0.0, -1.0], [0.0, s, 0.0], [s, 0.0, 0.0]])
+    return make_T(R, np.asarray(box_world, float) - R @ (P_HAND_BOX * [s, 1.0, 1.0]))
+
+
+def _box_world(world, side: str) -> np.ndarray:
+    """In front of the receiving shoulder, at about elbow height, within reach."""
+    hm = world.human_model()
+    sh = hm.shoulder_world
+    return np.array([sh[0] + 0.38, sh[1] - 0.075 * (1 if side == "right" else -1), 1.05])
+
+
+def _take_box(world, side: str):
+    from contacthandover.sim.take import ConstraintGiver, execute_take
+
+    c = world.client
+    centre = _box_world(world, side)
+    box, cid = box_in_air(world, centre)
+    n_before = pb.getNumBodies(physicsClientId=c)
+    try:
+        from contacthandover.robot.hand import load_hand_model
+        from contacthandover.sim.receiver_hand import hand_mjcf, receiver_hand_scale
+
+        model = load_hand_model(str(hand_mjcf(receiver_hand_scale(world.human.config))), 1.0)
+        q = closing_angles(model.joint_names)
+        out = execute_take(
+            world,
+            take_pose(centre, side),
+            q,
+            side=side,
+            obj=box,
+            giver=ConstraintGiver(c, cid),
+        )
+        assert pb.getNumBodies(physicsClientId=c) == n_before  # the hand is gone
+        return out
+    finally:
+        pb.removeBody(box, physicsClientId=c)
+
+
+# ----------------------------------------------------------------------------- the copies
+def test_scaled_and_mirrored_copies_match_the_kinematics(tmp_path, monkeypatch):
+    _require_assets()
+    from contacthandover.robot.hand import load_hand_model
+    from contacthandover.sim.receiver_hand import hand_mjcf, mpl_hand_length_m
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    src = assets.receiver_hand_mjcf()
+    s = 0.93
+    right, left = hand_mjcf(s, "right"), hand_mjcf(s, "left")
+    for p in (right, left):
+        assert tmp_path in p.parents and src.parent not in p.parents
+    assert hand_mjcf(s, "left") == left  # cached
+    q = np.random.default_rng(0).uniform(-0.5, 1.0, 22)
+    ref = load_hand_model(str(src), s).forward_kinematics(q)
+    np.testing.assert_allclose(
+        load_hand_model(str(right), 1.0).forward_kinematics(q), ref, atol=1e-9
+    )
+    M = np.diag([-1.0, 1.0, 1.0, 1.0])
+    np.testing.assert_allclose(
+        load_hand_model(str(left), 1.0).forward_kinematics(q), M @ ref @ M, atol=1e-9
+    )
+    assert mpl_hand_length_m() == pytest.approx(0.186, abs=0.002)
+
+
+def test_missing_hand_is_a_one_line_error_naming_the_download(tmp_path, monkeypatch):
+    root = tmp_path / "assets"
+    for rel in assets.REQUIRED_FILES:
+        (root / rel).parent.mkdir(parents=True, exist_ok=True)
+        (root / rel).write_text("x\n")
+    (root / "contactdb/meshes").mkdir(parents=True)
+    monkeypatch.setenv(assets.ENV_VAR, str(root))
+    with pytest.raises(AssetError) as info:
+        assets.receiver_hand_mjcf()
+    msg = str(info.value)
+    assert "\n" not in msg and "contacthandover assets --download" in msg
+    assert any("receiver hand" in label and s == "MISSING" for label, s in assets.check_assets())
+
+
+# ----------------------------------------------------------------------------- loading
+def test_loaded_hand_length_matches_the_scale(right_world):
+    from contacthandover.human_model import ReceiverConfig
+    from contacthandover.sim.receiver_hand import (
+        ReceiverHand,
+        mpl_hand_length_m,
+        receiver_hand_length_m,
+        receiver_hand_scale,
+    )
+
+    rx = ReceiverConfig()
+    assert receiver_hand_length_m(rx) == pytest.approx(0.108 * 1.70)
+    for scale in (receiver_hand_scale(rx), 0.85):
+        with ReceiverHand.load(right_world, scale, "right") as hand:
+            wanted = scale * mpl_hand_length_m()
+            assert hand.length_m == pytest.approx(wanted, rel=0.01)
+            assert hand.measure_length_m() == pytest.approx(hand.length_m, abs=1e-9)
+
+
+def test_left_handed_receiver_gets_a_left_hand_at_the_left_wrist(left_world):
+    from contacthandover.sim._pb import get_T_world_link
+    from contacthandover.sim.receiver_hand import (
+        ReceiverHand,
+        figure_hand_links,
+        receiver_hand_scale,
+    )
+
+    w, c = left_world, left_world.client
+    hm = w.human_model()
+    assert hm.hand == "left"
+    colours = {s[1]: s[7] for s in pb.getVisualShapeData(w.human.body, physicsClientId=c)}
+    fig_hand = figure_hand_links(w.human, "left")
+    with ReceiverHand.load(w, receiver_hand_scale(w.config.receiver), "left") as hand:
+        np.testing.assert_allclose(hand.wrist_world(), hm.wrist_world, atol=1e-4)
+        assert hm.wrist_world @ hm.right_world < 0  # the left wrist
+        T = hand.T_world_hand()
+        thumb = get_T_world_link(hand.body, hand.link("thumb3"), c)[:3, 3]
+        thumb_hand = T[:3, :3].T @ (thumb - T[:3, 3])
+        assert thumb_hand[0] < -0.05  # a left hand: its thumb on -x
+        assert thumb @ hm.forward_world > hm.wrist_world @ hm.forward_world  # thumb forward
+        hidden = {s[1]: s[7][3] for s in pb.getVisualShapeData(w.human.body, physicsClientId=c)}
+        assert all(hidden[k] == 0.0 for k in fig_hand if k in hidden)
+    restored = {s[1]: s[7] for s in pb.getVisualShapeData(w.human.body, physicsClientId=c)}
+    assert restored == colours
+
+
+# ----------------------------------------------------------------------------- the take
+def test_box_in_the_air_is_taken_and_held(right_world):
+    out = _take_box(right_world, "right")
+    assert out.held, out
+    assert out.failure is None and out.in_hand
+    assert out.drift_m < 0.02 and out.drift_deg < 15.0
+    assert not out.robot_contact_before_release and not out.person_contact
+    assert [f.phase for f in out.frames] == ["start", "approached", "closed", "released", "end"]
+    assert out.to_json()["held"] is True
+
+
+def test_left_hand_takes_the_mirrored_box(left_world):
+    out = _take_box(left_world, "left")
+    assert out.held, out
+    assert out.drift_m < 0.02 and out.drift_deg < 15.0
+
+
+def test_out_of_reach_and_colliding_approach_give_their_reason(right_world):
+    from contacthandover.robot.hand import load_hand_model
+    from contacthandover.sim.receiver_hand import hand_mjcf, receiver_hand_scale
+    from contacthandover.sim.take import ConstraintGiver, execute_take
+
+    w, c = right_world, right_world.client
+    names = load_hand_model(str(hand_mjcf(receiver_hand_scale(w.human.config))), 1.0).joint_names
+    q = closing_angles(names)
+    hm = w.human_model()
+    far = _box_world(w, "right") + np.array([0.6, 0.0, 0.0])
+    # close to the chest: 10 cm back along the approach the hand is inside the torso
+    chest = np.array([hm.shoulder_world[0] + 0.17, hm.shoulder_world[1] + 0.12, 1.05])
+    cases = ((far, "unreachable", "shoulder"), (chest, "approach_collides", "person"))
+    for centre, reason, word in cases:
+        box, cid = box_in_air(w, centre)
+        n_before = pb.getNumBodies(physicsClientId=c)
+        try:
+            out = execute_take(
+                w, take_pose(centre, "right"), q, obj=box, giver=ConstraintGiver(c, cid)
+            )
+        finally:
+            assert pb.getNumBodies(physicsClientId=c) == n_before
+            pb.removeBody(box, physicsClientId=c)
+        assert not out.held and out.failure == reason and word in out.detail, out
+        assert out.frames == ()
+
+
+def test_take_from_the_fetch_opens_retracts_and_records(grasped_mug):
+    """The Fetch as giver: the mug it carries is taken by a palm-up hand from below (5 cm
+    approach: the table is under it; reach not checked: the robot is at the table, 2 m from
+    the receiver). Whatever the outcome, the gripper opened and retracted 10 cm along its
+    approach axis, the frames are recorded and the hand is gone."""
+    from contacthandover.robot.hand import load_hand_model
+    from contacthandover.sim.config import TakeConfig
+    from contacthandover.sim.receiver_hand import hand_mjcf, receiver_hand_scale
+    from contacthandover.sim.take import FAILURES, execute_take
+    from contacthandover.transforms import make_T
+
+    w, state, _ = grasped_mug
+    c = w.client
+    try:
+        lo, hi = w.object_aabb()
+        R = np.diag([1.0, -1.0, -1.0])  # palm up (hand -z = world +z), fingers along +y
+        centre = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, lo[2] + 0.02])
+        T_world_hand = make_T(R, centre - R @ np.array([0.0, -0.15, -0.045]))
+        model = load_hand_model(str(hand_mjcf(receiver_hand_scale(w.human.config))), 1.0)
+        cfg = TakeConfig(approach_back_m=0.05, reach_margin_m=5.0)
+        n_before = pb.getNumBodies(physicsClientId=c)
+        out = execute_take(w, T_world_hand, closing_angles(model.joint_names), cfg)
+        assert pb.getNumBodies(physicsClientId=c) == n_before
+        assert out.failure is None or out.failure in FAILURES
+        assert out.held == (out.failure is None)
+        if out.robot_contact_before_release:
+            assert out.failure == "robot_contact"
+        closed, released = out.frames[2], out.frames[3]
+        assert (closed.phase, released.phase) == ("closed", "released")
+        T0, T1 = closed.T_world_gripper, released.T_world_gripper
+        back = -(T1[:3, 3] - T0[:3, 3]) @ T0[:3, 0]  # along -x of gripper_link
+        assert back == pytest.approx(cfg.retract_m, abs=0.01)
+        assert w.fetch.gripper_opening_m() > 0.095  # both fingers open (0.05 m each)
+    finally:
+        w.restore_state(state)
+        w.fetch.hold_position()
