@@ -248,6 +248,8 @@ def parse_seeds(text: str) -> tuple[int, ...]:
             raise InputError(f"bad seed list '{text}': use e.g. 0-4 or 0,1,5") from exc
     if not seeds:
         raise InputError(f"bad seed list '{text}': no seeds")
+    if min(seeds) < 0:
+        raise InputError(f"bad seed list '{text}': seeds are integers >= 0 (e.g. 0-4)")
     return tuple(dict.fromkeys(seeds))
 
 

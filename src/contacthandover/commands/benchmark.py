@@ -42,8 +42,9 @@ def main(
         seeds: seed list: a range '0-4', a comma list '0,3', or both.
         methods: 'all', or a comma list of registered methods and/or categories
             (`contacthandover methods`: ours, a1, ..., or paper, ablation, ...).
-        workers: parallel worker processes (0: one per CPU); with --executor ray and no
-            --ray-address, the size of the local Ray cluster.
+        workers: parallel worker processes, >= 0; 0 (the default) means one per CPU, the
+            count the run log reports; with --executor ray and no --ray-address, the size of
+            the local Ray cluster; unused by --executor serial.
         executor: local: a process pool on this machine; ray: Ray tasks (pip install
             '.[ray]'); serial: everything in this process (debugging).
         ray_address: Ray cluster to join (e.g. 'auto' or 'ray://host:10001'); default: start
@@ -72,9 +73,32 @@ def main(
             tree goes to every worker and into OUT/config.json and run.json. A resumed run
             must use the same settings.
     """
-    from contacthandover.benchmark import DEFAULT_EPISODE_MODULE, run_benchmark
-    from contacthandover.commands.handover import apply_aliases
+    from contacthandover.benchmark import run_benchmark
+    from contacthandover.commands._flags import output_folder
     from contacthandover.report.tables import write_report
+
+    out = output_folder(out)
+    config, objects = _resolve_pipeline(
+        pipeline, contact_data, receiver, pictures, objects, episode_module
+    )
+    run_settings = dict(workers=_resolve_workers(workers, executor), executor=executor)
+    run_settings.update(episode_module=episode_module, ray_address=ray_address)
+    run_settings.update(progress=progress, retry_errors=retry_errors, on_finish=write_report)
+    if receivers is not None:
+        return _run_receivers(
+            receivers, receiver, objects, seeds, methods, out, config, run_settings
+        )
+    summary = run_benchmark(objects, seeds, methods, out_dir=out, config=config, **run_settings)
+    _print_summary(summary, out)
+    return 0
+
+
+def _resolve_pipeline(pipeline, contact_data, receiver, pictures, objects, episode_module):
+    """The base config of every method (aliases and --pictures applied; None for a custom
+    episode module left at the defaults: its own default config) and the object list
+    ('real': the objects with a real map)."""
+    from contacthandover.benchmark import DEFAULT_EPISODE_MODULE
+    from contacthandover.commands.handover import apply_aliases
 
     config = apply_aliases(pipeline, contact_data=contact_data, receiver=receiver)
     if pictures:
@@ -85,22 +109,17 @@ def main(
         objects = ",".join(real_map_objects(config.contacts.data or REAL_CONTACT_DATA))
     if episode_module != DEFAULT_EPISODE_MODULE and config == DEFAULT_PIPELINE:
         config = None  # a custom pipeline: its own default config, if it takes one
-    run_settings = dict(
-        workers=workers,
-        executor=executor,
-        episode_module=episode_module,
-        ray_address=ray_address,
-        progress=progress,
-        retry_errors=retry_errors,
-        on_finish=write_report,
-    )
-    if receivers is not None:
-        return _run_receivers(
-            receivers, receiver, objects, seeds, methods, out, config, run_settings
-        )
-    summary = run_benchmark(objects, seeds, methods, out_dir=out, config=config, **run_settings)
-    _print_summary(summary, out)
-    return 0
+    return config, objects
+
+
+def _resolve_workers(workers: int, executor: str) -> int:
+    """``--workers``: at least 0; 0 means one worker process per CPU (the run logs the count;
+    unused by the serial executor)."""
+    from contacthandover.errors import InputError
+
+    if workers < 0:
+        raise InputError(f"--workers must be >= 0 (0: one per CPU), got {workers}")
+    return workers
 
 
 def _run_receivers(receivers, receiver, objects, seeds, methods, out, config, run_settings) -> int:
