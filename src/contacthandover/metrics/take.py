@@ -1,0 +1,716 @@
+"""The receiver's take: can the person close their hand on the contacts they would use?
+
+For one participant's contact map in the delivered state (contact voxels, the object's
+surface, the robot's boxes and the receiver, all in the world frame, metres) the search
+looks for a hand pose of the MPL hand (`contacthandover.robot.hand`, scaled to the
+receiver's hand length, mirrored for a left hand):
+
+1. **Candidates** (a few dozen per map: anchors x yaws x offsets x kinds). Anchors are
+   points of a lattice over the object's surface (``anchor_spacing_m``); a map takes the
+   ``anchors`` with most contacts within ``patch_radius_m`` (weighted toward surfaces facing
+   the shoulder, spread apart by 1.5 spacings). At each the palm faces the surface (palm
+   normal = minus the surface normal) and the fingers curl about the patch's axis: the
+   direction along which the contacts' normals vary least (a rod's or handle's axis), or, on
+   a flat patch, the contacts' long axis. The yaw about the palm normal is a lattice of
+   ``yaw_bins``; a map tries the bin nearest each sense of its axis (thumb one way or the
+   other; ``yaw_neighbours`` more either side). The point placed over the anchor is the
+   kind's centre (`hand_surface.HandKit`) moved ``offsets`` of the way toward the knuckles (a
+   thin rod sits at the finger bases, a wide one in the palm). Kinds: a pinch and a wrap for a
+   patch smaller than ``pinch_max_extent_m``, else a wrap and a hook. Because anchors, yaws
+   and offsets come from lattices, maps of one object share most candidates, and each
+   distinct candidate is closed once per episode.
+2. **Kinematic closing** (`metrics.hand_surface`, vectorised over candidates). Candidates
+   whose wrist is out of reach all along the approach, or whose forearm points well away from
+   the shoulder, are not closed (they stay invalid). The others: the open hand slides in along
+   the anchor normal until it touches (sphere tracing on the object's signed distance field),
+   then every finger chain closes along its synergy (`robot.hand.grasp_synergy`; a wrap's
+   knuckles lead) by GraspIt's autograsp rule: a link that touches stops the joints between
+   it and the palm, the joints beyond it go on.
+3. **Scoring**: coverage = share of the map's contact voxels within ``coverage_radius_m`` of
+   the closed hand's surface samples (contacts inside a robot box or a gripper closing
+   volume cannot be covered: they count in the denominator only); penetration = deepest
+   hand sample inside the object; reach = the wrist (the hand's flexion joint) within
+   ``upper_arm_m + forearm_m + reach_margin_m`` of the shoulder, with the forearm leaving the
+   wrist toward the shoulder (cosine >= ``min_forearm_cos``); clearance = signed distance of
+   the hand's samples to the robot's boxes and to the receiver's body boxes.
+
+A pose is **valid** when coverage >= ``min_coverage``, it is within reach, no hand sample is
+inside a robot box (clearance > ``robot_clearance_m``), none sinks deeper into the object
+than ``penetration_tol_m`` and (``avoid_body``) none is inside a body box. The best
+candidate is the valid one with the highest coverage (a small bonus for a forearm pointing at
+the shoulder breaks ties); invalid candidates rank below valid ones.
+
+When no candidate is valid the reason (`TAKE_FAILURES`, `take_failure_reason`) is, first that
+applies: ``no_contacts`` (an empty map), ``out_of_reach`` (no candidate's wrist within
+reach), ``contacts_blocked`` (under ``min_coverage`` of the contacts lie outside the robot's
+boxes and closing volumes, or every candidate within reach that covers enough without
+penetrating intersects the robot), else ``no_hand_pose``. `graspable_share` is the share of
+participant maps with a valid pose.
+
+Frames: ``T_world_hand`` maps the hand frame (of the mirrored model for a left hand) to the
+world; joint angles are the MPL file's 22 hinges, wrist joints at 0.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from contacthandover.errors import InputError
+from contacthandover.human_model import HumanModel
+from contacthandover.metrics import hand_surface as hs
+from contacthandover.metrics.base import check_points
+from contacthandover.robot import hand as mpl
+from contacthandover.robot.boxes import OrientedBox, as_box
+from contacthandover.transforms import apply
+from contacthandover.voxelgrid import GridFrame
+
+log = logging.getLogger(__name__)
+
+TAKE_FAILURES = ("no_contacts", "out_of_reach", "contacts_blocked", "no_hand_pose")
+N_KINDS = len(mpl.GRASP_KINDS)
+MAX_OFFSETS = 8  # offsets per key (the key lattice's offset digit)
+
+
+@dataclass(frozen=True)
+class TakeSearchConfig:
+    """Settings of the receiver-hand search (module doc). Lengths in metres."""
+
+    anchors: int = 4  # palm placements tried per map
+    anchor_spacing_m: float = 0.012  # lattice of anchor points over the object surface
+    patch_radius_m: float = 0.03  # contacts counted around an anchor
+    yaw_bins: int = 12  # yaw lattice about the palm normal (30 degrees); 2 tried per anchor
+    kinds: tuple[str, ...] = mpl.GRASP_KINDS  # the synergies allowed
+    pinch_max_extent_m: float = 0.03  # a patch smaller than this is pinched
+    offsets: tuple[float, ...] = (0.0, 0.5, 1.0)  # centre toward the knuckles, share of the way
+    yaw_neighbours: int = 0  # yaw bins tried either side of the nearest (per axis sense)
+    closure_steps: int = 36  # closures from open to closed in the tables
+    coarse_every: int = 5  # closing tests every 5th step, then the bracket
+    approach_start_m: float = 0.12  # the open hand starts this far out along the normal
+    approach_iters: int = 8
+    contact_eps_m: float = 0.002  # a hand sample this close to the surface touches it
+    coverage_radius_m: float = 0.01
+    min_coverage: float = 0.5
+    penetration_tol_m: float = 0.005
+    reach_margin_m: float = 0.0  # added to upper arm + forearm
+    min_forearm_cos: float = 0.0  # forearm direction vs wrist -> shoulder
+    robot_clearance_m: float = 0.0  # hand samples must be farther than this from robot boxes
+    avoid_body: bool = True  # a hand inside a body box is invalid
+    coverage_samples: int = 64  # contacts used to rank candidates (all for the finalists)
+    refine_top: int = 3  # finalists per map scored on all contacts
+    field_cell_m: float = 0.003  # signed distance grid
+    field_margin_m: float = 0.02
+    per_link_close: int = 12  # hand samples per finger link for closing
+    per_link_cover: int = 16  # ... for coverage, penetration and clearance
+    scale_to_receiver: bool = True  # rescale the hand model to `HumanModel.hand_m`
+    seed: int = 0  # the coverage subsample
+
+    def __post_init__(self) -> None:
+        if not 1 <= len(self.offsets) <= MAX_OFFSETS:
+            raise InputError(f"take offsets: 1 to {MAX_OFFSETS} values, got {len(self.offsets)}")
+        bad = [k for k in self.kinds if k not in mpl.GRASP_KINDS]
+        if bad or not self.kinds:
+            raise InputError(
+                f"take kinds {bad or '()'} unknown; use some of {', '.join(mpl.GRASP_KINDS)}"
+            )
+        if self.yaw_bins < 4 or self.yaw_bins % 2:
+            raise InputError(f"yaw_bins must be an even number >= 4, got {self.yaw_bins}")
+        if not 0.0 < self.min_coverage <= 1.0:
+            raise InputError(f"min_coverage must lie in (0, 1], got {self.min_coverage}")
+        positive = ("anchor_spacing_m", "patch_radius_m", "coverage_radius_m", "field_cell_m")
+        for name in positive:
+            if not getattr(self, name) > 0:
+                raise InputError(f"take config {name} must be > 0, got {getattr(self, name)}")
+        for name in ("anchors", "closure_steps", "coarse_every", "coverage_samples", "refine_top"):
+            if getattr(self, name) < 1:
+                raise InputError(f"take config {name} must be >= 1, got {getattr(self, name)}")
+
+
+@dataclass(frozen=True)
+class HandPose:
+    """The search's answer for one map. ``T_world_hand`` (4, 4) and ``q`` (22,) radians of the
+    best candidate (valid or not; NaN when none was tried), its ``kind``, ``coverage`` (share
+    of the map's contacts), ``penetration_m`` (>= 0), ``reach_ok``, ``wrist_distance_m`` /
+    ``reach_limit_m`` (shoulder to wrist, and the limit), ``robot_clearance_m`` /
+    ``body_clearance_m`` (signed, negative: inside; inf without boxes), ``forearm_cos`` (the
+    forearm's direction against wrist -> shoulder), ``success`` (a valid
+    pose), ``failure`` (one of `TAKE_FAILURES`, or None), the ``candidate_scores`` and
+    ``candidate_coverage`` (C,) of the candidates tried, ``n_contacts``, ``mirrored`` (left
+    hand) and ``hand_scale`` (the model scale used)."""
+
+    T_world_hand: np.ndarray
+    q: np.ndarray
+    kind: str | None
+    coverage: float
+    penetration_m: float
+    reach_ok: bool
+    wrist_distance_m: float
+    reach_limit_m: float
+    robot_clearance_m: float
+    body_clearance_m: float
+    forearm_cos: float
+    success: bool
+    failure: str | None
+    candidate_scores: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    candidate_coverage: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    n_contacts: int = 0
+    mirrored: bool = False
+    hand_scale: float = 1.0
+
+    def to_json(self) -> dict:
+        out = {}
+        for k, v in self.__dict__.items():
+            if isinstance(v, np.ndarray):
+                v = np.where(np.isfinite(v), v, None).tolist()  # JSON has no NaN
+            elif isinstance(v, float) and not np.isfinite(v):
+                v = None
+            out[k] = v
+        return out
+
+
+@dataclass(frozen=True)
+class TakeScene:
+    """The map-independent part of one episode's search: the object's distance ``field``, the
+    anchor lattice (``anchors``, ``anchor_normals`` (A, 3), ``anchor_tangents`` (A, 2, 3),
+    world), the robot's boxes, the receiver's body boxes, the gripper's closing volumes, the
+    receiver, the scaled (and for a left hand mirrored) hand ``kit`` and its ``model``."""
+
+    field: hs.ObjectField
+    anchors: np.ndarray
+    anchor_normals: np.ndarray
+    anchor_tangents: np.ndarray
+    robot_boxes: tuple[OrientedBox, ...]
+    body_boxes: tuple[OrientedBox, ...]
+    closing_volumes: tuple[OrientedBox, ...]
+    human: HumanModel
+    model: mpl.HandModel
+    kit: hs.HandKit
+    config: TakeSearchConfig
+
+    @property
+    def reach_limit_m(self) -> float:
+        return self.human.upper_arm_m + self.human.forearm_m + self.config.reach_margin_m
+
+
+def _tangents(n: np.ndarray) -> np.ndarray:
+    """(A, 2, 3) unit tangents t1, t2 (t1 x t2 = n) of the unit normals (A, 3)."""
+    ref = np.eye(3)[np.argmin(np.abs(n), axis=1)]
+    t1 = np.cross(n, ref)
+    t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
+    return np.stack([t1, np.cross(n, t1)], axis=1)
+
+
+def _anchor_lattice(f: hs.ObjectField, spacing: float) -> tuple[np.ndarray, ...]:
+    """One anchor per occupied lattice cell: the surface sample nearest the cell's mean, with
+    the cell's mean normal (that sample's where the mean vanishes)."""
+    keys = np.floor((f.points_world - f.points_world.min(0)) / spacing).astype(np.int64)
+    _, inv = np.unique(keys, axis=0, return_inverse=True)
+    inv = inv.ravel()
+    counts = np.bincount(inv).astype(float)[:, None]
+    mean_p = np.stack([np.bincount(inv, f.points_world[:, k]) for k in range(3)], 1) / counts
+    mean_n = np.stack([np.bincount(inv, f.normals_world[:, k]) for k in range(3)], 1) / counts
+    idx = f.tree.query(mean_p)[1]
+    n = np.where(np.linalg.norm(mean_n, axis=1, keepdims=True) > 0.3, mean_n, f.normals_world[idx])
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    return f.points_world[idx], n, _tangents(n)
+
+
+def _boxes(boxes) -> tuple[OrientedBox, ...]:
+    return tuple(as_box(b) for b in (boxes or ()))
+
+
+def take_scene(
+    object_points_world: np.ndarray,
+    object_normals_world: np.ndarray,
+    robot_boxes: Sequence[OrientedBox],
+    body_boxes: Sequence[OrientedBox],
+    human: HumanModel,
+    model: mpl.HandModel,
+    config: TakeSearchConfig | None = None,
+    closing_volumes: Sequence[OrientedBox] = (),
+) -> TakeScene:
+    """Build the map-independent `TakeScene` from the object's surface samples (S, 3) and
+    outward normals (S, 3) at the delivered pose (world, metres), the robot's boxes (gripper
+    and arm links, world), the receiver's body boxes (world; leave out the reaching arm), the
+    receiver and the MPL hand model (rescaled to ``human.hand_m`` unless the config says not;
+    mirrored for ``human.hand == "left"``). ``closing_volumes``: the gripper's closing boxes
+    (contacts inside them cannot be covered; the hand may enter them)."""
+    cfg = config or TakeSearchConfig()
+    if cfg.scale_to_receiver:
+        scale = mpl.hand_scale_for(str(model.mjcf_path), human.hand_m)
+        model = mpl.load_hand_model(str(model.mjcf_path), scale)
+    kit = hs.hand_kit(
+        model, human.hand == "left", cfg.closure_steps, cfg.per_link_close, cfg.per_link_cover
+    )
+    f = hs.build_object_field(
+        object_points_world, object_normals_world, cfg.field_cell_m, cfg.field_margin_m
+    )
+    anchors, normals, tangents = _anchor_lattice(f, cfg.anchor_spacing_m)
+    return TakeScene(
+        f,
+        anchors,
+        normals,
+        tangents,
+        _boxes(robot_boxes),
+        _boxes(body_boxes),
+        _boxes(closing_volumes),
+        human,
+        model,
+        kit,
+        cfg,
+    )
+
+
+@dataclass(frozen=True)
+class _MapRequest:
+    """One map's contacts (K, 3), which can be covered (K,), its candidate keys (C,) and the
+    contact subsample (Ks,) that ranks them."""
+
+    contacts: np.ndarray
+    coverable: np.ndarray
+    keys: np.ndarray
+    sample: np.ndarray
+
+
+def _patch_axis(points: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """The wrap axis of a patch: the direction its normals vary least along when they vary
+    (a curved patch), else the long axis of its points."""
+    w, v = np.linalg.eigh(normals.T @ normals / len(normals))
+    if w[1] > 0.02:
+        return v[:, 0]
+    c = points - points.mean(0)
+    return np.linalg.eigh(c.T @ c)[1][:, -1]
+
+
+def _pick_anchors(scene: TakeScene, near: np.ndarray) -> np.ndarray:
+    """The map's anchors (indices into ``scene.anchors``): most coverable contacts within the
+    patch radius (``near`` (A, K) bool), weighted toward surfaces facing the shoulder, at
+    least 1.5 lattice spacings apart."""
+    cfg = scene.config
+    counts = near.sum(1)
+    to_sh = scene.human.shoulder_world - scene.anchors
+    to_sh /= np.linalg.norm(to_sh, axis=1, keepdims=True)
+    weight = counts * (1.25 + np.einsum("ij,ij->i", scene.anchor_normals, to_sh))
+    chosen: list[int] = []
+    for a in np.argsort(-weight, kind="stable"):
+        if counts[a] == 0 or len(chosen) == cfg.anchors:
+            break
+        gaps = np.linalg.norm(scene.anchors[chosen] - scene.anchors[a], axis=1)
+        if not chosen or gaps.min() >= 1.5 * cfg.anchor_spacing_m:
+            chosen.append(int(a))
+    return np.array(chosen, dtype=np.int64)
+
+
+def _kinds(cfg: TakeSearchConfig, contacts: np.ndarray) -> np.ndarray:
+    """Kind indices tried on a patch: pinch and wrap when its extent (4 standard deviations
+    along its long axis) is under ``pinch_max_extent_m``, else wrap and hook."""
+    spread = np.linalg.eigvalsh(np.cov(contacts.T)).max() if len(contacts) > 1 else 0.0
+    small = 4.0 * np.sqrt(max(spread, 0.0)) < cfg.pinch_max_extent_m
+    kinds = [k for k in (("pinch", "wrap") if small else ("wrap", "hook")) if k in cfg.kinds]
+    return np.array([mpl.GRASP_KINDS.index(k) for k in kinds or cfg.kinds[:1]])
+
+
+def _anchor_keys(scene: TakeScene, a: int, axis: np.ndarray, kinds: np.ndarray) -> np.ndarray:
+    """Keys of the candidates at anchor ``a``: the yaw bins nearest each sense of ``axis``
+    (and ``yaw_neighbours`` either side) x offsets x kinds."""
+    cfg = scene.config
+    t1, t2 = scene.anchor_tangents[a]
+    b0 = int(np.rint(np.arctan2(axis @ t2, axis @ t1) / (2 * np.pi / cfg.yaw_bins)))
+    around = np.arange(-cfg.yaw_neighbours, cfg.yaw_neighbours + 1)
+    yaws = np.unique((b0 + np.r_[around, around + cfg.yaw_bins // 2]) % cfg.yaw_bins)
+    y, o = yaws[:, None, None], np.arange(len(cfg.offsets))[None, :, None]
+    return (((a * cfg.yaw_bins + y) * MAX_OFFSETS + o) * N_KINDS + kinds[None, None, :]).ravel()
+
+
+def _map_request(scene: TakeScene, contacts: np.ndarray) -> _MapRequest:
+    """One map's candidates (module doc, step 1) and its coverage subsample."""
+    cfg = scene.config
+    contacts = check_points(contacts, "contact points")
+    K = len(contacts)
+    if K == 0:
+        return _MapRequest(contacts, np.zeros(0, bool), np.zeros(0, np.int64), np.zeros(0, int))
+    coverable = np.ones(K, bool)
+    for box in scene.robot_boxes + scene.closing_volumes:
+        coverable &= ~box.contains(contacts)
+    usable = contacts[coverable] if coverable.any() else contacts
+    normals = scene.field.normals_world[scene.field.nearest(usable)]
+    d = scene.anchors[:, None, :] - usable[None, :, :]
+    near = np.einsum("akd,akd->ak", d, d) <= cfg.patch_radius_m**2  # (A, K)
+    kinds = _kinds(cfg, contacts)
+    keys = [np.zeros(0, np.int64)]
+    for a in _pick_anchors(scene, near):
+        m = near[a]
+        keys.append(_anchor_keys(scene, int(a), _patch_axis(usable[m], normals[m]), kinds))
+    n = min(K, cfg.coverage_samples)
+    sample = np.sort(np.random.default_rng(cfg.seed).permutation(K)[:n])
+    return _MapRequest(contacts, coverable, np.unique(np.concatenate(keys)), sample)
+
+
+@dataclass(frozen=True)
+class _Batch:
+    """Closed candidates, one row per unique key (sorted): poses (U, 3, 3) and (U, 3), joint
+    angles (U, 22), kind index (U,), dense closed samples (U, N, 3) and which lie near the
+    object (U, N), penetration, robot and body clearance, wrist distance, forearm cosine (U,)."""
+
+    keys: np.ndarray
+    R: np.ndarray
+    origin: np.ndarray
+    q: np.ndarray
+    kind: np.ndarray
+    cover_pts: np.ndarray
+    near: np.ndarray
+    penetration: np.ndarray
+    robot_clear: np.ndarray
+    body_clear: np.ndarray
+    wrist_dist: np.ndarray
+    forearm_cos: np.ndarray
+
+
+def _poses(scene: TakeScene, keys: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Rotations (U, 3, 3), anchor points and normals (U, 3) and kind indices of the keys."""
+    cfg, kit = scene.config, scene.kit
+    kind = keys % N_KINDS
+    offset = np.asarray(cfg.offsets)[(keys // N_KINDS) % MAX_OFFSETS]
+    yaw = (keys // N_KINDS // MAX_OFFSETS) % cfg.yaw_bins
+    a = keys // N_KINDS // MAX_OFFSETS // cfg.yaw_bins
+    theta = 2 * np.pi * yaw / cfg.yaw_bins
+    t = scene.anchor_tangents[a]
+    w1 = np.cos(theta)[:, None] * t[:, 0] + np.sin(theta)[:, None] * t[:, 1]
+    w3 = -scene.anchor_normals[a]
+    W = np.stack([w1, np.cross(w3, w1), w3], axis=-1)
+    E = np.stack([kit.x_axis, np.cross(kit.palm_normal, kit.x_axis), kit.palm_normal], axis=-1)
+    return W @ E.T, scene.anchors[a], scene.anchor_normals[a], kind, offset
+
+
+def _centres(scene: TakeScene, kind: np.ndarray, offset: np.ndarray) -> np.ndarray:
+    """(U, 3) hand-frame points placed over the anchors: each kind's centre moved ``offset``
+    of the way to the knuckles."""
+    kit = scene.kit
+    base = np.stack([kit.centre[k] for k in mpl.GRASP_KINDS])[kind]
+    return base + np.outer(offset, kit.knuckle_m * kit.finger_dir)
+
+
+def _close_kind(scene: TakeScene, R, anchor, normal, centre, kind_name: str):
+    """Approach and close U candidates of one kind (``centre`` (U, 3) placed over the
+    anchors): hand origins (U, 3), joint angles (U, 22) and the closed hands' dense samples
+    (U, N, 3) float32, world."""
+    cfg, kit, f = scene.config, scene.kit, scene.field
+    start = anchor - np.einsum("uij,uj->ui", R, centre)
+    s = hs.approach(
+        f,
+        kit.open_pts[kind_name] @ kit.M.T,
+        R,
+        start,
+        normal,
+        cfg.approach_start_m,
+        cfg.approach_iters,
+        cfg.contact_eps_m,
+    )
+    origin = start + s[:, None] * normal
+    A = R @ kit.M
+    steps = hs.close_chains(
+        f,
+        kit.chains[kind_name],
+        A,
+        origin,
+        cfg.coarse_every,
+        cfg.contact_eps_m,
+        cfg.penetration_tol_m,
+        len(scene.model.joints),
+    )
+    q = mpl.grasp_synergy(scene.model, kind_name).q_at(kit.t[steps])
+    return origin, q, hs.surface_world(scene.model, q, kit.cover_surface, A, origin)
+
+
+def _prune(scene: TakeScene, R, anchor, normal, centre) -> tuple[np.ndarray, ...]:
+    """Before closing: the least shoulder-to-wrist distance over the approach (U,), the
+    forearm cosine at the anchor (U,), and which candidates are worth closing (U,): within
+    reach somewhere along the approach, forearm not more than 0.25 below the cosine limit."""
+    cfg, kit, h = scene.config, scene.kit, scene.human
+    wrist0 = anchor + np.einsum("uij,uj->ui", R, kit.wrist - centre)
+    to_sh = h.shoulder_world - wrist0
+    s = np.clip(np.einsum("ui,ui->u", to_sh, normal), 0.0, cfg.approach_start_m)
+    dmin = np.linalg.norm(to_sh - s[:, None] * normal, axis=1)
+    forearm = np.einsum("uij,j->ui", R, kit.forearm_dir)
+    fcos = np.einsum("ui,ui->u", forearm, to_sh) / np.maximum(np.linalg.norm(to_sh, axis=1), 1e-9)
+    live = (dmin <= scene.reach_limit_m) & (fcos >= cfg.min_forearm_cos - 0.25)
+    return dmin, fcos, live
+
+
+def _evaluate(scene: TakeScene, keys: np.ndarray) -> _Batch:
+    """Approach, close and measure every candidate worth it (`_prune`); the others keep the
+    open pose, no coverage, infinite penetration and NaN clearances (invalid)."""
+    cfg, kit, f, h = scene.config, scene.kit, scene.field, scene.human
+    R, anchor, normal, kind, offset = _poses(scene, keys)
+    centre = _centres(scene, kind, offset)
+    U, N, J = len(keys), len(kit.cover_surface), len(scene.model.joints)
+    dist, fcos, live = _prune(scene, R, anchor, normal, centre)
+    origin = anchor + cfg.approach_start_m * normal - np.einsum("uij,uj->ui", R, centre)
+    q, pts = np.zeros((U, J)), np.zeros((U, N, 3), np.float32)
+    for k, name in enumerate(mpl.GRASP_KINDS):
+        q[kind == k] = mpl.grasp_synergy(scene.model, name).q_open
+        rows = np.flatnonzero((kind == k) & live)
+        if rows.size:
+            origin[rows], q[rows], pts[rows] = _close_kind(
+                scene, R[rows], anchor[rows], normal[rows], centre[rows], name
+            )
+    sdf = np.full((U, N), np.inf, np.float32)
+    sdf[live] = f.distance(pts[live])
+    wrist = origin + R @ kit.wrist
+    to_sh = h.shoulder_world - wrist
+    dist = np.where(live, np.linalg.norm(to_sh, axis=1), dist)
+    fcos = np.where(live, np.einsum("ui,ui->u", R @ kit.forearm_dir, to_sh) / dist, fcos)
+    centres = origin + R @ kit.palm_point
+    nan = np.full(U, np.nan)
+    clear = [nan.copy(), nan.copy()]
+    for i, boxes in enumerate((scene.robot_boxes, scene.body_boxes)):
+        clear[i][live] = hs.box_clearance(pts[live], boxes, centres[live], kit.radius_m)
+    return _Batch(
+        keys,
+        R,
+        origin,
+        q,
+        kind,
+        pts,
+        sdf < cfg.coverage_radius_m + 2 * f.cell_m,
+        np.where(live, np.maximum(-sdf.min(1), 0.0), np.inf),
+        clear[0],
+        clear[1],
+        dist,
+        fcos,
+    )
+
+
+def _flags(scene: TakeScene, b: _Batch, rows: np.ndarray) -> dict[str, np.ndarray]:
+    cfg = scene.config
+    return {
+        "reach": b.wrist_dist[rows] <= scene.reach_limit_m,
+        "arm": b.forearm_cos[rows] >= cfg.min_forearm_cos,
+        "robot": b.robot_clear[rows] > cfg.robot_clearance_m,
+        "pen": b.penetration[rows] <= cfg.penetration_tol_m,
+        "body": (b.body_clear[rows] > 0.0) | (not cfg.avoid_body),
+    }
+
+
+def _coverage(scene: TakeScene, b: _Batch, rows, req: _MapRequest, idx) -> np.ndarray:
+    hit = hs.covered(
+        b.cover_pts[rows], b.near[rows], req.contacts[idx], scene.config.coverage_radius_m
+    )
+    return (hit & req.coverable[idx]).sum(1) / max(len(idx), 1)
+
+
+def _score(coverage: np.ndarray, flags: dict, fcos: np.ndarray) -> np.ndarray:
+    penalty = sum((~v).astype(float) for v in flags.values())
+    return coverage - penalty + 0.05 * np.clip(fcos, -1, 1)
+
+
+def take_failure_reason(
+    n_contacts: int,
+    coverable_share: float,
+    reach_ok: np.ndarray,
+    robot_ok: np.ndarray,
+    penetration_ok: np.ndarray,
+    coverage: np.ndarray,
+    min_coverage: float = 0.5,
+) -> str:
+    """Why a map found no valid pose, the first that applies (`TAKE_FAILURES`):
+    ``no_contacts`` (``n_contacts`` == 0); ``out_of_reach`` (no candidate's wrist within
+    reach, ``reach_ok`` (C,) all False); ``contacts_blocked`` (the share of contacts outside
+    the robot's boxes and closing volumes is under ``min_coverage``, or the candidates within
+    reach that cover at least ``min_coverage`` without penetrating all intersect the robot);
+    else ``no_hand_pose``. Arrays (C,) are per candidate."""
+    reach_ok = np.asarray(reach_ok, bool)
+    if n_contacts == 0:
+        return "no_contacts"
+    if not reach_ok.any():
+        return "out_of_reach"
+    if coverable_share < min_coverage:
+        return "contacts_blocked"
+    good = reach_ok & np.asarray(penetration_ok, bool) & (np.asarray(coverage) >= min_coverage)
+    if good.any() and not (good & np.asarray(robot_ok, bool)).any():
+        return "contacts_blocked"
+    return "no_hand_pose"
+
+
+def _no_pose(scene: TakeScene, reason: str, n: int = 0) -> HandPose:
+    nan = float("nan")
+    return HandPose(
+        np.full((4, 4), nan),
+        np.full(len(scene.model.joints), nan),
+        None,
+        0.0,
+        nan,
+        False,
+        nan,
+        scene.reach_limit_m,
+        nan,
+        nan,
+        nan,
+        False,
+        reason,
+        n_contacts=n,
+        mirrored=scene.kit.mirror,
+        hand_scale=scene.model.scale,
+    )
+
+
+def _choose(scene: TakeScene, req: _MapRequest, b: _Batch) -> HandPose:
+    cfg = scene.config
+    K = len(req.contacts)
+    if K == 0 or len(req.keys) == 0:
+        return _no_pose(scene, "no_contacts" if K == 0 else "no_hand_pose", K)
+    rows = np.searchsorted(b.keys, req.keys)
+    flags = _flags(scene, b, rows)
+    cov = _coverage(scene, b, rows, req, req.sample)
+    score = _score(cov, flags, b.forearm_cos[rows])
+    top = np.argsort(-score, kind="stable")[: cfg.refine_top]
+    if len(req.sample) < K:
+        cov[top] = _coverage(scene, b, rows[top], req, np.arange(K))
+        score = _score(cov, flags, b.forearm_cos[rows])
+        top = top[np.argsort(-score[top], kind="stable")]
+    best = int(top[0])
+    valid = bool(all(v[best] for v in flags.values()) and cov[best] >= cfg.min_coverage)
+    reason = None
+    if not valid:
+        reason = take_failure_reason(
+            K,
+            float(req.coverable.mean()),
+            flags["reach"],
+            flags["robot"],
+            flags["pen"],
+            cov,
+            cfg.min_coverage,
+        )
+    r = rows[best]
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = b.R[r], b.origin[r]
+    name = mpl.GRASP_KINDS[int(b.kind[r])]
+    q = b.q[r].copy()
+    return HandPose(
+        T,
+        q,
+        name,
+        float(cov[best]),
+        float(b.penetration[r]),
+        bool(flags["reach"][best]),
+        float(b.wrist_dist[r]),
+        scene.reach_limit_m,
+        float(b.robot_clear[r]),
+        float(b.body_clear[r]),
+        float(b.forearm_cos[r]),
+        valid,
+        reason,
+        score,
+        cov,
+        K,
+        scene.kit.mirror,
+        scene.model.scale,
+    )
+
+
+def search_maps(scene: TakeScene, contacts_world: Sequence[np.ndarray]) -> list[HandPose]:
+    """One `HandPose` per map, from each map's (K, 3) contact points (world, metres): the
+    candidates of all maps are pooled and each distinct one is closed once."""
+    t0 = time.perf_counter()
+    reqs = [_map_request(scene, c) for c in contacts_world]
+    keys = np.unique(np.concatenate([r.keys for r in reqs] + [np.zeros(0, np.int64)]))
+    t1 = time.perf_counter()
+    batch = _evaluate(scene, keys)
+    t2 = time.perf_counter()
+    out = [_choose(scene, r, batch) for r in reqs]
+    log.debug(
+        "take search: %d maps, %d candidates; requests %.3f s, closing %.3f s, choice %.3f s",
+        len(reqs),
+        len(keys),
+        t1 - t0,
+        t2 - t1,
+        time.perf_counter() - t2,
+    )
+    return out
+
+
+def search_hand_pose(
+    contact_points_world: np.ndarray,
+    object_points_world: np.ndarray,
+    object_normals_world: np.ndarray,
+    robot_boxes: Sequence[OrientedBox],
+    body_boxes: Sequence[OrientedBox],
+    human: HumanModel,
+    model: mpl.HandModel,
+    config: TakeSearchConfig | None = None,
+    closing_volumes: Sequence[OrientedBox] = (),
+) -> HandPose:
+    """The receiver's hand pose for one map: contacts (K, 3), the object's surface samples and
+    outward normals (S, 3), boxes and receiver as in `take_scene`; world frame, metres."""
+    scene = take_scene(
+        object_points_world,
+        object_normals_world,
+        robot_boxes,
+        body_boxes,
+        human,
+        model,
+        config,
+        closing_volumes,
+    )
+    return search_maps(scene, [contact_points_world])[0]
+
+
+def search_all_maps(
+    labels: np.ndarray,
+    frame: GridFrame,
+    T_world_obj: np.ndarray,
+    solid: np.ndarray,
+    robot_boxes: Sequence[OrientedBox],
+    body_boxes: Sequence[OrientedBox],
+    human: HumanModel,
+    model: mpl.HandModel,
+    config: TakeSearchConfig | None = None,
+    closing_volumes: Sequence[OrientedBox] = (),
+) -> list[HandPose]:
+    """One `HandPose` per participant map: ``labels`` (P, R, R, R) uint8 (1 = contact) on the
+    object's grid ``frame`` (``T_frame_grid`` = T_obj_grid), the object posed by
+    ``T_world_obj`` (4, 4), its ``solid`` (R, R, R) bool grid (surface samples and normals via
+    `hand_surface.surface_samples`). The field, the anchors and every candidate's closing are
+    shared by the maps."""
+    labels = np.asarray(labels)
+    if labels.ndim != 4:
+        raise InputError(f"labels must be (P, R, R, R), got shape {labels.shape}")
+    T = np.asarray(T_world_obj, float)
+    pts_obj, nrm_obj = hs.surface_samples(solid, frame)
+    scene = take_scene(
+        apply(T, pts_obj),
+        nrm_obj @ T[:3, :3].T,
+        robot_boxes,
+        body_boxes,
+        human,
+        model,
+        config,
+        closing_volumes,
+    )
+    which, flat = np.nonzero(labels.reshape(len(labels), -1) == 1)
+    ijk = np.stack(np.unravel_index(flat, labels.shape[1:]), axis=1)
+    points = apply(T, frame.indices_to_points(ijk))
+    ends = np.cumsum(np.bincount(which, minlength=len(labels)))[:-1]
+    return search_maps(scene, np.split(points, ends))
+
+
+def graspable_share(poses: Sequence[HandPose]) -> float:
+    """Share of the participant maps whose search found a valid hand pose (an empty map
+    counts as not graspable); `InputError` for no maps."""
+    if len(poses) == 0:
+        raise InputError("graspable share of zero participant maps is undefined")
+    return float(np.mean([p.success for p in poses]))
+
+
+def hand_points_world(pose: HandPose, model: mpl.HandModel, per_link: int = 16) -> np.ndarray:
+    """(N, 3) world points of the hand's surface at ``pose`` (for pictures and checks);
+    ``model`` at any scale of the same file: it is reloaded at ``pose.hand_scale``."""
+    m = mpl.load_hand_model(str(model.mjcf_path), pose.hand_scale)
+    pts = mpl.points_at(m, pose.q, mpl.hand_surface_points(m, per_link))
+    if pose.mirrored:
+        pts = pts @ hs.MIRROR_X
+    return apply(pose.T_world_hand, pts)

@@ -1,0 +1,381 @@
+"""The receiver-hand grasp search (`metrics.take`, `metrics.hand_surface`) and the hand's
+surface samples and synergies (`robot.hand`), on hand-built scenes: a vertical cylinder
+(radius 2 cm, 12 cm tall) held at its bottom by the Fetch gripper in front of a standing
+receiver. No simulator. Each geometric stage is checked against an independent computation
+(the cylinder's analytic distance, a KD-tree, sampled box faces).
+
+``python tests/metrics/test_take.py [out.png]`` draws the graspable case (default
+/tmp/take_cylinder.png): hand samples blue, covered contacts green, missed ones red."""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from contacthandover.assets import asset_path
+from contacthandover.human_model import HumanModel
+from contacthandover.metrics import hand_surface as hs
+from contacthandover.metrics import take
+from contacthandover.robot import hand as mpl
+from contacthandover.robot.boxes import OrientedBox
+from contacthandover.robot.gripper import pose_closing_volumes, pose_gripper_boxes
+from contacthandover.voxelgrid import frame_cube, surface_of
+
+RADIUS, HEIGHT = 0.02, 0.12
+CENTRE = np.array([0.40, -0.15, 1.10])  # 0.5 m from the right shoulder, in front of it
+GRIP_DZ = -0.045  # the gripper holds the bottom: its fingers span z in CENTRE + [-5.8, -3.2] cm
+
+
+def receiver() -> HumanModel:
+    """A standing receiver facing +x, right shoulder at (0, -0.2, 1.4), arm 0.31 + 0.25 m."""
+    sh = np.array([0.0, -0.2, 1.40])
+    return HumanModel(
+        T_world_base=np.eye(4),
+        height_m=1.7,
+        mass_kg=70.0,
+        shoulder_world=sh,
+        elbow_world=sh - [0, 0, 0.31],
+        wrist_world=sh - [0, 0, 0.56],
+        hand_world=sh - [0, 0, 0.65],
+        eye_world=np.array([0.05, 0.0, 1.6]),
+        waist_height_m=0.9,
+        shoulder_height_m=1.4,
+        upper_arm_m=0.31,
+        forearm_m=0.25,
+        hand_m=0.19,
+        upper_arm_kg=2.0,
+        forearm_kg=1.2,
+        hand_kg=0.4,
+        forward_world=np.array([1.0, 0, 0]),
+        right_world=np.array([0, -1.0, 0]),
+    )
+
+
+def body_boxes() -> list[OrientedBox]:
+    """Torso and head of the receiver (the reaching arm left out)."""
+    out = []
+    for centre, half in (((0, 0, 1.15), (0.11, 0.19, 0.3)), ((0, 0, 1.62), (0.1, 0.09, 0.12))):
+        T = np.eye(4)
+        T[:3, 3] = centre
+        out.append(OrientedBox(T, np.array(half)))
+    return out
+
+
+def cylinder(centre: np.ndarray, spacing: float = 0.003):
+    """Surface samples (S, 3), outward normals (S, 3) of the cylinder; the first n_side are
+    on its side."""
+    n_phi = int(round(2 * np.pi * RADIUS / spacing))
+    P, Z = np.meshgrid(
+        np.arange(n_phi) * 2 * np.pi / n_phi,
+        np.arange(-HEIGHT / 2 + spacing / 2, HEIGHT / 2, spacing),
+    )
+    side_n = np.stack([np.cos(P), np.sin(P), 0 * P], -1).reshape(-1, 3)
+    side = centre + RADIUS * side_n + np.stack([0 * P, 0 * P, Z], -1).reshape(-1, 3)
+    g = np.arange(-RADIUS + spacing / 2, RADIUS, spacing)
+    disc = np.stack([a.ravel() for a in np.meshgrid(g, g)], 1)
+    disc = disc[np.linalg.norm(disc, axis=1) < RADIUS - spacing / 3]
+    caps = [centre + np.c_[disc, np.full(len(disc), s * HEIGHT / 2)] for s in (-1, 1)]
+    caps_n = [np.tile([0.0, 0.0, s], (len(disc), 1)) for s in (-1, 1)]
+    return np.vstack([side, *caps]), np.vstack([side_n, *caps_n]), len(side)
+
+
+def cylinder_distance(p: np.ndarray, centre: np.ndarray) -> np.ndarray:
+    """Exact signed distance to the cylinder (negative inside)."""
+    rr = np.linalg.norm(p[..., :2] - centre[:2], axis=-1) - RADIUS
+    zz = np.abs(p[..., 2] - centre[2]) - HEIGHT / 2
+    inside = np.maximum(rr, zz)
+    return np.where(inside < 0, inside, np.hypot(np.maximum(rr, 0), np.maximum(zz, 0)))
+
+
+def gripper(centre: np.ndarray):
+    """Robot boxes (gripper palm and fingers, an arm link behind) and the closing volume of a
+    Fetch gripper holding the cylinder's bottom from the robot's side (+x), fingers pointing
+    at the receiver."""
+    T = np.eye(4)
+    T[:3, :3] = [[-1, 0, 0], [0, 1, 0], [0, 0, -1]]
+    T[:3, 3] = centre + [0, 0, GRIP_DZ]
+    width = np.array([2 * RADIUS])
+    boxes = pose_gripper_boxes(T[None], width).world_boxes(0)
+    arm = np.eye(4)
+    arm[:3, 3] = T[:3, 3] + [0.26, 0, 0]
+    boxes.append(OrientedBox(arm, np.array([0.08, 0.045, 0.045])))
+    return boxes, pose_closing_volumes(T[None], width).world_boxes(0)
+
+
+@pytest.fixture(scope="module")
+def hand() -> mpl.HandModel:
+    return mpl.load_hand_model(str(asset_path("mpl_hand/MPL.xml")), 1.0)
+
+
+@pytest.fixture(scope="module")
+def scene():
+    pts, nrm, n_side = cylinder(CENTRE)
+    rel = pts[:n_side, 2] - CENTRE[2]
+    robot, volumes = gripper(CENTRE)
+    return {
+        "pts": pts,
+        "nrm": nrm,
+        "band": pts[:n_side][(rel > 0.005) & (rel < 0.055)],  # upper half, all around
+        "under": pts[:n_side][np.abs(rel - GRIP_DZ) <= 0.013],  # between the fingers
+        "robot": robot,
+        "volumes": volumes,
+    }
+
+
+def search(scene, contacts, hand, **kw) -> take.HandPose:
+    return take.search_hand_pose(
+        contacts,
+        scene["pts"],
+        scene["nrm"],
+        scene["robot"],
+        body_boxes(),
+        kw.pop("human", None) or receiver(),
+        hand,
+        take.TakeSearchConfig(**kw),
+        scene["volumes"],
+    )
+
+
+# ----------------------------------------------------------------- robot.hand additions
+
+
+def test_surface_samples_follow_the_links(hand):
+    s = mpl.hand_surface_points(hand, 16)
+    assert s is mpl.hand_surface_points(hand, 16)  # cached
+    assert s.points_link.shape == s.normals_link.shape == (len(s), 3)
+    assert set(np.unique(s.link)) == {i for i, ln in enumerate(hand.links) if ln.mesh_file}
+    rng = np.random.default_rng(1)
+    q = rng.uniform(hand.lower, hand.upper)
+    T = hand.forward_kinematics(q)
+    ref = np.array(
+        [T[k, :3, :3] @ p + T[k, :3, 3] for k, p in zip(s.link, s.points_link, strict=True)]
+    )
+    np.testing.assert_allclose(mpl.points_at(hand, q, s), ref, atol=1e-12)
+    half = mpl.load_hand_model(str(hand.mjcf_path), 0.5)
+    np.testing.assert_allclose(mpl.hand_surface_points(half, 16).points_link, 0.5 * s.points_link)
+
+
+def test_synergies_stay_in_range_and_do_what_they_say(hand):
+    palm = mpl.palm_frame(hand)
+    J = {n: i for i, n in enumerate(hand.joint_names)}
+    for kind in mpl.GRASP_KINDS:
+        q = mpl.grasp_q(hand, kind, np.linspace(0, 1, 11))
+        assert np.all(q >= hand.lower - 1e-12) and np.all(q <= hand.upper + 1e-12), kind
+        assert np.all(q[:, :3] == 0.0)  # wrist joints stay
+    wrap = mpl.grasp_synergy(hand, "wrap")
+    for f in ("index", "middle", "ring", "pinky"):
+        for k in ("MCP", "PIP", "DIP"):
+            assert wrap.q_closed[J[f"{f}_{k}"]] == hand.upper[J[f"{f}_{k}"]]
+    pinch = mpl.grasp_synergy(hand, "pinch").q_closed
+    pads = hand.site_points(pinch, ("thumb_distal", "index_distal", "middle_distal"))
+    assert np.linalg.norm(pads[0] - pads[1:].mean(0)) < mpl.PINCH_GAP_M
+    assert (pads.mean(0) - palm.point_hand) @ palm.normal_hand > 0.03  # tips, not a fist
+    hook = mpl.grasp_synergy(hand, "hook").q_closed
+    assert hook[J["index_MCP"]] == 0 and np.all(
+        hook[[J[f"thumb_{k}"] for k in ("ABD", "MCP")]] == 0
+    )
+    assert hook[J["middle_PIP"]] == hand.upper[J["middle_PIP"]]
+    per_chain = mpl.grasp_q(hand, "wrap", np.array([1.0, 0, 0, 0, 0]), per_chain=True)
+    assert per_chain[J["thumb_PIP"]] > 0 and per_chain[J["index_PIP"]] == 0
+
+
+def test_palm_frame_and_hand_length(hand):
+    palm = mpl.palm_frame(hand)
+    assert palm.normal_hand @ [0, 0, -1] > np.cos(np.radians(10))  # the palm side faces -z
+    s = mpl.hand_surface_points(hand, 48)
+    on_palm = mpl.points_at(hand, np.zeros(22), s)[s.link == hand.link_index("palm")]
+    assert np.linalg.norm(on_palm - palm.point_hand, axis=1).min() < 0.004
+    np.testing.assert_allclose(palm.T_hand_palm[:3, 2], palm.normal_hand)
+    length = mpl.hand_length_m(hand)
+    assert 0.17 < length < 0.21
+    scale = mpl.hand_scale_for(str(hand.mjcf_path), 0.2)
+    assert mpl.hand_length_m(mpl.load_hand_model(str(hand.mjcf_path), scale)) == pytest.approx(0.2)
+
+
+# ----------------------------------------------------------------- geometry stages
+
+
+def test_object_field_matches_the_cylinders_distance():
+    pts, nrm, _ = cylinder(CENTRE)
+    field = hs.build_object_field(pts, nrm, 0.003, 0.02)
+    q = np.random.default_rng(0).random((20000, 3)) * 0.24 + CENTRE - 0.12
+    exact = cylinder_distance(q, CENTRE)
+    got = field.distance(q)
+    near = np.abs(exact) < 0.01
+    err = np.abs(got[near] - exact[near])
+    assert err.mean() < 0.0015 and np.percentile(err, 95) < 0.003
+    far = np.abs(exact) > 0.006
+    assert np.all(np.sign(got[far]) == np.sign(exact[far]))
+    assert np.all(got[exact > 0.03] <= exact[exact > 0.03] + 0.003)  # never overshoots far out
+
+
+def test_box_clearance_and_coverage_against_brute_force():
+    rng = np.random.default_rng(2)
+    R, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R * np.sign(np.linalg.det(R)), rng.normal(size=3) * 0.02
+    box = OrientedBox(T, np.array([0.03, 0.02, 0.01]))
+    pts = rng.normal(size=(4, 300, 3)) * 0.04
+    got = hs.box_clearance(pts, [box], np.zeros((4, 3)), 1.0)
+    u, v = (a.ravel() for a in np.meshgrid(np.linspace(-1, 1, 81), np.linspace(-1, 1, 81)))
+    faces = []
+    for ax in range(3):
+        for sign in (-1.0, 1.0):
+            f = np.zeros((u.size, 3))
+            f[:, ax], f[:, [k for k in range(3) if k != ax]] = sign, np.c_[u, v]
+            faces.append(f)
+    on_box = (np.concatenate(faces) * box.half_extents_m) @ T[:3, :3].T + T[:3, 3]
+    d = cKDTree(on_box).query(pts.reshape(-1, 3))[0]
+    signed = np.where(box.contains(pts.reshape(-1, 3)), -d, d).reshape(4, 300)
+    np.testing.assert_allclose(got, signed.min(1), atol=1e-3)
+    contacts = rng.normal(size=(50, 3)) * 0.03
+    cov = hs.covered(pts, np.ones((4, 300), bool), contacts, 0.01)
+    ref = np.stack([cKDTree(p).query(contacts)[0] <= 0.01 for p in pts])
+    assert np.array_equal(cov, ref)
+
+
+def test_failure_reason_order():
+    yes, no = np.array([True, True]), np.array([False, False])
+    cov = np.array([0.7, 0.2])
+    assert take.take_failure_reason(0, 1.0, yes, yes, yes, cov) == "no_contacts"
+    assert take.take_failure_reason(10, 0.1, no, yes, yes, cov) == "out_of_reach"
+    assert take.take_failure_reason(10, 0.3, yes, yes, yes, cov) == "contacts_blocked"
+    assert take.take_failure_reason(10, 1.0, yes, no, yes, cov) == "contacts_blocked"
+    assert take.take_failure_reason(10, 1.0, yes, no, yes, 0.1 * cov) == "no_hand_pose"
+    assert take.take_failure_reason(10, 1.0, yes, yes, no, cov) == "no_hand_pose"
+
+
+# ----------------------------------------------------------------- the search
+
+
+def test_band_on_the_upper_half_is_graspable(scene, hand):
+    pose = search(scene, scene["band"], hand)
+    assert pose.success and pose.failure is None, pose.failure
+    assert pose.coverage >= 0.5 and pose.reach_ok and pose.robot_clearance_m > 0
+    kit = hs.hand_kit(mpl.load_hand_model(str(hand.mjcf_path), pose.hand_scale))
+    T = pose.T_world_hand
+    palm, normal = T[:3, :3] @ kit.palm_point + T[:3, 3], T[:3, :3] @ kit.palm_normal
+    to_axis = np.r_[CENTRE[:2] - palm[:2], 0.0]
+    assert normal @ to_axis / np.linalg.norm(to_axis) > 0.5  # the palm faces the cylinder
+    pts = take.hand_points_world(pose, hand, 24)
+    assert cylinder_distance(pts, CENTRE).min() > -0.006  # no finger through the object
+    covered = cKDTree(pts).query(scene["band"])[0] <= 0.01
+    assert covered.mean() == pytest.approx(pose.coverage, abs=0.06)  # denser samples agree
+    assert np.all(pose.q >= hand.lower - 1e-9) and np.all(pose.q <= hand.upper + 1e-9)
+    assert take.graspable_share([pose]) == 1.0
+    assert len(pose.candidate_scores) == len(pose.candidate_coverage) >= 24
+    assert pose.to_json()["kind"] == pose.kind
+
+
+def test_contacts_under_the_gripper_are_blocked(scene, hand):
+    pose = search(scene, scene["under"], hand)
+    assert not pose.success and pose.failure == "contacts_blocked"
+
+
+def test_cylinder_far_from_the_shoulder_is_out_of_reach(hand):
+    far = np.array([0.0, -0.2, 1.4]) + [1.2, 0.0, -0.1]
+    pts, nrm, n_side = cylinder(far)
+    robot, volumes = gripper(far)
+    band = pts[:n_side][np.abs(pts[:n_side, 2] - far[2] - 0.03) < 0.025]
+    pose = take.search_hand_pose(band, pts, nrm, robot, body_boxes(), receiver(), hand)
+    assert not pose.success and pose.failure == "out_of_reach" and not pose.reach_ok
+
+
+def test_left_handed_receiver_mirrors_the_hand(scene, hand):
+    flip = np.diag([1.0, -1.0, 1.0])
+    h = receiver()
+    left = HumanModel(
+        **{
+            **h.__dict__,
+            "shoulder_world": flip @ h.shoulder_world,
+            "right_world": flip @ h.right_world,
+            "hand": "left",
+        }
+    )
+    mirrored = {**scene}
+    mirrored["pts"], mirrored["nrm"] = scene["pts"] @ flip, scene["nrm"] @ flip
+    mirrored["robot"], mirrored["volumes"] = gripper(flip @ CENTRE)
+    pose = search(mirrored, scene["band"] @ flip, hand, human=left)
+    assert pose.mirrored and pose.success and pose.coverage >= 0.5
+
+
+def cylinder_maps(n_maps: int, per_map: int, seed: int = 0):
+    """Contact maps on a 64^3 voxel grid of the cylinder (object frame at its centre): each
+    the ``per_map`` surface voxels nearest a random side voxel of its upper two thirds."""
+    frame = frame_cube(np.array([[-RADIUS, -RADIUS, -HEIGHT / 2], [RADIUS, RADIUS, HEIGHT / 2]]))
+    cen = frame.centres()
+    solid = (np.hypot(cen[..., 0], cen[..., 1]) <= RADIUS) & (np.abs(cen[..., 2]) <= HEIGHT / 2)
+    idx = np.argwhere(surface_of(solid))
+    p = frame.indices_to_points(idx)
+    tree, rng = cKDTree(p), np.random.default_rng(seed)
+    side = np.flatnonzero((p[:, 2] > -0.01) & (p[:, 2] < HEIGHT / 2 - 0.01))
+    labels = np.zeros((n_maps, *solid.shape), np.uint8)
+    for k in range(n_maps):
+        labels[k][tuple(idx[tree.query(p[rng.choice(side)], k=per_map)[1]].T)] = 1
+    return labels, frame, solid
+
+
+def test_all_maps_share_the_work_and_an_empty_map_is_a_failure(hand):
+    labels, frame, solid = cylinder_maps(50, 300)
+    T = np.eye(4)
+    T[:3, 3] = CENTRE
+    robot, volumes = gripper(CENTRE)
+    args = (frame, T, solid, robot, body_boxes(), receiver(), hand, None, volumes)
+    take.search_all_maps(labels[:1], *args)  # warm the per-process caches (hand kit)
+    t0 = time.perf_counter()
+    poses = take.search_all_maps(labels, *args)
+    seconds = time.perf_counter() - t0
+    print(f"\nsearch_all_maps: 50 maps x 300 contacts in {seconds:.2f} s")
+    assert seconds < 5.0
+    assert len(poses) == 50 and all(p.n_contacts == 300 for p in poses)
+    assert all(p.failure in (None, *take.TAKE_FAILURES) for p in poses)
+    assert take.graspable_share(poses) >= 0.5
+    again = take.search_all_maps(labels[3:4], *args)[0]
+    assert again.success == poses[3].success and again.coverage == pytest.approx(poses[3].coverage)
+    empty = labels[:2].copy()
+    empty[1] = 0
+    out = take.search_all_maps(empty, *args)
+    assert out[1].failure == "no_contacts" and not out[1].success and out[1].kind is None
+    assert take.graspable_share(out) == pytest.approx(0.5 * out[0].success)
+    with pytest.raises(Exception, match="zero participant maps"):
+        take.graspable_share([])
+
+
+def _draw(path: str) -> None:  # pragma: no cover - a picture for people
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    hand = mpl.load_hand_model(str(asset_path("mpl_hand/MPL.xml")), 1.0)
+    pts, nrm, n_side = cylinder(CENTRE)
+    rel = pts[:n_side, 2] - CENTRE[2]
+    band = pts[:n_side][(rel > 0.005) & (rel < 0.055)]
+    robot, volumes = gripper(CENTRE)
+    pose = take.search_hand_pose(
+        band, pts, nrm, robot, body_boxes(), receiver(), hand, None, volumes
+    )
+    samples = take.hand_points_world(pose, hand, 24)
+    cov = cKDTree(samples).query(band)[0] <= 0.01
+    fig = plt.figure(figsize=(16, 5.5))
+    for i, (el, az) in enumerate([(20, -60), (0, 0), (89.9, -90)]):
+        ax = fig.add_subplot(1, 3, i + 1, projection="3d")
+        ax.scatter(*pts[::3].T, s=1, c="0.75", alpha=0.3)
+        ax.scatter(*band[cov].T, s=3, c="g")
+        ax.scatter(*band[~cov].T, s=3, c="r")
+        ax.scatter(*samples.T, s=2, c="b", alpha=0.5)
+        ax.set_xlim(CENTRE[0] - 0.13, CENTRE[0] + 0.13)
+        ax.set_ylim(CENTRE[1] - 0.13, CENTRE[1] + 0.13)
+        ax.set_zlim(CENTRE[2] - 0.13, CENTRE[2] + 0.13)
+        ax.view_init(el, az)
+        ax.set_box_aspect((1, 1, 1))
+    fig.suptitle(f"{pose.kind}: coverage {pose.coverage:.2f}, success {pose.success}")
+    fig.savefig(path, dpi=75)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    _draw(sys.argv[1] if len(sys.argv) > 1 else "/tmp/take_cylinder.png")
