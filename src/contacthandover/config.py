@@ -30,12 +30,14 @@ from contacthandover.grasping.cluster import ClusterConfig
 from contacthandover.grasping.config import ContactGraspNetConfig
 from contacthandover.grasping.rerank import RerankConfig
 from contacthandover.metrics import VisibilityConfig
+from contacthandover.metrics.take import TakeSearchConfig
 from contacthandover.perception.pointcloud import CloudConfig
 from contacthandover.perception.tsdf import TsdfConfig
 from contacthandover.sim.config import (
     CaptureSetup,
     GraspExecutionConfig,
     MotionConfig,
+    TakeConfig,
     WorldConfig,
 )
 
@@ -57,6 +59,33 @@ class GraspFilterConfig:
 
 
 @dataclass(frozen=True)
+class TakeReadingConfig:
+    """The take reading (`contacthandover.pipeline.take_step`): a receiver hand takes the
+    delivered object. ``enabled``; ``search``: the kinematic hand-pose search over every
+    participant map (`metrics.take`; the hand model comes scaled to the receiver by the
+    simulator's rule, so the search's own rescaling is off); ``physics``: the take with
+    physics (`sim.take`); ``extra_participants``: besides the median participant's best pose,
+    this many more participants (the next nearest the median) are taken with physics, and
+    the take is held only when every one holds."""
+
+    enabled: bool = True
+    search: TakeSearchConfig = field(
+        default_factory=lambda: TakeSearchConfig(scale_to_receiver=False)
+    )
+    physics: TakeConfig = field(default_factory=TakeConfig)
+    extra_participants: int = 0
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.enabled, bool):
+            raise InputError(f"take.enabled must be true or false, got {self.enabled!r}")
+        if isinstance(self.extra_participants, bool) or not 0 <= self.extra_participants <= 49:
+            raise InputError(
+                f"take.extra_participants must be an integer in 0..49, got "
+                f"{self.extra_participants!r}"
+            )
+
+
+@dataclass(frozen=True)
 class PipelineConfig:
     """Every stage's settings, in the order the data flows; the CLI shows them all.
 
@@ -66,7 +95,7 @@ class PipelineConfig:
     what to rank by), grasp (execution in the simulator), motion (base and arm motion),
     position (handover point), orientation (object orientation and its mode), receiver_plan
     (the receiver-first scorer, constraints and delivery-aware grasp choice), visibility
-    (metric tolerances), save_pictures.
+    (metric tolerances), take (the receiver hand's take reading), save_pictures.
     """
 
     world: WorldConfig = field(default_factory=WorldConfig)
@@ -84,6 +113,7 @@ class PipelineConfig:
     orientation: OrientationConfig = field(default_factory=OrientationConfig)
     receiver_plan: ReceiverPlanConfig = field(default_factory=ReceiverPlanConfig)
     visibility: VisibilityConfig = field(default_factory=VisibilityConfig)
+    take: TakeReadingConfig = field(default_factory=TakeReadingConfig)
     save_pictures: bool = True
 
     def __post_init__(self) -> None:

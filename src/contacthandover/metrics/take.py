@@ -110,24 +110,61 @@ class TakeSearchConfig:
     seed: int = 0  # the coverage subsample
 
     def __post_init__(self) -> None:
-        if not 1 <= len(self.offsets) <= MAX_OFFSETS:
-            raise InputError(f"take offsets: 1 to {MAX_OFFSETS} values, got {len(self.offsets)}")
+        if not 1 <= len(self.offsets) <= MAX_OFFSETS or not all(
+            isinstance(o, (int, float)) and np.isfinite(o) and 0.0 <= o <= 1.0 for o in self.offsets
+        ):
+            raise InputError(
+                f"take offsets: 1 to {MAX_OFFSETS} shares in [0, 1], got {self.offsets!r}"
+            )
         bad = [k for k in self.kinds if k not in mpl.GRASP_KINDS]
         if bad or not self.kinds:
             raise InputError(
                 f"take kinds {bad or '()'} unknown; use some of {', '.join(mpl.GRASP_KINDS)}"
             )
-        if self.yaw_bins < 4 or self.yaw_bins % 2:
-            raise InputError(f"yaw_bins must be an even number >= 4, got {self.yaw_bins}")
-        if not 0.0 < self.min_coverage <= 1.0:
-            raise InputError(f"min_coverage must lie in (0, 1], got {self.min_coverage}")
-        positive = ("anchor_spacing_m", "patch_radius_m", "coverage_radius_m", "field_cell_m")
-        for name in positive:
-            if not getattr(self, name) > 0:
-                raise InputError(f"take config {name} must be > 0, got {getattr(self, name)}")
-        for name in ("anchors", "closure_steps", "coarse_every", "coverage_samples", "refine_top"):
-            if getattr(self, name) < 1:
-                raise InputError(f"take config {name} must be >= 1, got {getattr(self, name)}")
+        if isinstance(self.yaw_bins, bool) or self.yaw_bins < 4 or self.yaw_bins % 2:
+            raise InputError(f"take yaw_bins must be an even number >= 4, got {self.yaw_bins}")
+        _check_fields(self, _POSITIVE_M, lambda v: v > 0, "a finite length > 0")
+        _check_fields(self, _NONNEG_M, lambda v: v >= 0, "a finite length >= 0")
+        _check_fields(self, _COUNTS, lambda v: v >= 1, "an integer >= 1", integer=True)
+        _check_fields(self, ("yaw_neighbours", "seed"), lambda v: v >= 0, "an integer >= 0", True)
+        _check_fields(self, ("min_coverage",), lambda v: 0 < v <= 1, "a share in (0, 1]")
+        _check_fields(self, ("min_forearm_cos",), lambda v: -1 <= v <= 1, "a cosine in [-1, 1]")
+        for name in ("avoid_body", "scale_to_receiver"):
+            if not isinstance(getattr(self, name), bool):
+                raise InputError(f"take {name} must be true or false, got {getattr(self, name)!r}")
+
+
+_POSITIVE_M = (
+    "anchor_spacing_m",
+    "patch_radius_m",
+    "pinch_max_extent_m",
+    "approach_start_m",
+    "contact_eps_m",
+    "coverage_radius_m",
+    "field_cell_m",
+)
+_NONNEG_M = ("penetration_tol_m", "reach_margin_m", "robot_clearance_m", "field_margin_m")
+_COUNTS = (
+    "anchors",
+    "closure_steps",
+    "coarse_every",
+    "approach_iters",
+    "coverage_samples",
+    "refine_top",
+    "per_link_close",
+    "per_link_cover",
+)
+
+
+def _check_fields(cfg, names, ok, what: str, integer: bool = False) -> None:
+    """One-line `InputError` naming the first field of ``names`` that is not ``what``."""
+    for name in names:
+        v = getattr(cfg, name)
+        wrong_type = isinstance(v, bool) or not isinstance(v, (int, float))
+        if integer and not wrong_type:
+            wrong_type = not float(v).is_integer()
+        if wrong_type or not np.isfinite(v) or not ok(v):
+            raise InputError(f"take config {name} must be {what}, got {v!r}")
 
 
 @dataclass(frozen=True)

@@ -27,6 +27,7 @@ from contacthandover.pipeline.steps import (
     position_step,
     receiver_load_step,
 )
+from contacthandover.pipeline.take_step import take_step
 
 log = logging.getLogger(__name__)
 
@@ -38,6 +39,7 @@ EPISODE_STEPS: tuple[Callable[[Episode], None], ...] = (
     orientation_step,
     delivery_step,
     metrics_step,
+    take_step,
 )
 
 

@@ -37,7 +37,9 @@ class EpisodeResult:
     episode was lost at (`contacthandover.metrics.attribution.STAGES`, strict reading;
     "receiver", "planning" and "safety" are set by those steps when they stop it);
     ``ground_truth_maps``: source, number of maps, a description and, for real maps, each
-    file's provenance (file, sha256, participant or null, source, registration)."""
+    file's provenance (file, sha256, participant or null, source, registration); ``take``:
+    the receiver hand's take (`contacthandover.pipeline.take_step`; its reading is
+    ``metric_readings["take"]``) and ``take_failure`` its reason when it failed."""
 
     object: str
     seed: int
@@ -67,6 +69,8 @@ class EpisodeResult:
     reachability_loss: dict | None = None
     cluster_precision: float | None = None
     failure_stage: str | None = None
+    take: dict | None = None  # the take: per-map hand poses, the physics outcome(s)
+    take_failure: str | None = None  # why the take reading failed (`pipeline.take_step`)
 
     def to_json(self) -> dict[str, Any]:
         """result.json: every field, in declaration order (nested records as they are)."""

@@ -58,6 +58,7 @@ class Episode:
     orientation: OrientationResult | None = None
     delivered: Delivery | None = None
     grasp_choice: dict | None = None  # the delivery-aware grasp choice's record
+    take: Any = None  # the take step's (hand poses, executed participants, outcomes)
 
     @property
     def world(self) -> HandoverWorld:

@@ -1,0 +1,177 @@
+"""The take reading: after the metric step, the receiver's hand takes the delivered object.
+
+1. **Search** (`metrics.take`, no physics): for every participant map of the ground truth
+   (for an object without maps, the predicted cluster as the one map), the best pose of the
+   MPL hand, scaled to the receiver (`sim.receiver_hand.receiver_hand_scale`, mirrored for
+   a left hand), against the object at its realised pose, the robot's gripper boxes and
+   closing volumes at the realised gripper pose, the robot's other links and the receiver's
+   body without the reaching arm (`sim.take_scene`). ``graspable`` = the share of maps with
+   a valid pose (it covers at least half of that participant's contacts, within reach,
+   touching neither the robot nor the body).
+2. **Take** (`sim.take`, physics): the best pose of the *median participant* (the map whose
+   best coverage is the median over the maps; ``take.extra_participants`` more, nearest the
+   median) is executed from the delivered state: approach, close, the robot lets go and
+   retracts, 1 s of physics. ``held`` when every executed take held. The world is restored to
+   the delivered state afterwards.
+3. ``metric_readings["take"]`` = {graspable, held, success = graspable > 0.5 and held};
+   ``take`` the details (per-map coverage and reasons, the executed poses and outcomes);
+   ``take_failure`` the reason when the reading fails: the executed take's failure
+   (``out_of_reach`` for an unreachable wrist, ``approach_collides``, ``robot_contact``,
+   ``slipped``, ``person_contact``), else the median participant's search failure
+   (``no_contacts``, ``out_of_reach``, ``contacts_blocked``, ``no_hand_pose``), else, when
+   only ``graspable`` is short, the most common search failure over the maps.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from contacthandover.delivery.orientation import to_object_frame
+from contacthandover.metrics.take import graspable_share, search_all_maps, search_maps, take_scene
+from contacthandover.transforms import apply, invert
+
+if TYPE_CHECKING:
+    from contacthandover.metrics.take import HandPose
+    from contacthandover.pipeline.steps import Episode
+
+# the physics outcome's reasons, in the reading's vocabulary
+_PHYSICS_FAILURE = {"unreachable": "out_of_reach"}
+
+
+def _hand_model(world):
+    from contacthandover.assets import receiver_hand_mjcf
+    from contacthandover.robot.hand import load_hand_model
+    from contacthandover.sim.receiver_hand import receiver_hand_scale
+
+    return load_hand_model(str(receiver_hand_mjcf()), receiver_hand_scale(world.human.config))
+
+
+def _obstacles(ep: Episode):
+    """(robot boxes, closing volumes, body boxes), world, at the delivered state."""
+    from contacthandover.robot.gripper import pose_closing_volumes, pose_gripper_boxes
+    from contacthandover.sim.take_scene import receiver_body_boxes, robot_link_boxes
+
+    world = ep.world
+    T_g = np.asarray(ep.delivered.T_world_gripper, float)[None]
+    width = [world.fetch.gripper_opening_m()]
+    robot = pose_gripper_boxes(T_g, width).world_boxes(0) + robot_link_boxes(world)
+    closing = pose_closing_volumes(T_g, width).world_boxes(0)
+    return robot, closing, receiver_body_boxes(world, world.human.config.hand)
+
+
+def search_poses(ep: Episode) -> list[HandPose]:
+    """Step 1: one `HandPose` per participant map (one for an object without maps)."""
+    from contacthandover.metrics import hand_surface as hs
+
+    prepared, cfg = ep.prepared, ep.config.take.search
+    T_world_obj = np.asarray(ep.delivered.T_world_obj, float)
+    robot, closing, body = _obstacles(ep)
+    model = _hand_model(ep.world)
+    gt = prepared.ground_truth
+    if gt is not None:
+        return search_all_maps(
+            gt.labels, gt.frame, T_world_obj, gt.solid, robot, body, ep.human, model, cfg, closing
+        )
+    # no maps: the fused grid as the object and the predicted cluster as the one map
+    grid = prepared.grid
+    frame_obj = grid.frame.reframed(invert(prepared.T_world_obj_rest))
+    pts_obj, nrm_obj = hs.surface_samples(grid.occupancy, frame_obj)
+    scene = take_scene(
+        apply(T_world_obj, pts_obj),
+        nrm_obj @ T_world_obj[:3, :3].T,
+        robot,
+        body,
+        ep.human,
+        model,
+        cfg,
+        closing,
+    )
+    cluster_obj = to_object_frame(prepared.T_world_obj_rest, prepared.cluster.points_world)
+    return search_maps(scene, [apply(T_world_obj, cluster_obj)])
+
+
+def median_participants(poses: list[HandPose], n: int) -> list[int]:
+    """Indices of the ``n`` maps whose best coverage lies nearest the median coverage (the
+    lower median first), over the maps that have contacts."""
+    cov = np.array([p.coverage if p.n_contacts else np.nan for p in poses], float)
+    ok = np.nonzero(np.isfinite(cov))[0]
+    if len(ok) == 0:
+        return [0] if poses else []
+    order = ok[np.argsort(cov[ok], kind="stable")]
+    median = order[(len(order) - 1) // 2]
+    dist = np.abs(cov[ok] - cov[median])
+    near = ok[np.lexsort((np.abs(ok - median), dist))]
+    return [int(i) for i in near[:n]]
+
+
+def _execute(ep: Episode, pose: HandPose):
+    from contacthandover.sim.take import execute_take
+
+    world = ep.world
+    saved = world.save_state()
+    try:
+        return execute_take(
+            world,
+            pose.T_world_hand,
+            pose.q,
+            ep.config.take.physics,
+            rng=np.random.default_rng([ep.prepared.seed, 23]),
+        )
+    finally:
+        world.restore_state(saved)
+
+
+def _failure(poses, chosen, outcomes, graspable: float, held: bool) -> str | None:
+    for i, out in zip(chosen, outcomes, strict=True):
+        if out is None:
+            return poses[i].failure or "no_hand_pose"
+        if not out.held:
+            return _PHYSICS_FAILURE.get(out.failure, out.failure or "slipped")
+    if graspable > 0.5 and held:
+        return None
+    reasons = Counter(p.failure for p in poses if p.failure)
+    return reasons.most_common(1)[0][0] if reasons else "no_hand_pose"
+
+
+def _pose_json(pose: HandPose) -> dict:
+    """A hand pose's record without its per-candidate arrays (kept off result.json)."""
+    out = pose.to_json()
+    for key in ("candidate_scores", "candidate_coverage"):
+        out.pop(key, None)
+    return out
+
+
+def take_step(ep: Episode) -> None:
+    """Steps 1-3 (module doc) on the delivered state; skipped when ``take.enabled`` is off."""
+    cfg = ep.config.take
+    if not cfg.enabled:
+        return
+    with ep.timer("take_search"):
+        poses = search_poses(ep)
+    graspable = graspable_share(poses)
+    chosen = median_participants(poses, 1 + cfg.extra_participants)
+    outcomes = []
+    with ep.timer("take_physics"):
+        for i in chosen:
+            outcomes.append(_execute(ep, poses[i]) if poses[i].success else None)
+    held = bool(outcomes) and all(o is not None and o.held for o in outcomes)
+    failure = _failure(poses, chosen, outcomes, graspable, held)
+    ep.fields.setdefault("metric_readings", {})["take"] = {
+        "graspable": graspable,
+        "held": held,
+        "success": bool(graspable > 0.5 and held),
+    }
+    ep.fields["take"] = {
+        "maps": [
+            {"coverage": p.coverage, "success": p.success, "failure": p.failure, "kind": p.kind}
+            for p in poses
+        ],
+        "participants": chosen,
+        "poses": [_pose_json(poses[i]) for i in chosen],
+        "outcomes": [None if o is None else o.to_json() for o in outcomes],
+    }
+    ep.fields["take_failure"] = failure
+    ep.take = (poses, chosen, outcomes)
