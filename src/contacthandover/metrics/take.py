@@ -59,6 +59,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from contacthandover.errors import InputError
 from contacthandover.human_model import HumanModel
@@ -323,12 +324,11 @@ def _patch_axis(points: np.ndarray, normals: np.ndarray) -> np.ndarray:
     return np.linalg.eigh(c.T @ c)[1][:, -1]
 
 
-def _pick_anchors(scene: TakeScene, near: np.ndarray) -> np.ndarray:
+def _pick_anchors(scene: TakeScene, counts: np.ndarray) -> np.ndarray:
     """The map's anchors (indices into ``scene.anchors``): most coverable contacts within the
-    patch radius (``near`` (A, K) bool), weighted toward surfaces facing the shoulder, at
-    least 1.5 lattice spacings apart."""
+    patch radius (``counts`` (A,) per anchor), weighted toward surfaces facing the shoulder,
+    at least 1.5 lattice spacings apart."""
     cfg = scene.config
-    counts = near.sum(1)
     to_sh = scene.human.shoulder_world - scene.anchors
     to_sh /= np.linalg.norm(to_sh, axis=1, keepdims=True)
     weight = counts * (1.25 + np.einsum("ij,ij->i", scene.anchor_normals, to_sh))
@@ -375,12 +375,13 @@ def _map_request(scene: TakeScene, contacts: np.ndarray) -> _MapRequest:
         coverable &= ~box.contains(contacts)
     usable = contacts[coverable] if coverable.any() else contacts
     normals = scene.field.normals_world[scene.field.nearest(usable)]
-    d = scene.anchors[:, None, :] - usable[None, :, :]
-    near = np.einsum("akd,akd->ak", d, d) <= cfg.patch_radius_m**2  # (A, K)
+    # contacts within the patch radius of each anchor (the boundary inside, as <= r)
+    tree = cKDTree(usable)
+    counts = tree.query_ball_point(scene.anchors, cfg.patch_radius_m, return_length=True)
     kinds = _kinds(cfg, contacts)
     keys = [np.zeros(0, np.int64)]
-    for a in _pick_anchors(scene, near):
-        m = near[a]
+    for a in _pick_anchors(scene, np.asarray(counts)):
+        m = np.sort(np.asarray(tree.query_ball_point(scene.anchors[a], cfg.patch_radius_m), int))
         keys.append(_anchor_keys(scene, int(a), _patch_axis(usable[m], normals[m]), kinds))
     n = min(K, cfg.coverage_samples)
     sample = np.sort(np.random.default_rng(cfg.seed).permutation(K)[:n])
