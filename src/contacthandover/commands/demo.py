@@ -20,6 +20,16 @@ def _line(result) -> str:
         f"reachability {reach:.2f}, success {result.success}, constraints {ok}/{len(cons)} met, "
         f"{t:.1f} s"
     )
+    readings = result.metric_readings or {}
+    lenient, take = readings.get("lenient"), readings.get("take")
+    if lenient:
+        line += f"; lenient success {lenient['success']}"
+    if take:
+        line += (
+            f"; take: graspable {take['graspable']:.2f}, held {take['held']}, "
+            f"success {take['success']}"
+            + (f" ({result.take_failure})" if result.take_failure else "")
+        )
     return line + (f", failure: {result.failure}" if result.failure else "")
 
 

@@ -196,3 +196,83 @@ def save_pictures(prepared, method: str, T_world_obj: np.ndarray) -> dict[str, s
         Image.fromarray(np.asarray(rgb)[..., :3]).save(path)
         paths[name] = str(path)
     return paths
+
+
+TAKE_PHASES = ("searched", "start", "approached", "closed", "released", "end")
+HAND_RGB = (250, 200, 60)
+
+
+def take_observer(world, T_world_obj: np.ndarray, frames: dict, hand_points=None):
+    """An observer for `sim.take.execute_take`: at each phase, a third-person view of the
+    scene and a close view (from the side of the robot-receiver line, 45 cm out) into
+    ``frames[phase]`` as ``(third (H, W, 3), close (H, W, 3), close view)``;
+    ``hand_points`` (N, 3) world, when given, are drawn yellow on the close view (the searched
+    hand pose, for a take that ran no physics)."""
+    from contacthandover.sim.cameras import camera_looking_at
+    from contacthandover.sim.scene import third_person_camera
+
+    target = np.asarray(T_world_obj, float)[:3, 3]
+    eye = np.asarray(world.human_model().eye_world, float)
+    to_eye = eye - target
+    to_eye[2] = 0.0
+    to_eye = to_eye / max(np.linalg.norm(to_eye), 1e-9)
+    side = np.cross([0.0, 0.0, 1.0], to_eye)  # across the robot-receiver line
+    eye_close = target + 0.45 * side + 0.15 * to_eye + [0.0, 0.0, 0.12]
+    close_cam = camera_looking_at(eye_close, target, 320, 240, 45)
+    third_cam = third_person_camera(world, 320, 240)
+
+    def observe(phase: str, hand) -> None:
+        third = world.render(third_cam).rgb[..., :3]
+        close = world.render(close_cam)
+        rgb = np.asarray(close.rgb[..., :3])
+        if hand_points is not None and len(hand_points):
+            rgb = _draw_points(close, rgb, np.asarray(hand_points, float), HAND_RGB)
+        frames[phase] = (np.asarray(third), rgb, close)
+
+    return observe
+
+
+def _draw_points(view, rgb: np.ndarray, points_world: np.ndarray, colour) -> np.ndarray:
+    """``rgb`` (H, W, 3) with the (N, 3) world points drawn at their pixels in ``colour``."""
+    img = np.array(rgb, dtype=np.uint8, copy=True)
+    if len(points_world) == 0:
+        return img
+    uv, z = view.camera.project(points_world)
+    h, w = img.shape[:2]
+    ok = (z > 0) & np.all(np.isfinite(uv), axis=1)
+    u, v = uv[ok, 0].astype(int), uv[ok, 1].astype(int)
+    inside = (u >= 0) & (u < w) & (v >= 0) & (v < h)
+    img[v[inside], u[inside]] = colour
+    return img
+
+
+def take_pictures(
+    out_dir: Path,
+    method: str,
+    frames: dict,
+    contacts_world: np.ndarray,
+    covered: np.ndarray,
+) -> dict[str, str]:
+    """``<method>_take.png``: a filmstrip of the take (columns: the phases; rows: third
+    person, close view; the closed hand's close view with the participant's contact voxels
+    the hand covers in green, those it misses in red) and ``<method>_take.gif``."""
+    from PIL import Image
+
+    phases = [p for p in TAKE_PHASES if p in frames]
+    if not phases:
+        return {}
+    cols = []
+    for p in phases:
+        third, close, view = frames[p]
+        if p in ("closed", "searched") and len(contacts_world):
+            close = _draw_points(view, close, contacts_world[covered], VISIBLE_RGB)
+            close = _draw_points(view, close, contacts_world[~covered], HIDDEN_RGB)
+        cols.append(np.concatenate([third, close], axis=0))
+    strip = np.concatenate(cols, axis=1)
+    out_dir = Path(out_dir)
+    png = out_dir / f"{method}_take.png"
+    Image.fromarray(strip.astype(np.uint8)).save(png)
+    gif = out_dir / f"{method}_take.gif"
+    images = [Image.fromarray(c.astype(np.uint8)) for c in cols]
+    images[0].save(gif, save_all=True, append_images=images[1:], duration=700, loop=0)
+    return {"take": str(png), "take_gif": str(gif)}

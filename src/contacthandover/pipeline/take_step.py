@@ -107,7 +107,7 @@ def median_participants(poses: list[HandPose], n: int) -> list[int]:
     return [int(i) for i in near[:n]]
 
 
-def _execute(ep: Episode, pose: HandPose):
+def _execute(ep: Episode, pose: HandPose, observer=None):
     from contacthandover.sim.take import execute_take
 
     world = ep.world
@@ -119,9 +119,46 @@ def _execute(ep: Episode, pose: HandPose):
             pose.q,
             ep.config.take.physics,
             rng=np.random.default_rng([ep.prepared.seed, 23]),
+            observer=observer,
         )
     finally:
         world.restore_state(saved)
+
+
+def _pictures(ep: Episode, poses, chosen: list[int], frames: dict) -> None:
+    """The take's filmstrip and GIF (`pipeline.pictures.take_pictures`): the first executed
+    participant's contacts, covered (within the search's radius of the closed hand) or not."""
+    from scipy.spatial import cKDTree
+
+    from contacthandover.metrics.take import hand_points_world
+    from contacthandover.pipeline.pictures import take_pictures
+
+    if not chosen:
+        return
+    pose = poses[chosen[0]]
+    contacts = _map_points(ep, chosen[0])
+    covered = np.zeros(len(contacts), bool)
+    hand = np.zeros((0, 3))
+    if len(contacts) and np.all(np.isfinite(pose.T_world_hand)):
+        hand = hand_points_world(pose, _hand_model(ep.world))
+        dist, _ = cKDTree(hand).query(contacts)
+        covered = dist <= ep.config.take.search.coverage_radius_m
+    if not frames:  # no physics ran: the searched hand pose, drawn over the delivered state
+        from contacthandover.pipeline.pictures import take_observer
+
+        take_observer(ep.world, ep.delivered.T_world_obj, frames, hand)("searched", None)
+    take_pictures(ep.prepared.out_dir, ep.method, frames, contacts, covered)
+
+
+def _map_points(ep: Episode, index: int) -> np.ndarray:
+    """(K, 3) world contact voxels of participant map ``index`` at the delivered pose (the
+    predicted cluster for an object without maps)."""
+    prepared = ep.prepared
+    T = np.asarray(ep.delivered.T_world_obj, float)
+    gt = prepared.ground_truth
+    if gt is None:
+        return apply(T, to_object_frame(prepared.T_world_obj_rest, prepared.cluster.points_world))
+    return apply(T, gt.frame.indices_to_points(np.argwhere(gt.labels[index] == 1)))
 
 
 def _failure(poses, chosen, outcomes, graspable: float, held: bool) -> str | None:
@@ -153,10 +190,19 @@ def take_step(ep: Episode) -> None:
         poses = search_poses(ep)
     graspable = graspable_share(poses)
     chosen = median_participants(poses, 1 + cfg.extra_participants)
-    outcomes = []
+    outcomes, frames = [], {}
+    pictures = ep.prepared.out_dir is not None and ep.config.save_pictures
     with ep.timer("take_physics"):
-        for i in chosen:
-            outcomes.append(_execute(ep, poses[i]) if poses[i].success else None)
+        for k, i in enumerate(chosen):
+            observer = None
+            if pictures and k == 0:
+                from contacthandover.pipeline.pictures import take_observer
+
+                observer = take_observer(ep.world, ep.delivered.T_world_obj, frames)
+            outcomes.append(_execute(ep, poses[i], observer) if poses[i].success else None)
+    if pictures:
+        with ep.timer("take_pictures"):
+            _pictures(ep, poses, chosen, frames)
     held = bool(outcomes) and all(o is not None and o.held for o in outcomes)
     failure = _failure(poses, chosen, outcomes, graspable, held)
     ep.fields.setdefault("metric_readings", {})["take"] = {

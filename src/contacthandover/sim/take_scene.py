@@ -3,17 +3,21 @@ world at handover, as world-frame `OrientedBox` lists: the robot's links other t
 gripper (whose exact boxes come from `robot.gripper`), and the receiver's body without the
 reaching arm (shoulder to hand tip: the arm the hand belongs to moves with the hand).
 
-Both are link bounding boxes (axis-aligned in the world, less PyBullet's AABB margin): a
-conservative stand-in for the links' shapes, used only to keep the hand out of the robot's
-arm and the person's own body."""
+The robot's links are oriented boxes: each collision mesh's bounding box in its own frame,
+posed where the link is (tight around the Fetch's long links, which a world-aligned box
+would swell across the object they hold). The figure's links are its capsules' and spheres'
+bounding boxes, axis-aligned in the world, less PyBullet's AABB margin."""
 
 from __future__ import annotations
+
+from functools import lru_cache
 
 import numpy as np
 import pybullet as pb
 
 from contacthandover.robot.boxes import OrientedBox
 from contacthandover.sim._pb import aabb
+from contacthandover.transforms import T_from_pos_quat_xyzw
 
 # the Fetch links the gripper boxes already model exactly
 GRIPPER_LINK_NAMES = ("gripper_link", "r_gripper_finger_link", "l_gripper_finger_link")
@@ -47,12 +51,60 @@ def _with_shape(client: int, body: int, links) -> list[int]:
     return [j for j in links if pb.getCollisionShapeData(body, j, physicsClientId=client)]
 
 
-def robot_link_boxes(world, margin_m: float = 0.0) -> list[OrientedBox]:
-    """The robot's collision links except the gripper's, as world boxes (base included)."""
+@lru_cache(maxsize=64)
+def _mesh_box(filename: str, scale: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray]:
+    """(centre (3,), half extents (3,)) of a collision mesh's bounding box, its own frame."""
+    import trimesh
+
+    v = np.asarray(trimesh.load(filename, force="mesh").vertices, float) * np.asarray(scale)
+    lo, hi = v.min(0), v.max(0)
+    return 0.5 * (lo + hi), 0.5 * (hi - lo)
+
+
+def _shape_box(shape) -> tuple[np.ndarray, np.ndarray] | None:
+    """A collision shape's (centre, half extents) in its collision frame, or None."""
+    kind, dims = shape[2], shape[3]
+    if kind == pb.GEOM_MESH:
+        return _mesh_box(shape[4].decode(), tuple(float(x) for x in dims))
+    if kind == pb.GEOM_BOX:
+        return np.zeros(3), 0.5 * np.asarray(dims, float)
+    if kind == pb.GEOM_SPHERE:
+        return np.zeros(3), np.full(3, float(dims[0]))
+    if kind in (pb.GEOM_CYLINDER, pb.GEOM_CAPSULE):  # dims: (length, radius, ...)
+        r, h = (
+            float(dims[1]),
+            float(dims[0]) / 2 + (float(dims[1]) if kind == pb.GEOM_CAPSULE else 0),
+        )
+        return np.zeros(3), np.array([r, r, h])
+    return None
+
+
+def _T_world_inertial(client: int, body: int, link: int) -> np.ndarray:
+    if link == -1:
+        return T_from_pos_quat_xyzw(*pb.getBasePositionAndOrientation(body, physicsClientId=client))
+    st = pb.getLinkState(body, link, computeForwardKinematics=True, physicsClientId=client)
+    return T_from_pos_quat_xyzw(st[0], st[1])
+
+
+def robot_link_boxes(world) -> list[OrientedBox]:
+    """The robot's collision shapes except the gripper's, as oriented world boxes (each
+    shape's bounding box in its collision frame, which PyBullet places relative to the
+    link's inertial frame)."""
     c, b = world.client, world.fetch.body
     names = _link_names(c, b)
     links = [-1] + [j for j, n in names.items() if n not in GRIPPER_LINK_NAMES]
-    return _boxes(c, b, _with_shape(c, b, links), margin_m)
+    out = []
+    for j in links:
+        for shape in pb.getCollisionShapeData(b, j, physicsClientId=c):
+            box = _shape_box(shape)
+            if box is None:
+                continue
+            T = _T_world_inertial(c, b, j) @ T_from_pos_quat_xyzw(shape[5], shape[6])
+            centre, half = box
+            T_box = T.copy()
+            T_box[:3, 3] = T[:3, :3] @ centre + T[:3, 3]
+            out.append(OrientedBox(T_box, half))
+    return out
 
 
 def receiver_body_boxes(world, side: str, margin_m: float = 0.0) -> list[OrientedBox]:
