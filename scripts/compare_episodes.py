@@ -20,7 +20,7 @@ SKIP = {"timings_s", "bench", "seconds", "wall_s", "argv"}
 
 
 def _is_timing(key: str) -> bool:
-    return key in SKIP or key.endswith("_s") or key.startswith("time")
+    return key in SKIP or key.endswith(("_s", "seconds")) or key.startswith("time")
 
 
 def diff(a, b, path: str, tol: float, out: list[str]) -> None:
