@@ -292,6 +292,32 @@ def pybullet_share(tracer: PybulletTracer, profile: Profile) -> dict[str, float]
     return out
 
 
+def method_table(profile: Profile) -> list[str]:
+    """Markdown lines: per method, its episodes' median wall time and the median time of each
+    episode stage (0 where the episode skipped it or restored it from an earlier method)."""
+    stages = [
+        r["stage"]
+        for r in stage_rows(profile)
+        if not r["stage"].startswith(("shared_", "prepare", "sweep", "episode"))
+        and r["total_s"] >= 0.001 * profile.wall_s
+    ]
+    lines = [
+        "## Methods (median s per episode; 0: skipped, or shared with an earlier method)",
+        "",
+        "| method | episodes | median s | total s | " + " | ".join(stages) + " |",
+        "|---|" + "---:|" * (3 + len(stages)),
+    ]
+    for method, values in profile.per_method.items():
+        timings = [r.get("timings_s", {}) for r in profile.records if r["method"] == method]
+        cells = [f"{statistics.median(t.get(st, 0.0) for t in timings):.2f}" for st in stages]
+        lines.append(
+            f"| {method} | {len(values)} | {statistics.median(values):.2f} | {sum(values):.1f} | "
+            + " | ".join(cells)
+            + " |"
+        )
+    return lines
+
+
 def markdown(profile: Profile, tracer: PybulletTracer, header: dict) -> str:
     """profile.md: the run's settings, the stage table, the per-method table and the
     physics phases."""
@@ -312,17 +338,7 @@ def markdown(profile: Profile, tracer: PybulletTracer, header: dict) -> str:
             f"| {r['stage']} | {r['calls']} | {r['total_s']:.1f} | {100 * r['share']:.1f} % "
             f"| {r['median_s']:.3f} | {pb_text} |"
         )
-    lines += [
-        "",
-        "## Methods",
-        "",
-        "| method | episodes | median s | total s |",
-        "|---|---:|---:|---:|",
-    ]
-    for method, values in profile.per_method.items():
-        lines.append(
-            f"| {method} | {len(values)} | {statistics.median(values):.2f} | {sum(values):.1f} |"
-        )
+    lines += ["", *method_table(profile)]
     lines += [
         "",
         "## Physics phases (stage x PyBullet function, the 25 largest)",
@@ -354,7 +370,10 @@ def bar_chart(profile: Profile, tracer: PybulletTracer, path: Path) -> None:
         (axes[1], phases, lambda r: f"{r['stage']}: {r['function']}", "physics phases"),
     ):
         rows = rows[::-1]
-        colours = ["tab:blue" if "shared_" in label(r) else "tab:orange" for r in rows]
+        colours = [
+            "tab:blue" if label(r).startswith(("shared_", "prepare")) else "tab:orange"
+            for r in rows
+        ]
         ax.barh([label(r) for r in rows], [100 * r["share"] for r in rows], color=colours)
         ax.set_xlabel("share of the sweep's wall time (%)")
         ax.set_title(f"{title} (blue: once per (object, seed))")
@@ -389,6 +408,8 @@ def write_outputs(out: Path, profile: Profile, tracer: PybulletTracer, header: d
         "stages": stage_rows(profile),
         "stage_values_s": dict(profile.stages),
         "per_method_s": dict(profile.per_method),
+        "prepare_s": profile.prepare_s,
+        "wall_s": profile.wall_s,
         "physics": physics_rows(profile, tracer, top=10_000),
     }
     (out / "profile.json").write_text(json.dumps(to_jsonable(data), indent=1))
@@ -396,6 +417,25 @@ def write_outputs(out: Path, profile: Profile, tracer: PybulletTracer, header: d
         for record in profile.records:
             f.write(json.dumps(to_jsonable(record)) + "\n")
     return text
+
+
+def load_outputs(out: Path) -> tuple[Profile, PybulletTracer, dict]:
+    """The profile, PyBullet timings and header of an earlier run from its profile.json and
+    episodes.jsonl (``--redraw``)."""
+    data = json.loads((out / "profile.json").read_text())
+    records = [json.loads(line) for line in (out / "episodes.jsonl").read_text().splitlines()]
+    profile = Profile(records=records, wall_s=float(data.get("wall_s", data["header"]["wall s"])))
+    profile.stages.update({k: list(v) for k, v in data["stage_values_s"].items()})
+    profile.per_method.update({k: list(v) for k, v in data["per_method_s"].items()})
+    tasks = {(r["object"], r["seed"]): r["bench"]["prepare_s"] for r in records}
+    profile.prepare_s = data.get("prepare_s") or list(tasks.values())
+    tracer = PybulletTracer()
+    for row in data["physics"]:
+        stage = row["stage"]
+        raw = stage[len("shared_") :] if stage.startswith("shared_") else stage
+        tracer.seconds[(raw, row["function"])] = row["total_s"]
+        tracer.calls[(raw, row["function"])] = row["calls"]
+    return profile, tracer, data["header"]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -406,7 +446,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=Path("runs/profile"))
     parser.add_argument("--pictures", action="store_true", help="draw the episode pictures")
     parser.add_argument("--threads", type=int, default=1, help="torch threads (a worker: 1)")
+    parser.add_argument(
+        "--redraw", action="store_true", help="redraw --out's tables and chart from its files"
+    )
     args = parser.parse_args(argv)
+    if args.redraw:
+        print(write_outputs(args.out, *load_outputs(args.out)))
+        return 0
 
     import torch
 
