@@ -70,11 +70,159 @@ class RobotState:
     joint_positions: tuple[float, ...]
 
 
+@dataclass(frozen=True)
+class BatchIkResult:
+    """`BatchIk.solve` for M targets: ``joint_positions`` (M, 8) for `IK_JOINTS`, the pose
+    errors (M,) m and rad of ``gripper_link`` there, and ``success`` (M,) bool (within the
+    `IkConfig` tolerances)."""
+
+    joint_positions: np.ndarray
+    position_error_m: np.ndarray
+    angle_error_rad: np.ndarray
+    success: np.ndarray
+
+
+def _axis_rotations(axes: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) rotations about the unit `axes` (J, 3) by the angles `q` (..., J)."""
+    k = np.zeros((*axes.shape[:-1], 3, 3))
+    k[..., 0, 1], k[..., 0, 2], k[..., 1, 2] = -axes[..., 2], axes[..., 1], -axes[..., 0]
+    k = k - np.swapaxes(k, -1, -2)
+    s, c = np.sin(q)[..., None, None], np.cos(q)[..., None, None]
+    return np.eye(3) + s * k + (1.0 - c) * (k @ k)
+
+
+def _rotvec(R: np.ndarray) -> np.ndarray:
+    """(..., 3) rotation vectors of the rotations (..., 3, 3) (the log map)."""
+    from scipy.spatial.transform import Rotation
+
+    flat = R.reshape(-1, 3, 3)
+    return Rotation.from_matrix(flat).as_rotvec().reshape(*R.shape[:-2], 3)
+
+
+class BatchIk:
+    """Numpy kinematics of the `IK_JOINTS` chain (torso lift + 7 arm joints) from the URDF's
+    joint origins and axes, in the ``base_link`` frame: forward kinematics and a damped
+    least-squares IK with random restarts, vectorised over many targets (the grasp
+    candidates' reachability in one call). Pure arithmetic: no PyBullet state is touched;
+    the arm is treated as unobstructed (collisions are checked elsewhere)."""
+
+    def __init__(self, urdf_path: Path, lower: np.ndarray, upper: np.ndarray):
+        import xml.etree.ElementTree as ET
+
+        from scipy.spatial.transform import Rotation
+
+        joints = {j.get("name"): j for j in ET.parse(urdf_path).getroot().findall("joint")}
+        origins, axes = [], []
+        for name in (*IK_JOINTS, "gripper_axis"):
+            j = joints.get(name)
+            if j is None:
+                raise_missing(urdf_path, name)
+            o = j.find("origin")
+            T = np.eye(4)
+            if o is not None:
+                T[:3, 3] = [float(v) for v in o.get("xyz", "0 0 0").split()]
+                rpy = [float(v) for v in o.get("rpy", "0 0 0").split()]
+                T[:3, :3] = Rotation.from_euler("xyz", rpy).as_matrix()
+            origins.append(T)
+            ax = j.find("axis")
+            axes.append([float(v) for v in (ax.get("xyz") if ax is not None else "1 0 0").split()])
+        self.T_parent_joint = np.array(origins)  # (9, 4, 4): 8 joints + the fixed gripper_axis
+        self.axes = np.array(axes[:-1]) / np.linalg.norm(axes[:-1], axis=1, keepdims=True)
+        self.prismatic = np.array([n == TORSO_JOINT for n in IK_JOINTS])
+        self.lower, self.upper = np.asarray(lower, float), np.asarray(upper, float)
+
+    def frames(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Joint frames (..., 8, 4, 4) after each joint's origin (before its motion) and the
+        ``gripper_link`` pose (..., 4, 4), base_link frame, for configurations (..., 8)."""
+        q = np.asarray(q, float)
+        R = _axis_rotations(self.axes, np.where(self.prismatic, 0.0, q))
+        T = np.broadcast_to(np.eye(4), (*q.shape[:-1], 4, 4)).copy()
+        joint_frames = []
+        for k in range(len(IK_JOINTS)):
+            T = T @ self.T_parent_joint[k]
+            joint_frames.append(T)
+            M = np.broadcast_to(np.eye(4), T.shape).copy()
+            if self.prismatic[k]:
+                M[..., :3, 3] = self.axes[k] * q[..., k : k + 1]
+            else:
+                M[..., :3, :3] = R[..., k, :, :]
+            T = T @ M
+        return np.stack(joint_frames, axis=-3), T @ self.T_parent_joint[-1]
+
+    def forward(self, q: np.ndarray) -> np.ndarray:
+        """``T_base_gripper`` (..., 4, 4) for configurations (..., 8)."""
+        return self.frames(q)[1]
+
+    def _step(self, q, T_target, damping, max_step):
+        """One damped least-squares step for each row: new q and the errors (m, rad)."""
+        frames, T = self.frames(q)
+        e_p = T_target[:, :3, 3] - T[:, :3, 3]
+        e_r = _rotvec(T_target[:, :3, :3] @ np.swapaxes(T[:, :3, :3], -1, -2))
+        a = np.einsum("bkij,kj->bki", frames[..., :3, :3], self.axes)  # joint axes (B, 8, 3)
+        r = T[:, None, :3, 3] - frames[..., :3, 3]
+        J = np.zeros((q.shape[0], 6, len(IK_JOINTS)))
+        lin = np.where(self.prismatic[None, :, None], a, np.cross(a, r))
+        J[:, :3], J[:, 3:] = (
+            np.swapaxes(lin, 1, 2),
+            np.swapaxes(np.where(self.prismatic[None, :, None], 0.0, a), 1, 2),
+        )
+        w = 0.3  # metres per radian: the orientation rows' weight
+        J[:, 3:] *= w
+        e = np.concatenate([e_p, w * e_r], axis=1)
+        A = J @ np.swapaxes(J, 1, 2) + damping**2 * np.eye(6)
+        dq = np.einsum("bji,bj->bi", J, np.linalg.solve(A, e[..., None])[..., 0])
+        scale = np.minimum(1.0, max_step / np.maximum(np.abs(dq).max(1), 1e-12))
+        q_new = np.clip(q + dq * scale[:, None], self.lower, self.upper)
+        return q_new, np.linalg.norm(e_p, axis=1), np.linalg.norm(e_r, axis=1)
+
+    def solve(
+        self,
+        T_base_target: np.ndarray,
+        q_seeds: np.ndarray,
+        config: IkConfig = _DEFAULT_IK,
+        iterations: int = 120,
+    ) -> BatchIkResult:
+        """IK for M targets ``T_base_target`` (M, 4, 4, base_link frame) from the seeds
+        ``q_seeds`` (M, K, 8) (each target tries K starts at once): the best start's result
+        per target (converged first, then the smallest error)."""
+        T_t = np.asarray(T_base_target, float)
+        M, K = T_t.shape[0], q_seeds.shape[1]
+        q = np.clip(np.asarray(q_seeds, float).reshape(M * K, -1), self.lower, self.upper)
+        T_rep = np.repeat(T_t, K, axis=0)
+        e_p = np.full(M * K, np.inf)
+        e_r = np.full(M * K, np.inf)
+        active = np.ones(M * K, bool)
+        for _ in range(iterations):
+            idx = np.nonzero(active)[0]
+            if idx.size == 0:
+                break
+            q_new, e_p[idx], e_r[idx] = self._step(q[idx], T_rep[idx], 0.02, 0.25)
+            done = (e_p[idx] < config.converged_position_m) & (
+                e_r[idx] < config.converged_angle_rad
+            )
+            q[idx[~done]] = q_new[~done]
+            # a target is solved once one of its starts converged: stop all of its starts
+            solved = np.zeros(M, bool)
+            solved[idx[done] // K] = True
+            active &= ~np.repeat(solved, K)
+        # errors at the final q of every row (rows still active moved after their last error)
+        T = self.forward(q)
+        e_p = np.linalg.norm(T_rep[:, :3, 3] - T[:, :3, 3], axis=1)
+        e_r = np.linalg.norm(_rotvec(T_rep[:, :3, :3] @ np.swapaxes(T[:, :3, :3], -1, -2)), axis=1)
+        ok = (e_p < config.tol_position_m) & (e_r < config.tol_angle_rad)
+        cost = (e_p + 0.1 * e_r).reshape(M, K) + np.where(ok, 0.0, 1e3).reshape(M, K)
+        best = np.argmin(cost, axis=1)
+        pick = np.arange(M) * K + best
+        return BatchIkResult(q[pick], e_p[pick], e_r[pick], ok[pick])
+
+
 class Fetch:
     """Wrapper around one loaded Fetch in a PyBullet client."""
 
     def __init__(self, client: int, urdf_path: Path, T_world_base: np.ndarray | None = None):
         self.client = client
+        self.urdf_path = Path(urdf_path)
+        self._batch_ik: BatchIk | None = None
         self.body = load_urdf(urdf_path, client, useFixedBase=True)
         n = pb.getNumJoints(self.body, physicsClientId=client)
         self.joint_index: dict[str, int] = {}
@@ -252,6 +400,36 @@ class Fetch:
             self.set_joint_positions(IK_JOINTS, q_best)
         ok = bool(e_pos < config.tol_position_m and e_ang < config.tol_angle_rad)
         return IkResult(q_best, float(e_pos), float(e_ang), ok, attempts, time.perf_counter() - t0)
+
+    @property
+    def batch_ik(self) -> BatchIk:
+        """The vectorised kinematics of this robot's IK chain (`BatchIk`, built once)."""
+        if self._batch_ik is None:
+            self._batch_ik = BatchIk(self.urdf_path, self.lower, self.upper)
+        return self._batch_ik
+
+    def solve_ik_batch(
+        self,
+        T_world_gripper_targets: np.ndarray,
+        random_starts: np.ndarray,
+        config: IkConfig = _DEFAULT_IK,
+        q_start: np.ndarray | None = None,
+    ) -> BatchIkResult:
+        """IK for M ``gripper_link`` targets (M, 4, 4, world) at once (`BatchIk`), each from
+        the current configuration (or its row of `q_start` (M, 8)), the tucked arm and its
+        rows of `random_starts` (M, R, 8). Pure arithmetic: the joint state is not touched."""
+        T = np.asarray(T_world_gripper_targets, float).reshape(-1, 4, 4)
+        M = T.shape[0]
+        T_base = np.linalg.inv(self.T_world_base())
+        first = (
+            np.broadcast_to(self.joint_positions(IK_JOINTS), (M, 8))
+            if q_start is None
+            else np.asarray(q_start, float).reshape(M, 8)
+        )
+        tucked = np.broadcast_to(np.array([0.2, *TUCKED_ARM]), (M, 8))
+        starts = np.asarray(random_starts, float).reshape(M, -1, 8)
+        seeds = np.concatenate([first[:, None], tucked[:, None], starts], axis=1)
+        return self.batch_ik.solve(T_base @ T, seeds, config)
 
     # ---- gripper -------------------------------------------------------------------------
     def gripper_opening_m(self) -> float:
