@@ -1,8 +1,14 @@
-"""Grasp execution in PyBullet: a hand-made top-down grasp lifts a real object; table-colliding
-grasps are skipped, unreachable ones recorded as IK failures; a Panda grasp converted to the
-Fetch frame lifts a box; the separating-axis box test against exact and sampled answers."""
+"""Grasp execution in PyBullet: a hand-made top-down grasp lifts a real object; candidates that
+hit the table, hold nothing between the fingers, push into the object or are out of reach are
+skipped before any physics step; a negative grasp-net width is clipped and executed; a Panda
+grasp converted to the Fetch frame lifts a box; the separating-axis box test (single and
+vectorised) against exact and sampled answers; the teapot and the cup are grasped from their
+Contact-GraspNet candidates at a benchmark pose."""
 
 from __future__ import annotations
+
+import contextlib
+import dataclasses
 
 import numpy as np
 import pybullet as pb
@@ -46,8 +52,9 @@ def _finger_contacts(world):
     return out
 
 
-def test_skip_table_ik_failure_then_lift(grasp_world):
-    """[inside the table, 3 m away, top-down over the mug]: skipped, IK failure, success."""
+def test_skip_table_empty_then_lift(grasp_world):
+    """[inside the table, 3 m away, top-down over the mug]: skipped at the table, nothing
+    between the fingers (both before physics), then a success."""
     from contacthandover.sim.grasp_execution import execute_ranked_grasps, top_down_grasp
 
     world, state = grasp_world
@@ -65,8 +72,12 @@ def test_skip_table_ik_failure_then_lift(grasp_world):
         order=[0, 1, 2],
         rng=np.random.default_rng(0),
     )
-    outcomes = [(a.index, a.outcome) for a in res.attempts]
-    assert outcomes == [(0, "skipped_table"), (1, "ik_failed"), (2, "success")], res.attempts
+    outcomes = [(a.index, a.outcome, a.stage) for a in res.attempts]
+    assert outcomes == [
+        (0, "skipped_table", "kinematics"),
+        (1, "empty", "kinematics"),
+        (2, "success", "physics"),
+    ], res.attempts
     assert res.success and res.executed_index == 2 and res.failure is None
     # independent checks on the simulator state
     lo, _ = world.object_aabb()
@@ -75,7 +86,63 @@ def test_skip_table_ik_failure_then_lift(grasp_world):
     assert all(_finger_contacts(world))
     T_wg = world.fetch.T_world_gripper()
     np.testing.assert_allclose(world.T_world_obj() @ res.T_obj_gripper, T_wg, atol=1e-6)
-    assert res.attempts_json()[1]["reason"].startswith("no IK solution")
+    assert "between the fingers" in res.attempts_json()[1]["reason"]
+
+
+def _count_physics_steps(monkeypatch) -> list[int]:
+    """Count every pb.stepSimulation call from here on (the world's and the gripper's)."""
+    calls = [0]
+    step = pb.stepSimulation
+
+    def counted(*args, **kwargs):
+        calls[0] += 1
+        return step(*args, **kwargs)
+
+    monkeypatch.setattr(pb, "stepSimulation", counted)
+    return calls
+
+
+def test_unreachable_candidate_is_skipped_before_any_physics_step(grasp_world, monkeypatch):
+    """The robot 1.5 m further back: the top-down grasp of the mug is out of the arm's
+    reach; it is rejected by the IK check (batch IK, no PyBullet IK, no physics step) and
+    the robot and the mug are left as they were."""
+    from contacthandover.sim.grasp_execution import execute_ranked_grasps, top_down_grasp
+
+    world, state = grasp_world
+    _reset(world, state)
+    T_good, width = top_down_grasp(world, depth_m=0.035)
+    T_base0 = world.fetch.T_world_base()
+    world.fetch.set_base_pose(-1.5, 0.0, 0.0)
+    q0, T_obj0 = world.fetch.joint_positions(), world.T_world_obj()
+    calls = _count_physics_steps(monkeypatch)
+    try:
+        res = execute_ranked_grasps(world, T_good[None], np.array([width]))
+    finally:
+        world.fetch.set_T_world_base(T_base0)
+    assert calls[0] == 0
+    assert [(a.outcome, a.stage) for a in res.attempts] == [("ik_failed", "kinematics")]
+    assert res.attempts[0].reason.startswith("no IK solution for the pre-grasp")
+    assert not res.success and "1 ik_failed" in res.failure
+    np.testing.assert_allclose(world.fetch.joint_positions(), q0, atol=1e-12)
+    np.testing.assert_allclose(world.T_world_obj(), T_obj0, atol=1e-12)
+
+
+def test_grasp_into_the_object_is_skipped_before_physics(grasp_world, monkeypatch):
+    """The top-down grasp pushed 8 cm down into the mug: the palm meets the mug at every
+    back-off, so the candidate is a collision, decided without a physics step."""
+    from contacthandover.sim.grasp_execution import execute_ranked_grasps, top_down_grasp
+
+    world, state = grasp_world
+    _reset(world, state)
+    T_good, width = top_down_grasp(world, depth_m=0.035)
+    T_deep = T_good.copy()
+    T_deep[2, 3] -= 0.08
+    T_deep[2, 3] = max(T_deep[2, 3], world.table_top_height_m + 0.045)  # clear of the table
+    calls = _count_physics_steps(monkeypatch)
+    res = execute_ranked_grasps(world, T_deep[None], np.array([width]))
+    assert calls[0] == 0
+    assert [(a.outcome, a.stage) for a in res.attempts] == [("collision", "kinematics")]
+    assert "meets the object" in res.attempts[0].reason
 
 
 def test_all_failing_and_empty_inputs_are_recorded(grasp_world):
@@ -91,8 +158,10 @@ def test_all_failing_and_empty_inputs_are_recorded(grasp_world):
     far = [make_T(rot_z(a), [3.0 + a, 1.0, 1.0]) for a in (0.0, 0.5, 1.0)]
     res = execute_ranked_grasps(world, np.stack(far), np.full(3, 0.05), max_attempts=2)
     assert not res.success and res.executed_index is None and res.T_obj_gripper is None
-    assert [a.outcome for a in res.attempts] == ["ik_failed", "ik_failed"]
-    assert "2 ik_failed" in res.failure
+    # 3 m away: nothing of the mug between the fingers; checked before physics, so none of
+    # them counts against max_attempts
+    assert [a.outcome for a in res.attempts] == ["empty", "empty", "empty"]
+    assert "3 empty" in res.failure
     np.testing.assert_allclose(world.T_world_obj(), T_obj0, atol=1e-9)  # world untouched
     np.testing.assert_allclose(world.fetch.joint_positions(), q0, atol=1e-9)
     empty = execute_ranked_grasps(world, np.zeros((0, 4, 4)), np.zeros(0))
@@ -101,18 +170,14 @@ def test_all_failing_and_empty_inputs_are_recorded(grasp_world):
         execute_ranked_grasps(world, np.stack(far), np.full(2, 0.05))
 
 
-def test_converted_panda_grasp_lifts_a_box(grasp_world):
-    """A Contact-GraspNet style (Panda) top-down grasp of a 5 cm box, converted to Fetch."""
-    from contacthandover.grasping.contact_graspnet import grasp_poses
-    from contacthandover.grasping.frames import panda_to_fetch
-    from contacthandover.sim.grasp_execution import execute_ranked_grasps
+@contextlib.contextmanager
+def _box_object(world, half=(0.025, 0.06, 0.04), xy=(0.60, 0.20)):
+    """A 0.2 kg box standing on the table in place of the world's object (its centre)."""
     from contacthandover.sim.objects import LoadedObject
 
-    world, state = grasp_world
-    _reset(world, state)
     c = world.client
-    half = np.array([0.025, 0.06, 0.04])
-    centre = np.array([0.60, 0.20, world.table_top_height_m + half[2] + 1e-3])
+    half = np.asarray(half, float)
+    centre = np.array([*xy, world.table_top_height_m + half[2] + 1e-3])
     col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half.tolist(), physicsClientId=c)
     vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=half.tolist(), physicsClientId=c)
     body = pb.createMultiBody(0.2, col, vis, centre.tolist(), physicsClientId=c)
@@ -120,15 +185,34 @@ def test_converted_panda_grasp_lifts_a_box(grasp_world):
     world.obj = LoadedObject(body, saved_obj.asset, np.eye(4), 0.2)
     try:
         world.step(60)
-        # contact on the box's -x face, 1.5 cm below the top, closing along +x, approach down
-        contact = centre + np.array([-half[0], 0.0, half[2] - 0.015])
-        T_panda = grasp_poses(
-            contact[None],
-            np.array([[1.0, 0.0, 0.0]]),
-            np.array([[0.0, 0.0, -1.0]]),
-            np.array([2 * half[0]]),
-        )
-        T_fetch = panda_to_fetch(T_panda)
+        yield centre
+    finally:
+        pb.removeBody(body, physicsClientId=c)
+        world.obj = saved_obj
+
+
+def _panda_top_grasp(centre, half, width_m):
+    """Fetch pose of a Contact-GraspNet style (Panda) top-down grasp of the box: contact on
+    its -x face 1.5 cm below the top, closing along +x, approach down, signed width."""
+    from contacthandover.grasping.contact_graspnet import grasp_poses
+    from contacthandover.grasping.frames import panda_to_fetch
+
+    contact = centre + np.array([-half[0], 0.0, half[2] - 0.015])
+    T_panda = grasp_poses(
+        contact[None], np.array([[1.0, 0.0, 0.0]]), np.array([[0.0, 0.0, -1.0]]), [width_m]
+    )
+    return panda_to_fetch(T_panda)
+
+
+def test_converted_panda_grasp_lifts_a_box(grasp_world):
+    """A Contact-GraspNet style (Panda) top-down grasp of a 5 cm box, converted to Fetch."""
+    from contacthandover.sim.grasp_execution import execute_ranked_grasps
+
+    world, state = grasp_world
+    _reset(world, state)
+    half = np.array([0.025, 0.06, 0.04])
+    with _box_object(world, half) as centre:
+        T_fetch = _panda_top_grasp(centre, half, 2 * half[0])
         # the Fetch closing axis is the Panda baseline, the approach the Panda approach
         np.testing.assert_allclose(T_fetch[0, :3, 1], [1, 0, 0], atol=1e-12)
         np.testing.assert_allclose(T_fetch[0, :3, 0], [0, 0, -1], atol=1e-12)
@@ -137,9 +221,32 @@ def test_converted_panda_grasp_lifts_a_box(grasp_world):
         assert all(_finger_contacts(world))
         lo, _ = world.object_aabb()
         assert lo[2] > world.table_top_height_m + 0.05
-    finally:
-        pb.removeBody(body, physicsClientId=c)
-        world.obj = saved_obj
+
+
+def test_negative_width_is_clipped_and_executed(grasp_world):
+    """A grasp-net width below zero (the network regresses a signed width; Contact-GraspNet
+    clips it to the gripper's range) is read as a closed gripper, not an input error: the
+    grasp of a 2 cm box executes, opened to the usual approach opening, and lifts it; the
+    gripper boxes of a negative width are the closed ones; a NaN width is still an error."""
+    from contacthandover.robot.gripper import pose_closing_volumes, pose_gripper_boxes
+    from contacthandover.sim.grasp_execution import execute_ranked_grasps
+
+    world, state = grasp_world
+    _reset(world, state)
+    half = np.array([0.01, 0.06, 0.04])
+    with _box_object(world, half) as centre:
+        T_fetch = _panda_top_grasp(centre, half, -0.004)
+        res = execute_ranked_grasps(world, T_fetch, np.array([-0.004]))
+        assert res.success, res.attempts
+        assert all(_finger_contacts(world))
+        assert world.object_aabb()[0][2] > world.table_top_height_m + 0.05
+    for f in (pose_gripper_boxes, pose_closing_volumes):
+        np.testing.assert_allclose(
+            f(T_fetch, np.array([-0.004])).half_extents_m,
+            f(T_fetch, np.array([0.0])).half_extents_m,
+        )
+    with pytest.raises(InputError):
+        pose_gripper_boxes(T_fetch, np.array([np.nan]))
 
 
 def test_obb_overlap_exact_and_sampled():
@@ -164,3 +271,37 @@ def test_obb_overlap_exact_and_sampled():
         u = rng.normal(size=3)
         far = ca + u / np.linalg.norm(u) * (np.linalg.norm(ha) + np.linalg.norm(hb) + 1e-3)
         assert not obb_overlap(ca, Ra, ha, far, Rb, hb)  # beyond the circumscribed spheres
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["utah_teapot", "cup"])
+def test_teapot_and_cup_are_grasped_at_a_benchmark_pose(name):
+    """The object at benchmark seed 0, its Contact-GraspNet candidates in each method's order
+    (ours: C, a1: S), as the benchmark executes them: held after the lift and the carry,
+    every physics attempt recorded, the candidates before it skipped only for a recorded
+    kinematic reason."""
+    pytest.importorskip("torch")  # the grasp net
+    from contacthandover import pipeline
+    from contacthandover.pipeline.steps import execute_grasp
+
+    try:
+        prepared = pipeline.prepare(name, 0)
+    except AssetError as exc:
+        pytest.skip(f"assets not available: {exc}")
+    try:
+        assert len(prepared.grasps) > 0
+        for rank_by in ("combined", "score"):
+            config = dataclasses.replace(
+                prepared.config, rerank=dataclasses.replace(prepared.config.rerank, rank_by=rank_by)
+            )
+            prepared.world.restore_state(prepared.state_id)
+            prepared.world.fetch.hold_position()
+            res = execute_grasp(prepared, config)
+            assert res.success, (rank_by, res.attempts_json())
+            order = list(prepared.ranking(config.rerank).order)
+            assert [a.index for a in res.attempts] == order[: len(res.attempts)]
+            for a in res.attempts[:-1]:
+                assert a.outcome != "success" and a.reason
+            assert res.attempts[-1].outcome == "success"
+    finally:
+        prepared.close()

@@ -232,6 +232,11 @@ class PosedBoxes:
 
 
 def _check_poses(T_world_gripper: np.ndarray, widths_m: np.ndarray) -> tuple[np.ndarray, ...]:
+    """(poses (M, 4, 4), widths (M,) metres clipped below at 0). A width below zero is a
+    reading, not a mistake: a grasp net's width regressed below zero (Contact-GraspNet clips
+    its widths to the gripper's range) or a closed finger pushed a hair past its joint
+    limit under contact; both mean a closed gripper. The upper end is clamped to the finger
+    range where the boxes are built. Shapes that do not match, NaN or inf: `InputError`."""
     T = np.asarray(T_world_gripper, dtype=float)
     w = np.asarray(widths_m, dtype=float).reshape(-1)
     if T.ndim != 3 or T.shape[1:] != (4, 4) or T.shape[0] != w.shape[0]:
@@ -240,9 +245,7 @@ def _check_poses(T_world_gripper: np.ndarray, widths_m: np.ndarray) -> tuple[np.
         )
     if not (np.isfinite(T).all() and np.isfinite(w).all()):
         raise InputError("grasp poses or widths contain NaN/inf; drop those grasps first")
-    if (w < 0).any():
-        raise InputError(f"{int((w < 0).sum())} grasp widths are negative; widths are metres >= 0")
-    return T, w
+    return T, np.maximum(w, 0.0)
 
 
 def _pose_boxes(

@@ -43,7 +43,9 @@ class IkConfig:
 # ----------------------------------------------------------------------------- grasp
 @dataclass(frozen=True)
 class GraspExecutionConfig:
-    """Grasp execution settings (metres, newtons, physics steps of the world's timestep)."""
+    """Grasp execution settings (metres, newtons, physics steps of the world's timestep).
+    ``max_attempts`` counts physics attempts: candidates the kinematic checks reject do not
+    count."""
 
     max_attempts: int = 10
     pregrasp_backoff_m: float = 0.10
@@ -60,6 +62,18 @@ class GraspExecutionConfig:
     # 0.025 m from the pads' middle leaves it 5 mm from the tips)
     table_backoff_max_m: float = 0.025
     table_backoff_step_m: float = 0.005
+    # before any physics step (`KinematicPlan`): the gripper boxes swept along the approach
+    # must not hold points of the object's collision shape (sampled every object_spacing_m)
+    # deeper than object_margin_m, and some must lie between the fingers; the same back-off
+    # steps are tried, each with the usual approach opening and then with width +
+    # open_margin_m alone (fingers that would land on the object next to a narrow part,
+    # e.g. inside a teapot's handle). Batch IK: batch_ik_restarts random starts per candidate (plus the
+    # current and the tucked arm); check_chunk candidates are checked at a time, in order.
+    check_object: bool = True
+    object_margin_m: float = 0.001
+    object_spacing_m: float = 0.004
+    batch_ik_restarts: int = 12
+    check_chunk: int = 16
     off_table_m: float = 0.02  # success: lowest object point above table top + this
     contact_distance_m: float = 0.003  # finger "touches" the object within this
     grip_force_n: float = 100.0  # per finger

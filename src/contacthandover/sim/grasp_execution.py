@@ -30,25 +30,28 @@ and the solver iterations are raised, as a grasp under PyBullet's defaults slips
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import pybullet as pb
 
 from contacthandover.errors import InputError
 from contacthandover.robot.gripper import (
+    PART_NAMES,
     FetchGripperGeometry,
     fetch_gripper_geometry,
+    points_in_boxes,
     pose_closing_volumes,
     pose_gripper_boxes,
 )
 from contacthandover.sim._pb import body_aabb
 from contacthandover.sim.config import GraspExecutionConfig
 from contacthandover.sim.fetch import FINGER_JOINTS, FINGER_MAX_M, IK_JOINTS
-from contacthandover.transforms import apply, invert, make_T
+from contacthandover.transforms import angle_between_rotations, apply, invert, make_T
 
 log = logging.getLogger(__name__)
 
@@ -68,7 +71,8 @@ class GraspAttempt:
     ik_position_error_m: float | None = None
     ik_angle_error_rad: float | None = None
     finger_opening_m: float | None = None
-    depth_shift_m: float = 0.0  # how far the grasp was backed off to clear the table
+    depth_shift_m: float = 0.0  # how far the grasp was backed off to clear table and object
+    stage: str = "physics"  # "kinematics": decided before any physics step (not an attempt)
 
     def to_json(self) -> dict:
         return {k: v for k, v in self.__dict__.items()}
@@ -137,54 +141,6 @@ def obb_overlap(
     return True
 
 
-def gripper_hits_table(
-    world,
-    T_world_gripper: np.ndarray,
-    width_m: float,
-    margin_m: float,
-    geometry: FetchGripperGeometry | None = None,
-) -> bool:
-    """Palm or finger box (opened to `width_m`) at the pose within `margin_m` of the table."""
-    boxes = pose_gripper_boxes(T_world_gripper[None], np.array([width_m]), geometry)
-    cfg = world.config
-    half_t = np.array(
-        [cfg.table_size_m[0] / 2, cfg.table_size_m[1] / 2, cfg.table_top_height_m / 2]
-    )
-    c_t = np.array([*cfg.table_centre_xy, cfg.table_top_height_m / 2])
-    return any(
-        obb_overlap(
-            boxes.centre_world[0, b],
-            boxes.R_world_box[0, b],
-            boxes.half_extents_m[0, b],
-            c_t,
-            np.eye(3),
-            half_t,
-            margin_m,
-        )
-        for b in range(boxes.centre_world.shape[1])
-    )
-
-
-def _clear_of_table(world, T, open_w, config, geometry) -> tuple[np.ndarray, float, str]:
-    """(pose, back-off m, "") for the first back-off along the approach at which neither the
-    grasp nor its pre-grasp gripper boxes touch the table, or (T, 0, "grasp"/"pre-grasp")."""
-    n = int(round(config.table_backoff_max_m / config.table_backoff_step_m))
-    first = ""
-    for k in range(n + 1):
-        shift = k * config.table_backoff_step_m
-        T_k = pregrasp_pose(T, shift)
-        for name, P in (
-            ("grasp", T_k),
-            ("pre-grasp", pregrasp_pose(T_k, config.pregrasp_backoff_m)),
-        ):
-            if gripper_hits_table(world, P, open_w, config.table_margin_m, geometry):
-                first = first or name
-                break
-        else:
-            return T_k, shift, ""
-    return T, 0.0, first
-
-
 def pregrasp_pose(T_world_gripper: np.ndarray, backoff_m: float) -> np.ndarray:
     """The grasp pose moved back by `backoff_m` along its approach axis (gripper_link -x)."""
     T = np.array(T_world_gripper, dtype=float)
@@ -229,6 +185,433 @@ def top_down_grasp(
     x_axis = np.array([0.0, 0.0, -1.0])
     R = np.stack([x_axis, y_axis, np.cross(x_axis, y_axis)], axis=1)
     return make_T(R, [centre_xy[0], centre_xy[1], z]), width
+
+
+# ----------------------------------------------------------------------------- kinematics
+def boxes_overlap_aabb(
+    centre: np.ndarray,
+    R: np.ndarray,
+    half: np.ndarray,
+    centre_b: np.ndarray,
+    half_b: np.ndarray,
+    margin_m: float = 0.0,
+) -> np.ndarray:
+    """(...,) bool: which oriented boxes (centres (..., 3), axes as columns (..., 3, 3), half
+    extents (..., 3)) come closer than `margin_m` to the axis-aligned box (`centre_b` (3,),
+    `half_b` (3,)): the separating-axis test of `obb_overlap`, vectorised over the boxes."""
+    eye = np.eye(3)
+    rows = np.swapaxes(R, -1, -2)  # (..., 3, 3): the box axes as rows
+    cross = np.cross(rows[..., :, None, :], eye).reshape(*R.shape[:-2], 9, 3)
+    norm = np.linalg.norm(cross, axis=-1, keepdims=True)
+    cross = np.where(norm > 1e-9, cross / np.maximum(norm, 1e-12), 0.0)  # parallel: no axis
+    axes = np.concatenate([rows, np.broadcast_to(eye, rows.shape), cross], axis=-2)
+    ra = np.abs(axes @ R) @ (half + margin_m)[..., None]
+    rb = np.abs(axes) @ np.asarray(half_b, float)
+    d = np.abs(axes @ (np.asarray(centre_b, float) - centre)[..., None])
+    return ~(d[..., 0] > ra[..., 0] + rb).any(-1)
+
+
+def _table_box(world) -> tuple[np.ndarray, np.ndarray]:
+    cfg = world.config
+    half = np.array([cfg.table_size_m[0] / 2, cfg.table_size_m[1] / 2, cfg.table_top_height_m / 2])
+    return np.array([*cfg.table_centre_xy, cfg.table_top_height_m / 2]), half
+
+
+def gripper_hits_table(
+    world,
+    T_world_gripper: np.ndarray,
+    width_m: float | np.ndarray,
+    margin_m: float,
+    geometry: FetchGripperGeometry | None = None,
+) -> bool | np.ndarray:
+    """Palm or finger box (opened to `width_m`) at the pose within `margin_m` of the table;
+    for poses (M, 4, 4) and widths (M,) an (M,) bool array."""
+    T = np.asarray(T_world_gripper, float)
+    single = T.ndim == 2
+    T = T.reshape(-1, 4, 4)
+    w = np.broadcast_to(np.asarray(width_m, float), (T.shape[0],))
+    boxes = pose_gripper_boxes(T, w, geometry)
+    hit = boxes_overlap_aabb(
+        boxes.centre_world, boxes.R_world_box, boxes.half_extents_m, *_table_box(world), margin_m
+    ).any(-1)
+    return bool(hit[0]) if single else hit
+
+
+def table_backoffs(
+    world, T_all: np.ndarray, open_w: np.ndarray, config: GraspExecutionConfig, geometry
+) -> tuple[np.ndarray, np.ndarray]:
+    """For M grasps (M, 4, 4) opened to `open_w` (M,): the back-offs along the approach that
+    clear the table (``shifts`` (S,) m from 0 to ``table_backoff_max_m``) and an (M, S, 1 + F)
+    bool: the grasp and its pre-grasp clear the table at shift s (column 0), and the
+    fallback pre-grasps of ``pregrasp_fallback_backoffs_m`` clear it too (columns 1..F)."""
+    n = int(round(config.table_backoff_max_m / config.table_backoff_step_m))
+    shifts = np.arange(n + 1) * config.table_backoff_step_m
+    backoffs = (0.0, config.pregrasp_backoff_m, *config.pregrasp_fallback_backoffs_m)
+    M, S, B = len(T_all), len(shifts), len(backoffs)
+    T = np.repeat(np.asarray(T_all, float)[:, None, None], S, 1).repeat(B, 2)  # (M, S, B, 4, 4)
+    back = shifts[None, :, None] + np.asarray(backoffs)[None, None, :]
+    T[..., :3, 3] -= back[..., None] * T[..., :3, 0]
+    w = np.repeat(np.asarray(open_w, float), S * B)
+    hits = gripper_hits_table(world, T.reshape(-1, 4, 4), w, config.table_margin_m, geometry)
+    hits = hits.reshape(M, S, B)
+    clear = np.concatenate([~(hits[..., :1] | hits[..., 1:2]), ~hits[..., 2:]], axis=-1)
+    return shifts, clear
+
+
+def _triangle_samples(tri: np.ndarray, spacing_m: float) -> np.ndarray:
+    """About two points per `spacing_m` squared of the triangles (F, 3, 3) (a deterministic
+    low-discrepancy sequence per triangle) plus their corners and edges every `spacing_m`."""
+    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
+    area = 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
+    n = np.ceil(2.0 * area / spacing_m**2).astype(int)
+    face = np.repeat(np.arange(len(tri)), n)
+    k = np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)  # index within its face
+    u = (0.5 + k * 0.7548776662466927) % 1.0  # the R2 sequence
+    v = (0.5 + k * 0.5698402909980532) % 1.0
+    r = np.sqrt(u)
+    w = np.stack([1 - r, r * (1 - v), r * v], 1)
+    out = [np.einsum("pj,pjd->pd", w, tri[face])]
+    for e0, e1 in ((a, b), (b, c), (c, a)):
+        m = np.ceil(np.linalg.norm(e1 - e0, axis=1) / spacing_m).astype(int) + 1
+        t = np.arange(m.sum()) - np.repeat(np.cumsum(m) - m, m)
+        t = t / np.repeat(np.maximum(m - 1, 1), m)
+        i = np.repeat(np.arange(len(tri)), m)
+        out.append(e0[i] + t[:, None] * (e1[i] - e0[i]))
+    return np.concatenate(out)
+
+
+def object_hulls_world(world) -> list[np.ndarray]:
+    """The convex parts of the object's collision shape as the physics has them, each (V, 3)
+    world metres: PyBullet's hull vertices of every mesh part of the base (the cached
+    convex decomposition for ContactDB objects) and the corners of every box part."""
+    import itertools
+
+    from contacthandover.transforms import T_from_pos_quat_xyzw
+
+    c, body = world.client, world.obj.body
+    T_world_inertial = T_from_pos_quat_xyzw(
+        *pb.getBasePositionAndOrientation(body, physicsClientId=c)
+    )
+    hulls = []
+    for k, shape in enumerate(pb.getCollisionShapeData(body, -1, physicsClientId=c)):
+        if shape[2] == pb.GEOM_MESH:
+            _, v = pb.getMeshData(body, -1, collisionShapeIndex=k, physicsClientId=c)
+            v = np.asarray(v, float).reshape(-1, 3)  # in the inertial frame already
+        elif shape[2] == pb.GEOM_BOX:
+            half = 0.5 * np.asarray(shape[3], float)
+            corners = np.array(list(itertools.product(*[(-h, h) for h in half])))
+            v = apply(T_from_pos_quat_xyzw(shape[5], shape[6]), corners)
+        else:
+            continue  # spheres, cylinders: no object here has them
+        if len(v) >= 4:
+            hulls.append(apply(T_world_inertial, v))
+    return hulls
+
+
+def object_solid_points(world, spacing_m: float) -> np.ndarray | None:
+    """(N, 3) world points of the object's collision shape (`object_hulls_world`): each
+    hull's surface on grids about `spacing_m` apart, its interior on a grid of 3 x
+    `spacing_m` (a gripper box inside the object holds some). None when the shape has no
+    part these checks can read (the object checks are then skipped)."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    pts = []
+    for v in object_hulls_world(world):
+        try:
+            hull = ConvexHull(v)
+        except QhullError:  # flat part: its vertices only
+            pts.append(v)
+            continue
+        coarse = 3.0 * spacing_m
+        lo_hi = zip(v.min(0), v.max(0), strict=True)
+        axes = [np.arange(lo + coarse / 2, hi, coarse) for lo, hi in lo_hi]
+        grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+        inside = (grid @ hull.equations[:, :3].T + hull.equations[:, 3] <= 1e-9).all(1)
+        pts.extend([grid[inside], _triangle_samples(v[hull.simplices], spacing_m)])
+    return np.concatenate(pts) if pts else None
+
+
+def _gripper_frame_boxes(geometry, open_w: float, sweep_m: float, shrink_m: float):
+    """(centres (B + 1, 3), half extents (B + 1, 3)) in the gripper_link frame: the palm and
+    finger boxes opened to `open_w`, stretched back along the approach (-x) by `sweep_m` (the
+    volume they sweep from the pre-grasp) and shrunk by `shrink_m`; last, the closing
+    volume at the pose itself. The boxes are axis-aligned in that frame (`robot.gripper`)."""
+    boxes = [*geometry.boxes_in_gripper(open_w), geometry.closing_box_in_gripper(open_w)]
+    centre = np.array([b.T_frame_box[:3, 3] for b in boxes])
+    half = np.array([np.abs(b.T_frame_box[:3, :3]) @ b.half_extents_m for b in boxes])
+    centre[:-1, 0] -= 0.5 * sweep_m
+    half[:-1, 0] += 0.5 * sweep_m
+    half[:-1] = np.maximum(half[:-1] - shrink_m, 0.0)
+    return centre, half
+
+
+def object_clearance(
+    points_world: np.ndarray,
+    T_world_gripper: np.ndarray,
+    open_w: np.ndarray,
+    sweep_m: np.ndarray,
+    config: GraspExecutionConfig,
+    geometry: FetchGripperGeometry,
+) -> tuple[np.ndarray, np.ndarray]:
+    """For K grasp poses (K, 4, 4) opened to `open_w` (K,) against the object's points
+    (N, 3, `object_solid_points`): (K,) int, the gripper part (`PART_NAMES` index, -1:
+    none) whose box, swept back along the approach by `sweep_m` (K,) and shrunk by
+    ``object_margin_m``, holds object points (the approach would push the object); and
+    (K,) int, how many object points lie in the closing volume at the pose (0: the fingers
+    would close on nothing). One matrix product per pose: the points go into its
+    gripper_link frame, where every box is axis-aligned."""
+    T = np.asarray(T_world_gripper, float).reshape(-1, 4, 4)
+    K = len(T)
+    parts, between = np.full(K, -1), np.zeros(K, int)
+    for k in range(K):
+        centre, half = _gripper_frame_boxes(
+            geometry, float(open_w[k]), float(sweep_m[k]), config.object_margin_m
+        )
+        local = (points_world - T[k, :3, 3]) @ T[k, :3, :3]
+        lo, hi = (centre - half).min(0), (centre + half).max(0)
+        local = local[((local >= lo) & (local <= hi)).all(1)]
+        inside = (np.abs(local[:, None, :] - centre[None]) <= half[None]).all(-1)  # (n, B+1)
+        hit = np.nonzero(inside[:, :-1].any(0))[0]
+        parts[k] = hit[0] if len(hit) else -1
+        between[k] = int(inside[:, -1].sum())
+    return parts, between
+
+
+@dataclass(frozen=True)
+class KinematicCheck:
+    """The pre-physics verdict on one candidate. ``outcome`` "" when it can be executed,
+    else why not (invalid / skipped_table / collision / empty / ik_failed) with ``reason``.
+    For an executable one: ``T`` (4x4, world) the grasp backed off by ``shift_m`` along its
+    approach (clear of the table and the object), ``T_pre`` the pre-grasp used, ``open_w``
+    the approach opening (m), ``q_pre`` and ``q_grasp`` (8,) the batch IK configurations
+    (the straight approach between them followed) and their worst ``ik_error`` (m, rad)."""
+
+    outcome: str
+    reason: str = ""
+    shift_m: float = 0.0
+    open_w: float = 0.0
+    T: np.ndarray | None = None
+    T_pre: np.ndarray | None = None
+    q_pre: np.ndarray | None = None
+    q_grasp: np.ndarray | None = None
+    ik_error: tuple[float, float] | None = None
+
+
+class KinematicPlan:
+    """The checks that need no physics step, for M candidates (``T_all`` (M, 4, 4) world,
+    widths (M,) m), in the order `check` is asked, evaluated in chunks: the table (every
+    candidate at once, vectorised box test, with the back-off along the approach), the
+    object (the gripper boxes swept along the approach against the object's collision
+    shape, and something between the fingers), then the arm: batch IK (`Fetch.solve_ik_batch`)
+    to the pre-grasp, then to the grasp seeded there. Every candidate draws its
+    IK restarts from its own stream (``[seed, index]``), so a verdict does not depend on
+    which candidates were checked before it."""
+
+    def __init__(self, world, T_all, widths_m, config: GraspExecutionConfig, geometry, seed: int):
+        self.world, self.config, self.geometry, self.seed = world, config, geometry, int(seed)
+        self.finite = np.isfinite(T_all).all((1, 2)) & np.isfinite(widths_m)
+        self.T_all = np.where(self.finite[:, None, None], T_all, np.eye(4))
+        w = np.where(self.finite, widths_m, 0.0)
+        # the approach openings tried, in turn: the usual one, then the width + margin alone
+        self.openings = np.clip(
+            np.stack([np.maximum(w + config.open_margin_m, config.min_open_m), w], 1)
+            + np.array([0.0, config.open_margin_m]),
+            0.0,
+            geometry.max_width_m,
+        )
+        tables = [
+            table_backoffs(world, self.T_all, self.openings[:, o], config, geometry)
+            for o in range(self.openings.shape[1])
+        ]
+        self.shifts = tables[0][0]
+        self.clear = np.stack([t[1] for t in tables], 1)  # (M, openings, shifts, 1 + F)
+        spacing = config.object_spacing_m
+        self.points = object_solid_points(world, spacing) if config.check_object else None
+        self.results: dict[int, KinematicCheck] = {}
+
+    def check(self, index: int, upcoming: Sequence[int]) -> KinematicCheck:
+        """The verdict on candidate `index`; evaluates it with the next unchecked ones of
+        `upcoming` (the rest of the order) as one chunk."""
+        if index not in self.results:
+            batch = [index] + [i for i in upcoming if i not in self.results and i != index]
+            self._evaluate(batch[: max(1, self.config.check_chunk)])
+        return self.results[index]
+
+    def _options(self, i: int) -> list[tuple[int, int]]:
+        """Candidate `i`'s (shift, opening) indices that clear the table, in the order tried:
+        the smallest back-off first, the usual opening before the narrow one."""
+        s_idx, o_idx = np.nonzero(self.clear[i, :, :, 0].T)  # (shifts, openings), row-major
+        if self.points is None:  # without the object check only the usual opening is used
+            keep = o_idx == 0
+            s_idx, o_idx = s_idx[keep], o_idx[keep]
+        return list(zip(s_idx.tolist(), o_idx.tolist(), strict=True))
+
+    def _evaluate(self, batch: list[int]) -> None:
+        cfg = self.config
+        todo = []
+        for i in batch:
+            if not self.finite[i]:
+                self.results[i] = KinematicCheck("invalid", "pose or width is not finite")
+            elif not self._options(i):
+                where = "grasp" if _grasp_hits(self, i) else "pre-grasp"
+                self.results[i] = KinematicCheck(
+                    "skipped_table",
+                    f"gripper boxes hit the table at the {where} pose "
+                    f"(also when backed off by up to {cfg.table_backoff_max_m * 100:.1f} cm)",
+                )
+            else:
+                todo.append(i)
+        chosen = self._object_options(todo)
+        ready = [i for i in todo if i not in self.results]
+        if ready:
+            self._arm(ready, chosen)
+
+    def _object_options(self, todo: list[int]) -> dict[int, tuple[int, int]]:
+        """Per candidate the first (shift, opening) of `_options` at which the swept gripper
+        clears the object and something lies between the fingers (tried in turn, the
+        candidates of a round at once); records the candidates that have none (collision /
+        empty)."""
+        cfg = self.config
+        options = {i: self._options(i) for i in todo}
+        if self.points is None:
+            return {i: v[0] for i, v in options.items()}
+        out: dict[int, tuple[int, int]] = {}
+        seen: dict[int, list[tuple[int, int]]] = {i: [] for i in todo}
+        for r in range(max((len(v) for v in options.values()), default=0)):
+            live = [i for i in todo if i not in out and r < len(options[i])]
+            if not live:
+                break
+            idx = np.array(live)
+            s_idx = np.array([options[i][r][0] for i in live])
+            o_idx = np.array([options[i][r][1] for i in live])
+            part, between = object_clearance(
+                self.points,
+                pregrasp_pose_batch(self.T_all[idx], self.shifts[s_idx]),
+                self.openings[idx, o_idx],
+                np.full(len(idx), cfg.pregrasp_backoff_m),
+                cfg,
+                self.geometry,
+            )
+            for k, i in enumerate(live):
+                seen[i].append((int(part[k]), int(between[k])))
+                if part[k] < 0 and between[k] > 0:
+                    out[i] = options[i][r]
+        for i in todo:
+            if i not in out:
+                self.results[i] = _object_verdict(seen[i], cfg)
+        return out
+
+    def _arm(self, ready: list[int], chosen: dict[int, tuple[int, int]]) -> None:
+        """Batch IK to the pre-grasps (the fallback back-offs where the first is out of
+        reach), then to the grasps seeded there; records every verdict."""
+        cfg, fetch = self.config, self.world.fetch
+        idx = np.array(ready)
+        s_idx = np.array([chosen[i][0] for i in ready])
+        o_idx = np.array([chosen[i][1] for i in ready])
+        sh = self.shifts[s_idx]
+        T = pregrasp_pose_batch(self.T_all[idx], sh)
+        starts = np.stack(
+            [
+                np.random.default_rng([self.seed, int(i)]).uniform(
+                    fetch.lower, fetch.upper, size=(cfg.batch_ik_restarts, 8)
+                )
+                for i in ready
+            ]
+        )
+        backoff = np.full(len(idx), cfg.pregrasp_backoff_m)
+        pre = fetch.solve_ik_batch(pregrasp_pose_batch(T, backoff), starts, cfg.ik)
+        for k, b in enumerate(cfg.pregrasp_fallback_backoffs_m, start=1):
+            retry = ~pre.success & self.clear[idx, o_idx, s_idx, k]
+            if not retry.any():
+                continue
+            alt = fetch.solve_ik_batch(
+                pregrasp_pose_batch(T[retry], np.full(retry.sum(), b)), starts[retry], cfg.ik
+            )
+            pre = _merge(pre, alt, retry)
+            backoff[retry] = np.where(alt.success, b, backoff[retry])
+        # the grasp seeded at the pre-grasp solution (and a few restarts, as PyBullet's
+        # IK of an attempt always had): the approach servo starts there
+        grasp = fetch.solve_ik_batch(T, starts[:, :4], cfg.ik, q_start=pre.joint_positions)
+        for k, i in enumerate(ready):
+            err = (
+                float(max(pre.position_error_m[k], grasp.position_error_m[k])),
+                float(max(pre.angle_error_rad[k], grasp.angle_error_rad[k])),
+            )
+            opening = float(self.openings[i, o_idx[k]])
+            if not (pre.success[k] and grasp.success[k]):
+                bad = pre if not pre.success[k] else grasp
+                name = "pre-grasp" if not pre.success[k] else "grasp"
+                why = _ik_reason(name, bad.position_error_m[k], bad.angle_error_rad[k])
+                self.results[i] = KinematicCheck(
+                    "ik_failed", why, float(sh[k]), opening, ik_error=err
+                )
+                continue
+            self.results[i] = KinematicCheck(
+                "",
+                "",
+                float(sh[k]),
+                opening,
+                T[k],
+                pregrasp_pose(T[k], float(backoff[k])),
+                pre.joint_positions[k],
+                grasp.joint_positions[k],
+                err,
+            )
+
+
+def _object_verdict(seen: list[tuple[int, int]], cfg: GraspExecutionConfig) -> KinematicCheck:
+    """Why no (shift, opening) of a candidate passed the object check, from each option's
+    (swept part hitting the object or -1, points between the fingers)."""
+    if any(part < 0 for part, _ in seen):
+        return KinematicCheck(
+            "empty", "no part of the object's collision shape lies between the fingers"
+        )
+    name = PART_NAMES[seen[0][0]].replace("_", " ")
+    return KinematicCheck(
+        "collision",
+        f"the {name} meets the object on the approach (deeper than "
+        f"{cfg.object_margin_m * 1000:.0f} mm, at every back-off up to "
+        f"{cfg.table_backoff_max_m * 100:.1f} cm and opening)",
+    )
+
+
+def _grasp_hits(plan: KinematicPlan, i: int) -> bool:
+    """Whether candidate `i`'s gripper (usual opening) hits the table at the unshifted grasp
+    pose itself."""
+    T, w = plan.T_all[i], plan.openings[i, 0]
+    return bool(gripper_hits_table(plan.world, T, w, plan.config.table_margin_m, plan.geometry))
+
+
+def _merge(a, b, rows: np.ndarray):
+    """`a` (BatchIkResult) with the results of `b` (solved for the rows where `rows` is
+    True) taken where `b` succeeded."""
+    from contacthandover.sim.fetch import BatchIkResult
+
+    at = np.nonzero(rows)[0][b.success]
+    fields = []
+    for x, y in zip(
+        (a.joint_positions, a.position_error_m, a.angle_error_rad, a.success),
+        (b.joint_positions, b.position_error_m, b.angle_error_rad, b.success),
+        strict=True,
+    ):
+        x = np.array(x, copy=True)
+        x[at] = y[b.success]
+        fields.append(x)
+    return BatchIkResult(*fields)
+
+
+def _ik_reason(name: str, e_pos: float, e_ang: float) -> str:
+    return (
+        f"no IK solution for the {name} pose (error {e_pos * 100:.1f} cm, "
+        f"{np.rad2deg(e_ang):.0f} deg)"
+    )
+
+
+def pregrasp_pose_batch(T_world_gripper: np.ndarray, backoff_m: np.ndarray) -> np.ndarray:
+    """`pregrasp_pose` for poses (K, 4, 4) and back-offs (K,) m."""
+    T = np.array(T_world_gripper, dtype=float)
+    T[:, :3, 3] -= np.asarray(backoff_m, float)[:, None] * T[:, :3, 0]
+    return T
 
 
 # ----------------------------------------------------------------------------- physics
@@ -321,9 +704,8 @@ def object_grip_state(
     if not between and any(touching) and near_points:
         # one finger touches: still between the fingers if the object's points closest to
         # the fingers lie in the closing volume
-        from contacthandover.robot.gripper import points_in_boxes
-
-        w = fetch.gripper_opening_m() if width_m is None else width_m
+        # the measured opening: under contact a closed finger sits a hair past its limit
+        w = max(0.0, fetch.gripper_opening_m() if width_m is None else width_m)
         box = pose_closing_volumes(fetch.T_world_gripper()[None], np.array([w]))
         between = bool(points_in_boxes(np.array(near_points), box).any())
     why = []
@@ -347,53 +729,46 @@ def execute_ranked_grasps(
 ) -> GraspExecution:
     """Try the grasps ``T_world_gripper`` (M, 4, 4, Fetch gripper_link in world) with opening
     ``widths_m`` (M,) metres in `order` (indices, default 0..M-1) until one succeeds or
-    ``max_attempts`` (argument, else ``config.max_attempts``) have been executed or failed IK.
-    Never raises for unreachable or colliding grasps: see the module docstring. `observer`
-    (optional) is called as ``observer(phase, index)`` at "pregrasp", "approached", "closed",
-    "lifted" and "carried" (e.g. to render pictures)."""
+    ``max_attempts`` (argument, else ``config.max_attempts``) have been executed with
+    physics. Candidates the kinematic checks reject are recorded and skipped without
+    counting. Never raises for unreachable or colliding grasps: see the module docstring.
+    `observer` (optional) is called as ``observer(phase, index)`` at "pregrasp",
+    "approached", "closed", "lifted" and "carried" (e.g. to render pictures)."""
     t0 = time.perf_counter()
     rng = rng if rng is not None else np.random.default_rng(0)
     limit = int(config.max_attempts if max_attempts is None else max_attempts)
     T_all, w_all, order = _grasp_arrays(world, T_world_gripper, widths_m, order)
-
     fetch, c = world.fetch, world.client
     _prepare_dynamics(world, config)
     geometry = fetch_gripper_geometry()
     attempts: list[GraspAttempt] = []
     timings = {"checks": 0.0, "ik": 0.0, "physics": 0.0}
+    seed = int(rng.integers(2**63))  # one draw: each candidate then has its own stream
+    plan = KinematicPlan(world, T_all, w_all, config, geometry, seed)
+    timings["checks"] += time.perf_counter() - t0
     state = pb.saveState(physicsClientId=c)
     robot_state = fetch.save()
     tried = 0
     try:
-        for index in order:
+        for pos, index in enumerate(order):
             if tried >= limit:
                 break
             ta = time.perf_counter()
-
-            def record(outcome, reason, _i=index, _t=ta, **kw):
-                attempts.append(GraspAttempt(_i, outcome, reason, time.perf_counter() - _t, **kw))
-
-            check = _check_grasp(
-                world,
-                T_all[index],
-                float(w_all[index]),
-                config,
-                geometry,
-                rng,
-                timings,
-                robot_state,
-            )
-            tried += check.counted
+            check = _check_grasp(world, plan, index, order[pos + 1 :], config, seed, timings)
             if check.outcome:
-                record(check.outcome, check.reason, **check.ik_kw)
+                fetch.restore(robot_state)
+                attempts.append(_attempt(index, check, ta, stage="kinematics"))
                 continue
+            tried += 1
             t1 = time.perf_counter()
             observe = (lambda phase, i=index: observer(phase, i)) if observer else None
             outcome, reason, opening = _execute_one(
                 world, check.T, check.T_pre, check.q_pre, check.open_w, config, rng, observe
             )
             timings["physics"] += time.perf_counter() - t1
-            record(outcome, reason, finger_opening_m=opening, **check.ik_kw)
+            attempts.append(
+                _attempt(index, check, ta, outcome=outcome, reason=reason, opening=opening)
+            )
             if outcome == "success":
                 T_wg, T_wo = fetch.T_world_gripper(), world.T_world_obj()
                 timings["total"] = time.perf_counter() - t0
@@ -413,12 +788,29 @@ def execute_ranked_grasps(
     return GraspExecution(False, None, tuple(attempts), None, None, None, failure, timings)
 
 
+def _attempt(index, check, t_start, stage="physics", outcome=None, reason=None, opening=None):
+    """The `GraspAttempt` of candidate `index` from its checks (and physics outcome)."""
+    err = check.ik_error or (None, None)
+    return GraspAttempt(
+        index,
+        check.outcome if outcome is None else outcome,
+        check.reason if reason is None else reason,
+        time.perf_counter() - t_start,
+        ik_position_error_m=err[0],
+        ik_angle_error_rad=err[1],
+        finger_opening_m=opening,
+        depth_shift_m=check.shift_m,
+        stage=stage,
+    )
+
+
 def _grasp_arrays(
     world, T_world_gripper: np.ndarray, widths_m: np.ndarray, order: Sequence[int] | None
 ) -> tuple[np.ndarray, np.ndarray, list[int]]:
-    """The checked inputs of `execute_ranked_grasps`: poses (M, 4, 4), widths (M,) metres and
-    the order (indices into them; default 0..M-1). Raises `InputError` for mismatched
-    arrays, an index out of range or a world without an object."""
+    """The checked inputs of `execute_ranked_grasps`: poses (M, 4, 4), widths (M,) metres
+    (finite ones clipped to the gripper's range [0, max opening], as Contact-GraspNet clips
+    its own) and the order (indices into them; default 0..M-1). Raises `InputError` for
+    mismatched arrays, an index out of range or a world without an object."""
     T_all = np.asarray(T_world_gripper, dtype=float).reshape(-1, 4, 4)
     w_all = np.asarray(widths_m, dtype=float).reshape(-1)
     if T_all.shape[0] != w_all.shape[0]:
@@ -428,106 +820,69 @@ def _grasp_arrays(
         raise InputError(f"grasp order indexes outside 0..{len(w_all) - 1}")
     if world.obj is None:
         raise InputError("the world has no object to grasp; build it with an object name")
+    with np.errstate(invalid="ignore"):
+        w_all = np.where(
+            np.isfinite(w_all), np.clip(w_all, 0.0, fetch_gripper_geometry().max_width_m), w_all
+        )
     return T_all, w_all, order
 
 
-@dataclass(frozen=True)
-class _CheckedGrasp:
-    """What `_check_grasp` found for one grasp. ``outcome`` "" when it may be executed, else
-    why not (invalid / skipped_table / ik_failed / collision) with ``reason``; ``counted``:
-    whether it counts as an attempt (it got past the table check); ``ik_kw``: the IK fields
-    of its `GraspAttempt`. To execute: ``T`` (4x4, world, backed off clear of the table),
-    ``T_pre`` its pre-grasp pose, ``open_w`` the approach opening (m) and ``q_pre`` (8,) the
-    pre-grasp configuration."""
-
-    outcome: str
-    reason: str = ""
-    counted: bool = False
-    ik_kw: dict = field(default_factory=dict)
-    T: np.ndarray | None = None
-    T_pre: np.ndarray | None = None
-    open_w: float = 0.0
-    q_pre: np.ndarray | None = None
-
-
-def _check_grasp(
-    world,
-    T: np.ndarray,
-    width: float,
-    config: GraspExecutionConfig,
-    geometry: FetchGripperGeometry,
-    rng: np.random.Generator,
-    timings: dict,
-    robot_state,
-) -> _CheckedGrasp:
-    """The pure-state part of one attempt at the grasp `T` (4x4 ``T_world_gripper``, world)
-    of opening `width` (m): finite input, the table check (with back-off), IK to the
-    pre-grasp and the grasp, and the robot's links at both configurations. Adds its seconds
-    to ``timings["checks"]`` and ``timings["ik"]``; after a collision the robot is put back
-    to `robot_state`, otherwise it is left at the pre-grasp configuration."""
-    if not (np.isfinite(T).all() and np.isfinite(width)):
-        return _CheckedGrasp("invalid", "pose or width is not finite")
-    open_w = float(min(max(width + config.open_margin_m, config.min_open_m), geometry.max_width_m))
+def _check_grasp(world, plan, index, upcoming, config, seed, timings) -> KinematicCheck:
+    """Everything about candidate `index` that needs no physics step: the plan's verdict
+    (table, object, batch IK), then PyBullet's IK at the pre-grasp and the grasp (first
+    from the current configuration, as an attempt always started; where that fails, the
+    batch solution checked by PyBullet's forward kinematics) and every robot link against
+    the table and the object at both configurations. Adds to ``timings``; leaves the
+    robot at the pre-grasp configuration of an executable candidate."""
     t1 = time.perf_counter()
-    T, shift, where = _clear_of_table(world, T, open_w, config, geometry)
+    check = plan.check(index, upcoming)
     timings["checks"] += time.perf_counter() - t1
-    if where:
-        return _CheckedGrasp(
-            "skipped_table",
-            f"gripper boxes hit the table at the {where} pose "
-            f"(also when backed off by up to {config.table_backoff_max_m * 100:.1f} cm)",
-        )
-    T_pre = pregrasp_pose(T, config.pregrasp_backoff_m)
+    if check.outcome:
+        return check
     t1 = time.perf_counter()
-    T_pre, ik_pre, ik_g = _grasp_ik(world, T, T_pre, open_w, config, geometry, rng)
+    q_pre, q_grasp, err = _refine_ik(world, check, config, np.random.default_rng([seed, index, 1]))
     timings["ik"] += time.perf_counter() - t1
-    ik_kw = dict(
-        depth_shift_m=shift,
-        ik_position_error_m=max(ik_pre.position_error_m, ik_g.position_error_m),
-        ik_angle_error_rad=max(ik_pre.angle_error_rad, ik_g.angle_error_rad),
-    )
-    if not (ik_pre.success and ik_g.success):
-        return _CheckedGrasp("ik_failed", _ik_failure(ik_pre, ik_g), True, ik_kw)
+    check = dataclasses.replace(check, q_pre=q_pre, q_grasp=q_grasp, ik_error=err)
+    if max(err[0] / config.ik.tol_position_m, err[1] / config.ik.tol_angle_rad) >= 1.0:
+        return dataclasses.replace(
+            check, outcome="ik_failed", reason=_ik_reason("grasp", *err) + " (PyBullet FK)"
+        )
     t1 = time.perf_counter()
-    why = _configuration_collisions(
-        world, ik_pre.joint_positions, ik_g.joint_positions, open_w, geometry
-    )
+    why = _configuration_collisions(world, q_pre, q_grasp, check.open_w, plan.geometry)
     timings["checks"] += time.perf_counter() - t1
     if why:
-        world.fetch.restore(robot_state)
-        return _CheckedGrasp("collision", why, True, ik_kw)
-    return _CheckedGrasp("", "", True, ik_kw, T, T_pre, open_w, ik_pre.joint_positions)
+        return dataclasses.replace(check, outcome="collision", reason=why)
+    return check
 
 
-def _grasp_ik(world, T, T_pre, open_w, config, geometry, rng):
-    """IK (`GraspExecutionConfig.ik`) to the pre-grasp `T_pre` (4x4, world) -- if out of
-    reach, to the first of the shorter fallback back-offs whose gripper boxes (opened to
-    `open_w` m) clear the table and that is reachable -- then to the grasp `T` (4x4) seeded
-    at the pre-grasp solution: ``(T_pre used, pre-grasp IkResult, grasp IkResult)``."""
+def _refine_ik(world, check: KinematicCheck, config, rng) -> tuple:
+    """(q_pre, q_grasp (8,), worst (position m, angle rad) error): PyBullet's IK from the
+    current configuration to the pre-grasp, then seeded there to the grasp (no restarts);
+    if either misses, the batch configurations, their errors read from PyBullet's FK."""
     fetch = world.fetch
-    ik_pre = fetch.solve_ik(T_pre, rng, config.ik)
-    for backoff in config.pregrasp_fallback_backoffs_m:
-        if ik_pre.success:
-            break
-        # a shorter back-off when the far pre-grasp is out of reach (and clear)
-        T_short = pregrasp_pose(T, backoff)
-        if not gripper_hits_table(world, T_short, open_w, config.table_margin_m, geometry):
-            ik_short = fetch.solve_ik(T_short, rng, config.ik)
-            if ik_short.success:
-                T_pre, ik_pre = T_short, ik_short
-    ik_g = fetch.solve_ik(T, rng, config.ik, q_start=ik_pre.joint_positions)
-    return T_pre, ik_pre, ik_g
-
-
-def _ik_failure(ik_pre, ik_g) -> str:
-    """The reason of an ``ik_failed`` attempt: the first pose (pre-grasp, then grasp) without
-    an IK solution and its remaining error (cm, deg)."""
-    bad = "pre-grasp" if not ik_pre.success else "grasp"
-    r = ik_pre if not ik_pre.success else ik_g
-    return (
-        f"no IK solution for the {bad} pose (error "
-        f"{r.position_error_m * 100:.1f} cm, {np.rad2deg(r.angle_error_rad):.0f} deg)"
-    )
+    quick = dataclasses.replace(config.ik, restarts=0)
+    ik_pre = fetch.solve_ik(check.T_pre, rng, quick)
+    if ik_pre.success:
+        ik_g = fetch.solve_ik(check.T, rng, quick, q_start=ik_pre.joint_positions)
+        if ik_g.success:
+            return (
+                ik_pre.joint_positions,
+                ik_g.joint_positions,
+                (
+                    max(ik_pre.position_error_m, ik_g.position_error_m),
+                    max(ik_pre.angle_error_rad, ik_g.angle_error_rad),
+                ),
+            )
+    errs = []
+    for q, T in ((check.q_pre, check.T_pre), (check.q_grasp, check.T)):
+        T_fk = fetch.forward_kinematics(q)
+        errs.append(
+            (
+                float(np.linalg.norm(T_fk[:3, 3] - T[:3, 3])),
+                angle_between_rotations(T_fk[:3, :3], T[:3, :3]),
+            )
+        )
+    return check.q_pre, check.q_grasp, tuple(map(max, zip(*errs, strict=True)))
 
 
 def _failure_summary(order: list[int], attempts: list[GraspAttempt]) -> str:
