@@ -167,13 +167,19 @@ def test_bad_files_give_one_line_errors(tmp_path, hammer):
     np.save(bad_npy, np.zeros((10, 6)))
     with pytest.raises(InputError, match=r"expected \(N, 7\)"):
         read_contact_npy(bad_npy)
-    # Another object's map for the hammer does not fit its mesh.
-    other = trimesh.creation.icosphere(subdivisions=3, radius=0.2)
+    # Another object's map for the hammer does not fit its mesh: a 6 cm ball seen on some of
+    # its vertices (no face fully observed, so no face samples: the refusal's ICP runs on the
+    # vertices, seconds instead of minutes for 5000 samples far from the hammer's surface).
+    other = trimesh.creation.icosphere(subdivisions=3, radius=0.03)
+    red = np.where(np.arange(len(other.vertices)) % 2 == 0, 100, 200).astype(np.uint8)
+    for face in other.faces:
+        if red[face].all():
+            red[face[0]] = 0
     wrong = write_contactdb_ply(
         tmp_path / "w" / "full2_use" / f"{OBJ}.ply",
         other.vertices,
         other.vertex_normals,
-        np.full(len(other.vertices), 100, np.uint8),
+        red,
         other.faces,
     )
     with pytest.raises(InputError, match="do not fit"):
