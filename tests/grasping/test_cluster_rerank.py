@@ -203,12 +203,12 @@ def test_dbscan_labels_equal_sklearn_on_random_clouds(rng):
 @pytest.mark.parametrize("kind", ["sphere", "box"])
 @pytest.mark.parametrize("spacing", [0.002, 0.003, 0.004])
 def test_dbscan_labels_equal_sklearn_on_surfaces(rng, kind, spacing):
-    """Surface point sets of the grids' voxel sizes, thinned at random to a few patches
-    (the thresholded contacts), with border and noise points."""
+    """Surface point sets of the grids' voxel sizes, thinned at random to a patch whose
+    density falls off from its centre (the thresholded contacts): core, border and noise."""
     points = _shell(rng, spacing, kind)
     centre = points[rng.integers(len(points))]
-    near = np.linalg.norm(points - centre, axis=1) < 0.035
-    keep = near & (rng.random(len(points)) < 0.6) | (rng.random(len(points)) < 0.02)
+    d = np.linalg.norm(points - centre, axis=1)
+    keep = rng.random(len(points)) < 0.7 * np.exp(-((d / 0.02) ** 2)) + 0.02
     labels, core = dbscan_labels(points[keep], 0.01, 5)
     assert (labels >= 0).any() and (~core & (labels >= 0)).any() and (labels == -1).any()
     _assert_same_dbscan(points[keep])
