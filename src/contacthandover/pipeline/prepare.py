@@ -113,20 +113,64 @@ def _predict_contacts(grid, config: PipelineConfig, timer: StageTimer):
 
 def _predict_grasps(world, config: PipelineConfig, rng: np.random.Generator, timer: StageTimer):
     """Contact-GraspNet on the head camera's partial cloud: the `Grasps` whose contact lies on
-    the object (the segment filter of its inference) with S >= ``grasp_filter.min_score``."""
+    the object (the segment filter of its inference) with S >= ``grasp_filter.min_score``.
+    When none does, or none of them passes the executor's kinematic checks (table, object,
+    IK: `sim.grasp_execution.first_executable`): Contact-GraspNet's own fallbacks (more
+    forward passes over the same cloud, then its second threshold:
+    `grasps.select_candidates`), then the same from a second view of the head camera, the
+    torso raised by 0.15 m and the head on the object (the robot is put back afterwards).
+    ``Grasps.selection`` records what was used. The rng is drawn from only as far as
+    needed: an episode whose first pass has usable candidates draws exactly as before."""
+    from contacthandover.grasping.grasps import select_candidates
     from contacthandover.perception.pointcloud import partial_cloud, table_workspace
     from contacthandover.sim.capture import head_camera_view
 
-    with timer("cloud"):
-        workspace = table_workspace(world.T_world_table, world.config.table_size_m)
-        head = head_camera_view(world)
-        cloud = partial_cloud(head, world.obj.body, rng, workspace, config.cloud)
-    with timer("grasp_net"):
+    second_view_torso_m = 0.15
+    first = config.grasp_filter.min_score
+    workspace = table_workspace(world.T_world_table, world.config.table_size_m)
+
+    def head_cloud():
+        with timer("cloud"):
+            return partial_cloud(
+                head_camera_view(world), world.obj.body, rng, workspace, config.cloud
+            )
+
+    def one_pass(cloud):
         predicted = grasp_net(config.grasp_net).predict(cloud.points_world, rng)
         on_object = contacts_on_mask(
             predicted.contact_points_world, cloud.points_world, cloud.object_mask
         )
-        return predicted.subset(np.nonzero(on_object)[0]).filter(config.grasp_filter.min_score)
+        return predicted.subset(np.nonzero(on_object)[0])
+
+    def usable(grasps) -> bool:  # any candidate the executor's kinematic checks pass
+        from contacthandover.grasping.frames import panda_to_fetch
+        from contacthandover.sim.grasp_execution import first_executable
+
+        T = panda_to_fetch(grasps.T_world_grasp)
+        order = np.argsort(-grasps.scores, kind="stable")
+        return first_executable(world, T, grasps.widths_m, order, config.grasp) is not None
+
+    cloud = head_cloud()
+    with timer("grasp_net"):
+        grasps = select_candidates(lambda: one_pass(cloud), first, usable=usable)
+    if grasps.selection["usable"]:
+        return grasps
+    fetch = world.fetch
+    saved = fetch.save()
+    try:
+        fetch.set_joint_positions(("torso_lift_joint",), (second_view_torso_m,))
+        fetch.point_head(world.object_centre_world())
+        cloud2 = head_cloud()
+    finally:
+        fetch.restore(saved)
+        fetch.hold_position()
+    with timer("grasp_net"):
+        second = select_candidates(
+            lambda: one_pass(cloud2), first, view="head camera, torso raised 0.15 m", usable=usable
+        )
+    chosen = second if second.selection["usable"] or len(grasps) == 0 else grasps
+    chosen.selection["views"] = [grasps.selection.copy(), second.selection.copy()]
+    return chosen
 
 
 def _rank_grasps(grasps, cluster, config: PipelineConfig):
