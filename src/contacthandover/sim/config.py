@@ -65,10 +65,11 @@ class GraspExecutionConfig:
     # before any physics step (`KinematicPlan`): the gripper boxes swept along the approach
     # must not hold points of the object's collision shape (sampled every object_spacing_m)
     # deeper than object_margin_m, and some must lie between the fingers; the same back-off
-    # steps are tried, each with the usual approach opening and then with width +
-    # open_margin_m alone (fingers that would land on the object next to a narrow part,
-    # e.g. inside a teapot's handle). Batch IK: batch_ik_restarts random starts per candidate (plus the
-    # current and the tucked arm); check_chunk candidates are checked at a time, in order.
+    # steps are tried, each with the usual approach opening, then with width +
+    # open_margin_m alone (fingers that would land on the object beside a narrow part,
+    # e.g. inside a teapot's handle). Batch IK: batch_ik_restarts random starts per
+    # candidate (plus the current and the tucked arm). check_chunk candidates are checked
+    # at a time, in the order given.
     check_object: bool = True
     object_margin_m: float = 0.001
     object_spacing_m: float = 0.004

@@ -39,7 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 import pybullet as pb
 
-from contacthandover.errors import InputError
+from contacthandover.errors import ContactHandoverError, InputError
 from contacthandover.robot.gripper import (
     PART_NAMES,
     FetchGripperGeometry,
@@ -62,7 +62,9 @@ _DEFAULT_GRASP = GraspExecutionConfig()  # the default of the functions below
 @dataclass(frozen=True)
 class GraspAttempt:
     """One grasp tried (or skipped): ``index`` into the given arrays, ``outcome`` one of
-    success / skipped_table / ik_failed / collision / missed / slipped / invalid, a reason."""
+    success / missed / slipped (physics) or skipped_table / empty / collision / ik_failed /
+    invalid (decided before any physics step: ``stage`` "kinematics"), or error (a raised
+    `ContactHandoverError`, recorded with its message), a reason."""
 
     index: int
     outcome: str
@@ -614,6 +616,24 @@ def pregrasp_pose_batch(T_world_gripper: np.ndarray, backoff_m: np.ndarray) -> n
     return T
 
 
+def first_executable(
+    world,
+    T_world_gripper: np.ndarray,
+    widths_m: np.ndarray,
+    order: Sequence[int],
+    config: GraspExecutionConfig = _DEFAULT_GRASP,
+) -> int | None:
+    """The first candidate of `order` (indices into the (M, 4, 4) Fetch gripper poses and
+    (M,) widths) that the kinematic checks of `KinematicPlan` pass, from the robot's current
+    state, or None; no physics step, the world is not changed."""
+    T_all, w_all, order = _grasp_arrays(world, T_world_gripper, widths_m, order)
+    plan = KinematicPlan(world, T_all, w_all, config, fetch_gripper_geometry(), seed=0)
+    for k, i in enumerate(order):
+        if plan.check(i, order[k + 1 :]).outcome == "":
+            return i
+    return None
+
+
 # ----------------------------------------------------------------------------- physics
 def _prepare_dynamics(world, config: GraspExecutionConfig) -> list[int]:
     c, fetch = world.client, world.fetch
@@ -754,7 +774,10 @@ def execute_ranked_grasps(
             if tried >= limit:
                 break
             ta = time.perf_counter()
-            check = _check_grasp(world, plan, index, order[pos + 1 :], config, seed, timings)
+            try:
+                check = _check_grasp(world, plan, index, order[pos + 1 :], config, seed, timings)
+            except ContactHandoverError as exc:  # recorded in the attempt log, not lost
+                check = KinematicCheck("error", f"{type(exc).__name__}: {exc}")
             if check.outcome:
                 fetch.restore(robot_state)
                 attempts.append(_attempt(index, check, ta, stage="kinematics"))
@@ -762,9 +785,12 @@ def execute_ranked_grasps(
             tried += 1
             t1 = time.perf_counter()
             observe = (lambda phase, i=index: observer(phase, i)) if observer else None
-            outcome, reason, opening = _execute_one(
-                world, check.T, check.T_pre, check.q_pre, check.open_w, config, rng, observe
-            )
+            try:
+                outcome, reason, opening = _execute_one(
+                    world, check.T, check.T_pre, check.q_pre, check.open_w, config, rng, observe
+                )
+            except ContactHandoverError as exc:
+                outcome, reason, opening = "error", f"{type(exc).__name__}: {exc}", None
             timings["physics"] += time.perf_counter() - t1
             attempts.append(
                 _attempt(index, check, ta, outcome=outcome, reason=reason, opening=opening)
