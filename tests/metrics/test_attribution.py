@@ -146,3 +146,58 @@ def test_percentages_by_largest_remainder():
     assert a._percentages([1, 1, 1]) == [33.4, 33.3, 33.3]
     assert sum(a._percentages([3, 7, 1, 5, 9, 2, 2])) == pytest.approx(100.0)
     assert a._percentages([0, 0]) == [0.0, 0.0]
+
+
+def _lost_grasp(*outcomes, candidates=None, failure="grasp failed: ...") -> dict:
+    attempts = [
+        {
+            "outcome": o,
+            "stage": "physics" if o in ("success", "missed", "slipped") else "kinematics",
+        }
+        for o in outcomes
+    ]
+    grasp = {"S": None, "success": False, "attempts": attempts}
+    if candidates is not None:
+        grasp["candidates"] = candidates
+    return failed(failure, grasp=grasp)
+
+
+def test_grasp_losses_split_by_cause():
+    cause = a.grasp_loss_cause
+    assert cause(CASES["grasp_prediction"]) == "no_candidate"
+    assert cause(failed("error: prepare: InputError: bad mesh")) == "error"  # no grasp record
+    # physics attempts decide: the most frequent of missed / slipped, a tie to the last one
+    assert cause(_lost_grasp("ik_failed", "missed", "slipped", "slipped")) == "slipped"
+    assert cause(_lost_grasp("missed", "ik_failed", "ik_failed", "slipped", "missed")) == "missed"
+    assert cause(_lost_grasp("slipped", "missed")) == "missed"
+    # no candidate reached physics: the most frequent kinematic reason
+    assert cause(_lost_grasp("ik_failed", "ik_failed", "empty")) == "unreachable"
+    assert cause(_lost_grasp("empty", "skipped_table", "empty")) == "empty"
+    assert cause(_lost_grasp("skipped_table")) == "table"
+    assert cause(_lost_grasp("collision", "ik_failed", "collision")) == "collision"
+    # an attempt that raised is recorded in the log, and the loss is an error
+    assert cause(_lost_grasp("slipped", "error")) == "error"
+    # candidates but no attempt log (the execution raised before recording): execution error
+    crashed = _lost_grasp(candidates=12, failure="grasp execution error: ...")
+    assert a.failure_stage(crashed) == "grasp_execution" and cause(crashed) == "error"
+    # not a grasp loss
+    assert cause(CASES["transport"]) is None and cause(CASES["none"]) is None
+
+
+def test_grasp_loss_rows_count_each_cause_per_method():
+    records = [
+        dict(_lost_grasp("missed"), method="ours"),
+        dict(_lost_grasp("ik_failed"), method="ours"),
+        dict(CASES["none"], method="ours"),
+        dict(CASES["grasp_prediction"], method="a1"),
+        dict(_lost_grasp("slipped", "slipped"), method="a1"),
+    ]
+    rows = a.grasp_loss_rows(records, methods=["a1"])
+    assert [r["method"] for r in rows] == ["a1", "ours"]
+    a1, ours = rows
+    assert a1["episodes"] == 2 and a1["grasp_losses"] == 2
+    assert a1["no_candidate"] == 1 and a1["slipped"] == 1
+    assert ours["episodes"] == 3 and ours["grasp_losses"] == 2
+    assert ours["missed"] == 1 and ours["unreachable"] == 1
+    for r in rows:
+        assert sum(r[c] for c in a.GRASP_LOSS_CAUSES) == r["grasp_losses"]

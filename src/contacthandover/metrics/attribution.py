@@ -34,6 +34,23 @@ stored in an episode is the strict reading's, the benchmark's headline.
 sum to 100 (rounded by largest remainder, so the printed values do too). The files drawn
 from them (``attribution.csv``, ``attribution.md``) are the report's
 (`contacthandover.report.attribution`).
+
+The two grasp stages are split by cause (`grasp_loss_cause`, counted by
+`grasp_loss_rows`), read from the episode's attempt log (``grasp.attempts``, each with its
+``outcome`` and ``stage``):
+
+==============  ========================================================================
+no_candidate    no grasp on the object passed the score thresholds (all fallbacks run)
+error           a stage raised (the episode has no grasp record, a recorded
+                ``error: ...`` failure, or an attempt whose outcome is ``error``)
+missed          physics attempts ran; most of them missed (fingers closed on nothing,
+                stopped short)
+slipped         physics attempts ran; most of them slipped (lost in the lift or carry)
+unreachable     no candidate reached physics; most were out of the arm's reach (IK)
+collision       ... most would push into the object or a link hits the table/object
+empty           ... most had nothing of the object between the fingers
+table           ... most hit the table even when backed off
+==============  ========================================================================
 """
 
 from __future__ import annotations
@@ -115,7 +132,8 @@ def pipeline_stage(record) -> str | None:
     if not isinstance(grasp, Mapping):
         return "grasp_prediction"
     if not grasp.get("success"):
-        return "grasp_execution" if grasp.get("attempts") else "grasp_prediction"
+        tried = grasp.get("attempts") or (grasp.get("candidates") or 0) > 0
+        return "grasp_execution" if tried else "grasp_prediction"
     handover = _get(record, "handover")
     if not isinstance(handover, Mapping):
         return "transport"
@@ -209,3 +227,75 @@ def summary_line(records: Sequence, method: str = "ours", reading: str = "strict
     row = rows[0]
     parts = [f"{s} {row[s]} ({row[f'{s}_pct']:.1f} %)" for s in STAGES if row[s]]
     return f"{method} attribution ({reading}, {row['episodes']} episodes): " + ", ".join(parts)
+
+
+GRASP_LOSS_CAUSES = (
+    "no_candidate",
+    "error",
+    "missed",
+    "slipped",
+    "unreachable",
+    "collision",
+    "empty",
+    "table",
+)
+_KINEMATIC_CAUSE = {
+    "ik_failed": "unreachable",
+    "collision": "collision",
+    "empty": "empty",
+    "skipped_table": "table",
+    "invalid": "error",
+    "error": "error",
+}
+
+
+def _most_common(outcomes: list[str]) -> str:
+    """The most frequent of `outcomes`; a tie goes to the one met last."""
+    counts = Counter(outcomes)
+    best = max(counts.values())
+    return next(o for o in reversed(outcomes) if counts[o] == best)
+
+
+def grasp_loss_cause(record) -> str | None:
+    """Why an episode lost at grasp prediction or execution (`pipeline_stage`) was lost:
+    one of `GRASP_LOSS_CAUSES` (see the module docstring); None for any other episode."""
+    stage = pipeline_stage(record)
+    if stage not in ("grasp_prediction", "grasp_execution"):
+        return None
+    grasp = _get(record, "grasp")
+    failure = str(_get(record, "failure") or "")
+    if not isinstance(grasp, Mapping) or failure.startswith("error"):
+        return "error"
+    attempts = [a for a in grasp.get("attempts") or [] if isinstance(a, Mapping)]
+    if any(a.get("outcome") == "error" for a in attempts):
+        return "error"
+    if stage == "grasp_prediction":
+        return "no_candidate"
+    physics = [a["outcome"] for a in attempts if a.get("outcome") in ("missed", "slipped")]
+    if physics:
+        return _most_common(physics)
+    skipped = [_KINEMATIC_CAUSE.get(a.get("outcome"), "error") for a in attempts]
+    return _most_common(skipped) if skipped else "error"
+
+
+def grasp_loss_rows(records: Sequence, methods: Sequence[str] | None = None) -> list[dict]:
+    """One row per method: ``method``, ``episodes``, ``grasp_losses`` (episodes lost at
+    grasp prediction or execution) and the count of each of `GRASP_LOSS_CAUSES`; methods in
+    the order of ``methods`` (default: first appearance)."""
+    by_method: dict[str, list] = defaultdict(list)
+    for r in records:
+        by_method[str(_get(r, "method"))].append(r)
+    order = [m for m in (methods or []) if m in by_method] + [
+        m for m in by_method if m not in (methods or [])
+    ]
+    rows = []
+    for method in order:
+        causes = Counter(grasp_loss_cause(r) for r in by_method[method])
+        row: dict = {
+            "method": method,
+            "episodes": len(by_method[method]),
+            "grasp_losses": sum(v for k, v in causes.items() if k is not None),
+        }
+        row.update({c: causes.get(c, 0) for c in GRASP_LOSS_CAUSES})
+        rows.append(row)
+    return rows

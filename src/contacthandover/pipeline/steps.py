@@ -29,6 +29,7 @@ from contacthandover.pipeline.prepared import CarriedGrasp, Prepared, StageTimer
 from contacthandover.pipeline.scoring import score_episode
 
 if TYPE_CHECKING:
+    from contacthandover.grasping.grasps import Grasps
     from contacthandover.human_model import HumanModel
     from contacthandover.sim.grasp_execution import GraspExecution
     from contacthandover.sim.motion import Delivery
@@ -71,7 +72,8 @@ def execute_grasp(
     """Execute the grasp candidates in the order of ``config.rerank`` (default: the prepared
     config; ``order`` overrides it) from the world's current state; the rng comes from the
     seed and the ranking (``rank_by``), so every caller of the same ranking executes the same
-    grasps."""
+    grasps. Candidates the kinematic checks reject are recorded and skipped before any
+    physics step (`sim.grasp_execution`)."""
     from contacthandover.sim.grasp_execution import execute_ranked_grasps
 
     config = config if config is not None else prepared.config
@@ -85,18 +87,31 @@ def execute_grasp(
     )
 
 
-def grasp_record(ranking: RerankResult, execution: GraspExecution) -> dict:
+def grasp_record(
+    ranking: RerankResult, execution: GraspExecution, grasps: Grasps | None = None
+) -> dict:
     """The JSON record of an executed grasp: S, O, C of the executed row (None if none),
-    its index, success and every attempt."""
+    its index, success, every attempt (kinematic skips included, each with its ``stage``),
+    the count of physics attempts, the failure summary, the execution's timings and, with
+    `grasps`, the number of candidates and how they were selected (thresholds, passes,
+    view: `grasping.grasps.select_candidates`)."""
     k = execution.executed_index
-    return {
+    attempts = execution.attempts_json()
+    record = {
         "S": None if k is None else float(ranking.S[k]),
         "O": None if k is None else float(ranking.O[k]),
         "C": None if k is None else float(ranking.C[k]),
         "executed_index": k,
         "success": bool(execution.success),
-        "attempts": execution.attempts_json(),
+        "attempts": attempts,
+        "physics_attempts": sum(a.get("stage", "physics") == "physics" for a in attempts),
+        "failure": execution.failure,
+        "timings_s": dict(execution.timings_s),
     }
+    if grasps is not None:
+        record["candidates"] = len(grasps)
+        record["selection"] = dict(grasps.selection)
+    return record
 
 
 def _grasp_phase_key(cfg: PipelineConfig) -> tuple:
@@ -119,7 +134,15 @@ def grasp_phase(ep: Episode) -> None:
     prepared, cfg = ep.prepared, ep.config
     ep.ranking = prepared.ranking(cfg.rerank, cfg.contacts.source)
     if len(prepared.grasps) == 0:
-        ep.fields["grasp"] = {"S": None, "O": None, "C": None, "success": False, "attempts": []}
+        ep.fields["grasp"] = {
+            "S": None,
+            "O": None,
+            "C": None,
+            "success": False,
+            "attempts": [],
+            "candidates": 0,
+            "selection": dict(prepared.grasps.selection),
+        }
         raise EpisodeFailed(f"no grasp with S >= {cfg.grasp_filter.min_score}")
     if cfg.receiver_plan.grasp.delivery_aware:
         with ep.timer("grasp_choice"):
@@ -143,7 +166,7 @@ def grasp_phase(ep: Episode) -> None:
     ep.carried = carried
     ep.fields["grasp"] = {
         "ranking": cfg.rerank.rank_by,
-        **grasp_record(ep.ranking, carried.execution),
+        **grasp_record(ep.ranking, carried.execution, prepared.grasps),
         "shared_with": None if carried.first_method == ep.method else carried.first_method,
         **({"choice": ep.grasp_choice} if ep.grasp_choice is not None else {}),
     }
