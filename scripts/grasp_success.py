@@ -45,6 +45,7 @@ def run_pair(name: str, seed: int, max_attempts: int) -> list[dict]:
             "contact_source": "voxnet cluster"
             + (f" (fallback {prepared.cluster.fallback})" if prepared.cluster.fallback else ""),
             "n_grasps": len(prepared.grasps),
+            "selection": dict(prepared.grasps.selection),
             "cluster_size": len(prepared.cluster),
             "prepare_s": time.perf_counter() - t0,
         }
@@ -101,7 +102,7 @@ def write_table(out: Path) -> str:
     rows = [json.loads(x) for x in (out / "episodes.jsonl").read_text().splitlines() if x]
     lines = [
         "| method | episodes | grasp success | mean O executed (successful) | "
-        "mean O first-ranked | mean attempts | no grasp / stage error | contact sources |",
+        "mean O first-ranked | mean physics attempts | no grasp / stage error | contact sources |",
         "|---|---|---|---|---|---|---|---|",
     ]
     csv = ["method,episodes,success_rate,mean_O_executed,mean_O_first_ranked,mean_attempts"]
@@ -112,7 +113,7 @@ def write_table(out: Path) -> str:
         succ = np.mean([x["success"] for x in r])
         o = [x["O"] for x in r if x["success"] and x["O"] is not None]
         o1 = [x["O_first_ranked"] for x in r if x.get("O_first_ranked") is not None]
-        att = np.mean([sum(a["outcome"] != "skipped_table" for a in x["attempts"]) for x in r])
+        att = np.mean([sum(a["outcome"] in PHYSICS for a in x["attempts"]) for x in r])
         src = sorted({str(x["contact_source"]) for x in r})
         n_none = sum(not x["attempts"] for x in r)
         mo = float(np.mean(o)) if o else float("nan")
@@ -124,9 +125,70 @@ def write_table(out: Path) -> str:
         csv.append(f"{method},{len(r)},{succ:.4f},{mo:.4f},{mo1:.4f},{att:.3f}")
     pairs = sorted({(x["object"], x["seed"]) for x in rows})
     text = "\n".join(lines) + f"\n\n{len(pairs)} (object, seed) pairs.\n"
+    text += "\n" + object_table(rows)
     (out / "table.md").write_text(text)
     (out / "table.csv").write_text("\n".join(csv) + "\n")
     return text
+
+
+PHYSICS = ("success", "missed", "slipped")  # outcomes of an attempt with physics
+# decided before any physics step (the code before issue 28 decided these without physics
+# too, but counted ik_failed and collision as attempts)
+SKIPS = ("ik_failed", "collision", "empty", "invalid", "skipped_table")
+
+
+def _attempt_counts(rows: list[dict]) -> dict:
+    """Counts over the rows' attempts: each outcome, the physics attempts, the episodes and
+    the lost ones, and the per-episode medians of the execution time and of its physics."""
+    out: dict = {"episodes": len(rows), "lost": sum(not r["success"] for r in rows)}
+    for key in (*PHYSICS, *SKIPS):
+        out[key] = sum(a["outcome"] == key for r in rows for a in r["attempts"])
+    out["physics"] = sum(out[k] for k in PHYSICS)
+    phys = [
+        sum(a["seconds"] for a in r["attempts"] if a["outcome"] in PHYSICS)
+        for r in rows
+        if r["attempts"]
+    ]
+    ex = [r["execution_s"] for r in rows if r.get("execution_s") is not None]
+    out["physics_s"] = float(np.median(phys)) if phys else float("nan")
+    out["execution_s"] = float(np.median(ex)) if ex else float("nan")
+    return out
+
+
+def _pct(a: int, b: int) -> str:
+    return f"{100 * a / b:.0f} %" if b else "-"
+
+
+def object_table(rows: list[dict]) -> str:
+    """Markdown: per object (both methods, all seeds) and overall: the physics attempts,
+    how many held, the candidates skipped before physics (IK, collision with the object or
+    of a robot link, nothing between the fingers, the table), misses, slips, physics
+    attempts per episode, held per attempt also counting IK failures and collisions as
+    attempts (the pre-issue-28 reading), lost episodes and the per-episode medians of the
+    execution and physics seconds."""
+    head = (
+        "| object | episodes | attempts | held | held / attempt | misses | slips | "
+        "IK-skipped | collision-skipped | empty-skipped | table skips | attempts / episode | "
+        "held / (attempts + IK + collision) | lost | median execution s | median physics s |\n"
+        + "|---" * 16
+        + "|"
+    )
+    lines = [head]
+    objects = sorted({r["object"] for r in rows})
+    for name in [*objects, "all"]:
+        r = rows if name == "all" else [x for x in rows if x["object"] == name]
+        c = _attempt_counts(r)
+        n = max(c["episodes"], 1)
+        old = c["physics"] + c["ik_failed"] + c["collision"]
+        label = f"**{name}**" if name == "all" else name
+        lines.append(
+            f"| {label} | {c['episodes']} | {c['physics']} | {c['success']} | "
+            f"{_pct(c['success'], c['physics'])} | {c['missed']} | {c['slipped']} | "
+            f"{c['ik_failed']} | {c['collision']} | {c['empty']} | {c['skipped_table']} | "
+            f"{c['physics'] / n:.2f} | {_pct(c['success'], old)} | {c['lost']} | "
+            f"{c['execution_s']:.1f} | {c['physics_s']:.1f} |"
+        )
+    return "\n".join(lines) + "\n"
 
 
 def main() -> None:
@@ -135,8 +197,12 @@ def main() -> None:
     ap.add_argument("--seeds", default="0,1,2,3,4")
     ap.add_argument("--max-attempts", type=int, default=10)
     ap.add_argument("--out", type=Path, default=Path("runs/grasp_success"))
+    ap.add_argument("--tables-only", action="store_true", help="rewrite OUT's tables, run none")
     args = ap.parse_args()
     logging.basicConfig(level=logging.WARNING)
+    if args.tables_only:
+        print(write_table(args.out))
+        return
     objects = args.objects.split(",") if args.objects else list(assets.benchmark_objects())
     seeds = [int(s) for s in args.seeds.split(",")]
     args.out.mkdir(parents=True, exist_ok=True)
