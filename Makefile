@@ -29,8 +29,10 @@ browser:
 	   (apt-get update -q >/dev/null 2>&1 && DEBIAN_FRONTEND=noninteractive apt-get install -y -q \
 	    chromium chromium-driver >/dev/null 2>&1) || echo "chromium not installed: browser test will skip")
 
+# in parallel, one worker per CPU (pytest-xdist; an idle worker takes tests queued for another:
+# the long sim tests do not leave one core idle at the end); `make test PYTEST_ARGS=-n0`: one process
 test: setup browser
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n auto --dist worksteal $(PYTEST_ARGS)
 
 bench: setup
 	$(BIN)/python -m benchmarks.run_all $(BENCH_ARGS)
