@@ -182,10 +182,28 @@ def _pose_json(pose: HandPose) -> dict:
 
 
 def take_step(ep: Episode) -> None:
-    """Steps 1-3 (module doc) on the delivered state; skipped when ``take.enabled`` is off."""
-    cfg = ep.config.take
-    if not cfg.enabled:
+    """Steps 1-3 (module doc) on the delivered state; skipped when ``take.enabled`` is off.
+    A take that cannot be scored (an `InputError` or `AssetError` of its own, e.g. the hand
+    asset missing) does not fail the delivered episode: the reading records it as not
+    graspable, not held, with ``take_failure`` "error: <reason>"."""
+    from contacthandover.errors import ContactHandoverError
+
+    if not ep.config.take.enabled:
         return
+    try:
+        _take(ep)
+    except ContactHandoverError as exc:
+        ep.fields.setdefault("metric_readings", {})["take"] = {
+            "graspable": 0.0,
+            "held": False,
+            "success": False,
+        }
+        ep.fields["take"] = None
+        ep.fields["take_failure"] = f"error: {exc}"
+
+
+def _take(ep: Episode) -> None:
+    cfg = ep.config.take
     with ep.timer("take_search"):
         poses = search_poses(ep)
     graspable = graspable_share(poses)
