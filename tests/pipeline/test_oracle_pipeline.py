@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from contacthandover.benchmark import run_benchmark
+from contacthandover.report.tables import write_report
 from contacthandover.benchmark.episodes import read_episodes
 from contacthandover.metrics.attribution import STAGES, failure_stage
 
@@ -21,7 +22,13 @@ ORACLES = ("oracle-contacts", "oracle-orientation", "oracle")
 def test_small_benchmark_with_the_oracles(tmp_path):
     methods = ("ours", *ORACLES)
     s = run_benchmark(
-        OBJECT, "0", ",".join(methods), out_dir=tmp_path, executor="serial", progress=False
+        OBJECT,
+        "0",
+        ",".join(methods),
+        out_dir=tmp_path,
+        executor="serial",
+        progress=False,
+        on_finish=write_report,  # the tables, as the benchmark command draws them
     )
     records = {r["method"]: r for r in read_episodes(tmp_path / "episodes.jsonl")}
     assert s.written == 4 and set(records) == set(methods)
