@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from contacthandover.benchmark import run_benchmark
-from contacthandover.report.tables import write_report
 from contacthandover.benchmark.episodes import read_episodes
 from contacthandover.metrics.attribution import STAGES, failure_stage
+from contacthandover.report.tables import write_report
 
 pytestmark = [pytest.mark.slow, pytest.mark.sim]
 OBJECT = "mug"  # synthetic maps; ours' grasp holds at seed 0
