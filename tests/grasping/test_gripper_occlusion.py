@@ -162,7 +162,9 @@ def test_occlusion_bad_input():
         occlusion(np.zeros((3, 3)), np.zeros((3, 3)), T, [0.02])  # zero normals
     with pytest.raises(InputError):
         occlusion(np.zeros((3, 3)), np.ones((3, 3)), T, [0.02, 0.03])  # width count
-    with pytest.raises(InputError):
-        occlusion(np.zeros((3, 3)), np.ones((3, 3)), T, [-0.01])
+    # a width below zero is a grasp net's reading, clipped at 0 (issue 28), not an error
+    O_neg, _ = occlusion(np.zeros((3, 3)), np.ones((3, 3)), T, [-0.01])
+    O_zero, _ = occlusion(np.zeros((3, 3)), np.ones((3, 3)), T, [0.0])
+    assert O_neg.tolist() == O_zero.tolist()
     O, b = occlusion(np.zeros((0, 3)), np.zeros((0, 3)), T, [0.02])
     assert O.tolist() == [0.0] and b.shape == (1, 0)
