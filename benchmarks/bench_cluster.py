@@ -126,7 +126,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--objects", default="mug,apple,flashlight,scissors,hammer,pan")
     parser.add_argument("--repeats", type=int, default=7)
     args = parser.parse_args(argv)
+    import logging
     import os
+
+    logging.getLogger("contacthandover.grasping.cluster").setLevel(logging.ERROR)  # fallbacks
 
     data = points_from_run(args.run) if args.run else {}
     if not data:
