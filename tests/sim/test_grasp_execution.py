@@ -1,8 +1,8 @@
 """Grasp execution in PyBullet: a hand-made top-down grasp lifts a real object; candidates that
-hit the table, hold nothing between the fingers, push into the object or are out of reach are
-skipped before any physics step; a negative grasp-net width is clipped and executed; a Panda
-grasp converted to the Fetch frame lifts a box; the separating-axis box test (single and
-vectorised) against exact and sampled answers; the teapot and the cup are grasped from their
+hit the table, hold nothing between the fingers, are out of reach or put a robot link into
+the table are skipped before any physics step; a negative grasp-net width is clipped and
+executed; a Panda grasp converted to the Fetch frame lifts a box; the separating-axis box
+test against exact and sampled answers; the teapot and the cup are grasped from their
 Contact-GraspNet candidates at a benchmark pose."""
 
 from __future__ import annotations
@@ -127,22 +127,34 @@ def test_unreachable_candidate_is_skipped_before_any_physics_step(grasp_world, m
     np.testing.assert_allclose(world.T_world_obj(), T_obj0, atol=1e-12)
 
 
-def test_grasp_into_the_object_is_skipped_before_physics(grasp_world, monkeypatch):
-    """The top-down grasp pushed 8 cm down into the mug: the palm meets the mug at every
-    back-off, so the candidate is a collision, decided without a physics step."""
-    from contacthandover.sim.grasp_execution import execute_ranked_grasps, top_down_grasp
+def test_grasp_beside_the_object_is_skipped_before_physics(grasp_world, monkeypatch):
+    """The top-down grasp moved 12 cm sideways, over the bare table top: nothing of the mug
+    between the fingers at any back-off, decided without a physics step; a collision of a
+    robot link is found the same way (the grasp lowered into the table with the check of
+    the gripper boxes turned off)."""
+    from contacthandover.sim.grasp_execution import (
+        GraspExecutionConfig,
+        execute_ranked_grasps,
+        top_down_grasp,
+    )
 
     world, state = grasp_world
     _reset(world, state)
     T_good, width = top_down_grasp(world, depth_m=0.035)
-    T_deep = T_good.copy()
-    T_deep[2, 3] -= 0.08
-    T_deep[2, 3] = max(T_deep[2, 3], world.table_top_height_m + 0.045)  # clear of the table
+    T_side = T_good.copy()
+    T_side[1, 3] += 0.12
     calls = _count_physics_steps(monkeypatch)
-    res = execute_ranked_grasps(world, T_deep[None], np.array([width]))
+    res = execute_ranked_grasps(world, T_side[None], np.array([width]))
+    assert calls[0] == 0
+    assert [(a.outcome, a.stage) for a in res.attempts] == [("empty", "kinematics")]
+    assert "between the fingers" in res.attempts[0].reason
+    T_low = T_good.copy()
+    T_low[2, 3] = world.table_top_height_m + 0.01  # fingertips 2 cm into the table top
+    no_boxes = GraspExecutionConfig(table_margin_m=-1.0)  # the box test never hits
+    res = execute_ranked_grasps(world, T_low[None], np.array([width]), config=no_boxes)
     assert calls[0] == 0
     assert [(a.outcome, a.stage) for a in res.attempts] == [("collision", "kinematics")]
-    assert "meets the object" in res.attempts[0].reason
+    assert "touches the table" in res.attempts[0].reason
 
 
 def test_all_failing_and_empty_inputs_are_recorded(grasp_world):

@@ -62,16 +62,14 @@ class GraspExecutionConfig:
     # 0.025 m from the pads' middle leaves it 5 mm from the tips)
     table_backoff_max_m: float = 0.025
     table_backoff_step_m: float = 0.005
-    # before any physics step (`KinematicPlan`): the gripper boxes swept along the approach
-    # must not hold points of the object's collision shape (sampled every object_spacing_m)
-    # deeper than object_margin_m, and some must lie between the fingers; the same back-off
-    # steps are tried, each with the usual approach opening, then with width +
-    # open_margin_m alone (fingers that would land on the object beside a narrow part,
-    # e.g. inside a teapot's handle). Batch IK: batch_ik_restarts random starts per
-    # candidate (plus the current and the tucked arm). check_chunk candidates are checked
-    # at a time, in the order given.
+    # before any physics step (`KinematicPlan`): some of the object's collision shape
+    # (points every object_spacing_m) must lie in the closing volume grown by
+    # closing_margin_m, else the fingers would close on nothing; a candidate whose usual
+    # opening hits the table at every back-off is tried with width + open_margin_m alone.
+    # Batch IK: batch_ik_restarts random starts per candidate (plus the current and the
+    # tucked arm). check_chunk candidates are checked at a time, in the order given.
     check_object: bool = True
-    object_margin_m: float = 0.001
+    closing_margin_m: float = 0.005
     object_spacing_m: float = 0.004
     batch_ik_restarts: int = 12
     check_chunk: int = 16

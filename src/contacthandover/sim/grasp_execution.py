@@ -1,28 +1,47 @@
-"""Execute ranked grasps with the Fetch: pre-grasp, approach, close, lift, carry, check.
+"""Execute ranked grasps with the Fetch: kinematic checks, then pre-grasp, approach, close,
+lift, carry, check.
 
-For each grasp in the given order (at most ``max_attempts`` tried):
+The candidates are taken in the given order (each method's own ranking, never reordered).
+Everything that needs no physics step is decided first (`KinematicPlan`, in chunks of
+candidates, in that order), and a rejected candidate is recorded with ``stage="kinematics"``
+and skipped without counting as an attempt:
 
-1. **Table check (pure geometry):** the gripper boxes (`robot.gripper`, at the approach
-   opening) at the grasp and the pre-grasp pose against the table box (separating-axis
-   test). A colliding grasp is backed off along its approach (up to 2.5 cm, the contact
-   staying between the pads; Fetch fingers are longer than the Panda's, so flat objects need
-   it) and skipped, without counting as an attempt, if it still collides.
-2. **IK (pure state):** arm + torso IK (`Fetch.solve_ik`) to the pre-grasp pose (backed off
-   ``pregrasp_backoff_m`` along the approach axis, gripper_link +x) and to the grasp pose;
-   then every robot link against the table at both configurations, and against the object at
-   the pre-grasp (resetJointState + getClosestPoints).
-3. **Physics:** the arm is *reset* to the pre-grasp configuration (no path planning from the
-   tucked pose), the fingers opened; from there on everything is simulated: the approach
-   along a straight Cartesian line (IK waypoints, joint position control at high force),
-   closing the fingers under force-limited position control, a straight lift of ``lift_m``
-   and a horizontal carry of ``carry_m`` towards the robot.
-4. **Success** = after the lift AND after the carry (and a short hold) the object's lowest
-   point is above the table top + ``off_table_m`` and it touches both fingers (or one finger
-   while overlapping the closing volume).
+1. **Table (vectorised box test):** the gripper boxes (`robot.gripper`, at the approach
+   opening) at the grasp and the pre-grasp pose against the table box, for every candidate
+   and every back-off along the approach at once (up to 2.5 cm, the contact staying between
+   the pads; Fetch fingers are longer than the Panda's). ``skipped_table`` if none clears.
+2. **Object:** some of the object's collision shape as the physics has it
+   (`object_hulls_world`: the convex parts PyBullet built) must lie in the closing volume
+   (grown by ``closing_margin_m``), else ``empty``: the fingers would close on nothing. (How
+   deep the fingers meet the object is not a test: in the benchmark, grasps that held and
+   grasps that missed or slipped overlap it alike.) A candidate whose usual opening hits the
+   table at every back-off is tried with width + ``open_margin_m`` alone.
+3. **IK (batch):** `Fetch.solve_ik_batch` to the pre-grasp (``pregrasp_backoff_m``, or the
+   fallback back-offs) and to the grasp seeded there, with per-candidate random restarts
+   (streams ``[seed, index]``: a verdict does not depend on the candidates before it).
+   ``ik_failed`` with the remaining error.
+4. **PyBullet, still no physics:** arm configurations for the pre-grasp and the grasp, tried
+   in turn: PyBullet's IK from the current configuration (as every attempt always started),
+   then from random starts, then the batch solution (checked by PyBullet's forward
+   kinematics); the first whose robot links clear the table at both configurations and the
+   object at the pre-grasp (resetJointState + getClosestPoints) is used, else ``collision``.
+
+Then physics (``stage="physics"``, counted against ``max_attempts``): the arm is *reset* to
+the pre-grasp configuration (no path planning from the tucked pose), the fingers opened; from
+there on everything is simulated: the approach along a straight Cartesian line (IK waypoints,
+joint position control at high force), closing the fingers under force-limited position
+control, a straight lift of ``lift_m`` and a horizontal carry of ``carry_m`` towards the robot.
+**Success** = after the lift AND after the carry (and a short hold) the object's lowest point
+is above the table top + ``off_table_m`` and it touches both fingers (or one finger while
+overlapping the closing volume); else ``missed`` (stopped short, closed on nothing) or
+``slipped``.
 
 A failed attempt restores the world (``pb.restoreState`` of the state at entry: object at
-rest, robot as it was) before the next one. Every attempt is recorded with its index into the
-given arrays, an outcome and a reason. On success the world is left with the object held.
+rest, robot as it was) before the next one. Every candidate looked at is recorded with its
+index into the given arrays, an outcome, a reason and its stage; a `ContactHandoverError`
+raised while checking or executing one is recorded as outcome ``error``. Widths are clipped
+to the gripper's range (a width below zero is a closed gripper). On success the world is
+left with the object held.
 
 Side effects on the world (idempotent): finger and object friction (`GraspExecutionConfig`)
 and the solver iterations are raised, as a grasp under PyBullet's defaults slips.
@@ -41,7 +60,6 @@ import pybullet as pb
 
 from contacthandover.errors import ContactHandoverError, InputError
 from contacthandover.robot.gripper import (
-    PART_NAMES,
     FetchGripperGeometry,
     fetch_gripper_geometry,
     points_in_boxes,
@@ -283,31 +301,64 @@ def _triangle_samples(tri: np.ndarray, spacing_m: float) -> np.ndarray:
 
 
 def object_hulls_world(world) -> list[np.ndarray]:
-    """The convex parts of the object's collision shape as the physics has them, each (V, 3)
-    world metres: PyBullet's hull vertices of every mesh part of the base (the cached
-    convex decomposition for ContactDB objects) and the corners of every box part."""
+    """The convex parts of the object's collision shape, each (V, 3) world metres, read from
+    what the physics loaded: the cached convex decomposition of a ContactDB object (one hull
+    per OBJ group, as PyBullet builds its compound), the groups of a URDF's collision mesh
+    file (YCB: ``collision_vhacd.obj``) scaled and placed by PyBullet's shape data, and the
+    corners of box parts. (PyBullet's ``getMeshData`` returns one child of a compound only.)"""
     import itertools
 
     from contacthandover.transforms import T_from_pos_quat_xyzw
 
-    c, body = world.client, world.obj.body
+    c, obj = world.client, world.obj
+    shapes = pb.getCollisionShapeData(obj.body, -1, physicsClientId=c)
     T_world_inertial = T_from_pos_quat_xyzw(
-        *pb.getBasePositionAndOrientation(body, physicsClientId=c)
+        *pb.getBasePositionAndOrientation(obj.body, physicsClientId=c)
     )
+    deco = _own_decomposition(world, shapes)
+    if deco is not None:
+        return [apply(world.T_world_obj(), v) for v in deco.hulls]
     hulls = []
-    for k, shape in enumerate(pb.getCollisionShapeData(body, -1, physicsClientId=c)):
-        if shape[2] == pb.GEOM_MESH:
-            _, v = pb.getMeshData(body, -1, collisionShapeIndex=k, physicsClientId=c)
-            v = np.asarray(v, float).reshape(-1, 3)  # in the inertial frame already
-        elif shape[2] == pb.GEOM_BOX:
+    for shape in shapes:
+        T_world_shape = T_world_inertial @ T_from_pos_quat_xyzw(shape[5], shape[6])
+        if shape[2] == pb.GEOM_BOX:
             half = 0.5 * np.asarray(shape[3], float)
-            corners = np.array(list(itertools.product(*[(-h, h) for h in half])))
-            v = apply(T_from_pos_quat_xyzw(shape[5], shape[6]), corners)
+            parts = [np.array(list(itertools.product(*[(-h, h) for h in half])))]
+        elif shape[2] == pb.GEOM_MESH and shape[4] not in (b"", b"unknown_file"):
+            parts = [v * np.asarray(shape[3], float) for v in _mesh_groups(shape[4].decode())]
         else:
-            continue  # spheres, cylinders: no object here has them
-        if len(v) >= 4:
-            hulls.append(apply(T_world_inertial, v))
+            continue  # spheres, cylinders, in-memory meshes: no object here has them
+        hulls.extend(apply(T_world_shape, v) for v in parts if len(v) >= 4)
     return hulls
+
+
+def _own_decomposition(world, shapes):
+    """The object's cached convex decomposition when its body was built from it (one
+    compound child per hull), else None."""
+    from contacthandover.sim.objects import convex_decomposition
+
+    if world.obj.asset.source == "ycb" or world.obj.asset.mesh_path is None:
+        return None
+    deco = convex_decomposition(world.obj.asset.mesh_path, world.config.decomposition)
+    return deco if len(shapes) == len(deco.hulls) else None
+
+
+def _mesh_groups(path: str) -> list[np.ndarray]:
+    """The vertices (V, 3) of each ``o``/``g`` group of an OBJ file (PyBullet makes one
+    convex hull of each; the vertices listed after a group's line are its own), or of the
+    whole mesh for other formats."""
+    if not path.lower().endswith(".obj"):
+        import trimesh
+
+        return [np.asarray(trimesh.load(path, force="mesh").vertices, float)]
+    groups: list[list[list[float]]] = [[]]
+    with open(path) as f:
+        for line in f:
+            if line.startswith(("o ", "g ")) and groups[-1]:
+                groups.append([])
+            elif line.startswith("v "):
+                groups[-1].append([float(x) for x in line.split()[1:4]])
+    return [np.asarray(g, float) for g in groups if g]
 
 
 def object_solid_points(world, spacing_m: float) -> np.ndarray | None:
@@ -333,58 +384,35 @@ def object_solid_points(world, spacing_m: float) -> np.ndarray | None:
     return np.concatenate(pts) if pts else None
 
 
-def _gripper_frame_boxes(geometry, open_w: float, sweep_m: float, shrink_m: float):
-    """(centres (B + 1, 3), half extents (B + 1, 3)) in the gripper_link frame: the palm and
-    finger boxes opened to `open_w`, stretched back along the approach (-x) by `sweep_m` (the
-    volume they sweep from the pre-grasp) and shrunk by `shrink_m`; last, the closing
-    volume at the pose itself. The boxes are axis-aligned in that frame (`robot.gripper`)."""
-    boxes = [*geometry.boxes_in_gripper(open_w), geometry.closing_box_in_gripper(open_w)]
-    centre = np.array([b.T_frame_box[:3, 3] for b in boxes])
-    half = np.array([np.abs(b.T_frame_box[:3, :3]) @ b.half_extents_m for b in boxes])
-    centre[:-1, 0] -= 0.5 * sweep_m
-    half[:-1, 0] += 0.5 * sweep_m
-    half[:-1] = np.maximum(half[:-1] - shrink_m, 0.0)
-    return centre, half
-
-
-def object_clearance(
+def points_between_fingers(
     points_world: np.ndarray,
     T_world_gripper: np.ndarray,
     open_w: np.ndarray,
-    sweep_m: np.ndarray,
-    config: GraspExecutionConfig,
+    margin_m: float,
     geometry: FetchGripperGeometry,
-) -> tuple[np.ndarray, np.ndarray]:
-    """For K grasp poses (K, 4, 4) opened to `open_w` (K,) against the object's points
-    (N, 3, `object_solid_points`): (K,) int, the gripper part (`PART_NAMES` index, -1:
-    none) whose box, swept back along the approach by `sweep_m` (K,) and shrunk by
-    ``object_margin_m``, holds object points (the approach would push the object); and
-    (K,) int, how many object points lie in the closing volume at the pose (0: the fingers
-    would close on nothing). One matrix product per pose: the points go into its
-    gripper_link frame, where every box is axis-aligned."""
+) -> np.ndarray:
+    """(K,) int: how many of the object's points (N, 3, `object_solid_points`) lie in the
+    closing volume of each of K grasp poses (K, 4, 4) opened to `open_w` (K,), the volume
+    grown by `margin_m` on every side (contact margins, finger meshes a little outside
+    their boxes); 0: the fingers would close on nothing. One product per pose: the points go
+    into its gripper_link frame, where the volume is axis-aligned."""
     T = np.asarray(T_world_gripper, float).reshape(-1, 4, 4)
-    K = len(T)
-    parts, between = np.full(K, -1), np.zeros(K, int)
-    for k in range(K):
-        centre, half = _gripper_frame_boxes(
-            geometry, float(open_w[k]), float(sweep_m[k]), config.object_margin_m
-        )
+    out = np.zeros(len(T), int)
+    for k in range(len(T)):
+        box = geometry.closing_box_in_gripper(float(open_w[k]))
+        centre = box.T_frame_box[:3, 3]
+        half = np.abs(box.T_frame_box[:3, :3]) @ box.half_extents_m + margin_m
         local = (points_world - T[k, :3, 3]) @ T[k, :3, :3]
-        lo, hi = (centre - half).min(0), (centre + half).max(0)
-        local = local[((local >= lo) & (local <= hi)).all(1)]
-        inside = (np.abs(local[:, None, :] - centre[None]) <= half[None]).all(-1)  # (n, B+1)
-        hit = np.nonzero(inside[:, :-1].any(0))[0]
-        parts[k] = hit[0] if len(hit) else -1
-        between[k] = int(inside[:, -1].sum())
-    return parts, between
+        out[k] = int((np.abs(local - centre) <= half).all(1).sum())
+    return out
 
 
 @dataclass(frozen=True)
 class KinematicCheck:
     """The pre-physics verdict on one candidate. ``outcome`` "" when it can be executed,
-    else why not (invalid / skipped_table / collision / empty / ik_failed) with ``reason``.
+    else why not (invalid / skipped_table / empty / ik_failed / collision) with ``reason``.
     For an executable one: ``T`` (4x4, world) the grasp backed off by ``shift_m`` along its
-    approach (clear of the table and the object), ``T_pre`` the pre-grasp used, ``open_w``
+    approach (clear of the table), ``T_pre`` the pre-grasp used, ``open_w``
     the approach opening (m), ``q_pre`` and ``q_grasp`` (8,) the batch IK configurations
     (the straight approach between them followed) and their worst ``ik_error`` (m, rad)."""
 
@@ -403,11 +431,10 @@ class KinematicPlan:
     """The checks that need no physics step, for M candidates (``T_all`` (M, 4, 4) world,
     widths (M,) m), in the order `check` is asked, evaluated in chunks: the table (every
     candidate at once, vectorised box test, with the back-off along the approach), the
-    object (the gripper boxes swept along the approach against the object's collision
-    shape, and something between the fingers), then the arm: batch IK (`Fetch.solve_ik_batch`)
-    to the pre-grasp, then to the grasp seeded there. Every candidate draws its
-    IK restarts from its own stream (``[seed, index]``), so a verdict does not depend on
-    which candidates were checked before it."""
+    object (some of its collision shape between the fingers), then the arm: batch IK
+    (`Fetch.solve_ik_batch`) to the pre-grasp, then to the grasp seeded there. Every
+    candidate draws its IK restarts from its own stream (``[seed, index]``), so a verdict
+    does not depend on which candidates were checked before it."""
 
     def __init__(self, world, T_all, widths_m, config: GraspExecutionConfig, geometry, seed: int):
         self.world, self.config, self.geometry, self.seed = world, config, geometry, int(seed)
@@ -441,11 +468,9 @@ class KinematicPlan:
 
     def _options(self, i: int) -> list[tuple[int, int]]:
         """Candidate `i`'s (shift, opening) indices that clear the table, in the order tried:
-        the smallest back-off first, the usual opening before the narrow one."""
-        s_idx, o_idx = np.nonzero(self.clear[i, :, :, 0].T)  # (shifts, openings), row-major
-        if self.points is None:  # without the object check only the usual opening is used
-            keep = o_idx == 0
-            s_idx, o_idx = s_idx[keep], o_idx[keep]
+        every back-off with the usual opening (smallest first: the choice the executor always
+        made), then with the narrow one."""
+        o_idx, s_idx = np.nonzero(self.clear[i, :, :, 0])  # (openings, shifts), row-major
         return list(zip(s_idx.tolist(), o_idx.tolist(), strict=True))
 
     def _evaluate(self, batch: list[int]) -> None:
@@ -469,16 +494,14 @@ class KinematicPlan:
             self._arm(ready, chosen)
 
     def _object_options(self, todo: list[int]) -> dict[int, tuple[int, int]]:
-        """Per candidate the first (shift, opening) of `_options` at which the swept gripper
-        clears the object and something lies between the fingers (tried in turn, the
-        candidates of a round at once); records the candidates that have none (collision /
-        empty)."""
+        """Per candidate the first (shift, opening) of `_options` with some of the object's
+        collision shape between the fingers (tried in turn, the candidates of a round at
+        once); records the candidates that have none as ``empty``."""
         cfg = self.config
         options = {i: self._options(i) for i in todo}
         if self.points is None:
             return {i: v[0] for i, v in options.items()}
         out: dict[int, tuple[int, int]] = {}
-        seen: dict[int, list[tuple[int, int]]] = {i: [] for i in todo}
         for r in range(max((len(v) for v in options.values()), default=0)):
             live = [i for i in todo if i not in out and r < len(options[i])]
             if not live:
@@ -486,21 +509,23 @@ class KinematicPlan:
             idx = np.array(live)
             s_idx = np.array([options[i][r][0] for i in live])
             o_idx = np.array([options[i][r][1] for i in live])
-            part, between = object_clearance(
+            between = points_between_fingers(
                 self.points,
                 pregrasp_pose_batch(self.T_all[idx], self.shifts[s_idx]),
                 self.openings[idx, o_idx],
-                np.full(len(idx), cfg.pregrasp_backoff_m),
-                cfg,
+                cfg.closing_margin_m,
                 self.geometry,
             )
             for k, i in enumerate(live):
-                seen[i].append((int(part[k]), int(between[k])))
-                if part[k] < 0 and between[k] > 0:
+                if between[k] > 0:
                     out[i] = options[i][r]
         for i in todo:
             if i not in out:
-                self.results[i] = _object_verdict(seen[i], cfg)
+                self.results[i] = KinematicCheck(
+                    "empty",
+                    "nothing of the object's collision shape lies between the fingers (within "
+                    f"{cfg.closing_margin_m * 1000:.0f} mm) at any back-off and opening",
+                )
         return out
 
     def _arm(self, ready: list[int], chosen: dict[int, tuple[int, int]]) -> None:
@@ -559,22 +584,6 @@ class KinematicPlan:
                 grasp.joint_positions[k],
                 err,
             )
-
-
-def _object_verdict(seen: list[tuple[int, int]], cfg: GraspExecutionConfig) -> KinematicCheck:
-    """Why no (shift, opening) of a candidate passed the object check, from each option's
-    (swept part hitting the object or -1, points between the fingers)."""
-    if any(part < 0 for part, _ in seen):
-        return KinematicCheck(
-            "empty", "no part of the object's collision shape lies between the fingers"
-        )
-    name = PART_NAMES[seen[0][0]].replace("_", " ")
-    return KinematicCheck(
-        "collision",
-        f"the {name} meets the object on the approach (deeper than "
-        f"{cfg.object_margin_m * 1000:.0f} mm, at every back-off up to "
-        f"{cfg.table_backoff_max_m * 100:.1f} cm and opening)",
-    )
 
 
 def _grasp_hits(plan: KinematicPlan, i: int) -> bool:
@@ -855,43 +864,49 @@ def _grasp_arrays(
 
 def _check_grasp(world, plan, index, upcoming, config, seed, timings) -> KinematicCheck:
     """Everything about candidate `index` that needs no physics step: the plan's verdict
-    (table, object, batch IK), then PyBullet's IK at the pre-grasp and the grasp (first
-    from the current configuration, as an attempt always started; where that fails, the
-    batch solution checked by PyBullet's forward kinematics) and every robot link against
-    the table and the object at both configurations. Adds to ``timings``; leaves the
-    robot at the pre-grasp configuration of an executable candidate."""
+    (table, object, batch IK), then the arm configurations (`_ik_solutions`, the first one
+    whose robot links clear the table at both and the object at the pre-grasp). Adds to
+    ``timings``; leaves the robot at the pre-grasp configuration of an executable one."""
     t1 = time.perf_counter()
     check = plan.check(index, upcoming)
     timings["checks"] += time.perf_counter() - t1
     if check.outcome:
         return check
-    t1 = time.perf_counter()
-    q_pre, q_grasp, err = _refine_ik(world, check, config, np.random.default_rng([seed, index, 1]))
-    timings["ik"] += time.perf_counter() - t1
-    check = dataclasses.replace(check, q_pre=q_pre, q_grasp=q_grasp, ik_error=err)
-    if max(err[0] / config.ik.tol_position_m, err[1] / config.ik.tol_angle_rad) >= 1.0:
-        return dataclasses.replace(
-            check, outcome="ik_failed", reason=_ik_reason("grasp", *err) + " (PyBullet FK)"
-        )
-    t1 = time.perf_counter()
-    why = _configuration_collisions(world, q_pre, q_grasp, check.open_w, plan.geometry)
-    timings["checks"] += time.perf_counter() - t1
+    rng = np.random.default_rng([seed, index, 1])
+    tol = (config.ik.tol_position_m, config.ik.tol_angle_rad)
+    why, worst = "", check.ik_error
+    for q_pre, q_grasp, err in _ik_solutions(world, check, config, rng, timings):
+        if err[0] >= tol[0] or err[1] >= tol[1]:
+            worst = err
+            continue
+        t1 = time.perf_counter()
+        why = _configuration_collisions(world, q_pre, q_grasp, check.open_w, plan.geometry)
+        timings["checks"] += time.perf_counter() - t1
+        if not why:
+            return dataclasses.replace(check, q_pre=q_pre, q_grasp=q_grasp, ik_error=err)
     if why:
         return dataclasses.replace(check, outcome="collision", reason=why)
-    return check
+    return dataclasses.replace(
+        check, outcome="ik_failed", reason=_ik_reason("grasp", *worst) + " (PyBullet FK)"
+    )
 
 
-def _refine_ik(world, check: KinematicCheck, config, rng) -> tuple:
-    """(q_pre, q_grasp (8,), worst (position m, angle rad) error): PyBullet's IK from the
-    current configuration to the pre-grasp, then seeded there to the grasp (no restarts);
-    if either misses, the batch configurations, their errors read from PyBullet's FK."""
+def _ik_solutions(world, check: KinematicCheck, config, rng, timings):
+    """Arm configurations for the pre-grasp and the grasp of an executable `check`, in the
+    order tried: PyBullet's IK from the current configuration (as every attempt always
+    started, then seeded there for the grasp), the same from random configurations, then the
+    batch solution; each as (q_pre, q_grasp (8,), worst (position m, angle rad) error), the errors
+    of the batch one read from PyBullet's forward kinematics."""
     fetch = world.fetch
-    quick = dataclasses.replace(config.ik, restarts=0)
-    ik_pre = fetch.solve_ik(check.T_pre, rng, quick)
-    if ik_pre.success:
-        ik_g = fetch.solve_ik(check.T, rng, quick, q_start=ik_pre.joint_positions)
-        if ik_g.success:
-            return (
+    for restarts in (0, config.ik.restarts):
+        t1 = time.perf_counter()
+        ik = dataclasses.replace(config.ik, restarts=restarts)
+        start = None if restarts == 0 else fetch.random_configuration(rng)
+        ik_pre = fetch.solve_ik(check.T_pre, rng, ik, q_start=start)
+        ik_g = fetch.solve_ik(check.T, rng, ik, q_start=ik_pre.joint_positions)
+        timings["ik"] += time.perf_counter() - t1
+        if ik_pre.success and ik_g.success:
+            yield (
                 ik_pre.joint_positions,
                 ik_g.joint_positions,
                 (
@@ -908,7 +923,7 @@ def _refine_ik(world, check: KinematicCheck, config, rng) -> tuple:
                 angle_between_rotations(T_fk[:3, :3], T[:3, :3]),
             )
         )
-    return check.q_pre, check.q_grasp, tuple(map(max, zip(*errs, strict=True)))
+    yield check.q_pre, check.q_grasp, tuple(map(max, zip(*errs, strict=True)))
 
 
 def _failure_summary(order: list[int], attempts: list[GraspAttempt]) -> str:
