@@ -1,8 +1,14 @@
-"""The Fetch gripper as oriented boxes in the ``gripper_link`` frame, for ray and volume tests.
+"""A robot's parallel gripper as oriented boxes in its palm link frame, for ray and volume
+tests, and the transform from a Contact-GraspNet grasp to the robot's end-effector.
 
-Geometry comes from the robot's own files: the collision meshes ``gripper_link.STL`` (the palm)
-and ``l/r_gripper_finger_link.STL``, placed by the finger joints and collision origins of
-``fetch/robots/fetch_pybullet.urdf``. Frame facts read from that URDF (and checked in the tests):
+Which links and joints make the gripper comes from the robot's description
+(`robot.robots`: the palm link and the two finger joints); the boxes come from the URDF's
+collision meshes (`gripper_geometry(robot)`). The default robot is the Fetch.
+
+For the Fetch, geometry comes from the robot's own files: the collision meshes
+``gripper_link.STL`` (the palm) and ``l/r_gripper_finger_link.STL``, placed by the finger
+joints and collision origins of ``fetch/robots/fetch_pybullet.urdf``. Frame facts read from that
+URDF (and checked in the tests):
 
 - **x** is the approach axis: the palm lies at x < 0 (its mesh spans x in [-0.154, -0.032] m),
   the fingers span x in [-0.029, 0.031] m, so the fingertips point along +x;
@@ -26,12 +32,15 @@ import numpy as np
 
 from contacthandover.errors import AssetError, InputError
 from contacthandover.robot.boxes import OrientedBox
+from contacthandover.robot.description import RobotDescription
+from contacthandover.robot.robots import FETCH
 from contacthandover.transforms import apply
 
-URDF_RELATIVE = "fetch/robots/fetch_pybullet.urdf"
-PALM_LINK = "gripper_link"
-FINGER_JOINTS = ("r_gripper_finger_joint", "l_gripper_finger_joint")
-PART_NAMES = ("palm", "r_finger", "l_finger")
+# the Fetch's, kept for the callers that name them
+URDF_RELATIVE = FETCH.urdf.relative_path
+PALM_LINK = FETCH.gripper.palm_link
+FINGER_JOINTS = FETCH.gripper.finger_joints
+PART_NAMES = ("palm", "r_finger", "l_finger")  # palm, the finger opening along +closing, the other
 
 
 @dataclass(frozen=True)
@@ -47,8 +56,9 @@ class FingerSpec:
 
 
 @dataclass(frozen=True)
-class FetchGripperGeometry:
-    """Palm box (gripper_link frame) and the two fingers, from the URDF and collision meshes."""
+class GripperGeometry:
+    """Palm box (palm link frame, e.g. the Fetch's gripper_link) and the two fingers, from the
+    URDF and collision meshes (`gripper_geometry`)."""
 
     palm: OrientedBox
     fingers: tuple[FingerSpec, FingerSpec]  # (right, left)
@@ -112,9 +122,38 @@ class FetchGripperGeometry:
         half = fr.half_extents_m.copy()
         k = int(np.argmax(np.abs(fr.T_frame_box[:3, :3].T @ self.closing_axis)))
         half[k] = 0.5 * max(gap, 0.0)
+        # a palm reaching past the fingers' back edge (the Panda hand's finger guides) is cut
+        # off: the volume starts at the palm's front face along the approach
+        a = self.approach_axis
+        palm_front = float(
+            np.dot(self.palm.T_frame_box[:3, 3], a)
+            + np.abs(self.palm.T_frame_box[:3, :3] @ self.palm.half_extents_m) @ np.abs(a)
+        )
+        j = int(np.argmax(np.abs(fr.T_frame_box[:3, :3].T @ a)))
+        back = float(np.dot(c, a) - half[j])
+        if palm_front > back:
+            cut = min(palm_front - back, 2.0 * half[j])
+            half[j] -= 0.5 * cut
+            c = c + 0.5 * cut * a
         T = fr.T_frame_box.copy()
         T[:3, 3] = c
         return OrientedBox(T, half)
+
+    def pad_range_m(self) -> tuple[float, float]:
+        """(back, tip) of the finger pads along the approach axis (m, palm link frame): the
+        span both finger boxes cover."""
+        a = self.approach_axis
+        spans = []
+        for f in self.fingers:
+            c = float(np.dot(f.origin_m + f.box_link.T_frame_box[:3, 3], a))
+            h = float(
+                np.abs(f.box_link.T_frame_box[:3, :3] @ f.box_link.half_extents_m) @ np.abs(a)
+            )
+            spans.append((c - h, c + h))
+        return max(s[0] for s in spans), min(s[1] for s in spans)
+
+
+FetchGripperGeometry = GripperGeometry  # the name its first callers use
 
 
 def _floats(text: str | None, n: int = 3) -> np.ndarray:
@@ -142,7 +181,7 @@ def _mesh_box(link: ET.Element, urdf_dir) -> OrientedBox:
     mesh_el = col.find("geometry/mesh") if col is not None else None
     if mesh_el is None:
         raise AssetError(f"{URDF_RELATIVE}: link {link.get('name')} has no collision mesh")
-    path = (urdf_dir / mesh_el.get("filename")).resolve()
+    path = (urdf_dir / _mesh_file(mesh_el.get("filename"))).resolve()
     if not path.is_file():
         raise AssetError(f"asset missing: {path} (collision mesh of {link.get('name')})")
     mesh = trimesh.load(path, force="mesh")
@@ -155,29 +194,36 @@ def _mesh_box(link: ET.Element, urdf_dir) -> OrientedBox:
     return OrientedBox(T, np.asarray(0.5 * (hi - lo), dtype=float))
 
 
-@lru_cache(maxsize=2)
-def fetch_gripper_geometry(urdf_path: str | None = None) -> FetchGripperGeometry:
-    """Parse the Fetch URDF (default: the asset ``fetch/robots/fetch_pybullet.urdf``) and fit
-    boxes to the gripper's collision meshes. Cached."""
+def _mesh_file(filename: str) -> str:
+    """A URDF mesh filename relative to the URDF's folder (``package://`` dropped)."""
+    return filename[len("package://") :] if filename.startswith("package://") else filename
+
+
+@lru_cache(maxsize=4)
+def gripper_geometry(
+    robot: RobotDescription = FETCH, urdf_path: str | None = None
+) -> GripperGeometry:
+    """Parse the robot's URDF (default: its description's, `RobotDescription.urdf_path`) and
+    fit boxes to its gripper's collision meshes (palm link and the two finger joints of
+    `RobotDescription.gripper`). Cached."""
     from pathlib import Path
 
-    from contacthandover.assets import asset_path
-
-    path = Path(urdf_path) if urdf_path else asset_path(URDF_RELATIVE)
+    path = Path(urdf_path) if urdf_path else robot.urdf_path()
+    palm_link, finger_joints = robot.gripper.palm_link, robot.gripper.finger_joints
     try:
         root = ET.parse(path).getroot()
     except (ET.ParseError, OSError) as exc:
         raise AssetError(f"unreadable URDF {path}: {exc}") from exc
     links = {ln.get("name"): ln for ln in root.findall("link")}
     joints = {j.get("name"): j for j in root.findall("joint")}
-    if PALM_LINK not in links:
-        raise AssetError(f"{path}: no link {PALM_LINK}; is this the Fetch URDF?")
-    palm = _mesh_box(links[PALM_LINK], path.parent)
+    if palm_link not in links:
+        raise AssetError(f"{path}: no link {palm_link}; is this the {robot.name} URDF?")
+    palm = _mesh_box(links[palm_link], path.parent)
     fingers = []
-    for name in FINGER_JOINTS:
+    for name in finger_joints:
         j = joints.get(name)
-        if j is None or j.find("parent").get("link") != PALM_LINK:
-            raise AssetError(f"{path}: joint {name} missing or not attached to {PALM_LINK}")
+        if j is None or j.find("parent").get("link") != palm_link:
+            raise AssetError(f"{path}: joint {name} missing or not attached to {palm_link}")
         T_palm_link = _origin_T(j.find("origin"))
         if not np.allclose(T_palm_link[:3, :3], np.eye(3)):
             raise AssetError(f"{path}: joint {name} has a rotated origin, not supported")
@@ -190,7 +236,41 @@ def fetch_gripper_geometry(urdf_path: str | None = None) -> FetchGripperGeometry
                 box, T_palm_link[:3, 3], axis, float(lim.get("lower")), float(lim.get("upper"))
             )
         )
-    return FetchGripperGeometry(palm, (fingers[0], fingers[1]))
+    return GripperGeometry(palm, (fingers[0], fingers[1]))
+
+
+def fetch_gripper_geometry(urdf_path: str | None = None) -> GripperGeometry:
+    """`gripper_geometry` of the Fetch (default: the asset ``fetch/robots/fetch_pybullet.urdf``)."""
+    return gripper_geometry(FETCH, urdf_path)
+
+
+def T_grasp_ee(
+    robot: RobotDescription = FETCH,
+    pad_fraction: float | None = None,
+    geometry: GripperGeometry | None = None,
+) -> np.ndarray:
+    """4x4 pose of the robot's end-effector link in a Contact-GraspNet grasp frame.
+
+    Rotation: the description's ``R_grasp_ee``. Translation: with a pad fraction (the
+    argument, else the description's), the grasp's contact point (``contact_depth_m`` along
+    its z) lands at that fraction of the finger pads along the approach (0 = back edge,
+    1 = tips; the pads from the gripper boxes, `GripperGeometry.pad_range_m`); with none, the
+    end-effector origin is the grasp origin."""
+    frame = robot.grasp_frame
+    fraction = frame.pad_fraction if pad_fraction is None else pad_fraction
+    T = np.eye(4)
+    T[:3, :3] = frame.R_grasp_ee_array
+    if fraction is None:
+        return T
+    if not 0.0 <= fraction <= 1.0:
+        raise InputError(f"pad_fraction must lie in [0, 1], got {fraction}")
+    g = geometry or gripper_geometry(robot)
+    lo, hi = g.pad_range_m()
+    contact_along_ee = lo + fraction * (hi - lo)
+    # ee origin = contact point - contact_along_ee along the approach (in grasp coordinates)
+    a_grasp = T[:3, :3] @ g.approach_axis
+    T[:3, 3] = frame.contact_depth_m * np.array([0.0, 0.0, 1.0]) - contact_along_ee * a_grasp
+    return T
 
 
 @dataclass(frozen=True)
@@ -262,7 +342,7 @@ def _pose_boxes(
 
 
 def pose_gripper_boxes(
-    T_world_gripper: np.ndarray, widths_m: np.ndarray, geometry: FetchGripperGeometry | None = None
+    T_world_gripper: np.ndarray, widths_m: np.ndarray, geometry: GripperGeometry | None = None
 ) -> PosedBoxes:
     """Palm + two finger boxes (B = 3, order `PART_NAMES`) for M Fetch gripper poses
     ``T_world_gripper`` (M, 4, 4, gripper_link in world) opened to ``widths_m`` (M,) metres
@@ -273,7 +353,7 @@ def pose_gripper_boxes(
 
 
 def pose_closing_volumes(
-    T_world_gripper: np.ndarray, widths_m: np.ndarray, geometry: FetchGripperGeometry | None = None
+    T_world_gripper: np.ndarray, widths_m: np.ndarray, geometry: GripperGeometry | None = None
 ) -> PosedBoxes:
     """The between-the-fingers box (B = 1) for M gripper poses and widths, world frame."""
     T, w = _check_poses(T_world_gripper, widths_m)
@@ -290,24 +370,24 @@ def points_in_boxes(points_world: np.ndarray, boxes: PosedBoxes) -> np.ndarray:
     return inside.any(1)
 
 
-def gripper_meshes_in_gripper(width_m: float):
-    """The actual collision meshes (trimesh) of palm and fingers in the gripper_link frame at
+def gripper_meshes_in_gripper(width_m: float, robot: RobotDescription = FETCH):
+    """The actual collision meshes (trimesh) of palm and fingers in the palm link frame at
     opening `width_m`, for pictures and for checking the boxes."""
     import trimesh
 
-    from contacthandover.assets import asset_path
-
-    g = fetch_gripper_geometry()
-    path = asset_path(URDF_RELATIVE)
+    g = gripper_geometry(robot)
+    path = robot.urdf_path()
     root = ET.parse(path).getroot()
     links = {ln.get("name"): ln for ln in root.findall("link")}
     joints = {j.get("name"): j for j in root.findall("joint")}
     q = float(g.finger_position_for_width(np.array([width_m]))[0])
     out = []
-    names = [PALM_LINK] + [joints[j].find("child").get("link") for j in FINGER_JOINTS]
+    palm = robot.gripper.palm_link
+    names = [palm] + [joints[j].find("child").get("link") for j in robot.gripper.finger_joints]
     for i, name in enumerate(names):
         col = links[name].find("collision")
-        mesh = trimesh.load(path.parent / col.find("geometry/mesh").get("filename"), force="mesh")
+        mesh_file = _mesh_file(col.find("geometry/mesh").get("filename"))
+        mesh = trimesh.load(path.parent / mesh_file, force="mesh")
         T = _origin_T(col.find("origin"))
         if i > 0:
             f = g.fingers[i - 1]
