@@ -9,6 +9,7 @@ limits (continuous roll joints are limited to [-pi, pi]).
 
 from __future__ import annotations
 
+import logging
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -47,6 +48,7 @@ FINGER_MAX_M = 0.05
 # The usual Fetch "tucked" arm (radians), torso down: clear of a table in front.
 TUCKED_ARM = (1.32, 1.40, -0.2, 1.72, 0.0, 1.66, 0.0)
 _DEFAULT_IK = IkConfig()  # the default of the functions below
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -223,7 +225,7 @@ class Fetch:
         self.client = client
         self.urdf_path = Path(urdf_path)
         self._batch_ik: BatchIk | None = None
-        self.body = load_urdf(urdf_path, client, useFixedBase=True)
+        self.body = load_urdf(_fast_visuals(self.urdf_path), client, useFixedBase=True)
         n = pb.getNumJoints(self.body, physicsClientId=client)
         self.joint_index: dict[str, int] = {}
         self.limits: dict[str, tuple[float, float]] = {}
@@ -585,6 +587,19 @@ class Fetch:
 
     def links_named(self, names: Sequence[str]) -> list[int]:
         return [link_index(self.body, n, self.client) for n in names]
+
+
+def _fast_visuals(urdf_path: Path) -> Path:
+    """The URDF with its COLLADA visuals as OBJ (`visual_cache`: the same renders, a third of
+    the load time), or the URDF itself where the cache folder cannot be written (logged)."""
+    from contacthandover import assets
+    from contacthandover.sim.visual_cache import urdf_with_obj_visuals
+
+    try:
+        return urdf_with_obj_visuals(urdf_path, assets.cache_dir())
+    except OSError as exc:
+        log.warning("loading %s with its COLLADA visuals (cache not written: %s)", urdf_path, exc)
+        return urdf_path
 
 
 def raise_missing(urdf_path: Path, joint: str) -> None:
