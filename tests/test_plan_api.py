@@ -94,6 +94,69 @@ def test_plan_in_a_fresh_interpreter_without_the_simulator(perceived, simulated)
     assert 0.0 <= plan["predicted_reachability"] <= 1.0
 
 
+def _gap(A: np.ndarray, B: np.ndarray) -> tuple[float, float]:
+    """(mm, degrees) between two poses (4, 4)."""
+    R = A[:3, :3].T @ B[:3, :3]
+    angle = np.degrees(np.arccos(np.clip((np.trace(R) - 1) / 2, -1.0, 1.0)))
+    return 1000 * float(np.linalg.norm(A[:3, 3] - B[:3, 3])), float(angle)
+
+
+def test_plan_makes_the_simulated_pipelines_choices(perceived):
+    """mug seed 0, ours: on perceive's frames, with the simulated robot's IK as the
+    reachability test and the mesh frame at rest as the object frame, the plan chooses the
+    grasp the simulated pipeline executed and its planned delivery pose of the object; with
+    the grasp as the simulation holds it (`HeldGrasp`), its planned gripper pose too."""
+    from contacthandover import methods
+    from contacthandover import pipeline as episode
+    from contacthandover.config import PipelineConfig
+    from contacthandover.pipeline.prepared import StageTimer
+    from contacthandover.pipeline.steps import (
+        Episode,
+        grasp_phase,
+        orientation_step,
+        position_step,
+        receiver_load_step,
+    )
+    from contacthandover.plan import HeldGrasp, load_frames, load_keypoints, plan_handover
+    from contacthandover.sim import motion
+
+    frames_dir, keypoints = perceived
+    frames, receiver = load_frames(frames_dir), load_keypoints(keypoints)
+    config = PipelineConfig()
+    prepared = episode.prepare("mug", 0, config)
+    try:
+        rng = np.random.default_rng([0, methods.stream_index("ours")])
+        ep = Episode(prepared, "ours", config, rng, StageTimer(), {})
+        for step in (grasp_phase, position_step, receiver_load_step, orientation_step):
+            step(ep)
+        executed = ep.carried.execution
+        sim = ep.orientation  # the planned delivery pose (before the arm moves)
+        reach = motion.reachability_checker(ep.world, ep.carried.moved.T_world_base)
+        common = {
+            "object_mass_kg": float(ep.world.obj.mass_kg),
+            "reachable": reach,
+            "T_world_obj_rest": prepared.T_world_obj_rest,
+        }
+        planned = plan_handover(frames, receiver, **common)
+        held = HeldGrasp(executed.executed_index, executed.T_obj_gripper)
+        as_held = plan_handover(frames, receiver, held=held, **common)
+    finally:
+        prepared.close()
+    assert planned.failure is None and planned.chosen == executed.executed_index
+    assert planned.record["orientation"]["level"] == sim.level
+    mm, deg = _gap(planned.T_world_obj_delivery, sim.T_world_obj)
+    assert mm < 1.0 and deg < 1.0, (mm, deg)
+    # the planned grasp's gripper differs from the simulation's by the grasp's slip in
+    # the fingers (mug seed 0: 10.9 mm, 11.7 deg); the held grasp's does not
+    assert as_held.chosen == executed.executed_index
+    for plan_T, sim_T in [
+        (as_held.T_world_obj_delivery, sim.T_world_obj),
+        (as_held.T_world_gripper_delivery, sim.T_world_gripper),
+    ]:
+        mm, deg = _gap(plan_T, sim_T)
+        assert mm < 1.0 and deg < 1.0, (mm, deg)
+
+
 def test_plan_command_writes_the_plan(perceived, tmp_path):
     frames, keypoints = perceived
     out = tmp_path / "plan"

@@ -6,13 +6,14 @@ keypoints in, a `HandoverPlan` out (`plan_handover`). Nothing here imports ``pyb
 """
 
 from contacthandover.plan.frames import Frame, Frames, check_frames, load_frames
-from contacthandover.plan.planner import HandoverPlan, plan_handover
+from contacthandover.plan.planner import HandoverPlan, HeldGrasp, plan_handover
 from contacthandover.plan.receiver import load_keypoints, receiver_from_keypoints
 
 __all__ = [
     "Frame",
     "Frames",
     "HandoverPlan",
+    "HeldGrasp",
     "check_frames",
     "load_frames",
     "load_keypoints",

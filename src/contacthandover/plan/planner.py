@@ -7,19 +7,26 @@ cluster (`pipeline.prepare._predict_contacts`), Contact-GraspNet on the grasp fr
 cloud with its threshold fallbacks (`grasping.grasps.select_candidates`), the Fetch gripper
 poses and C = lam S - (1 - lam) O re-ranking with the given gripper's geometry
 (`grasping.rerank.rerank_grasps`, as `pipeline.prepare._rank_grasps` calls it), the
-ergonomic handover point (`delivery.position.handover_position`), the delivery orientation
-that brings the cluster closest to the eyes (`delivery.orientation.choose_orientation`,
-the paper's `ours`), and the predicted visibility / reachability of the cluster at that
-pose (`delivery.receiver_view.predict_scores`, ours+' ray casting on the fused estimate).
+ergonomic handover point (`delivery.position.handover_position`), and the delivery pose
+of the method's orientation stage, the one the simulated pipeline's orientation step calls
+(`deliver`): ``ours`` (``orientation.mode`` "contacts") brings the cluster closest to the
+eyes (`delivery.orientation.choose_orientation`); ``ours+`` ("receiver", with the
+delivery-aware grasp choice) searches the pose of best predicted visibility and
+reachability under the presentation constraints (`delivery.receiver_plan.choose_grasp`,
+`plan_delivery`). The predicted visibility / reachability of the cluster at the chosen
+pose come from ours+' ray casting on the fused estimate (`predicted_shares`).
 
-Frames: "obj" is the object where it stood when the frames were taken, so the object frame
-is the world frame at capture (``T_world_obj_rest`` = identity) and ``T_world_obj_delivery``
-is the rigid motion that brings the object from there to the handover pose; the fused
-object's bounding-box centre (``record["anchor_obj"]``) goes to the handover point. The grasp is
-assumed to hold as planned (a real gripper's slip is not modelled). Reachability of the
-delivery poses is the robot's own: pass ``reachable(T_world_gripper) -> bool`` (its IK);
-without one every pose counts as reachable and the plan says ``reachability_checked``
-False.
+Frames. The object frame is ``T_world_obj_rest`` when the robot knows one (a pose
+estimator's, or the simulator's mesh frame): the delivery candidates are rotations of that
+frame and its origin goes to the handover point, as in the simulated pipeline. Without one
+the object frame is the world frame at capture (``T_world_obj_rest`` = identity) and the
+fused object's bounding-box centre (``record["anchor_obj"]``) goes to the handover point.
+``T_world_obj_delivery`` is the object frame's pose at the handover. The grasp is the one
+planned (no slip) unless the robot measured the grasp it holds (`HeldGrasp`): then the
+delivery is planned for that grasp, as the simulated pipeline plans it for the executed
+one. Reachability of the delivery poses is the robot's own: pass
+``reachable(T_world_gripper) -> bool`` (its IK); without one every pose counts as reachable
+and the plan says ``reachability_checked`` False.
 """
 
 from __future__ import annotations
@@ -37,6 +44,36 @@ from contacthandover.human_model import HumanModel
 from contacthandover.plan.frames import Frames
 
 OBJECT_ID = 1  # the object mask's label in the views handed to the stages
+PLAN_METHODS = ("ours", "ours+")  # the methods whose stages need no physics
+
+
+@dataclass(frozen=True)
+class HeldGrasp:
+    """The grasp as the robot holds it after closing: ``index`` into the plan's M candidates,
+    ``T_obj_gripper`` (4, 4) the gripper in the object frame (measured, e.g. by perceiving
+    the object in the hand), ``width_m`` the opening (None: the candidate's)."""
+
+    index: int
+    T_obj_gripper: np.ndarray
+    width_m: float | None = None
+
+    def check(self, n_grasps: int) -> int:
+        """The index, or `InputError` (one line) for a bad index or pose."""
+        if not 0 <= int(self.index) < n_grasps:
+            raise InputError(f"held grasp index {self.index} is not among the {n_grasps} grasps")
+        _pose(self.T_obj_gripper, "held T_obj_gripper")
+        return int(self.index)
+
+
+def _pose(T, what: str) -> np.ndarray:
+    """`T` as a (4, 4) rigid pose, or `InputError` naming `what`."""
+    T = np.asarray(T, float)
+    if T.shape != (4, 4) or not np.isfinite(T).all():
+        raise InputError(f"{what} must be a finite 4x4 pose")
+    R = T[:3, :3]
+    if not np.allclose(R @ R.T, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
+        raise InputError(f"{what}'s rotation is not a rotation matrix")
+    return T
 
 
 @dataclass(frozen=True)
@@ -132,6 +169,47 @@ def _mass_kg(grid, config: PipelineConfig) -> float:
     return float(np.clip(volume * d.density_kg_m3, d.min_mass_kg, d.max_mass_kg))
 
 
+def deliver(mode: str, knowledge, target, T_obj_gripper, width_m: float, reachable, config):
+    """The delivery pose of one grasp ``T_obj_gripper`` (4, 4, object frame) at opening
+    ``width_m`` for the `delivery.receiver_plan.Receiver` ``target``, as the simulated
+    pipeline's orientation step chooses it: ``mode`` "contacts" (ours:
+    `choose_orientation` of the cluster, its anchor at the handover point) or "receiver"
+    (ours+: `receiver_plan.plan_delivery`). An `OrientationResult` or a `DeliveryPose`."""
+    from contacthandover.delivery.orientation import choose_orientation
+    from contacthandover.delivery.receiver_plan import plan_delivery
+
+    if mode == "contacts":
+        return choose_orientation(
+            target.point_world,
+            T_obj_gripper,
+            knowledge.points_obj,
+            target.human.eye_world,
+            reachable,
+            config.orientation,
+            target.anchor_obj,
+        )
+    return plan_delivery(knowledge, target, T_obj_gripper, width_m, reachable, config.receiver_plan)
+
+
+def predicted_shares(delivery, knowledge, T_obj_gripper, width_m: float, human, config):
+    """(visibility, reachability): the shares of the cluster's weight the receiver is
+    predicted to see and reach at the delivery pose (ours+' ray casting on the estimate)."""
+    from contacthandover.delivery.receiver_view import build_held_scene, predict_scores
+
+    scene = build_held_scene(
+        knowledge.object_rays,
+        knowledge.points_obj,
+        knowledge.normals_obj,
+        T_obj_gripper,
+        width_m,
+        knowledge.voxel_size_m,
+        config.receiver_plan.view,
+        knowledge.weights,
+    )
+    scores = predict_scores(scene, delivery.T_world_obj[None], human.eye_world, human)
+    return float(scores.visibility[0]), float(scores.reachability[0])
+
+
 def plan_handover(
     frames: Frames,
     receiver: HumanModel,
@@ -141,20 +219,27 @@ def plan_handover(
     object_mass_kg: float | None = None,
     seed: int = 0,
     max_grasps_tried: int = 10,
+    method: str = "ours",
+    T_world_obj_rest: np.ndarray | None = None,
+    held: HeldGrasp | None = None,
+    receiver_body=None,
+    object_name: str | None = None,
 ) -> HandoverPlan:
     """Plan one handover from checked `frames` (`plan.frames.load_frames` /
     `check_frames`) for the `receiver` (`plan.receiver.receiver_from_keypoints`).
     ``gripper``: a `robot.gripper.FetchGripperGeometry` (default the Fetch's, from its
     URDF): the boxes the occlusion O is computed against; ``reachable``: the robot's
     reachability test of a gripper pose (4, 4) world; ``object_mass_kg`` overrides the
-    estimate. Same seed, same plan."""
-    from contacthandover.delivery.orientation import choose_orientation
+    estimate; ``method`` "ours" or "ours+" (its settings from `contacthandover.methods`
+    applied to ``config``); ``T_world_obj_rest`` the object's frame at capture if known
+    (module docstring); ``held`` the grasp the robot holds (`HeldGrasp`: the delivery is
+    planned for it alone); ``receiver_body`` a `delivery.constraints.ReceiverBody` (the
+    receiver's boxes for ours+' clearance constraint; None: not checked);
+    ``object_name`` a shipped object's name for ours+' presentation rule (its mesh frame,
+    so with ``T_world_obj_rest``). Same seed, same plan."""
+    from contacthandover import methods
     from contacthandover.delivery.position import handover_position
-    from contacthandover.delivery.receiver_view import (
-        build_held_scene,
-        object_estimate_in_object_frame,
-        predict_scores,
-    )
+    from contacthandover.delivery.receiver_plan import Receiver, choose_grasp, object_knowledge
     from contacthandover.grasping.frames import panda_to_fetch
     from contacthandover.grasping.grasps import contacts_on_mask, select_candidates
     from contacthandover.grasping.rerank import rerank_grasps
@@ -163,8 +248,12 @@ def plan_handover(
     from contacthandover.pipeline.prepare import _predict_contacts
     from contacthandover.pipeline.prepared import StageTimer, grasp_net
     from contacthandover.robot.gripper import fetch_gripper_geometry
+    from contacthandover.transforms import invert
 
-    config = config or PipelineConfig()
+    if method not in PLAN_METHODS:
+        raise InputError(f"plan method '{method}': use one of {', '.join(PLAN_METHODS)}")
+    config = methods.method_config(method, config or PipelineConfig())
+    mode = config.orientation.mode
     gripper = gripper or fetch_gripper_geometry()
     if not isinstance(receiver, HumanModel):
         raise InputError("receiver must be a HumanModel (plan.receiver.receiver_from_keypoints)")
@@ -196,52 +285,74 @@ def plan_handover(
     mass = _mass_kg(grid, config) if object_mass_kg is None else float(object_mass_kg)
     with timer("position"):
         position = handover_position(receiver, mass, config.position)
+    known_frame = T_world_obj_rest is not None
+    T_rest = np.eye(4) if not known_frame else _pose(T_world_obj_rest, "T_world_obj_rest")
+    pts = np.asarray(grid.points_world, float)
+    # the point put at the handover point: the frame's origin when the object's frame is
+    # known (as the simulated pipeline puts its mesh frame's), else the fused box centre
+    anchor_obj = np.zeros(3) if known_frame else 0.5 * (pts.min(0) + pts.max(0))
     record = {
+        "method": method,
         "object_mass_kg": mass,
         "grasp_selection": dict(grasps.selection),
         "cluster": {"points": int(len(cluster.points_world)), "fallback": cluster.fallback},
         "grid": {"voxel_size_m": grid.voxel_size_m, "views_used": list(grid.views_used)},
         "handover": position.to_json(),
-        "orientation_method": "min_eye_distance",
+        "orientation_method": "min_eye_distance" if mode == "contacts" else "receiver",
+        "object_frame": "given" if known_frame else "world axes at capture",
+        "T_world_obj_rest": T_rest.tolist(),
+        "anchor_obj": anchor_obj.tolist(),
+        "held": None if held is None else {"index": held.index},
     }
     check = reachable if reachable is not None else (lambda T: True)
-    chosen = delivery = scores = None
     failure = None if len(grasps) else f"no grasp with S >= {config.grasp_filter.min_score}"
-    estimate = object_estimate_in_object_frame(grid, np.eye(4)) if len(grasps) else None
-    pts = np.asarray(grid.points_world, float)
-    anchor_obj = 0.5 * (pts.min(0) + pts.max(0))  # the fused object's box centre, at rest
-    record["anchor_obj"] = anchor_obj.tolist()
-    with timer("orientation"):
-        for i in ranking.order[:max_grasps_tried]:
-            i = int(i)
-            result = choose_orientation(
-                position.position_world,
-                T_world_gripper[i],  # = T_obj_gripper: obj is the world frame at rest
-                cluster.points_world,
-                receiver.eye_world,
-                check,
-                config.orientation,
-                anchor_obj,
-            )
-            if result.success:
-                chosen, delivery = i, result
-                break
-            failure = f"no reachable orientation: {result.failure}"
-    if delivery is not None:
+    found = None
+    if len(grasps):
+        knowledge = object_knowledge(object_name or "", grid, cluster, T_rest)
+        target = Receiver(position.position_world, anchor_obj, receiver, receiver_body)
+        order = [int(i) for i in ranking.order]
+        if held is not None:
+            order = [held.check(len(grasps))]
+        elif mode == "receiver" and config.receiver_plan.grasp.delivery_aware:
+            with timer("grasp_choice"):
+                choice = choose_grasp(
+                    knowledge,
+                    target,
+                    T_rest,
+                    T_world_gripper,
+                    grasps.widths_m,
+                    ranking.order,
+                    ranking.S,
+                    check,
+                    config.receiver_plan,
+                )
+            order = [int(i) for i in choice.order]
+            record["grasp_choice"] = choice.to_json()
+        with timer("orientation"):
+            for i in order[:max_grasps_tried]:
+                if held is not None:
+                    T_obj_gripper = held.T_obj_gripper
+                    width = held.width_m if held.width_m is not None else grasps.widths_m[i]
+                else:  # the grasp as planned, in the object frame
+                    T_obj_gripper = invert(T_rest) @ T_world_gripper[i]
+                    width = grasps.widths_m[i]
+                result = deliver(
+                    mode, knowledge, target, T_obj_gripper, float(width), check, config
+                )
+                if result.success:
+                    found = (i, result, T_obj_gripper, float(width))
+                    break
+                failure = f"no reachable orientation: {result.failure}"
+    chosen = delivery = None
+    visibility = reachability = None
+    if found is not None:
         failure = None
+        chosen, delivery, T_obj_gripper, width = found
         record["orientation"] = delivery.to_json()
         with timer("predicted_scores"):
-            scene = build_held_scene(
-                estimate,
-                cluster.points_world,
-                cluster.normals_world,
-                T_world_gripper[chosen],
-                float(grasps.widths_m[chosen]),
-                grid.voxel_size_m,
-                config.receiver_plan.view,
-                cluster.probabilities,
+            visibility, reachability = predicted_shares(
+                delivery, knowledge, T_obj_gripper, width, receiver, config
             )
-            scores = predict_scores(scene, delivery.T_world_obj[None], receiver.eye_world, receiver)
     return HandoverPlan(
         T_world_gripper=T_world_gripper,
         widths_m=np.asarray(grasps.widths_m, float),
@@ -254,8 +365,8 @@ def plan_handover(
         T_world_obj_delivery=None if delivery is None else delivery.T_world_obj,
         T_world_gripper_delivery=None if delivery is None else delivery.T_world_gripper,
         handover_point_world=np.asarray(position.position_world, float),
-        predicted_visibility=None if scores is None else float(scores.visibility[0]),
-        predicted_reachability=None if scores is None else float(scores.reachability[0]),
+        predicted_visibility=visibility,
+        predicted_reachability=reachability,
         cluster_points_world=np.asarray(cluster.points_world, float),
         cluster_normals_world=np.asarray(cluster.normals_world, float),
         reachability_checked=reachable is not None,
