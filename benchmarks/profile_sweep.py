@@ -7,7 +7,11 @@ each episode's ``timings_s``: the shared ``shared_*`` stages once per (object, s
 method stages per episode, plus the time no stage covers (``prepare (untimed)``: the
 episode folder's arrays and contacts.png; ``episode (untimed)``: restore, records, files).
 Every PyBullet call is timed too and charged to the innermost stage running
-(`StageTimer.active`): the physics phases (stage x PyBullet function) of the second table.
+(`StageTimer.active`), named as the records name it: ``shared_<stage>`` while ``prepare``
+runs (`Phase`: ``prepare`` and the episodes both have a ``world`` stage), ``<stage>`` in an
+episode; outside every stage, to ``prepare (untimed)`` or ``episode (untimed)``. These are
+the physics phases (stage x PyBullet function) of the second table and the "in PyBullet"
+column (a stage's time inside PyBullet calls, at most 100 % of it).
 
 Writes into ``--out``: ``profile.md`` (the tables), ``profile.png`` (bar charts),
 ``profile.json`` (every figure) and ``episodes.jsonl`` (the episode records, to compare
@@ -20,6 +24,7 @@ Usage: .venv/bin/python -m benchmarks.profile_sweep [--objects mug,apple] [--see
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import statistics
@@ -37,14 +42,54 @@ DEFAULTS = dict(objects="mug,apple,flashlight,scissors", seeds="0,3", methods="a
 # ---------------------------------------------------------------- PyBullet call timing
 
 
-class PybulletTracer:
-    """Wraps every function of the ``pybullet`` module (the sim modules call them as
-    ``pb.<name>`` at call time) to add its wall time to ``(innermost stage, name)``."""
+class Phase:
+    """Whether ``prepare`` (the shared work of an (object, seed)) is running: wraps the
+    pipeline's ``prepare`` (looked up on the module at call time by `run_task`)."""
 
     def __init__(self) -> None:
+        self.preparing = False
+        self._original = None
+
+    def install(self) -> None:
+        import contacthandover.pipeline as pipeline
+
+        fn = self._original = pipeline.prepare
+
+        @functools.wraps(fn)  # run_task reads its signature
+        def prepare(*args, **kwargs):
+            self.preparing = True
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                self.preparing = False
+
+        pipeline.prepare = prepare
+
+    def uninstall(self) -> None:
+        import contacthandover.pipeline as pipeline
+
+        if self._original is not None:
+            pipeline.prepare, self._original = self._original, None
+
+    def stage(self, active: list[str]) -> str:
+        """The profile's name of the innermost running stage (the records' names)."""
+        if self.preparing:
+            return f"shared_{active[-1]}" if active else "prepare (untimed)"
+        return active[-1] if active else "episode (untimed)"
+
+
+class PybulletTracer:
+    """Wraps every function of the ``pybullet`` module (the sim modules call them as
+    ``pb.<name>`` at call time) to add its wall time to ``(stage, name)``, the stage named
+    by `Phase.stage`. A PyBullet call made inside another traced one (a wrapper that calls
+    the module again) is counted once, in the outer call."""
+
+    def __init__(self, phase: Phase | None = None) -> None:
         self.seconds: dict[tuple[str, str], float] = defaultdict(float)
         self.calls: dict[tuple[str, str], int] = defaultdict(int)
         self._originals: dict[str, object] = {}
+        self.phase = phase or Phase()
+        self._depth = 0
 
     def install(self) -> None:
         import pybullet as pb
@@ -60,14 +105,18 @@ class PybulletTracer:
             setattr(pb, name, self._wrap(name, fn, active))
 
     def _wrap(self, name: str, fn, active: list[str]):
-        seconds, calls, clock = self.seconds, self.calls, time.perf_counter
+        seconds, calls, clock, stage = self.seconds, self.calls, time.perf_counter, self.phase.stage
 
         def traced(*args, **kwargs):
+            if self._depth:
+                return fn(*args, **kwargs)
+            self._depth += 1
             t0 = clock()
             try:
                 return fn(*args, **kwargs)
             finally:
-                key = (active[-1] if active else "(no stage)", name)
+                self._depth -= 1
+                key = (stage(active), name)
                 seconds[key] += clock() - t0
                 calls[key] += 1
 
@@ -263,11 +312,10 @@ def physics_rows(profile: Profile, tracer: PybulletTracer, top: int = 25) -> lis
     stage_total = {k: sum(v) for k, v in profile.stages.items()}
     rows = []
     for (stage, name), seconds in tracer.seconds.items():
-        key = stage if stage in stage_total else f"shared_{stage}"
-        of_stage = stage_total.get(key)
+        of_stage = stage_total.get(stage)
         rows.append(
             {
-                "stage": key if of_stage is not None else stage,
+                "stage": stage,
                 "function": name,
                 "calls": tracer.calls[(stage, name)],
                 "total_s": seconds,
@@ -280,16 +328,20 @@ def physics_rows(profile: Profile, tracer: PybulletTracer, top: int = 25) -> lis
 
 
 def pybullet_share(tracer: PybulletTracer, profile: Profile) -> dict[str, float]:
-    """Per stage, the share of its time spent inside PyBullet calls."""
+    """Per stage, the share of its time spent inside PyBullet calls (the untimed rows: of
+    their whole time, the `Spans` carved out of them included)."""
     inside: dict[str, float] = defaultdict(float)
     for (stage, _), seconds in tracer.seconds.items():
         inside[stage] += seconds
-    out = {}
-    for name, values in profile.stages.items():
-        raw = name[len("shared_") :] if name.startswith("shared_") else name
-        if sum(values) > 0 and raw in inside:
-            out[name] = inside[raw] / sum(values)
-    return out
+    totals = {name: sum(values) for name, values in profile.stages.items()}
+    for untimed, prefix in (("prepare (untimed)", "prepare: "), ("episode (untimed)", "episode: ")):
+        if untimed in totals:
+            totals[untimed] += sum(v for k, v in totals.items() if k.startswith(prefix))
+            for k in [k for k in inside if k.startswith(prefix)]:
+                inside[untimed] += inside[k]
+    return {
+        name: inside[name] / total for name, total in totals.items() if total > 0 and name in inside
+    }
 
 
 def method_table(profile: Profile) -> list[str]:
@@ -431,10 +483,8 @@ def load_outputs(out: Path) -> tuple[Profile, PybulletTracer, dict]:
     profile.prepare_s = data.get("prepare_s") or list(tasks.values())
     tracer = PybulletTracer()
     for row in data["physics"]:
-        stage = row["stage"]
-        raw = stage[len("shared_") :] if stage.startswith("shared_") else stage
-        tracer.seconds[(raw, row["function"])] = row["total_s"]
-        tracer.calls[(raw, row["function"])] = row["calls"]
+        tracer.seconds[(row["stage"], row["function"])] = row["total_s"]
+        tracer.calls[(row["stage"], row["function"])] = row["calls"]
     return profile, tracer, data["header"]
 
 
@@ -478,13 +528,16 @@ def main(argv: list[str] | None = None) -> int:
         "python": sys.version.split()[0],
     }
     print(f"profiling {len(objects)} objects x {len(seeds)} seeds x {len(method_names)} methods")
-    tracer, spans, load = PybulletTracer(), Spans(), LoadSampler()
+    phase = Phase()
+    tracer, spans, load = PybulletTracer(phase), Spans(), LoadSampler()
     tracer.install()
     spans.install()
+    phase.install()
     load.start()
     try:
         profile = run_sweep(objects, seeds, method_names, config, args.out, spans)
     finally:
+        phase.uninstall()
         spans.uninstall()
         tracer.uninstall()
         header["load average (1 min) start/mean/max/end"] = "/".join(
