@@ -158,11 +158,20 @@ def test_plan_makes_the_simulated_pipelines_choices(perceived):
 
 
 def test_plan_command_writes_the_plan(perceived, tmp_path):
+    """``plan --method ours+``: the receiver-first delivery pose, its grasp chosen for it."""
     frames, keypoints = perceived
     out = tmp_path / "plan"
     assert cli.main(["plan", "--frames", str(frames), "--receiver-keypoints", str(keypoints),
-                     "--out", str(out)]) == 0  # fmt: skip
+                     "--method", "ours+", "--out", str(out)]) == 0  # fmt: skip
     plan = json.loads((out / "plan.json").read_text())
+    assert plan["method"] == "ours+" and plan["orientation_method"] == "receiver"
+    assert plan["failure"] is None and plan["grasp_choice"]["evaluated"]
+    assert plan["chosen"] == plan["grasp_choice"]["order_head"][0]
+    pose = plan["orientation"]  # the search's own predicted shares are the plan's
+    assert np.isclose(pose["visibility"], plan["predicted_visibility"], atol=1e-9)
+    assert np.isclose(pose["reachability"], plan["predicted_reachability"], atol=1e-9)
+    config = json.loads((out / "config.json").read_text())
+    assert config["orientation"]["mode"] == "receiver"
     z = np.load(out / "plan.npz")
     assert z["T_world_gripper"].shape == (plan["n_grasps"], 4, 4)
     assert plan["order"][0] == int(z["order"][0])

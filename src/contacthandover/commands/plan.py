@@ -18,6 +18,7 @@ def main(
     out: Path,
     seed: Seed = "0",
     object_mass_kg: float | None = None,
+    method: str = "ours",
     pipeline: PipelineConfig = DEFAULT_PIPELINE,
 ) -> int:
     """Plan a handover from frames and keypoints and write into OUT: plan.json (the chosen
@@ -35,27 +36,39 @@ def main(
         seed: integer seed of every random choice (fusion RANSAC, cloud, grasp net).
         object_mass_kg: the object's mass; default: the fused volume x the density of
             --pipeline.world.decomposition.density-kg-m3.
+        method: ours (the cluster closest to the receiver's eyes) or ours+ (the pose of
+            best predicted visibility and reachability, grasp chosen for it).
         pipeline: the stages' settings (tsdf, contacts, cluster, grasp net, rerank,
             position, orientation, receiver-plan view).
     """
     import json
     import logging
 
+    from contacthandover import methods
     from contacthandover.config import write_config_json
     from contacthandover.errors import InputError
     from contacthandover.plan import load_frames, load_keypoints, plan_handover
     from contacthandover.storage import write_text_atomic
 
     seed_value = parse_seed(seed)
+    from contacthandover.plan.planner import PLAN_METHODS
+
+    if method not in PLAN_METHODS:
+        raise InputError(f"--method {method}: use one of {', '.join(PLAN_METHODS)}")
     if object_mass_kg is not None and not object_mass_kg > 0:
         raise InputError(f"--object-mass-kg must be > 0, got {object_mass_kg}")
     checked = load_frames(frames)  # every input checked before OUT is made
     receiver = load_keypoints(receiver_keypoints)
     out = output_folder(out)
     plan = plan_handover(
-        checked, receiver, config=pipeline, object_mass_kg=object_mass_kg, seed=seed_value
+        checked,
+        receiver,
+        config=pipeline,
+        object_mass_kg=object_mass_kg,
+        seed=seed_value,
+        method=method,
     )
-    write_config_json(pipeline, out / "config.json")
+    write_config_json(methods.method_config(method, pipeline), out / "config.json")
     plan.save_npz(out / "plan.npz")
     record = {"frames": str(frames), "receiver": receiver.to_json(), **plan.to_json()}
     write_text_atomic(out / "plan.json", json.dumps(record, indent=1, default=_json) + "\n")
