@@ -1,0 +1,381 @@
+"""The Franka Panda on a pedestal: loading, joint state, IK of ``panda_hand``, the gripper and
+joint-limit safety. Every name and number comes from its description (`robot.robots.PANDA`).
+
+The base is a static box (the pedestal, `BaseDescription.pedestal_size_m` x height) with the
+arm's root link bolted on its top centre; both are moved together by resetting their pose,
+as the Fetch's base is (``T_world_base``: the pedestal's footprint on the floor, x forward).
+
+IK: damped least squares on the URDF's kinematic chain (`robot.kinematics`, numpy), from
+several starts at once, every step clamped to the limits; the chosen solution is checked by
+PyBullet's own forward kinematics of ``panda_hand``. (PyBullet's ``calculateInverseKinematics``,
+called repeatedly with 4 random restarts as `sim.fetch` does, missed 14 of 63 table and
+handover poses by 4-107 mm.)
+
+Joint-limit safety: every configuration this module sets or commands is clamped to the
+description's limits (Franka's soft limits, inside the URDF's hard ones), a commanded target
+outside them is refused (`InputError`), and `limit_margin` reports how close the arm is.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+
+import numpy as np
+import pybullet as pb
+
+from contacthandover.errors import AssetError, InputError
+from contacthandover.robot.description import RobotDescription
+from contacthandover.robot.kinematics import KinematicChain
+from contacthandover.robot.robots import PANDA
+from contacthandover.sim._pb import (
+    get_T_world_base,
+    get_T_world_link,
+    link_index,
+    load_urdf,
+    set_T_world_base,
+)
+from contacthandover.sim.config import IkConfig
+from contacthandover.sim.fetch import IkResult, RobotState
+from contacthandover.transforms import angle_between_rotations, make_T, rot_z
+
+PEDESTAL_RGBA = (0.35, 0.35, 0.38, 1.0)
+_DEFAULT_IK = IkConfig(tol_position_m=1e-3, converged_position_m=2e-4, converged_angle_rad=2e-3)
+
+
+class Panda:
+    """One Panda arm on its pedestal in a PyBullet client."""
+
+    def __init__(
+        self,
+        client: int,
+        T_world_base: np.ndarray | None = None,
+        description: RobotDescription = PANDA,
+    ):
+        if description.base.kind != "pedestal":
+            raise InputError(
+                f"sim.panda builds a pedestal base; robot {description.name} has a "
+                f"{description.base.kind} base"
+            )
+        self.client = client
+        self.description = d = description
+        self.urdf_path = d.urdf_path()
+        self.T_base_root = d.base.T_base_root()
+        sx, sy = d.base.pedestal_size_m
+        h = d.base.pedestal_height_m
+        half = [sx / 2, sy / 2, h / 2]
+        col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half, physicsClientId=client)
+        vis = pb.createVisualShape(
+            pb.GEOM_BOX, halfExtents=half, rgbaColor=PEDESTAL_RGBA, physicsClientId=client
+        )
+        self.pedestal = pb.createMultiBody(0, col, vis, [0, 0, h / 2], physicsClientId=client)
+        self.body = load_urdf(self.urdf_path, client, useFixedBase=True, basePosition=[0, 0, h])
+        self.joint_index: dict[str, int] = {}
+        self.urdf_limits: dict[str, tuple[float, float]] = {}
+        self.max_force: dict[str, float] = {}
+        self.movable: list[int] = []
+        for j in range(pb.getNumJoints(self.body, physicsClientId=client)):
+            info = pb.getJointInfo(self.body, j, physicsClientId=client)
+            name = info[1].decode()
+            self.joint_index[name] = j
+            self.urdf_limits[name] = (float(info[8]), float(info[9]))
+            self.max_force[name] = float(info[10])
+            if info[2] != pb.JOINT_FIXED:
+                self.movable.append(j)
+        self.arm_joints = d.arm.joints
+        self.finger_joints = d.gripper.finger_joints
+        for name in (*self.arm_joints, *self.finger_joints):
+            if name not in self.joint_index:
+                raise AssetError(f"{self.urdf_path} has no joint {name!r}; is it the Panda URDF?")
+        self.lower, self.upper = d.arm.lower_array, d.arm.upper_array
+        for name, lo, hi in zip(self.arm_joints, self.lower, self.upper, strict=True):
+            ulo, uhi = self.urdf_limits[name]
+            if not ulo <= lo <= hi <= uhi:
+                raise AssetError(
+                    f"{name}: the description's limits [{lo}, {hi}] leave the URDF's [{ulo}, {uhi}]"
+                )
+        self.ee_link = link_index(self.body, d.ee_link, client)
+        self._chain: KinematicChain | None = None
+        if T_world_base is not None:
+            self.set_T_world_base(T_world_base)
+        self.set_joint_positions(self.arm_joints, d.home)
+        self.set_gripper_opening(d.gripper.max_width_m)
+        self.hold_position()
+
+    # ---- joint state ---------------------------------------------------------------------
+    def joint_positions(self, names: Sequence[str] | None = None) -> np.ndarray:
+        """Current positions (rad or m) of the named joints (default: the arm's)."""
+        names = self.arm_joints if names is None else names
+        return np.array(
+            [
+                pb.getJointState(self.body, self.joint_index[n], physicsClientId=self.client)[0]
+                for n in names
+            ]
+        )
+
+    def set_joint_positions(self, names: Sequence[str], values: Sequence[float]) -> None:
+        """Reset joints to `values` (no physics, velocities zeroed); arm joints are clamped to
+        the description's limits, fingers to their travel."""
+        lo_f, hi_f = self.description.gripper.finger_travel_m
+        for n, v in zip(names, values, strict=True):
+            if n in self.arm_joints:
+                k = self.arm_joints.index(n)
+                v = np.clip(v, self.lower[k], self.upper[k])
+            elif n in self.finger_joints:
+                v = np.clip(v, lo_f, hi_f)
+            pb.resetJointState(
+                self.body, self.joint_index[n], float(v), 0.0, physicsClientId=self.client
+            )
+
+    def set_arm_configuration(self, q_rad: Sequence[float]) -> None:
+        """Reset the 7 arm joints (clamped to the limits)."""
+        self.set_joint_positions(self.arm_joints, q_rad)
+
+    def limit_margin(self, q_rad: Sequence[float] | None = None) -> np.ndarray:
+        """(7,) rad from each arm joint to its nearer limit at `q_rad` (default: now); < 0 is
+        outside."""
+        q = self.joint_positions() if q_rad is None else np.asarray(q_rad, float)
+        return self.description.arm.limit_margin(q)
+
+    def hold_position(self, arm_force_n: float | None = None) -> None:
+        """Position-control every arm and finger joint at its current value (the URDF's effort
+        limit each, or `arm_force_n` for the arm joints)."""
+        for n in (*self.arm_joints, *self.finger_joints):
+            j = self.joint_index[n]
+            q = pb.getJointState(self.body, j, physicsClientId=self.client)[0]
+            force = self.max_force[n]
+            if arm_force_n is not None and n in self.arm_joints:
+                force = arm_force_n
+            pb.setJointMotorControl2(
+                self.body,
+                j,
+                pb.POSITION_CONTROL,
+                targetPosition=q,
+                force=force,
+                physicsClientId=self.client,
+            )
+
+    def command_arm(self, q_rad: Sequence[float], arm_force_n: float | None = None) -> None:
+        """Position-control the arm towards `q_rad` (7,); `InputError` if it leaves the
+        limits (the safety rule: the simulator never asks for a configuration outside them)."""
+        q = np.asarray(q_rad, float)
+        margin = self.limit_margin(q)
+        if q.shape != (len(self.arm_joints),) or not np.isfinite(q).all():
+            raise InputError(f"an arm target needs {len(self.arm_joints)} finite angles, got {q}")
+        if (margin < -1e-9).any():
+            bad = [n for n, m in zip(self.arm_joints, margin, strict=True) if m < -1e-9]
+            raise InputError(f"arm target outside the joint limits at {', '.join(bad)}")
+        for n, v in zip(self.arm_joints, q, strict=True):
+            pb.setJointMotorControl2(
+                self.body,
+                self.joint_index[n],
+                pb.POSITION_CONTROL,
+                targetPosition=float(v),
+                force=self.max_force[n] if arm_force_n is None else arm_force_n,
+                physicsClientId=self.client,
+            )
+
+    def move_arm(
+        self,
+        q_target_rad: Sequence[float],
+        step_rad: float = 0.02,
+        steps_per_waypoint: int = 4,
+        settle_steps: int = 60,
+        arm_force_n: float | None = None,
+    ) -> np.ndarray:
+        """Drive the arm to `q_target_rad` through joint-space waypoints at most `step_rad`
+        apart, stepping the physics; returns the configuration reached."""
+        q0 = self.joint_positions()
+        q1 = np.asarray(q_target_rad, float)
+        n = max(1, int(np.ceil(np.abs(q1 - q0).max() / step_rad)))
+        for k in range(1, n + 1):
+            self.command_arm(q0 + (q1 - q0) * k / n, arm_force_n)
+            for _ in range(steps_per_waypoint):
+                pb.stepSimulation(physicsClientId=self.client)
+        for _ in range(settle_steps):
+            pb.stepSimulation(physicsClientId=self.client)
+        return self.joint_positions()
+
+    def save(self) -> RobotState:
+        """Snapshot of the base pose and all joint positions."""
+        n = pb.getNumJoints(self.body, physicsClientId=self.client)
+        q = tuple(pb.getJointState(self.body, j, physicsClientId=self.client)[0] for j in range(n))
+        return RobotState(self.T_world_base(), q)
+
+    def restore(self, state: RobotState) -> None:
+        self.set_T_world_base(state.T_world_base)
+        for j, q in enumerate(state.joint_positions):
+            pb.resetJointState(self.body, j, q, 0.0, physicsClientId=self.client)
+
+    # ---- kinematics ----------------------------------------------------------------------
+    def T_world_ee(self) -> np.ndarray:
+        """4x4 pose of ``panda_hand`` at the current joint state."""
+        return get_T_world_link(self.body, self.ee_link, self.client)
+
+    def forward_kinematics(self, q_rad: Sequence[float]) -> np.ndarray:
+        """``T_world_ee`` for arm positions `q_rad` (7,); the joint state is restored."""
+        saved = self.joint_positions()
+        self.set_joint_positions(self.arm_joints, q_rad)
+        T = self.T_world_ee()
+        self.set_joint_positions(self.arm_joints, saved)
+        return T
+
+    def _pose_error(self, T_target: np.ndarray) -> tuple[float, float]:
+        T = self.T_world_ee()
+        return (
+            float(np.linalg.norm(T[:3, 3] - T_target[:3, 3])),
+            angle_between_rotations(T[:3, :3], T_target[:3, :3]),
+        )
+
+    @property
+    def chain(self) -> KinematicChain:
+        """The arm's kinematic chain from the URDF (root link to ``panda_hand``), built once."""
+        if self._chain is None:
+            self._chain = KinematicChain.from_urdf(
+                self.urdf_path, self.arm_joints, self.description.ee_link
+            )
+        return self._chain
+
+    def solve_ik(
+        self,
+        T_world_ee_target: np.ndarray,
+        rng: np.random.Generator,
+        config: IkConfig = _DEFAULT_IK,
+        q_start: Sequence[float] | None = None,
+        apply: bool = False,
+        random_seeds: int = 16,
+    ) -> IkResult:
+        """Arm joint positions (7,) putting ``panda_hand`` at the target (4x4, world), inside the
+        limits: damped least squares on the URDF's chain (`KinematicChain.solve_ik`) from the
+        current configuration (or `q_start`), home, carry and `random_seeds` uniform samples
+        inside the limits at once; the best solution is then set in PyBullet and its error
+        measured there (``success``: within the config's tolerances). Pure state: the physics
+        never steps and the joint state is restored unless `apply`. An unreachable pose
+        returns the best configuration found with ``success=False``."""
+        t0 = time.perf_counter()
+        T_target = np.asarray(T_world_ee_target, float)
+        if T_target.shape != (4, 4) or not np.isfinite(T_target).all():
+            raise InputError(f"an IK target must be a finite 4x4 pose, got shape {T_target.shape}")
+        d = self.description
+        first = self.joint_positions() if q_start is None else np.asarray(q_start, float)
+        fixed = [first, np.array(d.home)] + ([np.array(d.carry)] if d.carry is not None else [])
+        seeds = np.vstack([*fixed, rng.uniform(self.lower, self.upper, (random_seeds, 7))])
+        T_world_root = self.T_world_base() @ self.T_base_root
+        q, e_p, e_r = self.chain.solve_ik(
+            np.linalg.inv(T_world_root) @ T_target,
+            seeds,
+            self.lower,
+            self.upper,
+            tol_position_m=config.converged_position_m,
+            tol_angle_rad=config.converged_angle_rad,
+        )
+        converged = (e_p < config.converged_position_m) & (e_r < config.converged_angle_rad)
+        ok = (e_p < config.tol_position_m) & (e_r < config.tol_angle_rad)
+        # converged first, then within tolerance, each by the least joint travel from the start
+        travel = np.abs(q - first).sum(1)
+        cost = np.where(converged, travel, np.where(ok, 100.0 + travel, 1e3 + e_p + 0.1 * e_r))
+        q_best = q[int(np.argmin(cost))]
+        saved = self.save()
+        self.set_arm_configuration(q_best)
+        e_pos, e_ang = self._pose_error(T_target)  # measured in PyBullet
+        self.restore(saved)
+        if apply:
+            self.set_arm_configuration(q_best)
+        success = bool(e_pos < config.tol_position_m and e_ang < config.tol_angle_rad)
+        return IkResult(q_best, e_pos, e_ang, success, len(seeds), time.perf_counter() - t0)
+
+    # ---- gripper -------------------------------------------------------------------------
+    def gripper_opening_m(self) -> float:
+        """The sum of both finger joints (m): the gap between the fingers' inner faces to
+        0.3 mm (their meshes nearly touch at zero)."""
+        return float(self.joint_positions(self.finger_joints).sum())
+
+    def set_gripper_opening(self, width_m: float) -> None:
+        """Reset the fingers to an opening of `width_m` (clamped to the travel), no physics."""
+        self.set_joint_positions(self.finger_joints, (width_m / 2, width_m / 2))
+
+    def command_gripper(self, width_m: float, force_n: float | None = None) -> None:
+        """Position-control both fingers towards an opening of `width_m`, each with at most
+        `force_n` (default: the description's finger force)."""
+        lo, hi = self.description.gripper.finger_travel_m
+        v = float(np.clip(width_m / 2, lo, hi))
+        force = self.description.gripper.finger_force_n if force_n is None else force_n
+        if not (np.isfinite(force) and force > 0):
+            raise InputError(f"gripper force must be a finite number > 0 N, got {force_n}")
+        for n in self.finger_joints:
+            pb.setJointMotorControl2(
+                self.body,
+                self.joint_index[n],
+                pb.POSITION_CONTROL,
+                targetPosition=v,
+                force=force,
+                maxVelocity=0.1,
+                physicsClientId=self.client,
+            )
+
+    def open_gripper(self, force_n: float | None = None, steps: int = 120) -> float:
+        """Open fully, stepping the physics; returns the opening (m)."""
+        self.command_gripper(self.description.gripper.max_width_m + 1.0, force_n)
+        for _ in range(steps):
+            pb.stepSimulation(physicsClientId=self.client)
+        return self.gripper_opening_m()
+
+    def close_gripper(self, force_n: float | None = None, steps: int = 240) -> float:
+        """Close with `force_n` per finger, stepping until the fingers stop or `steps` pass;
+        returns the final opening (m) (> 0 when something is held)."""
+        self.command_gripper(0.0, force_n)
+        last = self.gripper_opening_m()
+        for i in range(steps):
+            pb.stepSimulation(physicsClientId=self.client)
+            if i % 20 == 19:
+                now = self.gripper_opening_m()
+                if abs(now - last) < 1e-5:
+                    break
+                last = now
+        return self.gripper_opening_m()
+
+    # ---- base ----------------------------------------------------------------------------
+    def T_world_base(self) -> np.ndarray:
+        """4x4 pose of the base frame: the pedestal's footprint centre on the floor."""
+        return get_T_world_base(self.body, self.client) @ np.linalg.inv(self.T_base_root)
+
+    def set_T_world_base(self, T_world_base: np.ndarray) -> None:
+        T = np.asarray(T_world_base, float)
+        set_T_world_base(self.body, T @ self.T_base_root, self.client)
+        T_ped = T.copy()
+        T_ped[:3, 3] = T[:3, 3] + T[:3, 2] * (self.description.base.pedestal_height_m / 2)
+        set_T_world_base(self.pedestal, T_ped, self.client)
+
+    def set_base_pose(self, x_m: float, y_m: float, yaw_rad: float) -> None:
+        """Teleport the pedestal (and arm) to a planar pose on the floor."""
+        self.set_T_world_base(make_T(rot_z(yaw_rad), [x_m, y_m, 0.0]))
+
+    # ---- camera --------------------------------------------------------------------------
+    def camera(self, width: int = 320, height: int = 240):
+        """The description's fixed camera as a pinhole (`PinholeCamera`) in the world."""
+        from contacthandover.sim.cameras import camera_looking_at
+
+        cam = self.description.camera
+        T = self.T_world_base()
+        eye = T[:3, :3] @ np.array(cam.position_base_m) + T[:3, 3]
+        target = T[:3, :3] @ np.array(cam.target_base_m) + T[:3, 3]
+        return camera_looking_at(eye, target, width, height, cam.fov_y_deg)
+
+    # ---- collisions ----------------------------------------------------------------------
+    def closest_points(
+        self, body: int, max_distance_m: float = 0.0, links: Sequence[int] | None = None
+    ) -> list[tuple[int, float]]:
+        """(link index, signed distance m) pairs of the arm closer than `max_distance_m` to
+        `body` (negative = penetration), without stepping."""
+        pb.performCollisionDetection(physicsClientId=self.client)
+        out = []
+        for link in links if links is not None else range(-1, len(self.joint_index)):
+            pts = pb.getClosestPoints(
+                self.body, body, max_distance_m, linkIndexA=link, physicsClientId=self.client
+            )
+            if pts:
+                out.append((link, float(min(p[8] for p in pts))))
+        return out
+
+    def links_named(self, names: Sequence[str]) -> list[int]:
+        return [link_index(self.body, n, self.client) for n in names]
