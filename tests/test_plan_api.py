@@ -4,6 +4,7 @@ interpreter that must not load pybullet; the frames' and keypoints' checks; the 
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 
@@ -177,6 +178,76 @@ def test_plan_command_writes_the_plan(perceived, tmp_path):
     assert plan["order"][0] == int(z["order"][0])
     C = z["C"]
     assert np.all(np.diff(C[z["order"]]) <= 1e-12)  # ranked best first
+
+
+def test_fused_cloud_input(perceived, tmp_path, capsys):
+    """A fused cloud in place of frames (perceive's frames back-projected): its object grid
+    agrees with the TSDF fusion's, and ``plan --cloud`` writes a plan."""
+    from contacthandover.perception.grid import iou, surface_chamfer_voxels
+    from contacthandover.perception.tsdf import fuse_object
+    from contacthandover.plan.cloud import cloud_from_frames, cloud_grid
+    from contacthandover.plan.planner import OBJECT_ID, _views
+
+    frames_dir, keypoints = perceived
+    frames = load_frames(frames_dir)
+    cloud = cloud_from_frames(frames)
+    grid, fused = cloud_grid(cloud), fuse_object(_views(frames.frames), OBJECT_ID)
+    assert np.allclose(grid.T_world_grid, fused.T_world_grid)  # the same framing rule
+    # the fusion's carving keeps a voxel wherever the surface may pass: thicker walls
+    assert iou(grid.occupancy, fused.occupancy) > 0.55
+    assert surface_chamfer_voxels(grid.occupancy, fused.occupancy) < 1.0
+    path = tmp_path / "cloud.npz"
+    np.savez(path, points_world=cloud.points_world, object_mask=cloud.object_mask,
+             workspace_lo_world=frames.workspace_lo_world,
+             workspace_hi_world=frames.workspace_hi_world)  # fmt: skip
+    out = tmp_path / "plan"
+    argv = ["plan", "--receiver-keypoints", str(keypoints), "--out", str(out)]
+    assert cli.main([*argv, "--cloud", str(path)]) == 0
+    plan = json.loads((out / "plan.json").read_text())
+    assert plan["failure"] is None and plan["chosen"] is not None and plan["cluster_points"] > 0
+    assert plan["cloud"] == str(path) and plan["frames"] is None
+    bad = tmp_path / "bad"
+    for extra, pattern in [
+        ([], "give one of --frames DIR and --cloud FILE.npz"),
+        (["--cloud", str(path), "--frames", str(frames_dir)], "give one of"),
+        (["--cloud", str(tmp_path / "none.npz")], "no such file"),
+    ]:
+        assert cli.main(["plan", "--receiver-keypoints", str(keypoints), "--out", str(bad),
+                         *extra]) == 2  # fmt: skip
+        err = capsys.readouterr().err.strip()
+        assert err.startswith("error: ") and "\n" not in err and pattern in err, err
+        assert not bad.exists()
+
+
+def test_cloud_checks_one_line(tmp_path):
+    from contacthandover.plan import check_cloud, load_cloud
+
+    rng = np.random.default_rng(0)
+    pts = rng.uniform([0.5, -0.05, 0.75], [0.6, 0.05, 0.85], (500, 3))
+    assert check_cloud(pts).object_mask.all()
+    nan = pts.copy()
+    nan[3] = np.nan
+    cases = [
+        ((pts[:, :2],), "must be (N, 3) metres"),
+        ((nan,), "1 non-finite points"),
+        ((pts, np.ones(499, bool)), "does not match the 500 points"),
+        ((pts, np.arange(500) < 10), "10 object points"),
+        ((pts * 1000,), "not metres? millimetres"),
+        ((pts, None, [0, 0, 0], None), "give both workspace"),
+    ]
+    for args, pattern in cases:
+        with pytest.raises(InputError, match=re.escape(pattern)) as info:
+            check_cloud(*args)
+        assert "\n" not in str(info.value)
+    np.savez(tmp_path / "nopoints.npz", xyz=pts)
+    with pytest.raises(InputError, match="no 'points_world'"):
+        load_cloud(tmp_path / "nopoints.npz")
+    (tmp_path / "text.npz").write_text("not a zip")
+    with pytest.raises(InputError, match="not a readable npz"):
+        load_cloud(tmp_path / "text.npz")
+    np.savez(tmp_path / "mm.npz", points_world=pts * 1000)
+    with pytest.raises(InputError, match=r"mm.npz: cloud's object spans"):
+        load_cloud(tmp_path / "mm.npz")
 
 
 def _frame(h=24, w=32, depth=0.8):

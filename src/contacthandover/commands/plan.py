@@ -13,9 +13,10 @@ DEFAULT_PIPELINE = PipelineConfig()
 
 
 def main(
-    frames: Path,
     receiver_keypoints: Path,
     out: Path,
+    frames: Path | None = None,
+    cloud: Path | None = None,
     seed: Seed = "0",
     object_mass_kg: float | None = None,
     method: str = "ours",
@@ -30,6 +31,8 @@ def main(
         frames: frames.npz (or a folder holding one, as `perceive` writes it) or a folder
             of frame_<i>.json + frame_<i>_depth.png + frame_<i>_mask.png; depth in metres
             (npz) or with depth_scale_m (PNG); see README "Your robot's frames".
+        cloud: instead of --frames, a fused point cloud: cloud.npz with points_world
+            (N x 3 metres, world frame) and object_mask (N, bool; default all object).
         receiver_keypoints: JSON of the receiver's keypoints in the robot's world frame
             (metres): left_eye/right_eye (or eyes), left/right shoulder, elbow and wrist.
         out: output folder (created if missing).
@@ -47,7 +50,7 @@ def main(
     from contacthandover import methods
     from contacthandover.config import write_config_json
     from contacthandover.errors import InputError
-    from contacthandover.plan import load_frames, load_keypoints, plan_handover
+    from contacthandover.plan import load_cloud, load_frames, load_keypoints, plan_handover
     from contacthandover.storage import write_text_atomic
 
     seed_value = parse_seed(seed)
@@ -57,7 +60,10 @@ def main(
         raise InputError(f"--method {method}: use one of {', '.join(PLAN_METHODS)}")
     if object_mass_kg is not None and not object_mass_kg > 0:
         raise InputError(f"--object-mass-kg must be > 0, got {object_mass_kg}")
-    checked = load_frames(frames)  # every input checked before OUT is made
+    if (frames is None) == (cloud is None):
+        raise InputError("give one of --frames DIR and --cloud FILE.npz")
+    # every input checked before OUT is made
+    checked = load_frames(frames) if cloud is None else load_cloud(cloud)
     receiver = load_keypoints(receiver_keypoints)
     out = output_folder(out)
     plan = plan_handover(
@@ -70,7 +76,12 @@ def main(
     )
     write_config_json(methods.method_config(method, pipeline), out / "config.json")
     plan.save_npz(out / "plan.npz")
-    record = {"frames": str(frames), "receiver": receiver.to_json(), **plan.to_json()}
+    record = {
+        "frames": None if frames is None else str(frames),
+        "cloud": None if cloud is None else str(cloud),
+        "receiver": receiver.to_json(),
+        **plan.to_json(),
+    }
     write_text_atomic(out / "plan.json", json.dumps(record, indent=1, default=_json) + "\n")
     logging.getLogger(__name__).info(
         "plan: grasp %s of %d, predicted visibility %s, reachability %s%s; %s",

@@ -41,6 +41,7 @@ from contacthandover.camera_model import PinholeCamera, RGBDView
 from contacthandover.config import PipelineConfig
 from contacthandover.errors import InputError
 from contacthandover.human_model import HumanModel
+from contacthandover.plan.cloud import FusedCloud, cloud_grid, grasp_points
 from contacthandover.plan.frames import Frames
 
 OBJECT_ID = 1  # the object mask's label in the views handed to the stages
@@ -211,7 +212,7 @@ def predicted_shares(delivery, knowledge, T_obj_gripper, width_m: float, human, 
 
 
 def plan_handover(
-    frames: Frames,
+    frames: Frames | FusedCloud,
     receiver: HumanModel,
     gripper=None,
     config: PipelineConfig | None = None,
@@ -226,7 +227,8 @@ def plan_handover(
     object_name: str | None = None,
 ) -> HandoverPlan:
     """Plan one handover from checked `frames` (`plan.frames.load_frames` /
-    `check_frames`) for the `receiver` (`plan.receiver.receiver_from_keypoints`).
+    `check_frames`), or a fused point cloud (`plan.cloud.load_cloud` / `check_cloud`),
+    for the `receiver` (`plan.receiver.receiver_from_keypoints`).
     ``gripper``: a `robot.gripper.FetchGripperGeometry` (default the Fetch's, from its
     URDF): the boxes the occlusion O is computed against; ``reachable``: the robot's
     reachability test of a gripper pose (4, 4) world; ``object_mass_kg`` overrides the
@@ -259,22 +261,28 @@ def plan_handover(
         raise InputError("receiver must be a HumanModel (plan.receiver.receiver_from_keypoints)")
     rng = np.random.default_rng(seed)
     timer = StageTimer()
-    views = _views(frames.frames)
-    with timer("fusion"):
-        grid = fuse_object(views, OBJECT_ID, config.tsdf, rng)
-    prob, surface, cluster = _predict_contacts(grid, config, timer)
-    workspace = None
-    if frames.workspace_lo_world is not None:
-        workspace = WorkspaceBox(frames.workspace_lo_world, frames.workspace_hi_world)
-    with timer("cloud"):
-        grasp_view = _views([frames.grasp])[0]
-        cloud = partial_cloud(grasp_view, OBJECT_ID, rng, workspace, config.cloud)
+    if isinstance(frames, FusedCloud):
+        with timer("grid"):
+            grid = cloud_grid(frames, config.tsdf)
+        prob, surface, cluster = _predict_contacts(grid, config, timer)
+        with timer("cloud"):
+            points_world, object_mask = grasp_points(frames, rng, config.cloud.n_points)
+    else:
+        views = _views(frames.frames)
+        with timer("fusion"):
+            grid = fuse_object(views, OBJECT_ID, config.tsdf, rng)
+        prob, surface, cluster = _predict_contacts(grid, config, timer)
+        workspace = None
+        if frames.workspace_lo_world is not None:
+            workspace = WorkspaceBox(frames.workspace_lo_world, frames.workspace_hi_world)
+        with timer("cloud"):
+            grasp_view = _views([frames.grasp])[0]
+            cloud = partial_cloud(grasp_view, OBJECT_ID, rng, workspace, config.cloud)
+        points_world, object_mask = cloud.points_world, cloud.object_mask
 
     def one_pass():
-        predicted = grasp_net(config.grasp_net).predict(cloud.points_world, rng)
-        on_object = contacts_on_mask(
-            predicted.contact_points_world, cloud.points_world, cloud.object_mask
-        )
+        predicted = grasp_net(config.grasp_net).predict(points_world, rng)
+        on_object = contacts_on_mask(predicted.contact_points_world, points_world, object_mask)
         return predicted.subset(np.nonzero(on_object)[0])
 
     with timer("grasp_net"):
