@@ -180,3 +180,34 @@ def test_gripper_closes_on_a_box_and_lifts_it(scene):
         pb.removeBody(box, physicsClientId=c)
         panda.set_arm_configuration(PANDA.home)
         panda.hold_position()
+
+
+def test_the_pedestal_arm_carries_a_robot_of_ones_own():
+    """`PedestalArm` with a third description (two_link.urdf of tests/robot): PyBullet loads
+    it on its pedestal, its pose agrees with the URDF chain, and the IK reaches a pose."""
+    import importlib.util
+    from pathlib import Path
+
+    from contacthandover.sim.panda import PedestalArm
+
+    here = Path(__file__).parents[1] / "robot" / "test_robot_checks.py"
+    spec = importlib.util.spec_from_file_location("robot_checks_test", here)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    robot = module.two_link_robot(module.TWO_LINK_URDF)
+    c = pb.connect(pb.DIRECT)
+    try:
+        arm = PedestalArm(c, make_T(t=[1.0, 2.0, 0.0]), description=robot)
+        np.testing.assert_allclose(arm.joint_positions(), robot.home, atol=1e-12)
+        T_world_root = arm.T_world_base() @ arm.T_base_root
+        np.testing.assert_allclose(T_world_root[:3, 3], [1.0, 2.0, 0.5], atol=1e-6)
+        for q in np.random.default_rng(0).uniform(arm.lower, arm.upper, (5, 2)):
+            np.testing.assert_allclose(
+                arm.forward_kinematics(q), T_world_root @ arm.chain.forward(q), atol=2e-6
+            )
+        target = arm.forward_kinematics([0.7, -1.1])
+        r = arm.solve_ik(target, np.random.default_rng(1))
+        assert r.success and r.position_error_m < 1e-3
+        assert arm.gripper_opening_m() == pytest.approx(0.06)
+    finally:
+        pb.disconnect(c)

@@ -22,7 +22,7 @@ import numpy as np
 
 from contacthandover.errors import AssetError, InputError
 
-URDF_SOURCES = ("asset", "pybullet_data")
+URDF_SOURCES = ("asset", "pybullet_data", "file")
 BASE_KINDS = ("wheeled", "pedestal")
 CAMERA_KINDS = ("head", "fixed")
 
@@ -39,8 +39,9 @@ def pybullet_data_root() -> Path:
 @dataclass(frozen=True)
 class UrdfSource:
     """Where a robot's URDF comes from: ``source`` 'asset' (the project's asset locator,
-    `contacthandover.assets.asset_path`) or 'pybullet_data' (the pybullet wheel's data folder),
-    and the path relative to that root."""
+    `contacthandover.assets.asset_path`), 'pybullet_data' (the pybullet wheel's data folder)
+    or 'file' (a URDF of the user's own), and the path relative to that root (for 'file',
+    the path itself)."""
 
     source: str
     relative_path: str
@@ -57,6 +58,11 @@ class UrdfSource:
             from contacthandover.assets import asset_path
 
             return asset_path(self.relative_path)
+        if self.source == "file":
+            path = Path(self.relative_path)
+            if not path.is_file():
+                raise AssetError(f"robot URDF missing: {path}")
+            return path
         path = pybullet_data_root() / self.relative_path
         if not path.is_file():
             raise AssetError(f"pybullet_data has no {self.relative_path} (looked in {path})")
@@ -106,7 +112,8 @@ class ArmDescription:
 
 @dataclass(frozen=True)
 class GripperDescription:
-    """A parallel gripper: the palm link, the two prismatic finger joints (the first opens
+    """A parallel gripper: the palm link (the end-effector link itself: the boxes and the
+    grasp transform are in its frame), the two prismatic finger joints (the first opens
     along the closing axis, the second against it), each finger's travel (m, from closed
     to open), the nominal maximum opening between the inner finger faces (m, from the
     meshes; `robot.gripper.gripper_geometry` derives the exact one) and the default force
@@ -231,6 +238,11 @@ class RobotDescription:
     camera: CameraDescription
 
     def __post_init__(self) -> None:
+        if self.gripper.palm_link != self.ee_link:
+            raise InputError(
+                f"robot {self.name}: the gripper's palm link {self.gripper.palm_link!r} must be "
+                f"the end-effector link {self.ee_link!r} (boxes and grasp frame live there)"
+            )
         n = len(self.arm.joints)
         for label, q in (("home", self.home), ("carry", self.carry)):
             if q is None:

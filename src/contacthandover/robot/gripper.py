@@ -173,21 +173,40 @@ def _origin_T(elem: ET.Element | None) -> np.ndarray:
     return T
 
 
-def _mesh_box(link: ET.Element, urdf_dir) -> OrientedBox:
-    """AABB of a link's collision mesh, in the link frame (collision origin applied)."""
+def _collision_vertices(link: ET.Element, urdf_dir) -> np.ndarray:
+    """(N, 3) points spanning a link's collision geometry in its own frame: a mesh's vertices
+    or a box's, cylinder's (axis z) or sphere's bounding corners."""
     import trimesh
 
     col = link.find("collision")
-    mesh_el = col.find("geometry/mesh") if col is not None else None
-    if mesh_el is None:
-        raise AssetError(f"{URDF_RELATIVE}: link {link.get('name')} has no collision mesh")
-    path = (urdf_dir / _mesh_file(mesh_el.get("filename"))).resolve()
-    if not path.is_file():
-        raise AssetError(f"asset missing: {path} (collision mesh of {link.get('name')})")
-    mesh = trimesh.load(path, force="mesh")
-    T_link_col = _origin_T(col.find("origin"))
-    v = apply(T_link_col, mesh.vertices)
-    v = np.asarray(v, dtype=float)
+    geom = col.find("geometry") if col is not None else None
+    if geom is None or len(geom) == 0:
+        raise AssetError(f"link {link.get('name')} has no collision geometry")
+    shape = geom[0]
+    if shape.tag == "mesh":
+        path = (urdf_dir / _mesh_file(shape.get("filename"))).resolve()
+        if not path.is_file():
+            raise AssetError(f"asset missing: {path} (collision mesh of {link.get('name')})")
+        scale = _floats(shape.get("scale")) if shape.get("scale") else np.ones(3)
+        return np.asarray(trimesh.load(path, force="mesh").vertices, float) * scale
+    if shape.tag == "box":
+        half = 0.5 * _floats(shape.get("size"))
+    elif shape.tag == "cylinder":
+        r = float(shape.get("radius"))
+        half = np.array([r, r, 0.5 * float(shape.get("length"))])
+    elif shape.tag == "sphere":
+        half = np.full(3, float(shape.get("radius")))
+    else:
+        raise AssetError(f"link {link.get('name')}: collision <{shape.tag}> is not supported")
+    corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+    return corners * half
+
+
+def _mesh_box(link: ET.Element, urdf_dir) -> OrientedBox:
+    """AABB of a link's collision geometry, in the link frame (collision origin applied)."""
+    col = link.find("collision")
+    T_link_col = _origin_T(col.find("origin") if col is not None else None)
+    v = np.asarray(apply(T_link_col, _collision_vertices(link, urdf_dir)), dtype=float)
     lo, hi = v.min(0), v.max(0)
     T = np.eye(4)
     T[:3, 3] = 0.5 * (lo + hi)

@@ -137,10 +137,12 @@ class KinematicChain:
         tol_position_m: float = 1e-4,
         tol_angle_rad: float = 1e-3,
         weight_m_per_rad: float = 0.3,
+        stop_at_first: bool = True,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Damped least-squares IK from K seeds (K, J) towards one target (4x4, root frame),
-        every step clamped into [lower, upper]; a seed stops once within the tolerances.
-        Returns the K final configurations, position errors (m) and angle errors (rad)."""
+        every step clamped into [lower, upper]; a seed stops once within the tolerances, and
+        with `stop_at_first` all stop once one has. Returns the K final configurations,
+        position errors (m) and angle errors (rad)."""
         T_t = np.asarray(T_root_target, float)
         q = np.clip(np.asarray(q_seeds, float).reshape(-1, len(self.joints)), lower, upper)
         w = weight_m_per_rad
@@ -158,7 +160,7 @@ class KinematicChain:
             done = (e_p[idx] < tol_position_m) & (e_r[idx] < tol_angle_rad)
             active[idx[done]] = False
             keep = ~done
-            if not keep.any():
+            if not keep.any() or (stop_at_first and done.any()):
                 break
             Jw = J[keep].copy()
             Jw[:, 3:] *= w

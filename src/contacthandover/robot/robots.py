@@ -108,7 +108,7 @@ PANDA = RobotDescription(
     camera=CameraDescription(
         kind="fixed",
         fov_y_deg=float(np.rad2deg(2 * np.arctan(240 / 554.25))),
-        position_base_m=(0.0, 0.0, 1.45),
+        position_base_m=(-0.10, 0.30, 1.35),
         target_base_m=(0.65, 0.0, 0.73),
     ),
 )

@@ -1,5 +1,6 @@
 """The Franka Panda on a pedestal: loading, joint state, IK of ``panda_hand``, the gripper and
-joint-limit safety. Every name and number comes from its description (`robot.robots.PANDA`).
+joint-limit safety. Every name and number comes from its description (`robot.robots.PANDA`),
+so `PedestalArm` carries any arm described with a pedestal base (`Panda` is its alias).
 
 The base is a static box (the pedestal, `BaseDescription.pedestal_size_m` x height) with the
 arm's root link bolted on its top centre; both are moved together by resetting their pose,
@@ -43,8 +44,9 @@ PEDESTAL_RGBA = (0.35, 0.35, 0.38, 1.0)
 _DEFAULT_IK = IkConfig(tol_position_m=1e-3, converged_position_m=2e-4, converged_angle_rad=2e-3)
 
 
-class Panda:
-    """One Panda arm on its pedestal in a PyBullet client."""
+class PedestalArm:
+    """One arm on its pedestal in a PyBullet client, from its description (default: the
+    Panda; any `RobotDescription` with a pedestal base and a parallel gripper)."""
 
     def __init__(
         self,
@@ -86,7 +88,9 @@ class Panda:
         self.finger_joints = d.gripper.finger_joints
         for name in (*self.arm_joints, *self.finger_joints):
             if name not in self.joint_index:
-                raise AssetError(f"{self.urdf_path} has no joint {name!r}; is it the Panda URDF?")
+                raise AssetError(
+                    f"{self.urdf_path} has no joint {name!r}; is it the {d.name} URDF?"
+                )
         self.lower, self.upper = d.arm.lower_array, d.arm.upper_array
         for name, lo, hi in zip(self.arm_joints, self.lower, self.upper, strict=True):
             ulo, uhi = self.urdf_limits[name]
@@ -128,11 +132,11 @@ class Panda:
             )
 
     def set_arm_configuration(self, q_rad: Sequence[float]) -> None:
-        """Reset the 7 arm joints (clamped to the limits)."""
+        """Reset the arm joints (J,) (clamped to the limits)."""
         self.set_joint_positions(self.arm_joints, q_rad)
 
     def limit_margin(self, q_rad: Sequence[float] | None = None) -> np.ndarray:
-        """(7,) rad from each arm joint to its nearer limit at `q_rad` (default: now); < 0 is
+        """(J,) rad (m) from each arm joint to its nearer limit at `q_rad` (default: now); < 0 is
         outside."""
         q = self.joint_positions() if q_rad is None else np.asarray(q_rad, float)
         return self.description.arm.limit_margin(q)
@@ -156,7 +160,7 @@ class Panda:
             )
 
     def command_arm(self, q_rad: Sequence[float], arm_force_n: float | None = None) -> None:
-        """Position-control the arm towards `q_rad` (7,); `InputError` if it leaves the
+        """Position-control the arm towards `q_rad` (J,); `InputError` if it leaves the
         limits (the safety rule: the simulator never asks for a configuration outside them)."""
         q = np.asarray(q_rad, float)
         margin = self.limit_margin(q)
@@ -209,11 +213,11 @@ class Panda:
 
     # ---- kinematics ----------------------------------------------------------------------
     def T_world_ee(self) -> np.ndarray:
-        """4x4 pose of ``panda_hand`` at the current joint state."""
+        """4x4 pose of the end-effector link (the Panda's ``panda_hand``) now."""
         return get_T_world_link(self.body, self.ee_link, self.client)
 
     def forward_kinematics(self, q_rad: Sequence[float]) -> np.ndarray:
-        """``T_world_ee`` for arm positions `q_rad` (7,); the joint state is restored."""
+        """``T_world_ee`` for arm positions `q_rad` (J,); the joint state is restored."""
         saved = self.joint_positions()
         self.set_joint_positions(self.arm_joints, q_rad)
         T = self.T_world_ee()
@@ -229,7 +233,7 @@ class Panda:
 
     @property
     def chain(self) -> KinematicChain:
-        """The arm's kinematic chain from the URDF (root link to ``panda_hand``), built once."""
+        """The arm's kinematic chain from the URDF (root link to the ee link), built once."""
         if self._chain is None:
             self._chain = KinematicChain.from_urdf(
                 self.urdf_path, self.arm_joints, self.description.ee_link
@@ -245,13 +249,14 @@ class Panda:
         apply: bool = False,
         random_seeds: int = 16,
     ) -> IkResult:
-        """Arm joint positions (7,) putting ``panda_hand`` at the target (4x4, world), inside the
-        limits: damped least squares on the URDF's chain (`KinematicChain.solve_ik`) from the
-        current configuration (or `q_start`), home, carry and `random_seeds` uniform samples
-        inside the limits at once; the best solution is then set in PyBullet and its error
-        measured there (``success``: within the config's tolerances). Pure state: the physics
-        never steps and the joint state is restored unless `apply`. An unreachable pose
-        returns the best configuration found with ``success=False``."""
+        """Arm joint positions (J,) putting the end-effector link at the target (4x4, world),
+        inside the limits: damped least squares on the URDF's chain
+        (`KinematicChain.solve_ik`) from the current configuration (or `q_start`), home, carry
+        and `random_seeds` uniform samples inside the limits at once; the chosen solution is
+        then set in PyBullet and its error measured there (``success``: within the config's
+        tolerances). Pure state: the physics never steps and the joint state is restored
+        unless `apply`. An unreachable pose returns the best configuration found with
+        ``success=False``."""
         t0 = time.perf_counter()
         T_target = np.asarray(T_world_ee_target, float)
         if T_target.shape != (4, 4) or not np.isfinite(T_target).all():
@@ -259,7 +264,9 @@ class Panda:
         d = self.description
         first = self.joint_positions() if q_start is None else np.asarray(q_start, float)
         fixed = [first, np.array(d.home)] + ([np.array(d.carry)] if d.carry is not None else [])
-        seeds = np.vstack([*fixed, rng.uniform(self.lower, self.upper, (random_seeds, 7))])
+        seeds = np.vstack(
+            [*fixed, rng.uniform(self.lower, self.upper, (random_seeds, self.lower.size))]
+        )
         T_world_root = self.T_world_base() @ self.T_base_root
         q, e_p, e_r = self.chain.solve_ik(
             np.linalg.inv(T_world_root) @ T_target,
@@ -379,3 +386,6 @@ class Panda:
 
     def links_named(self, names: Sequence[str]) -> list[int]:
         return [link_index(self.body, n, self.client) for n in names]
+
+
+Panda = PedestalArm  # the Panda is its default description
