@@ -109,6 +109,21 @@ def test_ik_reaches_table_and_handover_poses(scene, where):
     np.testing.assert_array_equal(panda.save().joint_positions, before.joint_positions)
 
 
+def test_batch_ik_reaches_the_same_poses_at_once(scene):
+    world, panda = scene
+    far = ee_pose([2.0, 0.0, 1.0], [1, 0, 0], [0, 0, 1])
+    T = np.array([*_table_poses(world.table_top_height_m), *_handover_poses(), far])
+    panda.set_arm_configuration(PANDA.home)
+    before = panda.joint_positions()
+    r = panda.solve_ik_batch(T, np.random.default_rng(0))
+    np.testing.assert_array_equal(panda.joint_positions(), before)  # state untouched
+    assert r.success[:-1].all() and not r.success[-1]
+    assert r.position_error_m[:-1].max() < 1e-3 and r.position_error_m[-1] > 0.5
+    for q, T_target in zip(r.joint_positions[:-1], T[:-1], strict=True):  # PyBullet's FK
+        np.testing.assert_allclose(panda.forward_kinematics(q)[:3, 3], T_target[:3, 3], atol=1e-3)
+    assert (panda.limit_margin(r.joint_positions) >= 0).all()
+
+
 def test_unreachable_pose_and_joint_limit_safety(scene):
     world, panda = scene
     panda.set_arm_configuration(PANDA.home)

@@ -139,28 +139,42 @@ class KinematicChain:
         weight_m_per_rad: float = 0.3,
         stop_at_first: bool = True,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Damped least-squares IK from K seeds (K, J) towards one target (4x4, root frame),
-        every step clamped into [lower, upper]; a seed stops once within the tolerances, and
-        with `stop_at_first` all stop once one has. Returns the K final configurations,
-        position errors (m) and angle errors (rad)."""
+        """Damped least-squares IK from K seeds towards each target (root frame), every step
+        clamped into [lower, upper]: one target (4, 4) with seeds (K, J), or M targets
+        (M, 4, 4) with seeds (M, K, J), all iterated at once. A seed stops once within the
+        tolerances; with `stop_at_first` all seeds of its target stop then. Returns the final
+        configurations ((K, J) or (M, K, J)), position errors (m) and angle errors (rad)
+        ((K,) or (M, K))."""
         T_t = np.asarray(T_root_target, float)
-        q = np.clip(np.asarray(q_seeds, float).reshape(-1, len(self.joints)), lower, upper)
+        single = T_t.ndim == 2
+        T_t = T_t.reshape(-1, 4, 4)
+        M, n_j = T_t.shape[0], len(self.joints)
+        seeds = np.asarray(q_seeds, float)
+        if seeds.shape[-1] != n_j or (seeds.ndim != 2 if single else seeds.shape[:1] != (M,)):
+            raise InputError(
+                f"IK seeds must be (K, {n_j}) for one target or (M, K, {n_j}) for M targets; "
+                f"got {seeds.shape} for {M} target(s)"
+            )
+        K = seeds.shape[-2]
+        q = np.clip(seeds.reshape(M * K, n_j), lower, upper)
+        T_rows = np.repeat(T_t, K, axis=0)
+        group = np.repeat(np.arange(M), K)
         w = weight_m_per_rad
-        e_p = np.full(q.shape[0], np.inf)
-        e_r = np.full(q.shape[0], np.inf)
-        active = np.ones(q.shape[0], bool)
+        active = np.ones(M * K, bool)
         for _ in range(iterations):
             idx = np.nonzero(active)[0]
             if idx.size == 0:
                 break
             J, T = self.jacobian(q[idx])
-            dp = T_t[:3, 3] - T[:, :3, 3]
-            dr = _rotvec(T_t[:3, :3] @ np.swapaxes(T[:, :3, :3], -1, -2))
-            e_p[idx], e_r[idx] = np.linalg.norm(dp, axis=1), np.linalg.norm(dr, axis=1)
-            done = (e_p[idx] < tol_position_m) & (e_r[idx] < tol_angle_rad)
+            dp, dr = _pose_errors(T_rows[idx], T)
+            done = (np.linalg.norm(dp, axis=1) < tol_position_m) & (
+                np.linalg.norm(dr, axis=1) < tol_angle_rad
+            )
             active[idx[done]] = False
-            keep = ~done
-            if not keep.any() or (stop_at_first and done.any()):
+            if stop_at_first and done.any():
+                active &= ~np.isin(group, group[idx[done]])
+            keep = ~done & active[idx]
+            if not keep.any():
                 break
             Jw = J[keep].copy()
             Jw[:, 3:] *= w
@@ -169,10 +183,17 @@ class KinematicChain:
             dq = np.einsum("bji,bj->bi", Jw, np.linalg.solve(A, e[..., None])[..., 0])
             scale = np.minimum(1.0, max_step / np.maximum(np.abs(dq).max(1), 1e-12))
             q[idx[keep]] = np.clip(q[idx[keep]] + dq * scale[:, None], lower, upper)
-        T = self.forward(q)
-        e_p = np.linalg.norm(T_t[:3, 3] - T[:, :3, 3], axis=1)
-        e_r = np.linalg.norm(_rotvec(T_t[:3, :3] @ np.swapaxes(T[:, :3, :3], -1, -2)), axis=1)
-        return q, e_p, e_r
+        dp, dr = _pose_errors(T_rows, self.forward(q))
+        e_p, e_r = np.linalg.norm(dp, axis=1), np.linalg.norm(dr, axis=1)
+        if single:
+            return q, e_p, e_r
+        return q.reshape(M, K, n_j), e_p.reshape(M, K), e_r.reshape(M, K)
+
+
+def _pose_errors(T_target: np.ndarray, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(B, 3) position errors (m) and (B, 3) rotation vectors (rad) from poses T to targets."""
+    dp = T_target[:, :3, 3] - T[:, :3, 3]
+    return dp, _rotvec(T_target[:, :3, :3] @ np.swapaxes(T[:, :3, :3], -1, -2))
 
 
 def _rotvec(R: np.ndarray) -> np.ndarray:

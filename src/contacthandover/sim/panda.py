@@ -37,7 +37,7 @@ from contacthandover.sim._pb import (
     set_T_world_base,
 )
 from contacthandover.sim.config import IkConfig
-from contacthandover.sim.fetch import IkResult, RobotState
+from contacthandover.sim.fetch import BatchIkResult, IkResult, RobotState
 from contacthandover.transforms import angle_between_rotations, make_T, rot_z
 
 PEDESTAL_RGBA = (0.35, 0.35, 0.38, 1.0)
@@ -276,12 +276,7 @@ class PedestalArm:
             tol_position_m=config.converged_position_m,
             tol_angle_rad=config.converged_angle_rad,
         )
-        converged = (e_p < config.converged_position_m) & (e_r < config.converged_angle_rad)
-        ok = (e_p < config.tol_position_m) & (e_r < config.tol_angle_rad)
-        # converged first, then within tolerance, each by the least joint travel from the start
-        travel = np.abs(q - first).sum(1)
-        cost = np.where(converged, travel, np.where(ok, 100.0 + travel, 1e3 + e_p + 0.1 * e_r))
-        q_best = q[int(np.argmin(cost))]
+        q_best = q[int(np.argmin(_choice_cost(q, e_p, e_r, first, config)))]
         saved = self.save()
         self.set_arm_configuration(q_best)
         e_pos, e_ang = self._pose_error(T_target)  # measured in PyBullet
@@ -290,6 +285,51 @@ class PedestalArm:
             self.set_arm_configuration(q_best)
         success = bool(e_pos < config.tol_position_m and e_ang < config.tol_angle_rad)
         return IkResult(q_best, e_pos, e_ang, success, len(seeds), time.perf_counter() - t0)
+
+    def solve_ik_batch(
+        self,
+        T_world_ee_targets: np.ndarray,
+        rng: np.random.Generator,
+        config: IkConfig = _DEFAULT_IK,
+        q_start: np.ndarray | None = None,
+        random_seeds: int = 12,
+    ) -> BatchIkResult:
+        """IK for M end-effector targets (M, 4, 4, world) at once, each from the current
+        configuration (or its row of `q_start` (M, J)), home, carry and `random_seeds` uniform
+        samples: the best start per target (converged, then within tolerance, each by the
+        least joint travel). Errors are the URDF chain's (equal to PyBullet's forward
+        kinematics to 2e-6 m, tests/sim/test_panda.py); the joint state is not touched."""
+        T = np.asarray(T_world_ee_targets, float).reshape(-1, 4, 4)
+        M, n_j = T.shape[0], self.lower.size
+        d = self.description
+        first = (
+            np.broadcast_to(self.joint_positions(), (M, n_j))
+            if q_start is None
+            else np.asarray(q_start, float).reshape(M, n_j)
+        )
+        fixed = [np.array(d.home)] + ([np.array(d.carry)] if d.carry is not None else [])
+        seeds = np.concatenate(
+            [
+                first[:, None],
+                np.broadcast_to(np.array(fixed), (M, len(fixed), n_j)),
+                rng.uniform(self.lower, self.upper, (M, random_seeds, n_j)),
+            ],
+            axis=1,
+        )
+        T_root_world = np.linalg.inv(self.T_world_base() @ self.T_base_root)
+        q, e_p, e_r = self.chain.solve_ik(
+            T_root_world @ T,
+            seeds,
+            self.lower,
+            self.upper,
+            tol_position_m=config.converged_position_m,
+            tol_angle_rad=config.converged_angle_rad,
+        )
+        pick = np.argmin(_choice_cost(q, e_p, e_r, first[:, None], config), axis=1)
+        rows = np.arange(M)
+        e_p, e_r = e_p[rows, pick], e_r[rows, pick]
+        ok = (e_p < config.tol_position_m) & (e_r < config.tol_angle_rad)
+        return BatchIkResult(q[rows, pick], e_p, e_r, ok)
 
     # ---- gripper -------------------------------------------------------------------------
     def gripper_opening_m(self) -> float:
@@ -389,3 +429,12 @@ class PedestalArm:
 
 
 Panda = PedestalArm  # the Panda is its default description
+
+
+def _choice_cost(q, e_p, e_r, q_first, config: IkConfig) -> np.ndarray:
+    """Which IK start wins (smallest): converged first, then within tolerance, each by the
+    least joint travel from `q_first`; the others by their error. Shapes (..., K)."""
+    converged = (e_p < config.converged_position_m) & (e_r < config.converged_angle_rad)
+    ok = (e_p < config.tol_position_m) & (e_r < config.tol_angle_rad)
+    travel = np.abs(q - q_first).sum(-1)
+    return np.where(converged, travel, np.where(ok, 100.0 + travel, 1e3 + e_p + 0.1 * e_r))
