@@ -68,6 +68,24 @@ class Row:
     two_parts_seen: bool
     centroid_dist_m: float | None
     centroid_obj: list | None
+    # share of the participants (a real map: its one person) with a contact region within
+    # 2 cm of the kept centroid; None without a centroid or without any participant region
+    centroid_participants: float | None = None
+
+
+@dataclass(frozen=True)
+class OracleRow:
+    """One (object, rule, left-out participant) of the leave-one-out oracle: the rule applied
+    to the other participants' per-voxel contact frequency on the true surface, scored against
+    the left-out participant's map."""
+
+    object_name: str
+    participant: int
+    rule: str
+    f1: float
+    pred_share: float
+    ref_share: float
+    centroid_dist_m: float | None
 
 
 def reference_regions(truth_pts: np.ndarray, contact: np.ndarray) -> np.ndarray:
@@ -81,6 +99,102 @@ def reference_regions(truth_pts: np.ndarray, contact: np.ndarray) -> np.ndarray:
     if keep.size == 0:  # scattered contacts: their centroid is the one region
         return pts.mean(0, keepdims=True)
     return np.array([pts[labels == i].mean(0) for i in keep])
+
+
+def participant_regions(truth_pts: np.ndarray, labels: np.ndarray) -> list[np.ndarray]:
+    """Per participant (row of the (P, S) ``labels``), the centroids of its contact regions
+    (`reference_regions`)."""
+    return [reference_regions(truth_pts, lab == 1) for lab in labels]
+
+
+def share_within(centroid: np.ndarray | None, regions: list[np.ndarray]) -> float | None:
+    """Share of the participants with a region within `WITHIN_M` of ``centroid``."""
+    hits = [
+        float(np.min(np.linalg.norm(r - centroid, axis=1)) <= WITHIN_M) for r in regions if len(r)
+    ]
+    return float(np.mean(hits)) if centroid is not None and hits else None
+
+
+def oracle_rows(ex, threshold: float) -> list[OracleRow]:
+    """The leave-one-out oracle of one object (`OracleRow`): for each participant j, the
+    probabilities are the share of the *other* participants marking each true surface voxel
+    among those that observed it (a perfect model of the participants' marginals that never
+    saw j); each rule marks them and is scored against j's map (F1, kept cluster's centroid
+    to j's nearest region; two-part rule "largest"). Synthetic maps only: it needs many
+    participants."""
+    pts = ex.frame.indices_to_points(ex.surface_ijk)
+    normals = np.zeros_like(pts)  # the cluster stage keeps them, it does not decide with them
+    pos = (ex.labels == 1).astype(np.int64)
+    obs = (ex.labels != 2).astype(np.int64)
+    n_pos, n_obs = pos.sum(0), obs.sum(0)
+    rows = []
+    for j, lab in enumerate(ex.labels):
+        others = n_obs - obs[j]
+        q = np.where(others > 0, (n_pos - pos[j]) / np.maximum(others, 1), 0.0)
+        regions = reference_regions(pts, lab == 1) if np.any(lab == 1) else np.zeros((0, 3))
+        keep = lab != 2
+        for rule in CONTACT_RULES:
+            marking = mark_contacts(q, rule, threshold)
+            c = largest_contact_cluster(pts, normals, q, ClusterConfig(threshold=marking.threshold))
+            cw = c.centroid_world
+            dist = None
+            if cw is not None and len(regions):
+                dist = float(np.min(np.linalg.norm(regions - cw, axis=1)))
+            rows.append(
+                OracleRow(
+                    ex.name,
+                    j,
+                    rule,
+                    f1_score(marking.is_contact, lab),
+                    float(np.mean(marking.is_contact[keep])) if keep.any() else 0.0,
+                    float(np.mean(lab[keep] == 1)) if keep.any() else 0.0,
+                    dist,
+                )
+            )
+    return rows
+
+
+def summarise_oracle(rows: list[OracleRow]) -> list[dict]:
+    """Per rule: F1 against the left-out participant (mean over participants per object, then
+    mean / median over objects), shares and the centroid-within-2-cm share over every
+    (object, participant) with a region."""
+    out = []
+    for rule in CONTACT_RULES:
+        rs = [r for r in rows if r.rule == rule]
+        objs = sorted({r.object_name for r in rs})
+        f1 = np.array([np.mean([r.f1 for r in rs if r.object_name == o]) for o in objs])
+        dists = [r.centroid_dist_m for r in rs if r.centroid_dist_m is not None]
+        out.append(
+            {
+                "rule": rule,
+                "objects": len(objs),
+                "pairs": len(rs),
+                "mean_f1": float(f1.mean()),
+                "median_f1": float(np.median(f1)),
+                "median_pred_share": float(np.median([r.pred_share for r in rs])),
+                "median_ref_share": float(np.median([r.ref_share for r in rs])),
+                "centroid_within_2cm": float(np.mean([d <= WITHIN_M for d in dists]))
+                if dists
+                else None,
+            }
+        )
+    return out
+
+
+def oracle_table(summary: list[dict]) -> str:
+    lines = [
+        "| contact rule | objects (object, participant pairs) | F1 vs the left-out person, mean "
+        "| median | predicted share (median) | that person's share (median) | centroid within "
+        "2 cm of that person's regions |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for s in summary:
+        lines.append(
+            f"| {s['rule']} | {s['objects']} ({s['pairs']}) | {_fmt(s['mean_f1'])} | "
+            f"{_fmt(s['median_f1'])} | {_fmt(s['median_pred_share'])} | "
+            f"{_fmt(s['median_ref_share'])} | {_fmt(s['centroid_within_2cm'], True)} |"
+        )
+    return "\n".join(lines)
 
 
 def fitting_real_objects(real_data: str) -> list[str]:
@@ -113,6 +227,7 @@ def evaluate_grid(model, fg: FusedGrid, refs: dict) -> list[Row]:
             pred = marking.is_contact[idx]
             maj = majority_labels(ex.labels)
             regions = reference_regions(truth_pts, maj == 1)
+            per_person = participant_regions(truth_pts, ex.labels)
             for tp, c in clusters.items():
                 cw = c.centroid_world
                 dist = obj = None
@@ -137,6 +252,7 @@ def evaluate_grid(model, fg: FusedGrid, refs: dict) -> list[Row]:
                         _two_parts_seen(c, p, pts, marking.threshold) if len(sizes) > 1 else False,
                         dist,
                         obj,
+                        share_within(cw, per_person),
                     )
                 )
     return rows
@@ -167,6 +283,7 @@ def summarise(rows: list[Row]) -> list[dict]:
         f1 = np.array([np.mean([r.f1 for r in rs if r.object_name == o]) for o in objs])
         f1p = [np.mean([r.f1_participants for r in rs if r.object_name == o]) for o in objs]
         dists = [r.centroid_dist_m for r in rs if r.centroid_dist_m is not None]
+        per_person = [r.centroid_participants for r in rs if r.centroid_participants is not None]
         agree = []
         for o in objs:
             cs = np.array([r.centroid_obj for r in rs if r.object_name == o and r.centroid_obj])
@@ -193,6 +310,9 @@ def summarise(rows: list[Row]) -> list[dict]:
                 "centroid_within_2cm": float(np.mean([d <= WITHIN_M for d in dists]))
                 if dists
                 else None,
+                "centroid_within_2cm_of_each_person": float(np.mean(per_person))
+                if per_person
+                else None,
                 "median_centroid_cm": 100 * float(np.median(dists)) if dists else None,
                 "seed_agreement": float(np.mean(agree)) if agree else None,
                 "two_part_objects_within_2cm": float(np.mean([d <= WITHIN_M for d in two_d]))
@@ -213,10 +333,10 @@ def table(summary: list[dict]) -> str:
     lines = [
         "| maps | contact rule | two-part rule | objects (pairs) | F1 mean | F1 median | "
         "F1 vs each map, mean / median | predicted share (median) | reference share (median) | "
-        "centroid within 2 cm | "
+        "centroid within 2 cm | centroid within 2 cm of each person's regions | "
         "centroid distance (cm, median) | two-part objects within 2 cm | same part on all "
         "seeds | fallbacks | two parts seen |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for s in summary:
         lines.append(
@@ -225,6 +345,7 @@ def table(summary: list[dict]) -> str:
             f"{_fmt(s['mean_f1_participants'])} / {_fmt(s['median_f1_participants'])} | "
             f"{_fmt(s['median_pred_share'])} | "
             f"{_fmt(s['median_ref_share'])} | {_fmt(s['centroid_within_2cm'], True)} | "
+            f"{_fmt(s['centroid_within_2cm_of_each_person'], True)} | "
             + ("-" if s["median_centroid_cm"] is None else f"{s['median_centroid_cm']:.1f}")
             + f" | {_fmt(s['two_part_objects_within_2cm'], True)} | "
             f"{_fmt(s['seed_agreement'], True)} | {s['fallbacks']} | {s['two_parts_seen']} |"
@@ -300,6 +421,11 @@ def main() -> None:
     ap.add_argument("--cache", type=Path, default=None, help="fused-grid cache folder")
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--figure", type=Path, default=None, help="PNG of the two-part objects")
+    ap.add_argument(
+        "--oracle",
+        action="store_true",
+        help="also the leave-one-out oracle: each rule on the other participants' frequencies",
+    )
     args = ap.parse_args()
     setup_logging()
     for name in ("contacthandover.sim", "contacthandover.grasping.cluster"):
@@ -330,6 +456,11 @@ def main() -> None:
             rows += evaluate_grid(model, fused_grid(root, name, s), refs)
         log.info("%s done", name)
     summary = summarise(rows)
+    oracle: list[OracleRow] = []
+    if args.oracle:
+        for name in objects:
+            oracle += oracle_rows(synthetic[name], model.threshold)
+        log.info("oracle done")
     if args.figure is not None:
         two = [o for o in TWO_PART_OBJECTS if o in objects]
         log.info("figure %s", two_part_figure(model, root, two, args.seeds, args.figure))
@@ -349,12 +480,20 @@ def main() -> None:
         + per_object(rows, "synthetic")
         + "\n"
     )
+    if oracle:
+        text += (
+            "\nLeave-one-out oracle on the synthetic maps (each rule on the other "
+            f"participants' per-voxel frequency, threshold {model.threshold:.3f}; scored "
+            "against the left-out participant):\n\n" + oracle_table(summarise_oracle(oracle)) + "\n"
+        )
     print(text)
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.with_suffix(".md").write_text(text)
         payload = {"command": " ".join(sys.argv), "summary": summary}
         payload["rows"] = [asdict(r) for r in rows]
+        if oracle:
+            payload["oracle_summary"] = summarise_oracle(oracle)
         args.out.with_suffix(".json").write_text(
             json.dumps(payload, indent=1, default=lambda o: o.item()) + "\n"
         )
