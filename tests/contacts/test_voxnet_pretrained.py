@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from contacthandover.contacts.examples import HELDOUT_OBJECTS
-from contacthandover.contacts.quality import majority_labels, surface_metrics
+from contacthandover.contacts.quality import f1_score
+from contacthandover.contacts.rules import mark_contacts
 from contacthandover.contacts.voxnet import ContactModel, checkpoint_path
 
 
@@ -29,6 +30,10 @@ def test_shipped_checkpoints_load_with_their_cards(split):
 
 
 def test_heldout_model_beats_chance_on_mug():
+    """On the held-out mug (mesh voxelization) the model's marking under its own contact rule
+    for one person (`expected_f1`) beats, against each participant, a random marking of the
+    same share: expected F1 2 s r / (s + r) for marked share s and participant share r. (The
+    majority map of the mug covers 0.2 % of its surface, too little to score against.)"""
     from contacthandover.contacts.examples import example_from_maps
     from contacthandover.contacts.maps import load_object_maps
 
@@ -37,14 +42,36 @@ def test_heldout_model_beats_chance_on_mug():
     assert "mug" not in model.card["train_objects"]
     prob = model.predict((ex.solid, ex.frame))
     i, j, k = ex.surface_ijk.T.astype(np.int64)
-    pred = prob[i, j, k] >= model.threshold
-    m = surface_metrics(pred, ex.labels)
-    maj = majority_labels(ex.labels)
-    rate = float(np.mean(maj[maj != 2] == 1))
-    # chance: a random prediction marking any share q of the voxels has expected F1
-    # 2 q r / (q + r) <= 2 r / (1 + r) (q = 1); the model must beat the best such guess
-    chance = 2 * rate / (1 + rate)
-    assert m["f1_majority"] > chance, (m, rate)
+    pred = mark_contacts(prob[i, j, k], "expected_f1").is_contact
+    f1, chance = [], []
+    for lab in ex.labels:
+        seen = lab != 2
+        s, r = float(pred[seen].mean()), float((lab[seen] == 1).mean())
+        f1.append(f1_score(pred, lab))
+        chance.append(2 * s * r / (s + r) if s + r > 0 else 0.0)
+    assert 0.0 < np.mean(pred) < 0.9
+    assert np.mean(f1) > np.mean(chance) + 0.05, (np.mean(f1), np.mean(chance))
+
+
+def test_cards_state_their_quality():
+    """Each shipped card records its calibrated quality (the held-out objects' too for the
+    heldout split), and a `measured` record, where present, names its held-out objects and
+    renders in the card's Markdown."""
+    for split in ("all", "heldout"):
+        card = ContactModel.from_pretrained(split).card
+        cal = card["metrics"]["calibrated"]
+        assert 0.0 <= cal["train_mean_f1_majority"] <= 1.0
+        assert cal["threshold"] == pytest.approx(card["threshold"])
+        if split == "heldout":
+            assert 0.0 <= cal["heldout_mean_f1_majority"] <= 1.0
+        measured = card.get("measured")
+        text = checkpoint_path(split).with_suffix(".md").read_text(encoding="utf-8")
+        if measured:
+            assert measured["rows"] and "## Measured after training" in text
+            for row in measured["rows"]:
+                assert 0.0 <= row["f1_mean"] <= 1.0
+            if split == "heldout":
+                assert any(set(HELDOUT_OBJECTS) <= set(r["object_list"]) for r in measured["rows"])
 
 
 @pytest.mark.slow

@@ -9,7 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from contacthandover.contacts.voxnet import VoxNet, save_checkpoint
+from contacthandover.contacts.voxnet import VoxNet, load_checkpoint, save_checkpoint
+from contacthandover.errors import InputError
 
 
 def write_outputs(out: Path, net: VoxNet, card: dict) -> None:
@@ -88,7 +89,58 @@ def card_markdown(card: dict) -> str:
         "`docs/contacts/experiments.md`.",
         "",
     ]
-    return "\n".join(lines)
+    return "\n".join(lines + measured_markdown(card.get("measured")))
+
+
+MEASURED_COLUMNS = (
+    ("objects", "objects", "s"),
+    ("rule", "contact rule", "s"),
+    ("f1_mean", "F1 vs majority, mean", "f"),
+    ("f1_median", "F1 vs majority, median", "f"),
+    ("f1_each_mean", "F1 vs each participant, mean", "f"),
+    ("pred_share_median", "predicted share (median)", "f"),
+    ("ref_share_median", "majority share (median)", "f"),
+    ("centroid_within_2cm", "centroid within 2 cm of the majority's regions", "%"),
+)
+
+
+def measured_markdown(measured: dict | None) -> list[str]:
+    """Markdown lines of a card's ``measured`` record (quality measured after training:
+    ``where``, ``command``, ``rows`` of `MEASURED_COLUMNS`, optional ``note``); none without."""
+    if not measured:
+        return []
+
+    def cell(v, kind):
+        if v is None:
+            return "-"
+        return str(v) if kind == "s" else (f"{100 * v:.0f} %" if kind == "%" else f"{v:.3f}")
+
+    lines = [
+        "## Measured after training",
+        "",
+        f"{measured['where']}. Command: `{measured['command']}`.",
+        "",
+        "| " + " | ".join(head for _, head, _ in MEASURED_COLUMNS) + " |",
+        "|---" * len(MEASURED_COLUMNS) + "|",
+    ]
+    for row in measured["rows"]:
+        lines.append(
+            "| " + " | ".join(cell(row.get(k), kind) for k, _, kind in MEASURED_COLUMNS) + " |"
+        )
+    if measured.get("note"):
+        lines += ["", measured["note"]]
+    return lines + [""]
+
+
+def attach_measured(weights: Path, measured: dict) -> dict:
+    """Record ``measured`` (`measured_markdown`) in a trained checkpoint's card: rewrites the
+    weights file's card, ``.json``, ``.md`` and loss curve; returns the card."""
+    if not isinstance(measured, dict) or not {"where", "command", "rows"} <= set(measured):
+        raise InputError("a measured record needs 'where', 'command' and 'rows'")
+    net, card = load_checkpoint(Path(weights))
+    card = {**card, "measured": measured}
+    write_outputs(Path(weights), net, card)
+    return card
 
 
 def plot_loss(losses: Sequence[float], path: Path, title: str = "") -> Path:
