@@ -226,3 +226,51 @@ def test_the_pedestal_arm_carries_a_robot_of_ones_own():
         assert arm.gripper_opening_m() == pytest.approx(0.06)
     finally:
         pb.disconnect(c)
+
+
+def test_lifts_the_mug_by_its_rim():
+    """The mug (82 mm across, wider than the hand's 80 mm) taken top-down by its rim wall on
+    the side facing the robot, fingers closing radially: lifted 0.15 m and held for 1 s."""
+    import trimesh
+
+    from contacthandover.sim.panda import Panda
+    from contacthandover.sim.world import HandoverWorld
+    from contacthandover.transforms import apply
+
+    with HandoverWorld("mug", seed=0) as world:
+        c = world.client
+        world.fetch.set_base_pose(0.0, -3.0, 0.0)
+        panda = Panda(c, np.eye(4))
+        mesh = trimesh.load(str(world.obj.asset.mesh_path), force="mesh")
+        v = apply(world.T_world_obj(), mesh.vertices)
+        top = v[:, 2].max()
+        ring = v[v[:, 2] > top - 0.004]
+        centre = ring[:, :2].mean(0)
+        toward_robot = np.array([-1.0, 0.0])
+        across = np.abs((ring[:, :2] - centre) @ [0.0, 1.0]) < 0.005
+        s = (ring[across, :2] - centre) @ toward_robot
+        s = s[s > 0]  # the rim wall on the robot's side: inner and outer radius
+        p = np.array([*(centre + 0.5 * (s.min() + s.max()) * toward_robot), top - 0.015])
+        grasp = ee_pose(p, [0, 0, -1], [*toward_robot, 0.0])
+        above, lifted = grasp.copy(), grasp.copy()
+        above[2, 3] += 0.10
+        lifted[2, 3] += 0.15
+        rng = np.random.default_rng(0)
+        ik_above = panda.solve_ik(above, rng, apply=True)
+        panda.set_gripper_opening(0.04)
+        panda.hold_position()
+        ik_grasp = panda.solve_ik(grasp, rng, q_start=ik_above.joint_positions)
+        assert ik_above.success and ik_grasp.success
+        panda.move_arm(ik_grasp.joint_positions)
+        body = world.obj.body
+        z0 = pb.getBasePositionAndOrientation(body, physicsClientId=c)[0][2]
+        opening = panda.close_gripper()
+        assert 0.004 < opening < 0.02  # on the wall (its collision hulls are thicker)
+        ik_lift = panda.solve_ik(lifted, rng, q_start=ik_grasp.joint_positions)
+        assert ik_lift.success
+        panda.command_gripper(0.0)
+        panda.move_arm(ik_lift.joint_positions)
+        for _ in range(240):
+            pb.stepSimulation(physicsClientId=c)
+        z1 = pb.getBasePositionAndOrientation(body, physicsClientId=c)[0][2]
+        assert z1 - z0 > 0.13
