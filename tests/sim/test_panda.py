@@ -274,3 +274,35 @@ def test_lifts_the_mug_by_its_rim():
             pb.stepSimulation(physicsClientId=c)
         z1 = pb.getBasePositionAndOrientation(body, physicsClientId=c)[0][2]
         assert z1 - z0 > 0.13
+
+
+def test_the_pedestal_drives_the_fetchs_path(scene):
+    """`drive_base_to` follows the same turn-drive-turn waypoints as `Fetch.drive_base_to`
+    (read back from the Fetch while it drives), pedestal and arm together."""
+    world, panda = scene
+    fetch_state = world.fetch.save()
+    try:
+        start, goal = (0.0, -3.0, 0.0), (-0.8, -2.2, 2.5)
+        seen_fetch, seen_panda = [], []
+        world.fetch.set_base_pose(*start)
+        world.fetch.drive_base_to(
+            *goal, on_step=lambda: seen_fetch.append(world.fetch.base_pose_xy_yaw())
+        )
+        panda.set_base_pose(*start)
+
+        def on_step() -> None:
+            seen_panda.append(panda.base_pose_xy_yaw())
+            lo, hi = pb.getAABB(panda.pedestal, -1, physicsClientId=world.client)
+            centre = 0.5 * (np.array(lo) + np.array(hi))
+            np.testing.assert_allclose(centre[:2], seen_panda[-1][:2], atol=1e-6)
+
+        panda.drive_base_to(*goal, on_step=on_step)
+        assert len(seen_panda) == len(seen_fetch) > 20
+        a, b = np.array(seen_panda), np.array(seen_fetch)
+        np.testing.assert_allclose(a[:, :2], b[:, :2], atol=1e-6)
+        dyaw = (a[:, 2] - b[:, 2] + np.pi) % (2 * np.pi) - np.pi
+        np.testing.assert_allclose(dyaw, 0.0, atol=1e-6)
+        np.testing.assert_allclose(panda.base_pose_xy_yaw(), goal, atol=1e-6)
+    finally:
+        world.fetch.restore(fetch_state)
+        panda.set_base_pose(0.0, 0.0, 0.0)

@@ -397,6 +397,29 @@ class PedestalArm:
         """Teleport the pedestal (and arm) to a planar pose on the floor."""
         self.set_T_world_base(make_T(rot_z(yaw_rad), [x_m, y_m, 0.0]))
 
+    def base_pose_xy_yaw(self) -> tuple[float, float, float]:
+        T = self.T_world_base()
+        return float(T[0, 3]), float(T[1, 3]), float(np.arctan2(T[1, 0], T[0, 0]))
+
+    def drive_base_to(
+        self,
+        x_m: float,
+        y_m: float,
+        yaw_rad: float,
+        step_m: float = 0.05,
+        step_rad: float = 0.1,
+        on_step=None,
+    ) -> None:
+        """Move the pedestal to (x, y, yaw) along `sim.base_path.turn_drive_turn`, resetting
+        it at each waypoint and calling ``on_step()`` after each (to step or check)."""
+        from contacthandover.sim.base_path import turn_drive_turn
+
+        path = turn_drive_turn(self.base_pose_xy_yaw(), (x_m, y_m, yaw_rad), step_m, step_rad)
+        for x, y, yaw in path:
+            self.set_base_pose(x, y, yaw)
+            if on_step is not None:
+                on_step()
+
     # ---- camera --------------------------------------------------------------------------
     def camera(self, width: int = 320, height: int = 240):
         """The description's fixed camera as a pinhole (`PinholeCamera`) in the world."""
@@ -423,6 +446,12 @@ class PedestalArm:
             if pts:
                 out.append((link, float(min(p[8] for p in pts))))
         return out
+
+    def in_collision(
+        self, body: int, margin_m: float = 0.0, links: Sequence[int] | None = None
+    ) -> bool:
+        """Whether any arm link is within `margin_m` of `body` (touching counts)."""
+        return any(d <= margin_m for _, d in self.closest_points(body, margin_m, links))
 
     def links_named(self, names: Sequence[str]) -> list[int]:
         return [link_index(self.body, n, self.client) for n in names]
