@@ -11,6 +11,7 @@ from scipy.spatial.transform import Rotation
 
 from contacthandover import assets
 from contacthandover.errors import AssetError, InputError, UnknownObjectError
+from contacthandover.sim import recorded
 from contacthandover.sim._pb import body_aabb, load_urdf, set_T_world_base
 from contacthandover.sim.fetch import FINGER_JOINTS as FINGERS
 from contacthandover.sim.objects import convex_decomposition
@@ -145,7 +146,7 @@ def test_bad_input(tmp_path):
 def _close_gripper_and_read(w: HandoverWorld, steps: int = 120) -> np.ndarray:
     """Fingers commanded closed (no velocity clamp given), arm stepped: the state after."""
     for j in w.fetch.links_named(("l_gripper_finger_link", "r_gripper_finger_link")):
-        pb.setJointMotorControl2(
+        recorded.setJointMotorControl2(
             w.fetch.body,
             j,
             pb.POSITION_CONTROL,
@@ -211,3 +212,33 @@ def test_snapshot_refuses_constraints(world):
         )
         with pytest.raises(InputError, match="constraints"):
             w.snapshot()
+
+
+def test_hidden_bodies_leave_the_views_as_moving_them_away_does(world):
+    """`hidden` also makes the bodies transparent (the renderer skips them): the capture
+    views are the same as with the bodies only moved away, and colours and poses return."""
+    from contacthandover.sim.capture import capture_cameras
+
+    c, bodies = world.client, [world.fetch.body, *world.human.bodies]
+    cams = capture_cameras(world)[::5]
+    colours = [pb.getVisualShapeData(b, physicsClientId=c) for b in bodies]
+    poses = [pb.getBasePositionAndOrientation(b, physicsClientId=c) for b in bodies]
+    with world.hidden(bodies):
+        views = [world.render(cam) for cam in cams]
+        assert all(
+            s[7][3] == 0.0 for b in bodies for s in pb.getVisualShapeData(b, physicsClientId=c)
+        )
+    assert [pb.getVisualShapeData(b, physicsClientId=c) for b in bodies] == colours
+    assert [pb.getBasePositionAndOrientation(b, physicsClientId=c) for b in bodies] == poses
+    for k, b in enumerate(bodies):  # moved only, as `hidden` did before
+        set_T_world_base(b, make_T(t=[100.0 + 10 * k, 0.0, -50.0]), c)
+    try:
+        moved = [world.render(cam) for cam in cams]
+    finally:
+        for b, (pos, quat) in zip(bodies, poses, strict=True):
+            pb.resetBasePositionAndOrientation(b, pos, quat, physicsClientId=c)
+    for a, m in zip(views, moved, strict=True):
+        assert (a.segmentation == world.obj.body).sum() > 50
+        np.testing.assert_array_equal(a.rgb, m.rgb)
+        np.testing.assert_array_equal(a.depth_m, m.depth_m)
+        np.testing.assert_array_equal(a.segmentation, m.segmentation)

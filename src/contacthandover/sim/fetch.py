@@ -19,6 +19,7 @@ import numpy as np
 import pybullet as pb
 
 from contacthandover.camera_model import PinholeCamera, intrinsics_from_fov
+from contacthandover.sim import recorded
 from contacthandover.sim._pb import (
     get_T_world_base,
     get_T_world_link,
@@ -287,7 +288,7 @@ class Fetch:
         for j in self.movable:
             q = pb.getJointState(self.body, j, physicsClientId=self.client)[0]
             name = pb.getJointInfo(self.body, j, physicsClientId=self.client)[1].decode()
-            pb.setJointMotorControl2(
+            recorded.setJointMotorControl2(
                 self.body,
                 j,
                 pb.POSITION_CONTROL,
@@ -447,7 +448,7 @@ class Fetch:
         """Position-control both fingers towards `finger_m` each with at most `force_n`."""
         v = float(np.clip(finger_m, 0.0, FINGER_MAX_M))
         for n in FINGER_JOINTS:
-            pb.setJointMotorControl2(
+            recorded.setJointMotorControl2(
                 self.body,
                 self.joint_index[n],
                 pb.POSITION_CONTROL,

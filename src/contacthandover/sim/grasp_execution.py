@@ -70,6 +70,7 @@ from contacthandover.robot.gripper import (
     pose_closing_volumes,
     pose_gripper_boxes,
 )
+from contacthandover.sim import recorded
 from contacthandover.sim._pb import body_aabb
 from contacthandover.sim.config import GraspExecutionConfig
 from contacthandover.sim.fetch import FINGER_JOINTS, FINGER_MAX_M, IK_JOINTS
@@ -656,14 +657,16 @@ def _finger_anchors(world, on: bool) -> None:
     28), on once the grip is made (the squeezed contacts then do not creep under the load)."""
     fetch = world.fetch
     for link in fetch.links_named(FINGER_LINKS):
-        pb.changeDynamics(fetch.body, link, frictionAnchor=int(on), physicsClientId=world.client)
+        recorded.changeDynamics(
+            fetch.body, link, frictionAnchor=int(on), physicsClientId=world.client
+        )
 
 
 def _prepare_dynamics(world, config: GraspExecutionConfig) -> list[int]:
     c, fetch = world.client, world.fetch
     fingers = fetch.links_named(FINGER_LINKS)
     for link in fingers:
-        pb.changeDynamics(
+        recorded.changeDynamics(
             fetch.body,
             link,
             lateralFriction=config.finger_lateral_friction,
@@ -671,21 +674,23 @@ def _prepare_dynamics(world, config: GraspExecutionConfig) -> list[int]:
             frictionAnchor=0,  # `_finger_anchors`: on only once the grip is made
             physicsClientId=c,
         )
-    pb.changeDynamics(
+    recorded.changeDynamics(
         world.obj.body,
         -1,
         lateralFriction=config.object_lateral_friction,
         spinningFriction=config.object_spinning_friction,
         physicsClientId=c,
     )
-    pb.setPhysicsEngineParameter(numSolverIterations=config.solver_iterations, physicsClientId=c)
+    recorded.setPhysicsEngineParameter(
+        numSolverIterations=config.solver_iterations, physicsClientId=c
+    )
     return fingers
 
 
 def command_arm(fetch, q_ik: np.ndarray, force_n: float) -> None:
     """Position-control the torso + arm joints towards `q_ik` (8,) with `force_n` each."""
     idx = [fetch.joint_index[n] for n in IK_JOINTS]
-    pb.setJointMotorControlArray(
+    recorded.setJointMotorControlArray(
         fetch.body,
         idx,
         pb.POSITION_CONTROL,

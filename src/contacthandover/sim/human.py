@@ -65,6 +65,7 @@ from contacthandover.human_model import (  # noqa: F401 - re-exported: the recei
     receiver_preset,
     sample_receiver,
 )
+from contacthandover.sim import recorded
 from contacthandover.sim._pb import aabb, get_T_world_link, link_index, load_urdf, set_T_world_base
 from contacthandover.transforms import apply, apply_rot, make_T, rot_z
 
@@ -125,6 +126,25 @@ class FigureMeasurements:
     lap_height_m: float | None = None  # seated: top of the thighs above the floor
 
 
+_NOMINAL_HEIGHT_M: dict[Path, float] = {}
+
+
+def _nominal_height_m(urdf_path: Path) -> float:
+    """The standing stature (m) of the figure loaded at `NOMINAL_SCALE`, measured in a
+    scratch client once per URDF (a world's client never holds a figure removed again)."""
+    key = Path(urdf_path).resolve()
+    if key not in _NOMINAL_HEIGHT_M:
+        client = pb.connect(pb.DIRECT)
+        try:
+            figure = HumanFigure.__new__(HumanFigure)
+            figure.client, figure.urdf_path, figure.config = client, key, DEFAULT_RECEIVER
+            figure.body = figure._load(NOMINAL_SCALE)
+            _NOMINAL_HEIGHT_M[key] = figure._measure(NOMINAL_SCALE).height_m
+        finally:
+            pb.disconnect(physicsClientId=client)
+    return _NOMINAL_HEIGHT_M[key]
+
+
 class HumanFigure:
     """The loaded, posed figure in a client at the receiver's planar pose (and its chair)."""
 
@@ -146,11 +166,9 @@ class HumanFigure:
         x_m = cx if x_m is None else x_m
         y_m = cy if y_m is None else y_m
         facing_yaw_rad = cyaw if facing_yaw_rad is None else facing_yaw_rad
-        # Measure standing at the nominal scale, rescale to the requested height, pose, measure.
-        self.body = self._load(NOMINAL_SCALE)
-        first = self._measure(NOMINAL_SCALE)
-        pb.removeBody(self.body, physicsClientId=client)
-        scale = NOMINAL_SCALE * config.height_m / first.height_m
+        # Standing height at the nominal scale (measured once per process, in a client of its
+        # own), rescaled to the requested height; load, pose, measure.
+        scale = NOMINAL_SCALE * config.height_m / _nominal_height_m(self.urdf_path)
         self.body = self._load(scale)
         standing = self._measure(scale)
         self.joint_targets = SEATED_JOINTS if config.posture == "seated" else {}
@@ -203,14 +221,14 @@ class HumanFigure:
         ]
         if self.is_static():
             if movable:
-                pb.setJointMotorControlArray(
+                recorded.setJointMotorControlArray(
                     b, movable, pb.VELOCITY_CONTROL, forces=[0.0] * len(movable), physicsClientId=c
                 )
             return
         names = {self._joint_index(n): q for n, q in self.joint_targets.items()}
         for j in range(pb.getNumJoints(self.body, physicsClientId=self.client)):
             if pb.getJointInfo(self.body, j, physicsClientId=self.client)[2] != pb.JOINT_FIXED:
-                pb.setJointMotorControl2(
+                recorded.setJointMotorControl2(
                     self.body,
                     j,
                     pb.POSITION_CONTROL,

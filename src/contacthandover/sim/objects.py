@@ -27,6 +27,7 @@ import pybullet as pb
 from contacthandover import assets
 from contacthandover.assets import file_sha256
 from contacthandover.errors import AssetError
+from contacthandover.sim import recorded
 from contacthandover.sim._pb import get_T_world_base, load_urdf
 from contacthandover.sim.config import DecompositionConfig
 from contacthandover.storage import warn_damaged, write_text_atomic
@@ -371,7 +372,7 @@ def load_object(
         body = load_urdf(asset.urdf_path, client, useFixedBase=False)
         T_link_mesh = np.asarray(asset.T_link_mesh, float)
         mass = float(pb.getDynamicsInfo(body, -1, physicsClientId=client)[0])
-        pb.changeDynamics(body, -1, physicsClientId=client, **OBJECT_FRICTION)
+        recorded.changeDynamics(body, -1, physicsClientId=client, **OBJECT_FRICTION)
         return LoadedObject(body, asset, T_link_mesh, mass)
     deco = convex_decomposition(asset.mesh_path, config)
     try:
@@ -397,7 +398,7 @@ def load_object(
         baseInertialFramePosition=deco.com_mesh.tolist(),
         physicsClientId=client,
     )
-    pb.changeDynamics(
+    recorded.changeDynamics(
         body,
         -1,
         localInertiaDiagonal=deco.inertia_diag_kg_m2.tolist(),

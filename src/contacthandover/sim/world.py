@@ -22,7 +22,8 @@ run carries history the state does not hold (broadphase tree and pair order, per
 manifolds): the same state restored after different histories steps differently (measured:
 mm after one grasp). `HandoverWorld.snapshot` therefore writes the state to a ``.bullet``
 file together with every motor command and dynamics setting in force (PyBullet cannot read
-them back, so this module records those calls: `_Recorder`), and
+them back, so the sim modules set them through `contacthandover.sim.recorded`, which
+records them), and
 `HandoverWorld.from_snapshot` builds a fresh world the same way and loads it: the same
 snapshot always steps the same, whatever ran before (bit for bit).
 """
@@ -30,7 +31,6 @@ snapshot always steps the same, whatever ran before (bit for bit).
 from __future__ import annotations
 
 import contextlib
-import functools
 import logging
 import os
 import sys
@@ -47,7 +47,7 @@ from contacthandover import assets
 from contacthandover.camera_model import PinholeCamera, RGBDView
 from contacthandover.errors import InputError
 from contacthandover.human_model import HumanModel
-from contacthandover.sim import cameras
+from contacthandover.sim import cameras, recorded
 from contacthandover.sim._pb import body_aabb, get_T_world_base, set_T_world_base
 from contacthandover.sim.cameras import RenderConfig
 from contacthandover.sim.config import WorldConfig
@@ -61,139 +61,6 @@ log = logging.getLogger(__name__)
 TABLE_RGBA = (0.55, 0.38, 0.24, 1.0)
 FLOOR_RGBA = (0.80, 0.80, 0.78, 1.0)
 _DEFAULT_WORLD = WorldConfig()  # the default of the functions below
-
-
-# ---- the settings PyBullet cannot read back --------------------------------------------------
-_MOTOR2_ARGS = (
-    "bodyUniqueId",
-    "jointIndex",
-    "controlMode",
-    "targetPosition",
-    "targetVelocity",
-    "force",
-    "positionGain",
-    "velocityGain",
-    "maxVelocity",
-)
-_MOTOR_ARRAY_ARGS = (
-    "bodyUniqueId",
-    "jointIndices",
-    "controlMode",
-    "targetPositions",
-    "targetVelocities",
-    "forces",
-    "positionGains",
-    "velocityGains",
-)
-_ARRAY_TO_ONE = {
-    "targetPositions": "targetPosition",
-    "targetVelocities": "targetVelocity",
-    "forces": "force",
-    "positionGains": "positionGain",
-    "velocityGains": "velocityGain",
-}
-
-
-class _Recorder:
-    """Per client: the motor command in force for every (body, joint) (the keywords of all
-    ``setJointMotorControl2``/``Array`` calls merged: a clamp given once stays, as in
-    PyBullet), the ``changeDynamics`` keywords per (body, link), and the
-    ``setPhysicsEngineParameter`` keywords. Installed once per process around those
-    functions of the ``pybullet`` module (every caller looks them up there at call time);
-    a removed body's entries are dropped (PyBullet reuses body ids)."""
-
-    def __init__(self) -> None:
-        self.motors: dict[int, dict[tuple[int, int], dict]] = {}
-        self.dynamics: dict[int, dict[tuple[int, int], dict]] = {}
-        self.engine: dict[int, dict] = {}
-        self.original: dict[str, object] = {}
-
-    def install(self) -> None:
-        if self.original:
-            return
-        for name in (
-            "setJointMotorControl2",
-            "setJointMotorControlArray",
-            "changeDynamics",
-            "setPhysicsEngineParameter",
-            "removeBody",
-            "resetSimulation",
-            "disconnect",
-        ):
-            self.original[name] = getattr(pb, name)
-            setattr(pb, name, self._wrap(name, self.original[name]))
-
-    def _wrap(self, name, fn):
-        note = getattr(self, "_" + name)
-
-        @functools.wraps(fn)
-        def wrapper(*args, **kwargs):
-            out = fn(*args, **kwargs)
-            note(args, kwargs)
-            return out
-
-        return wrapper
-
-    @staticmethod
-    def _named(names, args, kwargs) -> dict:
-        out = dict(zip(names, args, strict=False))
-        out.update(kwargs)
-        return out
-
-    def _setJointMotorControl2(self, args, kwargs) -> None:
-        kw = self._named(_MOTOR2_ARGS, args, kwargs)
-        c = int(kw.pop("physicsClientId", 0))
-        key = (int(kw.pop("bodyUniqueId")), int(kw.pop("jointIndex")))
-        self.motors.setdefault(c, {}).setdefault(key, {}).update(kw)
-
-    def _setJointMotorControlArray(self, args, kwargs) -> None:
-        kw = self._named(_MOTOR_ARRAY_ARGS, args, kwargs)
-        c = int(kw.pop("physicsClientId", 0))
-        body, joints = int(kw.pop("bodyUniqueId")), list(kw.pop("jointIndices"))
-        mode = kw.pop("controlMode")
-        table = self.motors.setdefault(c, {})
-        for k, j in enumerate(joints):
-            one = {"controlMode": mode}
-            for many, single in _ARRAY_TO_ONE.items():
-                if kw.get(many) is not None:
-                    one[single] = kw[many][k]
-            table.setdefault((body, int(j)), {}).update(one)
-
-    def _changeDynamics(self, args, kwargs) -> None:
-        kw = self._named(("bodyUniqueId", "linkIndex"), args, kwargs)
-        c = int(kw.pop("physicsClientId", 0))
-        key = (int(kw.pop("bodyUniqueId")), int(kw.pop("linkIndex")))
-        self.dynamics.setdefault(c, {}).setdefault(key, {}).update(kw)
-
-    def _setPhysicsEngineParameter(self, args, kwargs) -> None:
-        kw = dict(kwargs)
-        self.engine.setdefault(int(kw.pop("physicsClientId", 0)), {}).update(kw)
-
-    def _removeBody(self, args, kwargs) -> None:
-        kw = self._named(("bodyUniqueId",), args, kwargs)
-        c, body = int(kw.get("physicsClientId", 0)), int(kw["bodyUniqueId"])
-        for table in (self.motors, self.dynamics):
-            for key in [k for k in table.get(c, {}) if k[0] == body]:
-                del table[c][key]
-
-    def _resetSimulation(self, args, kwargs) -> None:
-        self._disconnect(args, kwargs)
-
-    def _disconnect(self, args, kwargs) -> None:
-        c = int(kwargs.get("physicsClientId", args[0] if args else 0))
-        for table in (self.motors, self.dynamics, self.engine):
-            table.pop(c, None)
-
-    def settings(self, client: int) -> tuple[dict, dict, dict]:
-        """Copies of the client's (motors, dynamics, engine) records."""
-        return (
-            {k: dict(v) for k, v in self.motors.get(client, {}).items()},
-            {k: dict(v) for k, v in self.dynamics.get(client, {}).items()},
-            dict(self.engine.get(client, {})),
-        )
-
-
-_RECORDER = _Recorder()
 
 
 @dataclass(frozen=True, eq=False)
@@ -247,7 +114,6 @@ class HandoverWorld:
     ):
         """``place=False`` loads the object without dropping it (`from_snapshot` sets its
         state)."""
-        _RECORDER.install()
         if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool):
             raise InputError(f"seed must be an integer, got {seed!r}")
         self.config = config
@@ -305,7 +171,7 @@ class HandoverWorld:
         )
         x, y = cfg.table_centre_xy
         body = pb.createMultiBody(0, col, vis, [x, y, half[2]], physicsClientId=c)
-        pb.changeDynamics(body, -1, lateralFriction=0.8, physicsClientId=c)
+        recorded.changeDynamics(body, -1, lateralFriction=0.8, physicsClientId=c)
         return body
 
     # ---- table ---------------------------------------------------------------------------
@@ -435,7 +301,7 @@ class HandoverWorld:
         fd, name = tempfile.mkstemp(prefix="contacthandover_", suffix=".bullet")
         os.close(fd)
         pb.saveBullet(name, physicsClientId=c)
-        motors, dynamics, engine = _RECORDER.settings(c)
+        motors, dynamics, engine = recorded.settings(c)
         snap = WorldSnapshot(
             Path(name),
             motors,
@@ -471,18 +337,18 @@ class HandoverWorld:
             raise InputError(f"snapshot of a world with {snap.n_bodies} bodies, this one has {n}")
         pb.restoreState(fileName=str(snap.path), physicsClientId=c)
         if snap.engine:
-            pb.setPhysicsEngineParameter(**snap.engine, physicsClientId=c)
+            recorded.setPhysicsEngineParameter(**snap.engine, physicsClientId=c)
         for (body, link), kw in sorted(snap.dynamics.items()):
-            pb.changeDynamics(body, link, **kw, physicsClientId=c)
+            recorded.changeDynamics(body, link, **kw, physicsClientId=c)
         # every joint with a motor now gets the snapshot's command (or, where the snapshot's
         # world had none, back to what PyBullet starts with: velocity control, clamp off)
-        current = set(_RECORDER.motors.get(c, {}))
+        current = recorded.motor_keys(c)
         for key in sorted(current | set(snap.motors)):
             kw = snap.motors.get(key)
             if kw is None:
                 kw = {"controlMode": pb.VELOCITY_CONTROL, "targetVelocity": 0.0, "force": 0.0}
             kw = {"maxVelocity": float("inf"), **kw}  # a clamp set later must not stay
-            pb.setJointMotorControl2(key[0], key[1], **kw, physicsClientId=c)
+            recorded.setJointMotorControl2(key[0], key[1], **kw, physicsClientId=c)
         self.seed = snap.seed
         self.placement = snap.placement
 
@@ -493,15 +359,28 @@ class HandoverWorld:
     @contextlib.contextmanager
     def hidden(self, bodies: Sequence[int]) -> Iterator[None]:
         """Temporarily move bodies far below the floor (e.g. the robot out of the capture
-        views); their poses are restored on exit. No physics is stepped."""
-        saved = [(b, get_T_world_base(b, self.client)) for b in bodies]
+        views) and make their visual shapes transparent (alpha 0: the renderer then skips
+        their triangles, which it would otherwise transform and clip in every view: half of
+        the 16-view capture's time); poses and colours are restored on exit. No physics is
+        stepped."""
+        c = self.client
+        saved = [(b, get_T_world_base(b, c)) for b in bodies]
+        colours = _visual_colours(bodies, c)
         try:
             for k, (b, T) in enumerate(saved):
-                set_T_world_base(b, make_T(T[:3, :3], [100.0 + 10 * k, 0.0, -50.0]), self.client)
+                set_T_world_base(b, make_T(T[:3, :3], [100.0 + 10 * k, 0.0, -50.0]), c)
+            for (b, link, shape), rgba in colours.items():
+                pb.changeVisualShape(
+                    b, link, shapeIndex=shape, rgbaColor=[*rgba[:3], 0.0], physicsClientId=c
+                )
             yield
         finally:
+            for (b, link, shape), rgba in colours.items():
+                pb.changeVisualShape(
+                    b, link, shapeIndex=shape, rgbaColor=list(rgba), physicsClientId=c
+                )
             for b, T in saved:
-                set_T_world_base(b, T, self.client)
+                set_T_world_base(b, T, c)
 
     # ---- cameras -------------------------------------------------------------------------
     def render(self, camera: PinholeCamera, config: RenderConfig | None = None) -> RGBDView:
@@ -532,7 +411,7 @@ class HandoverWorld:
     def close(self) -> None:
         if getattr(self, "client", -1) >= 0:
             with contextlib.suppress(pb.error):
-                pb.disconnect(physicsClientId=self.client)
+                recorded.disconnect(physicsClientId=self.client)
             self.client = -1
 
     def __enter__(self) -> HandoverWorld:
@@ -540,6 +419,18 @@ class HandoverWorld:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _visual_colours(bodies: Sequence[int], client: int) -> dict[tuple[int, int, int], tuple]:
+    """{(body, link, shape index within the link): rgba} of the bodies' visual shapes."""
+    out: dict[tuple[int, int, int], tuple] = {}
+    for b in bodies:
+        count: dict[int, int] = {}
+        for shape in pb.getVisualShapeData(b, physicsClientId=client):
+            link = int(shape[1])
+            k = count[link] = count.get(link, -1) + 1
+            out[(int(b), link, k)] = tuple(shape[7])
+    return out
 
 
 def _remove_file(path: str) -> None:
