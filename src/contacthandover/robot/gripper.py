@@ -258,6 +258,7 @@ def gripper_geometry(
     return GripperGeometry(palm, (fingers[0], fingers[1]))
 
 
+@lru_cache(maxsize=2)  # its own cache: hashing the description costs 10 us a call
 def fetch_gripper_geometry(urdf_path: str | None = None) -> GripperGeometry:
     """`gripper_geometry` of the Fetch (default: the asset ``fetch/robots/fetch_pybullet.urdf``)."""
     return gripper_geometry(FETCH, urdf_path)
