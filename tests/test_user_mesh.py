@@ -169,3 +169,85 @@ def test_benchmark_bad_mesh_exit_2(cache, tmp_path, capsys):
     assert cli.main(argv) == 2
     assert "no such file" in capsys.readouterr().err
     assert not out.exists()
+
+
+def write_map_ply(path, mesh, red):
+    """A per-vertex contact map in ContactDB's PLY layout (binary little-endian; x y z nx ny
+    nz doubles, red green blue uchar, the raw value in all three; uchar-count face lists)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    names = ["x", "y", "z", "nx", "ny", "nz", "red", "green", "blue"]
+    vdt = np.dtype([(n, "<f8") for n in names[:6]] + [(n, "u1") for n in names[6:]])
+    v = np.zeros(len(mesh.vertices), vdt)
+    for i, n in enumerate(names[:3]):
+        v[n] = mesh.vertices[:, i]
+        v[names[3 + i]] = mesh.vertex_normals[:, i]
+    v["red"] = v["green"] = v["blue"] = red
+    f = np.zeros(len(mesh.faces), np.dtype([("n", "u1"), ("i", "<i4", 3)]))
+    f["n"], f["i"] = 3, mesh.faces
+    props = "".join(f"property double {n}\n" for n in names[:6])
+    props += "".join(f"property uchar {n}\n" for n in names[6:])
+    header = (
+        f"ply\nformat binary_little_endian 1.0\nelement vertex {len(v)}\n{props}"
+        f"element face {len(f)}\nproperty list uchar int vertex_indices\nend_header\n"
+    )
+    path.write_bytes(header.encode() + v.tobytes() + f.tobytes())
+    return path
+
+
+def handle_map(folder, mesh, stem="my_mug", participant=1):
+    """A map of the mug's handle (x > 0.045 m in the mesh frame at 1:1) as `stem`'s."""
+    mesh = mesh.subdivide().subdivide()  # denser vertices: the map covers the surface
+    handle = mesh.vertices[:, 0] > 0.045 * (mesh.extents[0] / 0.115)
+    red = np.where(handle, 250, 20).astype(np.uint8)
+    return write_map_ply(folder / f"full{participant}_use" / f"{stem}.ply", mesh, red), mesh
+
+
+def test_user_contact_maps_in_the_mesh_files_frame_and_units(cache, tmp_path):
+    """The user's own map of their mesh (``--contact-data``), given in the file's own units
+    (millimetres here, with --object-scale 0.001): labels on the handle, cached."""
+    mm = user_mesh.mug_like_mesh()
+    mm.apply_scale(1000.0)
+    path = tmp_path / "my_mug.stl"
+    mm.export(str(path))
+    name = register(path, 0.001).name
+    data = tmp_path / "maps"
+    handle_map(data, mm)
+    maps = user_mesh.load_user_maps(name, data, cache)
+    assert maps.contact_source == "user" and maps.labels.shape == (1, 64, 64, 64)
+    assert maps.provenance[0]["source"] == "user map" and maps.provenance[0]["participant"] == 1
+    contacts = maps.contact_points_obj(0)
+    assert len(contacts) > 20 and contacts[:, 0].min() > 0.035  # on the handle side, metres
+    assert (maps.labels[0][maps.surface] == 0).sum() > 5 * len(contacts)  # the cup: no contact
+    assert len(list((cache / "contact_maps").glob("*-user-*.npz"))) == 1
+    again = user_mesh.load_user_maps(name, data, cache)  # from the cache
+    assert np.array_equal(again.labels, maps.labels)
+
+
+def test_user_contact_maps_bad_input_one_line_exit_2(cache, tmp_path, capsys):
+    path = tmp_path / "my_mug.obj"
+    user_mesh.mug_like_mesh().export(str(path))
+    name = register(path).name
+    other = tmp_path / "other"
+    handle_map(other, user_mesh.mug_like_mesh(), stem="your_mug")
+    mm = tmp_path / "mm"
+    big = user_mesh.mug_like_mesh()
+    big.apply_scale(1000.0)
+    handle_map(mm, big)  # millimetres for a mesh in metres
+    garbled = tmp_path / "garbled"
+    (garbled / "full1_use").mkdir(parents=True)
+    (garbled / "full1_use" / "my_mug.ply").write_bytes(b"ply\nformat ascii 1.0\nend_header\n")
+    cases = [
+        (other, "no map of 'my_mug' (the mesh file's name)"),
+        (mm, "mm from the mesh (median); give them in the mesh file's own frame and units"),
+        (garbled, "my_mug.ply"),
+    ]
+    for folder, pattern in cases:
+        with pytest.raises(InputError, match=re.escape(pattern)) as info:
+            user_mesh.load_user_maps(name, folder, cache)
+        assert "\n" not in str(info.value)
+        out = tmp_path / "out"
+        argv = ["handover", "--object", str(path), "--contact-data", str(folder)]
+        assert cli.main([*argv, "--out", str(out)]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.startswith("error: ") and "\n" not in err and pattern in err, err
+        assert not out.exists()

@@ -72,7 +72,9 @@ def main(
             ours, the paper's, a1, ...).
         contact_data: alias of --pipeline.contacts.data: real ContactDB `use` maps: "real"
             (the shared maps, one per object), a folder with a manifest.json, or a ContactDB
-            folder (PLY or NPY); default: synthetic maps.
+            folder (PLY or NPY); default: synthetic maps. For a mesh file, the user's own
+            maps of it: files named after the mesh file (full<N>_use/<stem>.ply or
+            full<N>_use_<stem>_solid.npy, or a manifest listing <stem>) in its frame and units.
         alpha: alias of --pipeline.position.alpha: weight of joint displacement against joint
             torque in the handover position cost.
         contact_model: alias of --pipeline.contacts.model: shipped contact-model checkpoint.
@@ -94,6 +96,10 @@ def main(
     methods.get(method)
     seed_everything(seed_value)
     config = apply_aliases(pipeline, contact_data, alpha, contact_model, receiver)
+    if object.startswith("mesh:") and config.contacts.data is not None:
+        from contacthandover import assets, user_mesh  # checked (and cached) before OUT is made
+
+        user_mesh.load_user_maps(object, config.contacts.data, assets.cache_dir())
     out = output_folder(out)
     prepared = episode.prepare(object, seed_value, config, out_dir=out)
     try:

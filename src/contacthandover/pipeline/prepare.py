@@ -28,6 +28,10 @@ def _ground_truth(object_name: str, config: PipelineConfig, asset) -> ContactMap
     ``asset``: the object as the world resolved it (resolved once per episode)."""
     from contacthandover.contacts.maps import load_object_maps
 
+    if object_name.startswith("mesh:") and config.contacts.data is not None:
+        from contacthandover import assets, user_mesh  # the user's own maps of their mesh
+
+        return user_mesh.load_user_maps(object_name, config.contacts.data, assets.cache_dir())
     if object_name.startswith(("ycb:", "mesh:")):  # no participant maps
         return None
     return load_object_maps(object_name, contact_data=config.contacts.data, asset=asset)
