@@ -30,15 +30,14 @@ from contacthandover.errors import ContactHandoverError
 log = logging.getLogger("grasp_success")
 
 
-def run_pair(name: str, seed: int, max_attempts: int) -> list[dict]:
-    """Both methods on one (object, seed), from `pipeline.prepare`'s shared state."""
+def run_pair(name: str, seed: int, max_attempts: int, grasps=(None,)) -> list[list[dict]]:
+    """Both methods on one (object, seed), from `pipeline.prepare`'s shared state, once per
+    `GraspExecutionConfig` of `grasps` (None: the prepared config's): one row list each."""
     from contacthandover import pipeline
-    from contacthandover.sim.grasp_execution import execute_ranked_grasps
 
     t0 = time.perf_counter()
     prepared = pipeline.prepare(name, seed)
     try:
-        world = prepared.world
         base = {
             "object": name,
             "seed": seed,
@@ -49,53 +48,62 @@ def run_pair(name: str, seed: int, max_attempts: int) -> list[dict]:
             "cluster_size": len(prepared.cluster),
             "prepare_s": time.perf_counter() - t0,
         }
-        rows = []
-        if len(prepared.grasps) == 0:
-            for method in ("ours", "a1"):
-                rows.append(
-                    {
-                        **base,
-                        "method": method,
-                        "success": False,
-                        "executed_index": None,
-                        "O": None,
-                        "S": None,
-                        "attempts": [],
-                        "failure": "no grasp on the object above the score threshold",
-                    }
-                )
-            return rows
-        for method, key in (("ours", "combined"), ("a1", "score")):
-            ranking = prepared.ranking(dataclasses.replace(prepared.config.rerank, rank_by=key))
-            world.restore_state(prepared.state_id)
-            world.fetch.hold_position()
-            t1 = time.perf_counter()
-            ex = execute_ranked_grasps(
-                world,
-                prepared.T_world_gripper,
-                prepared.grasps.widths_m,
-                ranking.order,
-                rng=np.random.default_rng([seed, len(rows)]),
-                max_attempts=max_attempts,
-            )
-            k = ex.executed_index
+        return [_run_methods(prepared, base, seed, max_attempts, g) for g in grasps]
+    finally:
+        prepared.close()
+
+
+def _run_methods(prepared, base: dict, seed: int, max_attempts: int, grasp) -> list[dict]:
+    """The rows of both methods on `prepared` under the grasp config `grasp`."""
+    from contacthandover.sim.grasp_execution import execute_ranked_grasps
+
+    world = prepared.world
+    rows = []
+    if len(prepared.grasps) == 0:
+        for method in ("ours", "a1"):
             rows.append(
                 {
                     **base,
                     "method": method,
-                    "success": bool(ex.success),
-                    "executed_index": k,
-                    "O": None if k is None else float(ranking.O[k]),
-                    "S": None if k is None else float(ranking.S[k]),
-                    "O_first_ranked": float(ranking.O[ranking.order[0]]),
-                    "attempts": ex.attempts_json(),
-                    "failure": ex.failure,
-                    "execution_s": time.perf_counter() - t1,
+                    "success": False,
+                    "executed_index": None,
+                    "O": None,
+                    "S": None,
+                    "attempts": [],
+                    "failure": "no grasp on the object above the score threshold",
                 }
             )
         return rows
-    finally:
-        prepared.close()
+    for method, key in (("ours", "combined"), ("a1", "score")):
+        ranking = prepared.ranking(dataclasses.replace(prepared.config.rerank, rank_by=key))
+        world.restore_state(prepared.state_id)
+        world.fetch.hold_position()
+        t1 = time.perf_counter()
+        ex = execute_ranked_grasps(
+            world,
+            prepared.T_world_gripper,
+            prepared.grasps.widths_m,
+            ranking.order,
+            config=prepared.config.grasp if grasp is None else grasp,
+            rng=np.random.default_rng([seed, len(rows)]),
+            max_attempts=max_attempts,
+        )
+        k = ex.executed_index
+        rows.append(
+            {
+                **base,
+                "method": method,
+                "success": bool(ex.success),
+                "executed_index": k,
+                "O": None if k is None else float(ranking.O[k]),
+                "S": None if k is None else float(ranking.S[k]),
+                "O_first_ranked": float(ranking.O[ranking.order[0]]),
+                "attempts": ex.attempts_json(),
+                "failure": ex.failure,
+                "execution_s": time.perf_counter() - t1,
+            }
+        )
+    return rows
 
 
 def write_table(out: Path) -> str:
@@ -198,6 +206,12 @@ def main() -> None:
     ap.add_argument("--max-attempts", type=int, default=10)
     ap.add_argument("--out", type=Path, default=Path("runs/grasp_success"))
     ap.add_argument("--tables-only", action="store_true", help="rewrite OUT's tables, run none")
+    ap.add_argument(
+        "--grip-centring",
+        default="",
+        help="GraspExecutionConfig.grip_centring_n_per_m (N/m; 0: no finger centring); a "
+        "comma list runs each from the same prepare, into OUT/centring_<value>",
+    )
     args = ap.parse_args()
     logging.basicConfig(level=logging.WARNING)
     if args.tables_only:
@@ -205,21 +219,31 @@ def main() -> None:
         return
     objects = args.objects.split(",") if args.objects else list(assets.benchmark_objects())
     seeds = [int(s) for s in args.seeds.split(",")]
-    args.out.mkdir(parents=True, exist_ok=True)
-    path = args.out / "episodes.jsonl"
-    done = set()
-    if path.is_file():
-        for line in path.read_text().splitlines():
-            if line:
-                r = json.loads(line)
-                done.add((r["object"], r["seed"]))
+    grasps, outs = [None], [args.out]
+    if args.grip_centring:
+        from contacthandover.sim.config import GraspExecutionConfig
+
+        values = [float(v) for v in args.grip_centring.split(",")]
+        grasps = [GraspExecutionConfig(grip_centring_n_per_m=v) for v in values]
+        if len(values) > 1:  # one prepare per (object, seed), each setting in its folder
+            outs = [args.out / f"centring_{v:g}" for v in values]
+    done = None
+    for out in outs:
+        out.mkdir(parents=True, exist_ok=True)
+        pairs = set()
+        if (out / "episodes.jsonl").is_file():
+            for line in (out / "episodes.jsonl").read_text().splitlines():
+                if line:
+                    r = json.loads(line)
+                    pairs.add((r["object"], r["seed"]))
+        done = pairs if done is None else done & pairs
     for seed in seeds:  # seed-major: an interrupted run still covers every object
         for name in objects:
             if (name, seed) in done:
                 continue
             t0 = time.perf_counter()
             try:
-                rows = run_pair(name, seed, args.max_attempts)
+                results = run_pair(name, seed, args.max_attempts, grasps)
             except Exception as exc:  # noqa: BLE001 - record any stage's crash, go on
                 if not isinstance(exc, ContactHandoverError):
                     log.exception("%s seed %d crashed", name, seed)
@@ -239,16 +263,21 @@ def main() -> None:
                     }
                     for m in ("ours", "a1")
                 ]
-            with open(path, "a") as f:
-                for r in rows:
-                    f.write(json.dumps(r) + "\n")
-            summary = ", ".join(
-                f"{r['method']} {'ok' if r['success'] else 'FAIL'} O={r['O']} "
-                f"({len(r['attempts'])} att)"
-                for r in rows
-            )
-            print(f"{name} seed {seed}: {summary}  [{time.perf_counter() - t0:.0f} s]", flush=True)
-    print(write_table(args.out))
+                results = [rows] * len(outs)
+            for out, rows in zip(outs, results, strict=True):
+                with open(out / "episodes.jsonl", "a") as f:
+                    for r in rows:
+                        f.write(json.dumps(r) + "\n")
+                summary = ", ".join(
+                    f"{r['method']} {'ok' if r['success'] else 'FAIL'} O={r['O']} "
+                    f"({len(r['attempts'])} att)"
+                    for r in rows
+                )
+                print(f"{name} seed {seed} [{out.name}]: {summary}", flush=True)
+            print(f"  [{time.perf_counter() - t0:.0f} s]", flush=True)
+    for out in outs:
+        print(out)
+        print(write_table(out))
 
 
 if __name__ == "__main__":

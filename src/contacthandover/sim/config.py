@@ -87,6 +87,10 @@ class GraspExecutionConfig:
     # the object) closes there when the object is between the fingers; further: 'missed'
     stop_short_max_m: float = 0.04
     grip_force_n: float = 100.0  # per finger
+    # while holding, the finger further out pushes harder by this times the fingers'
+    # difference (N/m, up to half the grip force), the other less: the fingers stay centred
+    # as under the Fetch's gripper controller (0: both push with the grip force alone)
+    grip_centring_n_per_m: float = 2000.0
     arm_force_n: float = 1000.0  # per arm/torso joint motor during the motion
     finger_lateral_friction: float = 1.5
     finger_spinning_friction: float = 0.02
@@ -137,6 +141,7 @@ class GraspExecutionConfig:
             "off_table_m",
             "contact_distance_m",
             "stop_short_max_m",
+            "grip_centring_n_per_m",
             "finger_lateral_friction",
             "finger_spinning_friction",
             "object_lateral_friction",

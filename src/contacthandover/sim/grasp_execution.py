@@ -710,8 +710,11 @@ def servo_cartesian(
 ) -> float:
     """Follow gripper_link poses (world) with IK waypoints (seeded from the last solution)
     under joint position control, fingers held at `grip_m` with `grip_force_n`; then settle.
-    Returns the worst waypoint IK position error (m)."""
+    Returns the worst waypoint IK position error (m). Fingers commanded closed (`grip_m`
+    0) hold the object: `hold_steps` with `grip_force_n` and the config's centring."""
     fetch = world.fetch
+    holding = grip_m <= 0.0
+    hold = dataclasses.replace(config, grip_force_n=grip_force_n)
     q = fetch.joint_positions(IK_JOINTS)
     worst = 0.0
     for T in targets:
@@ -719,9 +722,15 @@ def servo_cartesian(
         q = res.joint_positions
         worst = max(worst, res.position_error_m)
         command_arm(fetch, q, config.arm_force_n)
-        fetch.command_gripper(grip_m, grip_force_n)
-        world.step(config.steps_per_waypoint)
-    world.step(config.settle_steps)
+        if holding:
+            hold_steps(world, config.steps_per_waypoint, hold)
+        else:
+            fetch.command_gripper(grip_m, grip_force_n)
+            world.step(config.steps_per_waypoint)
+    if holding:
+        hold_steps(world, config.settle_steps, hold)
+    else:
+        world.step(config.settle_steps)
     return worst
 
 
@@ -981,6 +990,38 @@ def _configuration_collisions(world, q_pre, q_grasp, open_w, geometry) -> str:
 HOLD_STEPS = 20  # physics steps with the arm held where the approach ended, before closing
 
 
+def hold_grip(fetch, force_n: float, centring_n_per_m: float) -> None:
+    """Command the fingers closed, each with `force_n` plus a centring term: the finger
+    further out (joint position, m) pushes harder by ``centring_n_per_m`` times the fingers'
+    difference (at most half of `force_n`), the other one less by as much. Two fingers
+    that push equally leave the object free to slide along the closing axis, fingers and
+    all, until a finger stops at a joint limit (issue 28: the objects dropped in the
+    delivery's arm motion sat against a finger at 0 or 0.05 m); the Fetch's gripper
+    controller centres its fingers in simulation for the same reason. Call before every
+    physics step while the object is held (`hold_steps`)."""
+    q = fetch.joint_positions(FINGER_JOINTS)
+    c = float(np.clip(centring_n_per_m * (q[0] - q[1]), -0.5 * force_n, 0.5 * force_n))
+    fetch.command_gripper(0.0, force_n)  # target and velocity clamp as before
+    recorded.setJointMotorControlArray(
+        fetch.body,
+        [fetch.joint_index[n] for n in FINGER_JOINTS],
+        pb.POSITION_CONTROL,
+        targetPositions=[0.0, 0.0],
+        forces=[force_n + c, force_n - c],
+        physicsClientId=fetch.client,
+    )
+
+
+def hold_steps(world, n: int, config: GraspExecutionConfig, after_step=None) -> None:
+    """`n` physics steps with the fingers squeezing (`hold_grip` with ``config``'s grip
+    force and centring before each step); ``after_step(k)`` after step k when given."""
+    for k in range(int(n)):
+        hold_grip(world.fetch, config.grip_force_n, config.grip_centring_n_per_m)
+        world.step(1)
+        if after_step is not None:
+            after_step(k)
+
+
 def _object_between_fingers(world, finger_m: float, config: GraspExecutionConfig) -> bool:
     """Whether the object's collision shape, where it is now, has at least
     ``config.closing_min_points`` in the closing volume (grown by ``closing_margin_m``) of
@@ -1077,7 +1118,7 @@ def _execute_one(
     servo_cartesian(
         world, line_poses(T_now, d, config.waypoint_m), 0.0, config.grip_force_n, config, rng
     )
-    world.step(config.settle_steps)
+    hold_steps(world, config.settle_steps, config)
     if observe:
         observe("carried")
     off, between, why = object_grip_state(world, config)

@@ -45,6 +45,8 @@ from contacthandover.sim.config import IkConfig, MotionConfig, PlanningConfig
 from contacthandover.sim.fetch import IK_JOINTS, IkResult
 from contacthandover.sim.grasp_execution import (
     command_arm,
+    hold_grip,
+    hold_steps,
     object_grip_state,
 )
 from contacthandover.sim.planning import (
@@ -96,6 +98,12 @@ class SafetyMonitor:
         for k in range(n):
             self.world.step(1)
             self.after_step(k)
+
+    def hold(self, n: int) -> None:
+        """`step` with the object held: the fingers squeeze, centred (`hold_grip`), before
+        every step."""
+        grip = dataclasses.replace(self.config.grip, grip_force_n=self.config.grip_force_n)
+        hold_steps(self.world, n, grip, self.after_step)
 
 
 @dataclass(frozen=True)
@@ -229,6 +237,7 @@ def drive_to_delivery(
         T_world_obj = fetch.T_world_gripper() @ state["T_gripper_obj"]
         set_T_world_base(obj.body, T_world_obj @ T_link_mesh_inv, world.client)
         for _ in range(config.steps_per_base_waypoint):
+            hold_grip(fetch, config.grip_force_n, config.grip.grip_centring_n_per_m)
             world.step(1)
             monitor.contacts += human_contacts(world)
         monitor.measure()
@@ -238,7 +247,7 @@ def drive_to_delivery(
             counts["table"] += 1
 
     fetch.drive_base_to(*_xy_yaw(T_target), config.base_step_m, config.base_step_rad, carry)
-    monitor.step(config.settle_steps)
+    monitor.hold(config.settle_steps)
     held, why = object_held(world, config)
     return BaseMotion(
         fetch.T_world_base(),
@@ -516,7 +525,7 @@ def _execute_path(world, path: np.ndarray, config: MotionConfig, monitor: Safety
     targets = time_parameterise(path, world.config.timestep_s, config.planning)
     for k, q in enumerate(targets[1:]):
         command_arm(fetch, q, config.arm_force_n)
-        fetch.command_gripper(0.0, config.grip_force_n)
+        hold_grip(fetch, config.grip_force_n, config.grip.grip_centring_n_per_m)
         world.step(1)
         monitor.after_step(k)
 
@@ -685,7 +694,7 @@ def move_gripper_to(
     timings["ik"] = time.perf_counter() - t0
     if not ik.success:
         command_arm(fetch, q0, config.arm_force_n)
-        monitor.step(config.settle_steps)
+        monitor.hold(config.settle_steps)
         why = (
             f"handover pose unreachable (IK error {ik.position_error_m * 100:.1f} cm, "
             f"{np.rad2deg(ik.angle_error_rad):.0f} deg)"
@@ -708,7 +717,7 @@ def move_gripper_to(
         timings["planning"] = time.perf_counter() - t_plan
         if not plan.success:
             command_arm(fetch, q0, config.arm_force_n)
-            monitor.step(config.settle_steps)
+            monitor.hold(config.settle_steps)
             return _settled_delivery(
                 world,
                 target,
@@ -732,9 +741,8 @@ def move_gripper_to(
         n = max(1, int(np.ceil(np.max(np.abs(q1 - q0)) / config.joint_step_rad)))
         for k in range(1, n + 1):
             command_arm(fetch, q0 + (q1 - q0) * k / n, config.arm_force_n)
-            fetch.command_gripper(0.0, config.grip_force_n)
-            monitor.step(config.steps_per_arm_waypoint)
-    monitor.step(config.settle_steps)
+            monitor.hold(config.steps_per_arm_waypoint)
+    monitor.hold(config.settle_steps)
     timings["physics"] = time.perf_counter() - t1
     return _settled_delivery(world, target, ik, t0, timings, config, monitor=monitor, plan=plan)
 
@@ -760,6 +768,5 @@ def keep_post_grasp_pose(
             timings["base"] = base.seconds
     monitor = _monitor_from(world, config, base)
     command_arm(fetch, fetch.joint_positions(IK_JOINTS), config.arm_force_n)
-    fetch.command_gripper(0.0, config.grip_force_n)
-    monitor.step(config.settle_steps)
+    monitor.hold(config.settle_steps)
     return _settled_delivery(world, None, None, t0, timings, config, monitor=monitor)
