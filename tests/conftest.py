@@ -1,10 +1,31 @@
-"""Shared fixtures: small analytic meshes and grids."""
+"""Shared fixtures: small analytic meshes and grids; one math thread per xdist worker."""
 
 from __future__ import annotations
 
-import numpy as np
-import pytest
-import trimesh
+import os
+
+if os.environ.get("PYTEST_XDIST_WORKER"):
+    # `make test` runs one worker per core: a worker's OpenBLAS, OpenMP or torch threads
+    # would only fight the other workers for the cores (OpenBLAS's spinning threads made
+    # the ICP of the real maps' refusal test several times slower under load). Set before
+    # numpy is imported here, inherited by the CLI subprocesses the tests start.
+    for _name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(_name, "1")
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+import trimesh  # noqa: E402
+
+if os.environ.get("PYTEST_XDIST_WORKER"):
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(1)  # numpy may have been imported (with its threads) before this file
+    try:
+        import torch
+
+        torch.set_num_threads(1)
+    except ImportError:  # pragma: no cover - torch is a dependency
+        pass
 
 
 @pytest.fixture

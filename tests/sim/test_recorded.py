@@ -10,7 +10,7 @@ import pybullet_data
 
 from contacthandover.sim import recorded
 
-SIM = Path(recorded.__file__).parent
+PACKAGE = Path(recorded.__file__).parents[1]
 _CALL = re.compile(
     r"\bpb\.(setJointMotorControl2|setJointMotorControlArray|changeDynamics|"
     r"setPhysicsEngineParameter|removeBody|resetSimulation)\("
@@ -18,14 +18,14 @@ _CALL = re.compile(
 # bodies never snapshotted: the receiver's MPL hand is held by a constraint (a snapshot is
 # refused while one exists) and removed before the world is snapshotted again; the Panda
 # (sim/panda.py) is not built by HandoverWorld
-NOT_SNAPSHOTTED = {"receiver_hand.py", "panda.py", "recorded.py"}
+NOT_SNAPSHOTTED = {"sim/receiver_hand.py", "sim/panda.py", "sim/recorded.py"}
 
 
-def test_sim_modules_set_unreadable_settings_through_the_recorder():
+def test_the_package_sets_unreadable_settings_through_the_recorder():
     direct = [
-        f"{path.name}:{text[: m.start()].count(chr(10)) + 1}: {m.group(0)}"
-        for path in sorted(SIM.glob("*.py"))
-        if path.name not in NOT_SNAPSHOTTED
+        f"{path.relative_to(PACKAGE)}:{text[: m.start()].count(chr(10)) + 1}: {m.group(0)}"
+        for path in sorted(PACKAGE.rglob("*.py"))
+        if str(path.relative_to(PACKAGE)) not in NOT_SNAPSHOTTED
         for text in [path.read_text()]
         for m in _CALL.finditer(text)
     ]
