@@ -8,6 +8,7 @@ reachability. Without ``--frames`` it first runs ``perceive --object mug`` to ma
 
     .venv/bin/python examples/plan_from_frames.py --out runs/plan_example
     .venv/bin/python examples/plan_from_frames.py --frames DIR --keypoints receiver.json
+    .venv/bin/python examples/plan_from_frames.py --method ours+ --out runs/plan_ours_plus
 """
 
 from __future__ import annotations
@@ -43,6 +44,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--frames", type=Path, default=None)
     parser.add_argument("--keypoints", type=Path, default=None)
     parser.add_argument("--out", type=Path, default=Path("runs/plan_example"))
+    parser.add_argument("--method", choices=("ours", "ours+"), default="ours")
     args = parser.parse_args(argv)
 
     from contacthandover.plan import load_frames, load_keypoints, plan_handover
@@ -53,7 +55,7 @@ def main(argv: list[str] | None = None) -> int:
         frames, keypoints = make_frames(args.out)
     if keypoints is None:
         parser.error("--keypoints is required with --frames")
-    plan = plan_handover(load_frames(frames), load_keypoints(keypoints), seed=0)
+    plan = plan_handover(load_frames(frames), load_keypoints(keypoints), seed=0, method=args.method)
     if plan.chosen is None:
         print(f"no plan: {plan.failure}")
         return 1

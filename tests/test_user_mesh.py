@@ -251,3 +251,21 @@ def test_user_contact_maps_bad_input_one_line_exit_2(cache, tmp_path, capsys):
         err = capsys.readouterr().err.strip()
         assert err.startswith("error: ") and "\n" not in err and pattern in err, err
         assert not out.exists()
+
+
+def test_handover_scored_on_the_users_own_map(cache, tmp_path):
+    """The generated mug handed over with the user's map of its handle: the metrics are
+    read against that map (``contact_source: user``, its file in the provenance)."""
+    path = tmp_path / "my_mug.obj"
+    user_mesh.mug_like_mesh().export(str(path))
+    ply, _ = handle_map(tmp_path / "maps", user_mesh.mug_like_mesh())
+    out = tmp_path / "out"
+    argv = ["handover", "--object", str(path), "--contact-data", str(tmp_path / "maps")]
+    argv += ["--method", "ours", "--pipeline.take.no-enabled", "--pipeline.no-save-pictures"]
+    assert cli.main([*argv, "--out", str(out)]) == 0
+    result = json.loads((out / "result.json").read_text())
+    assert result["contact_source"] == "user"
+    truth = result["ground_truth_maps"]
+    assert truth["source"] == "user" and truth["maps"] == 1
+    assert truth["provenance"][0]["file"] == str(ply)
+    assert result["visibility"] is not None and result["reachability"] is not None

@@ -84,9 +84,11 @@ class HandoverPlan:
     ``T_world_gripper`` (M, 4, 4) every candidate as a Fetch gripper_link pose, ``widths_m``
     (M,) its opening, ``S``, ``O``, ``C`` (M,) its scores and ``order`` (M,) the ranking (best
     first); ``chosen`` the index (into the M rows) of the grasp the plan delivers with (the
-    first in ``order`` that has a reachable delivery orientation); ``T_world_gripper_grasp``
-    (4, 4) that grasp; ``T_world_obj_delivery`` and ``T_world_gripper_delivery`` (4, 4) the
-    object's and the gripper's delivery poses; ``handover_point_world`` (3,);
+    first in ``order``, ours+: in the delivery-aware order, that has a reachable delivery
+    pose; the held grasp's with `HeldGrasp`); ``T_world_gripper_grasp`` (4, 4) that grasp
+    as planned; ``T_world_obj_delivery`` (4, 4) the object frame's delivery pose (module
+    docstring: the given ``T_world_obj_rest`` frame, else the world frame at capture) and
+    ``T_world_gripper_delivery`` (4, 4) the gripper's; ``handover_point_world`` (3,);
     ``predicted_visibility`` / ``predicted_reachability`` the shares of the cluster predicted
     seen / reached by the receiver there; ``cluster_points_world`` / ``cluster_normals_world``
     (K, 3) the contact cluster at rest; ``timings_s`` per stage; ``record`` details."""
