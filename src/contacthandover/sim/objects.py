@@ -178,6 +178,11 @@ def convex_decomposition(
     return deco
 
 
+# (OBJ path, its sha256) -> its hulls as parsed: the file is checked against its JSON's sha256
+# on every read, but parsed in Python once per process (0.27 s for the mug's, every world)
+_PARSED_HULLS: dict[tuple[str, str], tuple[np.ndarray, ...]] = {}
+
+
 def _cached_decomposition(obj_path: Path, meta_path: Path) -> ConvexDecomposition | None:
     """The decomposition cached at `obj_path` (hulls, mesh frame, metres) and `meta_path`
     (mass properties, the OBJ's sha256 and hull count); None when neither file exists (a
@@ -198,7 +203,13 @@ def _cached_decomposition(obj_path: Path, meta_path: Path) -> ConvexDecompositio
         digest = meta.get("obj_sha256")  # entries from before the checksum: the load test only
         if digest is not None and file_sha256(obj_path) != digest:
             raise ValueError("sha256 differs from the one recorded in its JSON")
-        hulls = tuple(_read_hulls_obj(obj_path))
+        key = (str(obj_path), digest or file_sha256(obj_path))
+        hulls = _PARSED_HULLS.get(key)
+        if hulls is None:
+            hulls = tuple(_read_hulls_obj(obj_path))
+            for h in hulls:
+                h.setflags(write=False)  # shared by every later read of the same file
+            _PARSED_HULLS[key] = hulls
         if len(hulls) != int(meta["hulls"]):
             raise ValueError(f"{len(hulls)} hulls, its JSON records {meta['hulls']}")
         bad = meta_path
