@@ -30,9 +30,11 @@ browser:
 	    chromium chromium-driver >/dev/null 2>&1) || echo "chromium not installed: browser test will skip")
 
 # in parallel, one worker per CPU (pytest-xdist; an idle worker takes tests queued for another:
-# the long sim tests do not leave one core idle at the end); `make test PYTEST_ARGS=-n0`: one process
+# the long sim tests do not leave one core idle at the end; each worker computes with one
+# BLAS/torch thread: tests/conftest.py); the 20 slowest tests listed at the end (what to slim
+# next); `make test PYTEST_ARGS=-n0`: one process
 test: setup browser
-	$(BIN)/python -m pytest -q -n auto --dist worksteal $(PYTEST_ARGS)
+	$(BIN)/python -m pytest -q -n auto --dist worksteal --durations=20 $(PYTEST_ARGS)
 
 bench: setup
 	$(BIN)/python -m benchmarks.run_all $(BENCH_ARGS)
