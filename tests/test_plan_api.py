@@ -42,22 +42,89 @@ def perceived(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def simulated():
-    """The simulated pipeline's shared stages on the same (object, seed): its ranking of
-    the grasps, the object's mass and its handover point."""
+def simulated(perceived):
+    """mug seed 0: the simulated pipeline's shared stages (the ranking of the grasps, the
+    object's mass, the handover point) and, per method (ours, ours+), its episode up to the
+    planned delivery pose (the executed grasp, the pose, the grasp choice), next to the
+    in-process plans on perceive's frames given what the simulated robot knows: the mesh
+    frame at rest, its reachability tests (the same callables: captured as the episode
+    makes them), the receiver's body boxes; once with the grasp as planned, once as held."""
+    from contacthandover import methods
     from contacthandover import pipeline as episode
     from contacthandover.config import PipelineConfig
     from contacthandover.delivery.position import handover_position
+    from contacthandover.pipeline import receiver_steps
+    from contacthandover.pipeline.prepared import StageTimer
+    from contacthandover.pipeline.steps import (
+        Episode,
+        grasp_phase,
+        orientation_step,
+        position_step,
+        receiver_load_step,
+    )
+    from contacthandover.plan import HeldGrasp, load_frames, load_keypoints, plan_handover
+    from contacthandover.sim import motion
+
+    frames_dir, keypoints = perceived
+    frames, receiver = load_frames(frames_dir), load_keypoints(keypoints)
+    made: list[tuple[str, object]] = []
+    saved = {n: getattr(motion, n) for n in ("reachability_checker", "collision_free_checker")}
+
+    def capture(name):
+        def make(*args, **kw):
+            made.append((name, saved[name](*args, **kw)))
+            return made[-1][1]
+
+        return make
 
     config = PipelineConfig()
     prepared = episode.prepare("mug", 0, config)
+    out = {"methods": {}}
     try:
         mass = float(prepared.world.obj.mass_kg)
         point = handover_position(prepared.world.human_model(), mass, config.position)
         order = prepared.rankings[config.rerank].order
+        out.update(order=[int(i) for i in order], mass=mass, point=point.position_world)
+        for name in saved:
+            setattr(motion, name, capture(name))
+        # ours+ first: its grasp choice's IK runs in the world prepare built (kept open to
+        # the end); a later episode's world is closed when the next one starts
+        for method in ("ours+", "ours"):
+            made.clear()
+            prepared.world.restore_state(prepared.state_id)  # as run_method starts
+            cfg = methods.method_config(method, config)
+            rng = np.random.default_rng([0, methods.stream_index(method)])
+            ep = Episode(prepared, method, cfg, rng, StageTimer(), {})
+            for step in (grasp_phase, position_step, receiver_load_step, orientation_step):
+                step(ep)
+            executed = ep.carried.execution
+            checks = dict(made)  # the last of each kind: the pose search's
+            common = {
+                "object_mass_kg": mass,
+                "method": method,
+                "T_world_obj_rest": prepared.T_world_obj_rest,
+                "object_name": "mug",
+                "receiver_body": receiver_steps._body(ep.world)[1],
+                "reachable": checks.get("collision_free_checker")
+                if method == "ours+"
+                else checks["reachability_checker"],
+                "choice_reachable": made[0][1],  # ours+' screening IK before the grasp
+            }
+            held = HeldGrasp(
+                executed.executed_index, executed.T_obj_gripper, ep.world.fetch.gripper_opening_m()
+            )
+            out["methods"][method] = {
+                "executed": executed.executed_index,
+                "choice": ep.grasp_choice,
+                "sim": ep.orientation,  # the planned delivery pose (before the arm moves)
+                "planned": plan_handover(frames, receiver, **common),
+                "held": plan_handover(frames, receiver, held=held, **common),
+            }
     finally:
+        for name, fn in saved.items():
+            setattr(motion, name, fn)
         prepared.close()
-    return {"order": [int(i) for i in order], "mass": mass, "point": point.position_world}
+    return out
 
 
 def test_plan_in_a_fresh_interpreter_without_the_simulator(perceived, simulated):
@@ -102,60 +169,31 @@ def _gap(A: np.ndarray, B: np.ndarray) -> tuple[float, float]:
     return 1000 * float(np.linalg.norm(A[:3, 3] - B[:3, 3])), float(angle)
 
 
-def test_plan_makes_the_simulated_pipelines_choices(perceived):
-    """mug seed 0, ours: on perceive's frames, with the simulated robot's IK as the
-    reachability test and the mesh frame at rest as the object frame, the plan chooses the
-    grasp the simulated pipeline executed and its planned delivery pose of the object; with
-    the grasp as the simulation holds it (`HeldGrasp`), its planned gripper pose too."""
-    from contacthandover import methods
-    from contacthandover import pipeline as episode
-    from contacthandover.config import PipelineConfig
-    from contacthandover.pipeline.prepared import StageTimer
-    from contacthandover.pipeline.steps import (
-        Episode,
-        grasp_phase,
-        orientation_step,
-        position_step,
-        receiver_load_step,
-    )
-    from contacthandover.plan import HeldGrasp, load_frames, load_keypoints, plan_handover
-    from contacthandover.sim import motion
-
-    frames_dir, keypoints = perceived
-    frames, receiver = load_frames(frames_dir), load_keypoints(keypoints)
-    config = PipelineConfig()
-    prepared = episode.prepare("mug", 0, config)
-    try:
-        rng = np.random.default_rng([0, methods.stream_index("ours")])
-        ep = Episode(prepared, "ours", config, rng, StageTimer(), {})
-        for step in (grasp_phase, position_step, receiver_load_step, orientation_step):
-            step(ep)
-        executed = ep.carried.execution
-        sim = ep.orientation  # the planned delivery pose (before the arm moves)
-        reach = motion.reachability_checker(ep.world, ep.carried.moved.T_world_base)
-        common = {
-            "object_mass_kg": float(ep.world.obj.mass_kg),
-            "reachable": reach,
-            "T_world_obj_rest": prepared.T_world_obj_rest,
-        }
-        planned = plan_handover(frames, receiver, **common)
-        held = HeldGrasp(executed.executed_index, executed.T_obj_gripper)
-        as_held = plan_handover(frames, receiver, held=held, **common)
-    finally:
-        prepared.close()
-    assert planned.failure is None and planned.chosen == executed.executed_index
+@pytest.mark.parametrize("method", ["ours", "ours+"])
+def test_plan_makes_the_simulated_pipelines_choices(simulated, method):
+    """mug seed 0: given what the simulated robot knows, the plan chooses the grasp the
+    simulated pipeline executed (ours+: by the same delivery-aware order) and its planned
+    delivery pose of the object; with the grasp as the simulation holds it (`HeldGrasp`),
+    its planned gripper pose too (the grasp as planned differs by the slip in the fingers:
+    ours 10.9 mm / 11.7 deg, ours+ 8.4 mm / 13.0 deg)."""
+    run = simulated["methods"][method]
+    planned, held, sim = run["planned"], run["held"], run["sim"]
+    assert planned.failure is None and planned.chosen == run["executed"]
+    if method == "ours+":
+        assert planned.record["grasp_choice"]["order_head"] == run["choice"]["order_head"]
     assert planned.record["orientation"]["level"] == sim.level
     mm, deg = _gap(planned.T_world_obj_delivery, sim.T_world_obj)
     assert mm < 1.0 and deg < 1.0, (mm, deg)
-    # the planned grasp's gripper differs from the simulation's by the grasp's slip in
-    # the fingers (mug seed 0: 10.9 mm, 11.7 deg); the held grasp's does not
-    assert as_held.chosen == executed.executed_index
+    assert held.chosen == run["executed"]
     for plan_T, sim_T in [
-        (as_held.T_world_obj_delivery, sim.T_world_obj),
-        (as_held.T_world_gripper_delivery, sim.T_world_gripper),
+        (held.T_world_obj_delivery, sim.T_world_obj),
+        (held.T_world_gripper_delivery, sim.T_world_gripper),
     ]:
         mm, deg = _gap(plan_T, sim_T)
         assert mm < 1.0 and deg < 1.0, (mm, deg)
+    if method == "ours+":  # the pose search's own prediction, the same scene
+        assert np.isclose(held.predicted_visibility, sim.visibility, atol=1e-6)
+        assert np.isclose(held.predicted_reachability, sim.reachability, atol=1e-6)
 
 
 def test_plan_command_writes_the_plan(perceived, tmp_path):

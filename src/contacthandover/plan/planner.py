@@ -227,6 +227,7 @@ def plan_handover(
     held: HeldGrasp | None = None,
     receiver_body=None,
     object_name: str | None = None,
+    choice_reachable: Callable[[np.ndarray], bool] | None = None,
 ) -> HandoverPlan:
     """Plan one handover from checked `frames` (`plan.frames.load_frames` /
     `check_frames`), or a fused point cloud (`plan.cloud.load_cloud` / `check_cloud`),
@@ -240,7 +241,9 @@ def plan_handover(
     planned for it alone); ``receiver_body`` a `delivery.constraints.ReceiverBody` (the
     receiver's boxes for ours+' clearance constraint; None: not checked);
     ``object_name`` a shipped object's name for ours+' presentation rule (its mesh frame,
-    so with ``T_world_obj_rest``). Same seed, same plan."""
+    so with ``T_world_obj_rest``); ``choice_reachable`` the reachability test of ours+'
+    grasp choice (e.g. a cheaper screening IK; default ``reachable``). Same seed, same
+    plan."""
     from contacthandover import methods
     from contacthandover.delivery.position import handover_position
     from contacthandover.delivery.receiver_plan import Receiver, choose_grasp, object_knowledge
@@ -333,7 +336,7 @@ def plan_handover(
                     grasps.widths_m,
                     ranking.order,
                     ranking.S,
-                    check,
+                    check if choice_reachable is None else choice_reachable,
                     config.receiver_plan,
                 )
             order = [int(i) for i in choice.order]
