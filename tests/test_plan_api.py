@@ -224,12 +224,12 @@ def test_fused_cloud_input(perceived, tmp_path, capsys):
     from contacthandover.perception.grid import iou, surface_chamfer_voxels
     from contacthandover.perception.tsdf import fuse_object
     from contacthandover.plan.cloud import cloud_from_frames, cloud_grid
-    from contacthandover.plan.planner import OBJECT_ID, _views
+    from contacthandover.plan.frames import OBJECT_ID, rgbd_views
 
     frames_dir, keypoints = perceived
     frames = load_frames(frames_dir)
     cloud = cloud_from_frames(frames)
-    grid, fused = cloud_grid(cloud), fuse_object(_views(frames.frames), OBJECT_ID)
+    grid, fused = cloud_grid(cloud), fuse_object(rgbd_views(frames.frames), OBJECT_ID)
     assert np.allclose(grid.T_world_grid, fused.T_world_grid)  # the same framing rule
     # the fusion's carving keeps a voxel wherever the surface may pass: thicker walls
     assert iou(grid.occupancy, fused.occupancy) > 0.55

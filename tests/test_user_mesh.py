@@ -13,6 +13,7 @@ import pytest
 import trimesh
 
 from contacthandover import assets, cli, user_mesh
+from contacthandover.contacts.user_maps import load_user_maps
 from contacthandover.errors import InputError, UnknownObjectError
 
 
@@ -212,14 +213,14 @@ def test_user_contact_maps_in_the_mesh_files_frame_and_units(cache, tmp_path):
     name = register(path, 0.001).name
     data = tmp_path / "maps"
     handle_map(data, mm)
-    maps = user_mesh.load_user_maps(name, data, cache)
+    maps = load_user_maps(name, data, cache)
     assert maps.contact_source == "user" and maps.labels.shape == (1, 64, 64, 64)
     assert maps.provenance[0]["source"] == "user map" and maps.provenance[0]["participant"] == 1
     contacts = maps.contact_points_obj(0)
     assert len(contacts) > 20 and contacts[:, 0].min() > 0.035  # on the handle side, metres
     assert (maps.labels[0][maps.surface] == 0).sum() > 5 * len(contacts)  # the cup: no contact
     assert len(list((cache / "contact_maps").glob("*-user-*.npz"))) == 1
-    again = user_mesh.load_user_maps(name, data, cache)  # from the cache
+    again = load_user_maps(name, data, cache)  # from the cache
     assert np.array_equal(again.labels, maps.labels)
 
 
@@ -243,7 +244,7 @@ def test_user_contact_maps_bad_input_one_line_exit_2(cache, tmp_path, capsys):
     ]
     for folder, pattern in cases:
         with pytest.raises(InputError, match=re.escape(pattern)) as info:
-            user_mesh.load_user_maps(name, folder, cache)
+            load_user_maps(name, folder, cache)
         assert "\n" not in str(info.value)
         out = tmp_path / "out"
         argv = ["handover", "--object", str(path), "--contact-data", str(folder)]

@@ -97,9 +97,10 @@ def main(
     seed_everything(seed_value)
     config = apply_aliases(pipeline, contact_data, alpha, contact_model, receiver)
     if object.startswith("mesh:") and config.contacts.data is not None:
-        from contacthandover import assets, user_mesh  # checked (and cached) before OUT is made
+        from contacthandover import assets
+        from contacthandover.contacts.user_maps import load_user_maps
 
-        user_mesh.load_user_maps(object, config.contacts.data, assets.cache_dir())
+        load_user_maps(object, config.contacts.data, assets.cache_dir())  # checked before OUT
     out = output_folder(out)
     prepared = episode.prepare(object, seed_value, config, out_dir=out)
     try:

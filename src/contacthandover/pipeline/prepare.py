@@ -29,9 +29,10 @@ def _ground_truth(object_name: str, config: PipelineConfig, asset) -> ContactMap
     from contacthandover.contacts.maps import load_object_maps
 
     if object_name.startswith("mesh:") and config.contacts.data is not None:
-        from contacthandover import assets, user_mesh  # the user's own maps of their mesh
+        from contacthandover import assets
+        from contacthandover.contacts.user_maps import load_user_maps  # the user's own maps
 
-        return user_mesh.load_user_maps(object_name, config.contacts.data, assets.cache_dir())
+        return load_user_maps(object_name, config.contacts.data, assets.cache_dir())
     if object_name.startswith(("ycb:", "mesh:")):  # no participant maps
         return None
     return load_object_maps(object_name, contact_data=config.contacts.data, asset=asset)

@@ -182,14 +182,14 @@ def cloud_from_frames(frames) -> FusedCloud:
     and the grasp frame's pixels inside the workspace (the scene around the object),
     back-projected into the world (what a robot's own fusion hands over)."""
     from contacthandover.perception.tsdf import backproject_world
-    from contacthandover.plan.planner import OBJECT_ID, _views
+    from contacthandover.plan.frames import OBJECT_ID, rgbd_views
 
-    views = _views(frames.frames)
+    views = rgbd_views(frames.frames)
     obj = [
         backproject_world(v, (np.asarray(v.segmentation) == OBJECT_ID) & np.isfinite(v.depth_m))
         for v in views
     ]
-    grasp = _views([frames.grasp])[0]
+    grasp = rgbd_views([frames.grasp])[0]
     scene = backproject_world(grasp, np.isfinite(grasp.depth_m))
     scene_mask = (np.asarray(grasp.segmentation) == OBJECT_ID)[np.isfinite(grasp.depth_m)]
     pts = np.concatenate([*obj, scene])

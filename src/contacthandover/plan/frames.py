@@ -31,6 +31,7 @@ import numpy as np
 
 from contacthandover.errors import InputError
 
+OBJECT_ID = 1  # the object mask's label in the views handed to the stages
 MAX_DEPTH_M = 20.0  # a depth median above this is not metres (millimetres: ~500-2000)
 
 
@@ -131,6 +132,21 @@ def check_frames(
         if not (box[0] < box[1]).all():
             raise InputError("workspace_lo_world must be below workspace_hi_world on every axis")
     return Frames(tuple(frames), grasp, box[0], box[1])
+
+
+def rgbd_views(frames) -> list:
+    """`camera_model.RGBDView`s of checked `Frame`s: the object mask as segmentation
+    `OBJECT_ID` (else -1), no reading as inf depth, black rgb when none is given."""
+    from contacthandover.camera_model import PinholeCamera, RGBDView
+
+    out = []
+    for f in frames:
+        h, w = f.depth_m.shape
+        rgb = f.rgb if f.rgb is not None else np.zeros((h, w, 3), np.uint8)
+        seg = np.where(f.object_mask, OBJECT_ID, -1).astype(np.int32)
+        depth = np.where(np.isfinite(f.depth_m) & (f.depth_m > 0), f.depth_m, np.inf)
+        out.append(RGBDView(rgb, depth, seg, PinholeCamera(f.K, w, h, f.T_world_camera)))
+    return out
 
 
 FIELDS = ("depth_m", "K", "T_world_camera", "object_mask", "rgb")

@@ -37,14 +37,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from contacthandover.camera_model import PinholeCamera, RGBDView
 from contacthandover.config import PipelineConfig
 from contacthandover.errors import InputError
 from contacthandover.human_model import HumanModel
 from contacthandover.plan.cloud import FusedCloud, cloud_grid, grasp_points
-from contacthandover.plan.frames import Frames
+from contacthandover.plan.frames import OBJECT_ID, Frames, rgbd_views
 
-OBJECT_ID = 1  # the object mask's label in the views handed to the stages
 PLAN_METHODS = ("ours", "ours+")  # the methods whose stages need no physics
 
 
@@ -151,17 +149,6 @@ class HandoverPlan:
             cluster_points_world=self.cluster_points_world,
             cluster_normals_world=self.cluster_normals_world,
         )
-
-
-def _views(frames) -> list[RGBDView]:
-    out = []
-    for f in frames:
-        h, w = f.depth_m.shape
-        rgb = f.rgb if f.rgb is not None else np.zeros((h, w, 3), np.uint8)
-        seg = np.where(f.object_mask, OBJECT_ID, -1).astype(np.int32)
-        depth = np.where(np.isfinite(f.depth_m) & (f.depth_m > 0), f.depth_m, np.inf)
-        out.append(RGBDView(rgb, depth, seg, PinholeCamera(f.K, w, h, f.T_world_camera)))
-    return out
 
 
 def _mass_kg(grid, config: PipelineConfig) -> float:
@@ -273,7 +260,7 @@ def plan_handover(
         with timer("cloud"):
             points_world, object_mask = grasp_points(frames, rng, config.cloud.n_points)
     else:
-        views = _views(frames.frames)
+        views = rgbd_views(frames.frames)
         with timer("fusion"):
             grid = fuse_object(views, OBJECT_ID, config.tsdf, rng)
         prob, surface, cluster = _predict_contacts(grid, config, timer)
@@ -281,7 +268,7 @@ def plan_handover(
         if frames.workspace_lo_world is not None:
             workspace = WorkspaceBox(frames.workspace_lo_world, frames.workspace_hi_world)
         with timer("cloud"):
-            grasp_view = _views([frames.grasp])[0]
+            grasp_view = rgbd_views([frames.grasp])[0]
             cloud = partial_cloud(grasp_view, OBJECT_ID, rng, workspace, config.cloud)
         points_world, object_mask = cloud.points_world, cloud.object_mask
 
