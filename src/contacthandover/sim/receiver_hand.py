@@ -47,6 +47,15 @@ geometry: PyBullet's collision margin on the convex hulls, inside the 1 % check.
 forearm's do not collide with the MPL body (mounted, the MPL's forearm piece and wrist overlap
 the figure's forearm), nor its hand links with the bodies passed to
 `ReceiverHand.exclude_figure_hand` (the object); `ReceiverHand.remove` undoes all of it.
+Switching a collision pair off costs about 0.4 ms CPU and several ms of wall time on a busy
+machine (``setCollisionFilterPair``), and the hand has 47 links against the figure's 6: so
+with ``near_pairs_only`` the pairs are switched off only once their links' bounding boxes
+come within ``FIGURE_PAIR_MARGIN_M`` (`ReceiverHand.separate_from_figure`, which the caller
+repeats before the hand can move that far: the take does every 8 steps, about 1 cm of the
+hand's or a finger's motion), 0 to 35 pairs in the take's delivered states instead of 282.
+A pair whose boxes never come that close never reaches PyBullet's broadphase, so the
+physics is the same as with every pair off. Removing the hand drops its pairs (a body loaded
+later under the same id collides with the figure again), so they are not switched back.
 """
 
 from __future__ import annotations
@@ -96,6 +105,9 @@ COPY_VERSION = 2  # bump when the written copy changes (2: with its manifest, co
 _MIRROR = np.array([-1.0, 1.0, 1.0])
 # the figure's forearm capsules (human.urdf: joint15 / joint22, elbow to wrist)
 FOREARM_LINKS = {"right": "link15", "left": "link22"}
+# `ReceiverHand.separate_from_figure`: a hand link and a figure hand or forearm link whose
+# bounding boxes come this close get their collision pair switched off
+FIGURE_PAIR_MARGIN_M = 0.05
 
 
 # ----------------------------------------------------------------------------- the copy
@@ -332,8 +344,11 @@ class ReceiverHand:
         self.constraint = -1
         self._palm_index = self.model.link_index(PALM_BODY)
         self._T_hand_palm = T0[self._palm_index].copy()  # at the commanded wrist angles
+        self._wrist_key = np.zeros(len(self.joint_ids)).tobytes()  # wrist angles of it
         self._T_target = np.eye(4)  # where the hand frame was last sent
         self._figure_links: list[int] = []
+        self._near_pairs_only = False
+        self._pairs_off: set[tuple[int, int]] = set()  # (figure link, hand link) switched off
         self._figure_colours: dict[int, tuple] = {}
         self._excluded: list[int] = []
 
@@ -346,12 +361,16 @@ class ReceiverHand:
         side: str = "right",
         max_force_n: float = 500.0,
         armature_kgm2: float = ARMATURE_KGM2,
+        *,
+        near_pairs_only: bool = False,
     ) -> ReceiverHand:
         """The MPL hand at `scale` for `side` in `world`'s client, fingers straight, mounted at
         the figure's `side` wrist (`mount_pose`), held there by a fixed constraint of
         `max_force_n`; the figure's own `side` hand hidden and not colliding with it;
-        `armature_kgm2` added to every link's principal inertias (`ARMATURE_KGM2`).
-        `AssetError` when the hand is missing or the loaded length is off by over 1 %."""
+        `armature_kgm2` added to every link's principal inertias (`ARMATURE_KGM2`). With
+        `near_pairs_only` no pair is off yet: the caller calls `separate_from_figure` before
+        stepping and again before the hand can move the margin (module doc). `AssetError`
+        when the hand is missing or the loaded length is off by over 1 %."""
         side = _check_side(side)
         path = hand_mjcf(scale, side)
         try:
@@ -369,6 +388,7 @@ class ReceiverHand:
         hand = None
         try:
             hand = cls(world, bodies[0], path, round(float(scale), 5), side)
+            hand._near_pairs_only = bool(near_pairs_only)
             hand._setup(max_force_n, armature_kgm2)
         except BaseException:
             if hand is not None:
@@ -479,7 +499,10 @@ class ReceiverHand:
 
     def _set_wrist(self, q: np.ndarray) -> None:
         q_wrist = np.where(self.is_wrist, q, 0.0)
-        self._T_hand_palm = self.model.forward_kinematics(q_wrist)[self._palm_index]
+        key = q_wrist.tobytes()
+        if key != self._wrist_key:  # the palm moves with the 3 wrist angles only
+            self._T_hand_palm = self.model.forward_kinematics(q_wrist)[self._palm_index]
+            self._wrist_key = key
 
     def move_base(self, T_world_hand: np.ndarray, max_force_n: float | None = None) -> None:
         """Move the constraint's target so that the hand frame goes to `T_world_hand` (the
@@ -582,7 +605,40 @@ class ReceiverHand:
                 self._figure_colours[shape[1]] = tuple(shape[7])
         for link, rgba in self._figure_colours.items():
             pb.changeVisualShape(human.body, link, rgbaColor=[*rgba[:3], 0.0], physicsClientId=c)
-        self._set_figure_pairs(self.body, False, self._figure_links)
+        if not self._near_pairs_only:  # else the caller separates before stepping
+            self._set_figure_pairs(self.body, False, self._figure_links)
+            links = range(-1, self.num_joints)
+            self._pairs_off = {(lf, lb) for lf in self._figure_links for lb in links}
+
+    def separate_from_figure(self, margin_m: float = FIGURE_PAIR_MARGIN_M) -> int:
+        """Switch off the collision pairs between this hand's links and the figure's hand and
+        forearm links whose axis-aligned boxes are within `margin_m` of each other now (no
+        physics); returns how many were switched off by this call (module doc)."""
+        c, b, hb = self.client, self.body, self.world.human.body
+        if not self._figure_links:
+            return 0
+        fig = np.array([pb.getAABB(hb, lf, physicsClientId=c) for lf in self._figure_links])
+        links = list(range(-1, self.num_joints))
+        own = np.array([pb.getAABB(b, lb, physicsClientId=c) for lb in links])  # (L, 2, 3)
+        near = np.all(
+            (fig[None, :, 0] <= own[:, None, 1] + margin_m)
+            & (own[:, None, 0] - margin_m <= fig[None, :, 1]),
+            axis=-1,
+        )  # (hand links, figure links)
+        n = 0
+        for i, k in zip(*np.nonzero(near), strict=True):
+            pair = (self._figure_links[k], links[i])
+            if pair not in self._pairs_off:
+                pb.setCollisionFilterPair(hb, b, pair[0], pair[1], 0, physicsClientId=c)
+                self._pairs_off.add(pair)
+                n += 1
+        return n
+
+    def figure_pair_contacts(self) -> int:
+        """Contact points (after the last step) between this hand and a figure hand or forearm
+        link: 0 unless a pair was left on that should be off."""
+        pts = pb.getContactPoints(self.body, self.world.human.body, physicsClientId=self.client)
+        return sum(p[4] in self._figure_links for p in pts) if pts else 0
 
     def _set_figure_pairs(self, body: int, enable: bool, figure_links) -> None:
         c, human = self.client, self.world.human
@@ -620,7 +676,9 @@ class ReceiverHand:
             with contextlib.suppress(pb.error):  # the body may be gone already
                 self._set_figure_pairs(body, True, hand_links)
         with contextlib.suppress(pb.error):
-            self._set_figure_pairs(self.body, True, self._figure_links)
+            # the hand-vs-figure pairs are not switched back on: removing the hand drops them
+            # (a body loaded later under the same id collides with the figure's hand again,
+            # tests/sim/test_take_physics.py), which saves 288 of the take's 0.4 ms calls
             for link, rgba in self._figure_colours.items():
                 pb.changeVisualShape(human.body, link, rgbaColor=list(rgba), physicsClientId=c)
             if self.constraint >= 0:
@@ -628,7 +686,7 @@ class ReceiverHand:
         with contextlib.suppress(pb.error):
             pb.removeBody(self.body, physicsClientId=c)
         self.body, self.constraint = -1, -1
-        self._excluded, self._figure_colours = [], {}
+        self._excluded, self._figure_colours, self._pairs_off = [], {}, set()
 
     def __enter__(self) -> ReceiverHand:
         return self

@@ -231,7 +231,7 @@ def _path_collision(world, hand: ReceiverHand, path, q_open, config: TakeConfig)
     if getattr(human, "chair", None) is not None:
         obstacles.append(("chair", human.chair, ()))
     for k, T in enumerate(path):
-        hand.teleport(T, q_open)
+        hand.teleport(T, q_open if k == 0 else None)  # no physics between: the joints stay
         for name, body, skip_links in obstacles:
             d = hand.closest_distance(body, config.path_clearance_m, skip_links)
             if d is not None and d <= config.path_clearance_m:
@@ -240,21 +240,35 @@ def _path_collision(world, hand: ReceiverHand, path, q_open, config: TakeConfig)
     return ""
 
 
+# Steps between two `ReceiverHand.separate_from_figure` calls: 8 steps (1/30 s) move the
+# hand's constraint target 1 cm on the approach and a finger at its 3 rad/s about 1 cm,
+# inside the 5 cm margin, so no hand-figure pair that should be off reaches the broadphase.
+FIGURE_CHECK_STEPS = 8
+
+
 class _Monitor:
     """Steps the physics and records contacts: hand vs giver (until `released`) and object
-    vs person (always)."""
+    vs person (always); keeps the hand's pairs with the figure's hand and forearm off
+    (`ReceiverHand.separate_from_figure`) and counts any contact of them that slipped
+    through (``figure_pair_contacts``: 0 when the margin held)."""
 
     def __init__(self, world, hand: ReceiverHand, obj: int, giver: Giver):
         self.world, self.hand, self.obj, self.giver = world, hand, obj, giver
         self.released = False
         self.robot_contact = False
         self.person_contact = False
+        self.steps = 0
+        self.figure_pair_contacts = 0
 
     def step(self, n: int) -> None:
         c = self.world.client
         human = self.world.human.body
         for _ in range(int(n)):
+            if self.steps % FIGURE_CHECK_STEPS == 0:
+                self.hand.separate_from_figure()
+            self.steps += 1
             pb.stepSimulation(physicsClientId=c)
+            self.figure_pair_contacts += self.hand.figure_pair_contacts()
             if not self.released and not self.robot_contact:
                 self.robot_contact = any(self.hand.contacts(b) for b in self.giver.bodies)
             if not self.person_contact:
@@ -334,7 +348,14 @@ def execute_take(
             detail=why,
             timings_s=timings,
         )
-    hand = ReceiverHand.load(world, scale, side, config.base_max_force_n, config.hand_armature_kgm2)
+    hand = ReceiverHand.load(
+        world,
+        scale,
+        side,
+        config.base_max_force_n,
+        config.hand_armature_kgm2,
+        near_pairs_only=True,
+    )
     try:
         return _take(world, hand, T_world_hand, q_closed, config, obj, giver, rng, observer, t0)
     finally:
@@ -413,6 +434,13 @@ def _motion(T_a: np.ndarray, T_b: np.ndarray) -> tuple[float, float]:
 
 def _outcome(monitor, poses, in_hand, config, timings, frames, base, t0) -> TakeOutcome:
     T_closed, T_released, T_end = poses
+    if monitor.figure_pair_contacts:
+        log.warning(
+            "take: %d contact points between the hand and the figure's hidden hand or forearm "
+            "(a pair the %d-step check left on)",
+            monitor.figure_pair_contacts,
+            FIGURE_CHECK_STEPS,
+        )
     drift_m, drift_rad = _motion(T_released, T_end)
     settle_m, settle_rad = _motion(T_closed, T_released)
     slipped = drift_m >= config.max_drift_m or drift_rad >= config.max_drift_rad or not in_hand
