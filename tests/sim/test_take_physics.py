@@ -221,6 +221,61 @@ def test_left_handed_receiver_gets_a_left_hand_at_the_left_wrist(left_world):
     assert restored == colours
 
 
+def test_a_removed_body_takes_its_collision_pairs_with_it():
+    """Why `ReceiverHand.remove` does not switch the hand's pairs back on: a body loaded
+    after the removal under the same id collides again (PyBullet drops the pair filter)."""
+    c = pb.connect(pb.DIRECT)
+    try:
+        floor = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=[1, 1, 0.1], physicsClientId=c)
+        box = pb.createMultiBody(0, floor, physicsClientId=c)
+
+        def ball() -> int:
+            col = pb.createCollisionShape(pb.GEOM_SPHERE, radius=0.1, physicsClientId=c)
+            return pb.createMultiBody(1, col, basePosition=[0, 0, 0.19], physicsClientId=c)
+
+        a = ball()
+        pb.setCollisionFilterPair(a, box, -1, -1, 0, physicsClientId=c)
+        pb.performCollisionDetection(physicsClientId=c)
+        assert not pb.getContactPoints(a, box, physicsClientId=c)
+        pb.removeBody(a, physicsClientId=c)
+        b = ball()
+        assert b == a  # the id is reused
+        pb.performCollisionDetection(physicsClientId=c)
+        assert pb.getContactPoints(b, box, physicsClientId=c)
+    finally:
+        pb.disconnect(c)
+
+
+def test_near_pairs_only_switches_off_the_pairs_that_come_close(right_world):
+    """`ReceiverHand.separate_from_figure`: mounted at the wrist the MPL overlaps the figure's
+    forearm; loaded with ``near_pairs_only`` it touches it until the near pairs are switched
+    off (a handful of the 6 x 47), then not; far from the figure nothing more is switched."""
+    from contacthandover.sim.receiver_hand import ReceiverHand, receiver_hand_scale
+    from contacthandover.transforms import make_T
+
+    w, c = right_world, right_world.client
+    state = pb.saveState(physicsClientId=c)
+    scale = receiver_hand_scale(w.human.config)
+    try:
+        with ReceiverHand.load(w, scale, "right", near_pairs_only=True) as hand:
+            pb.performCollisionDetection(physicsClientId=c)
+            assert hand.figure_pair_contacts() > 0  # the check can fail
+            n_links = hand.num_joints + 1
+            n = hand.separate_from_figure()
+            assert 0 < n < len(hand._figure_links) * n_links
+            assert hand.separate_from_figure() == 0  # nothing new
+            pb.performCollisionDetection(physicsClientId=c)
+            assert hand.figure_pair_contacts() == 0
+            hand.teleport(hand.T_world_hand() @ make_T(t=[0.0, 0.0, 2.0]))
+            assert hand.separate_from_figure() == 0
+        with ReceiverHand.load(w, scale, "right") as hand:  # the default: every pair off
+            assert len(hand._pairs_off) == len(hand._figure_links) * (hand.num_joints + 1)
+            pb.performCollisionDetection(physicsClientId=c)
+            assert hand.figure_pair_contacts() == 0
+    finally:
+        pb.restoreState(state, physicsClientId=c)
+
+
 # ----------------------------------------------------------------------------- the take
 def test_box_in_the_air_is_taken_and_held(right_world):
     out = _take_box(right_world, "right")
