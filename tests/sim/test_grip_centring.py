@@ -5,7 +5,10 @@ finger stopped at a joint limit (0 or 0.05 m), where the grip let go under the m
 accelerations. The fingers are now centred while holding (`hold_grip`).
 
 The case: water_bottle seed 2, candidate 15 (dropped for ours+ in the take Table I run,
-fingers at 0.050 / 0.021 m when the arm motion began)."""
+fingers at 0.050 / 0.021 m when the arm motion began). Replayed here from a fresh world it is
+held, and centred (0.034 / 0.035 m), through the drive and an arm motion to a fixed handover
+pose; without centring the drive ends with a finger at its 0.05 m limit (0.021 / 0.050), as
+in the run (that fixed arm motion does not drop it, the run's ours+ motion did)."""
 
 from __future__ import annotations
 
