@@ -34,7 +34,8 @@ joint position control at high force); the arm is then held where the approach e
 approach stopped 2 cm to ``stop_short_max_m`` short, fingertips on the object, closes there
 when the object is between the fingers, else ``missed``); closing the fingers under
 force-limited position control (friction anchors on the fingers only once closed), a lift of
-``lift_m`` and a horizontal carry of ``carry_m`` towards the robot.
+``lift_m`` and a horizontal carry of ``carry_m`` towards the robot, the fingers squeezing
+and kept centred from the lift on (`hold_grip`, as in the delivery's motion).
 **Success** = after the lift AND after the carry (and a short hold) the object's lowest point
 is above the table top + ``off_table_m`` and it touches both fingers (or one finger while
 overlapping the closing volume); else ``missed`` (stopped short, closed on nothing) or

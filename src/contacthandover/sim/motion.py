@@ -15,8 +15,9 @@ What is physical and what is not (read this before trusting a number):
   path with the object attached (`contacthandover.sim.planning`: RRT-Connect, to a
   pre-handover pose `PlanningConfig.pre_handover_backoff_m` behind the handover pose along the
   gripper's approach axis, then to the handover pose), time-parameterises it and drives the
-  torso + arm joints along it under position control (high force), fingers closed with force,
-  then settles for ``settle_steps``. A goal in collision (e.g. inside the receiver) or no path
+  torso + arm joints along it under position control (high force), fingers squeezing and
+  kept centred (`grasp_execution.hold_grip`, also in the drive and every settle), then
+  settles for ``settle_steps``. A goal in collision (e.g. inside the receiver) or no path
   is a recorded failure (``failure_stage = "planning"``), the arm not moved. With
   ``planner="interpolate"`` the arm follows the joint-space straight line unchecked (the
   behaviour before planning; kept to compare). The object's pose at the handover
