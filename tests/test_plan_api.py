@@ -14,7 +14,7 @@ import pytest
 from contacthandover import cli
 from contacthandover.errors import InputError
 from contacthandover.plan import Frame, check_frames, load_frames, receiver_from_keypoints
-from contacthandover.plan.receiver import keypoints_from_landmarks
+from contacthandover.plan.receiver import body_from_keypoints, keypoints_from_landmarks
 
 SCRIPT = """
 import json, sys
@@ -211,6 +211,8 @@ def test_plan_command_writes_the_plan(perceived, tmp_path):
     assert np.isclose(pose["reachability"], plan["predicted_reachability"], atol=1e-9)
     config = json.loads((out / "config.json").read_text())
     assert config["orientation"]["mode"] == "receiver"
+    # the receiver's body (boxes round the keypoints) is kept clear of the object
+    assert {"object_clearance", "gripper_clearance"} <= set(pose["constraints"])
     z = np.load(out / "plan.npz")
     assert z["T_world_gripper"].shape == (plan["n_grasps"], 4, 4)
     assert plan["order"][0] == int(z["order"][0])
@@ -355,6 +357,12 @@ def test_keypoint_checks(tmp_path, capsys):
     }
     human = receiver_from_keypoints(kp)
     assert np.allclose(human.forward_world, [-1, 0, 0])  # right shoulder at +y: faces -x
+    body = body_from_keypoints(kp)  # torso, head, four arm segments
+    assert len(body.lo) == 6 and np.all(body.lo < body.hi)
+    points = np.array(list(kp.values()))
+    assert np.all(body.distance(points) == 0.0)  # every keypoint inside the body
+    assert np.isclose(body.lo[0, 2], human.waist_height_m)  # the torso down to the waist
+    assert body.distance(np.array([[1.4, 0.2, 1.1]]))[0] > 0.3  # half a metre in front
     assert np.isclose(human.height_m, 1.6 / 0.936)
     assert human.waist_height_m < human.shoulder_height_m
     with pytest.raises(InputError, match="'left_wrist' is missing"):

@@ -50,7 +50,12 @@ def main(
     from contacthandover import methods
     from contacthandover.config import write_config_json
     from contacthandover.errors import InputError
-    from contacthandover.plan import load_cloud, load_frames, load_keypoints, plan_handover
+    from contacthandover.plan import load_cloud, load_frames, plan_handover
+    from contacthandover.plan.receiver import (
+        body_from_keypoints,
+        read_keypoints,
+        receiver_from_keypoints,
+    )
     from contacthandover.storage import write_text_atomic
 
     seed_value = parse_seed(seed)
@@ -64,7 +69,11 @@ def main(
         raise InputError("give one of --frames DIR and --cloud FILE.npz")
     # every input checked before OUT is made
     checked = load_frames(frames) if cloud is None else load_cloud(cloud)
-    receiver = load_keypoints(receiver_keypoints)
+    keypoints = read_keypoints(receiver_keypoints)
+    receiver = receiver_from_keypoints(keypoints)
+    # ours+ keeps the object and the gripper clear of the receiver's body (boxes round the
+    # keypoints)
+    body = body_from_keypoints(keypoints) if method == "ours+" else None
     out = output_folder(out)
     plan = plan_handover(
         checked,
@@ -73,6 +82,7 @@ def main(
         object_mass_kg=object_mass_kg,
         seed=seed_value,
         method=method,
+        receiver_body=body,
     )
     write_config_json(methods.method_config(method, pipeline), out / "config.json")
     plan.save_npz(out / "plan.npz")

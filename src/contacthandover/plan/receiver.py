@@ -118,16 +118,52 @@ def receiver_from_keypoints(data: dict) -> HumanModel:
     )
 
 
-def load_keypoints(path: Path | str) -> HumanModel:
-    """`receiver_from_keypoints` of a JSON file; `InputError` for a missing/unreadable file."""
+BODY_PAD_M = 0.06  # half a limb's thickness around its keypoints
+TORSO_PAD_M = 0.10  # half the torso's depth (and the shoulders' width beyond their joints)
+
+
+def body_from_keypoints(data: dict):
+    """The receiver's body as axis-aligned world boxes (`delivery.constraints.ReceiverBody`,
+    what ours+' clearance constraint keeps the object and the gripper away from): the torso
+    (shoulders down to the hips, padded by `TORSO_PAD_M`), the head (a 0.22 m cube round the eyes)
+    and each upper arm and forearm (its two keypoints padded by `BODY_PAD_M`). Keypoints as
+    `receiver_from_keypoints` takes them (checked there first)."""
+    from contacthandover.delivery.constraints import ReceiverBody
+
+    human = receiver_from_keypoints(data)
+    p = {k: _point(data, k) for k in KEYPOINTS}
+    eye = np.asarray(human.eye_world, float)
+    waist_z = float(human.T_world_base[2, 3] + human.waist_height_m)
+    shoulders = np.stack([p["left_shoulder"], p["right_shoulder"]])
+    boxes = [
+        (
+            np.minimum(shoulders.min(0) - TORSO_PAD_M, [np.inf, np.inf, waist_z]),
+            shoulders.max(0) + TORSO_PAD_M,
+        ),
+        (eye - 0.11, eye + 0.11),
+    ]
+    for side in ("left", "right"):
+        for a, b in (("shoulder", "elbow"), ("elbow", "wrist")):
+            ends = np.stack([p[f"{side}_{a}"], p[f"{side}_{b}"]])
+            boxes.append((ends.min(0) - BODY_PAD_M, ends.max(0) + BODY_PAD_M))
+    lo, hi = (np.array([b[i] for b in boxes]) for i in (0, 1))
+    return ReceiverBody(lo, hi, np.asarray(human.T_world_base, float)[:2, 3])
+
+
+def read_keypoints(path: Path | str) -> dict:
+    """The keypoints JSON object of a file; `InputError` for a missing/unreadable file."""
     path = Path(path)
     if not path.is_file():
         raise InputError(f"--receiver-keypoints {path}: no such file")
     try:
-        data = json.loads(path.read_text())
+        return json.loads(path.read_text())
     except (OSError, json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise InputError(f"--receiver-keypoints {path}: not readable JSON ({exc})") from None
-    return receiver_from_keypoints(data)
+
+
+def load_keypoints(path: Path | str) -> HumanModel:
+    """`receiver_from_keypoints` of a JSON file; `InputError` for a missing/unreadable file."""
+    return receiver_from_keypoints(read_keypoints(path))
 
 
 def keypoints_from_landmarks(landmarks_world: dict) -> dict:
