@@ -221,31 +221,6 @@ def test_left_handed_receiver_gets_a_left_hand_at_the_left_wrist(left_world):
     assert restored == colours
 
 
-def test_a_removed_body_takes_its_collision_pairs_with_it():
-    """Why `ReceiverHand.remove` does not switch the hand's pairs back on: a body loaded
-    after the removal under the same id collides again (PyBullet drops the pair filter)."""
-    c = pb.connect(pb.DIRECT)
-    try:
-        floor = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=[1, 1, 0.1], physicsClientId=c)
-        box = pb.createMultiBody(0, floor, physicsClientId=c)
-
-        def ball() -> int:
-            col = pb.createCollisionShape(pb.GEOM_SPHERE, radius=0.1, physicsClientId=c)
-            return pb.createMultiBody(1, col, basePosition=[0, 0, 0.19], physicsClientId=c)
-
-        a = ball()
-        pb.setCollisionFilterPair(a, box, -1, -1, 0, physicsClientId=c)
-        pb.performCollisionDetection(physicsClientId=c)
-        assert not pb.getContactPoints(a, box, physicsClientId=c)
-        pb.removeBody(a, physicsClientId=c)
-        b = ball()
-        assert b == a  # the id is reused
-        pb.performCollisionDetection(physicsClientId=c)
-        assert pb.getContactPoints(b, box, physicsClientId=c)
-    finally:
-        pb.disconnect(c)
-
-
 def test_near_pairs_only_switches_off_the_pairs_that_come_close(right_world):
     """`ReceiverHand.separate_from_figure`: mounted at the wrist the MPL overlaps the figure's
     forearm; loaded with ``near_pairs_only`` it touches it until the near pairs are switched
@@ -272,6 +247,11 @@ def test_near_pairs_only_switches_off_the_pairs_that_come_close(right_world):
             assert len(hand._pairs_off) == len(hand._figure_links) * (hand.num_joints + 1)
             pb.performCollisionDetection(physicsClientId=c)
             assert hand.figure_pair_contacts() == 0
+        # the next hand gets the same id: PyBullet kept the pair settings past removeBody, so
+        # `remove` has switched them back on, and this one touches the forearm again
+        with ReceiverHand.load(w, scale, "right", near_pairs_only=True) as hand:
+            pb.performCollisionDetection(physicsClientId=c)
+            assert hand.figure_pair_contacts() > 0
     finally:
         pb.restoreState(state, physicsClientId=c)
 

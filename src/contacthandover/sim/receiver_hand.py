@@ -54,8 +54,10 @@ come within ``FIGURE_PAIR_MARGIN_M`` (`ReceiverHand.separate_from_figure`, which
 repeats before the hand can move that far: the take does every 8 steps, about 1 cm of the
 hand's or a finger's motion), 0 to 35 pairs in the take's delivered states instead of 282.
 A pair whose boxes never come that close never reaches PyBullet's broadphase, so the
-physics is the same as with every pair off. Removing the hand drops its pairs (a body loaded
-later under the same id collides with the figure again), so they are not switched back.
+physics is the same as with every pair off, but for the order of PyBullet's internal
+pair lists (see `benchmarks/take_physics.py`: one extra no-op pair call moves a take's drift
+where it is on a knife's edge). `ReceiverHand.remove` switches the pairs it switched off back
+on: PyBullet keeps a pair's setting after ``removeBody``, for the next body given the id.
 """
 
 from __future__ import annotations
@@ -676,9 +678,10 @@ class ReceiverHand:
             with contextlib.suppress(pb.error):  # the body may be gone already
                 self._set_figure_pairs(body, True, hand_links)
         with contextlib.suppress(pb.error):
-            # the hand-vs-figure pairs are not switched back on: removing the hand drops them
-            # (a body loaded later under the same id collides with the figure's hand again,
-            # tests/sim/test_take_physics.py), which saves 288 of the take's 0.4 ms calls
+            # the pairs switched off go back on: PyBullet keeps a pair's setting past
+            # removeBody, for whatever body is loaded next under the same id
+            for lf, lb in self._pairs_off:
+                pb.setCollisionFilterPair(human.body, self.body, lf, lb, 1, physicsClientId=c)
             for link, rgba in self._figure_colours.items():
                 pb.changeVisualShape(human.body, link, rgbaColor=list(rgba), physicsClientId=c)
             if self.constraint >= 0:
