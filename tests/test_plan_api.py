@@ -174,8 +174,9 @@ def test_plan_makes_the_simulated_pipelines_choices(simulated, method):
     """mug seed 0: given what the simulated robot knows, the plan chooses the grasp the
     simulated pipeline executed (ours+: by the same delivery-aware order) and its planned
     delivery pose of the object; with the grasp as the simulation holds it (`HeldGrasp`),
-    its planned gripper pose too (the grasp as planned differs by the slip in the fingers:
-    ours 10.9 mm / 11.7 deg, ours+ 8.4 mm / 13.0 deg)."""
+    its planned gripper pose too (the grasp as planned differs by the slip in the fingers,
+    which the grasp execution sets: ours 13.4 mm / 11.8 deg, ours+ 8.4 mm / 13.0 deg with the
+    finger centring of 70b5466)."""
     run = simulated["methods"][method]
     planned, held, sim = run["planned"], run["held"], run["sim"]
     assert planned.failure is None and planned.chosen == run["executed"]
