@@ -66,7 +66,9 @@ class TakeReadingConfig:
     simulator's rule, so the search's own rescaling is off); ``physics``: the take with
     physics (`sim.take`); ``extra_participants``: besides the median participant's best pose,
     this many more participants (the next nearest the median) are taken with physics, and
-    the take is held only when every one holds."""
+    the take is held only when every one holds; ``squeeze``: the executed fingers' targets
+    lie this share of their synergy's range beyond the angles where they met the object
+    (`metrics.take.squeezed_angles`), so that the force limit presses."""
 
     enabled: bool = True
     search: TakeSearchConfig = field(
@@ -74,6 +76,7 @@ class TakeReadingConfig:
     )
     physics: TakeConfig = field(default_factory=TakeConfig)
     extra_participants: int = 0
+    squeeze: float = 0.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.enabled, bool):
@@ -83,6 +86,9 @@ class TakeReadingConfig:
                 f"take.extra_participants must be an integer in 0..49, got "
                 f"{self.extra_participants!r}"
             )
+        sq = self.squeeze
+        if isinstance(sq, bool) or not isinstance(sq, (int, float)) or not 0.0 <= sq <= 1.0:
+            raise InputError(f"take.squeeze must be a share in [0, 1], got {sq!r}")
 
 
 @dataclass(frozen=True)

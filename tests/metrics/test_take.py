@@ -9,6 +9,7 @@ receiver. No simulator. Each geometric stage is checked against an independent c
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 
 import numpy as np
@@ -378,3 +379,67 @@ def _draw(path: str) -> None:  # pragma: no cover - a picture for people
 
 if __name__ == "__main__":  # pragma: no cover
     _draw(sys.argv[1] if len(sys.argv) > 1 else "/tmp/take_cylinder.png")
+
+
+# ----------------------------------------------------------------- the hold check
+
+
+def test_closure_quality_on_analytic_contact_sets():
+    """Closure of outward normals: a full ring about z leaves only sliding along z (about
+    0); the ring with both caps encloses (positive); a half ring lets it slide out at its
+    edges (about 0), a third of a ring lets it leave (-cos 60 deg); a palm on one face only
+    is -1 in the direction away from it; no contact is -1."""
+    phi = np.linspace(0, 2 * np.pi, 36, endpoint=False)
+    ring = np.c_[np.cos(phi), np.sin(phi), 0 * phi]
+    assert take.closure_quality(ring) == pytest.approx(0.0, abs=0.1)
+    caps = np.vstack([ring, [[0, 0, 1.0], [0, 0, -1.0]]])
+    assert take.closure_quality(caps) > 0.3
+    half = ring[np.cos(phi) >= -1e-9]  # a half wrap: pulled toward -x it slides at the edges
+    assert take.closure_quality(half) == pytest.approx(0.0, abs=0.1)
+    arc = ring[np.cos(phi) >= 0.5]  # fingers on a third of the ring: -x frees it by -cos 60
+    assert take.closure_quality(arc) == pytest.approx(-0.5, abs=0.1)
+    assert take.closure_quality(np.tile([0, 0, 1.0], (10, 1))) == pytest.approx(-1.0, abs=0.01)
+    assert take.closure_quality(np.zeros((0, 3))) == -1.0
+    # brute force over a dense sphere agrees with the 200-direction lattice within its spacing
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        n = rng.normal(size=(int(rng.integers(2, 12)), 3))
+        n /= np.linalg.norm(n, axis=1, keepdims=True)
+        d = rng.normal(size=(20000, 3))
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        exact = (n @ d.T).max(0).min()
+        assert take.closure_quality(n) == pytest.approx(exact, abs=0.15)
+
+
+def test_executed_pose_wraps_the_band_and_passes_the_hold_check(scene, hand):
+    """The pose the physics take would execute on the band (way in and hold checked) is
+    valid and its closed hand encloses the cylinder at least as a wrap does (closure about 0
+    or better: only sliding along the axis is left to friction)."""
+    s = take.take_scene(
+        scene["pts"],
+        scene["nrm"],
+        scene["robot"],
+        body_boxes(),
+        receiver(),
+        hand,
+        take.TakeSearchConfig(),
+        scene["volumes"],
+    )
+    pose = take.executable_pose(s, scene["band"])
+    assert pose.success, pose.failure
+    assert take.pose_closure(s, pose) >= s.config.min_closure
+    # the same hand held with its palm against the side only (fingers open) does not enclose
+    open_hand = dataclasses.replace(pose, q=np.zeros_like(pose.q))
+    assert take.pose_closure(s, open_hand) < s.config.min_closure
+
+
+def test_squeezed_angles_press_on_only_the_flexion_hinges(hand):
+    syn = mpl.grasp_synergy(hand, "wrap")
+    q = syn.q_at(np.full(22, 0.4))
+    out = take.squeezed_angles(hand, "wrap", q, 0.15)
+    flex = np.array([not (n.endswith("_ABD") or n.startswith("wrist")) for n in hand.joint_names])
+    want = hand.clip(q + 0.15 * (syn.q_closed - syn.q_open))
+    assert np.allclose(out[flex], want[flex]) and np.array_equal(out[~flex], q[~flex])
+    assert np.all(out >= hand.lower - 1e-12) and np.all(out <= hand.upper + 1e-12)
+    assert np.array_equal(take.squeezed_angles(hand, "wrap", q, 0.0), q)
+    assert (np.abs(out - q)[flex] > 0).any()

@@ -113,6 +113,9 @@ class TakeSearchConfig:
     approach_preshape: float = 0.0  # ... with the fingers so far closed (`TakeConfig.preshape`)
     path_tries: int = 6  # candidates whose approach is checked per map, best first
     check_path: bool = False  # check the approach (`executable_pose` turns it on)
+    check_hold: bool = True  # with check_path: the closed hand's closure too (`hold_closure`)
+    min_closure: float = -0.2  # closure quality a held pose needs (`hold_closure`)
+    hold_contact_m: float = 0.004  # a closed-hand sample this near the surface bears on it
     approach_iters: int = 8
     contact_eps_m: float = 0.002  # a hand sample this close to the surface touches it
     coverage_radius_m: float = 0.01
@@ -152,7 +155,8 @@ class TakeSearchConfig:
         _check_fields(self, ("min_coverage",), lambda v: 0 < v <= 1, "a share in (0, 1]")
         _check_fields(self, ("approach_preshape",), lambda v: 0 <= v <= 1, "a share in [0, 1]")
         _check_fields(self, ("min_forearm_cos",), lambda v: -1 <= v <= 1, "a cosine in [-1, 1]")
-        for name in ("avoid_body", "scale_to_receiver", "check_path"):
+        _check_fields(self, ("min_closure",), lambda v: -1 <= v <= 1, "a cosine in [-1, 1]")
+        for name in ("avoid_body", "scale_to_receiver", "check_path", "check_hold"):
             if not isinstance(getattr(self, name), bool):
                 raise InputError(f"take {name} must be true or false, got {getattr(self, name)!r}")
 
@@ -166,6 +170,7 @@ _POSITIVE_M = (
     "contact_eps_m",
     "coverage_radius_m",
     "field_cell_m",
+    "hold_contact_m",
 )
 _NONNEG_M = (
     "approach_back_m",
@@ -741,15 +746,70 @@ def path_clearance(scene: TakeScene, b: _Batch, r: np.ndarray) -> np.ndarray:
     return out
 
 
+def _sphere_directions(n: int) -> np.ndarray:
+    """(n, 3) unit vectors spread evenly over the sphere (a Fibonacci lattice)."""
+    k = np.arange(n) + 0.5
+    z = 1.0 - 2.0 * k / n
+    phi = np.pi * (1.0 + 5**0.5) * k
+    r = np.sqrt(1.0 - z * z)
+    return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
+
+
+_DIRECTIONS = _sphere_directions(200)
+
+
+def closure_quality(normals_world: np.ndarray) -> float:
+    """How well contacts with outward object normals (N, 3) enclose the object: the least,
+    over directions d, of the largest ``n . d`` -- positive when every motion of the object
+    pushes into some contact (frictionless form closure), about 0 when some motion only
+    slides along the contacts (a wrap's axis, a pinch's plane: friction holds it), negative
+    when the object can move away from every contact (a palm under nothing, fingers all on
+    one side); -1 for no contact. Directions: a 200-point lattice of the sphere."""
+    n = np.asarray(normals_world, float).reshape(-1, 3)
+    if len(n) == 0:
+        return -1.0
+    return float((n @ _DIRECTIONS.T).max(0).min())
+
+
+def _touch_closure(scene: TakeScene, pts: np.ndarray) -> float:
+    """`closure_quality` of the object's normals at the hand samples ``pts`` (N, 3) within
+    ``hold_contact_m`` of its surface (the contacts a closed hand bears on)."""
+    f = scene.field
+    touching = pts[np.abs(f.distance(pts)) <= scene.config.hold_contact_m] if len(pts) else pts
+    if not len(touching):
+        return -1.0
+    return closure_quality(f.normals_world[f.nearest(touching)])
+
+
+def hold_closure(scene: TakeScene, b: _Batch, r: np.ndarray) -> np.ndarray:
+    """(len(r),) closure of the closed hands of batch rows ``r`` (`_touch_closure` of their
+    samples near the object)."""
+    return np.array([_touch_closure(scene, b.cover_pts[i][b.near[i]]) for i in np.asarray(r)])
+
+
+def pose_closure(scene: TakeScene, pose: HandPose) -> float:
+    """The closure of a searched pose's closed hand (as `hold_closure`; -1 for no pose)."""
+    if not np.all(np.isfinite(pose.T_world_hand)):
+        return -1.0
+    T, kit = pose.T_world_hand, scene.kit
+    pts = hs.surface_world(
+        scene.model, pose.q[None], kit.cover_surface, T[:3, :3][None] @ kit.M, T[:3, 3][None]
+    )[0]
+    return _touch_closure(scene, pts)
+
+
 def _path_checked(scene, b, req, rows, flags, cov, best: int) -> int:
     """While the best candidate is valid but its approach path (`path_clearance`) meets the
-    robot or the body, mark it (``flags["path"]``) and rank again; at most
-    ``path_tries`` candidates are checked. Returns the best candidate then."""
+    robot or the body, or (``check_hold``) its closed hand does not enclose the object
+    (`hold_closure` under ``min_closure``), mark it (``flags["path"]``) and rank again; at
+    most ``path_tries`` candidates are checked. Returns the best candidate then."""
     cfg = scene.config
     for _ in range(cfg.path_tries):
         if best < 0 or cov[best] < cfg.min_coverage or not all(v[best] for v in flags.values()):
             return best
-        if path_clearance(scene, b, rows[[best]])[0] > cfg.robot_clearance_m:
+        r = rows[[best]]
+        clear = path_clearance(scene, b, r)[0] > cfg.robot_clearance_m
+        if clear and (not cfg.check_hold or hold_closure(scene, b, r)[0] >= cfg.min_closure):
             return best
         flags["path"][best] = False
         best = _rank(scene, b, req, rows, flags, cov, np.zeros(0, np.int64))
@@ -942,10 +1002,14 @@ def search_all_maps(*args, **kwargs) -> list[HandPose]:
     return search_maps(scene, maps)
 
 
-def executable_pose(scene: TakeScene, contacts_world: np.ndarray) -> HandPose:
-    """The hand pose for one map whose way in is also clear (``check_path`` on): the pose the
-    physics take executes. Not valid when no candidate covering enough has a clear path."""
-    cfg = dataclasses.replace(scene.config, check_path=True)
+def executable_pose(
+    scene: TakeScene, contacts_world: np.ndarray, check_hold: bool | None = None
+) -> HandPose:
+    """The hand pose for one map whose way in is also clear (``check_path`` on) and, with
+    ``check_hold`` (default: the config's), whose closed hand encloses the object: the pose
+    the physics take executes. Not valid when no candidate covering enough passes."""
+    hold = scene.config.check_hold if check_hold is None else check_hold
+    cfg = dataclasses.replace(scene.config, check_path=True, check_hold=hold)
     return search_maps(dataclasses.replace(scene, config=cfg), [contacts_world])[0]
 
 
@@ -955,6 +1019,20 @@ def graspable_share(poses: Sequence[HandPose]) -> float:
     if len(poses) == 0:
         raise InputError("graspable share of zero participant maps is undefined")
     return float(np.mean([p.success for p in poses]))
+
+
+def squeezed_angles(model: mpl.HandModel, kind: str, q: np.ndarray, squeeze: float) -> np.ndarray:
+    """Joint targets (22,) that squeeze a closed hand: the flexion hinges of ``q`` (the angles
+    where the fingers met the object) moved on by ``squeeze`` of their synergy's range
+    (`robot.hand.grasp_synergy` of ``kind``) toward closed, clipped to the ranges; wrist and
+    abduction hinges unchanged. Position control toward these targets presses with the force
+    limit, as a hand grips; toward the contact angles themselves it would hardly press."""
+    q = np.asarray(q, float)
+    if squeeze == 0.0 or kind is None:
+        return q.copy()
+    syn = mpl.grasp_synergy(model, kind)
+    flex = np.array([not (n.endswith("_ABD") or n.startswith("wrist")) for n in model.joint_names])
+    return model.clip(np.where(flex, q + squeeze * (syn.q_closed - syn.q_open), q))
 
 
 def hand_points_world(pose: HandPose, model: mpl.HandModel, per_link: int = 16) -> np.ndarray:

@@ -11,8 +11,11 @@
 2. **Take** (`sim.take`, physics): the best pose of the *median participant* (the map whose
    best coverage is the median over the maps; ``take.extra_participants`` more, nearest the
    median), searched again with its way in checked (`metrics.take.executable_pose`: the open
-   hand's approach clear of the robot's and the body's boxes; the first pose when none is
-   clear), is executed from the delivered state: approach, close, the robot lets go and
+   hand's approach clear of the robot's and the body's boxes, and the closed hand enclosing
+   the object, `metrics.take.hold_closure`; failing that, the way in only; the first pose
+   when none is clear; ``take.executed_checks`` records which held), is executed from the
+   delivered state with the fingers' targets squeezed beyond their contact angles
+   (``take.squeeze``, `metrics.take.squeezed_angles`): approach, close, the robot lets go and
    retracts, 1 s of physics. ``held`` when every executed take held. The world is restored to
    the delivered state afterwards.
 3. ``metric_readings["take"]`` = {graspable, held, success = graspable > 0.5 and held};
@@ -38,6 +41,7 @@ from contacthandover.metrics.take import (
     graspable_share,
     grid_scene,
     search_maps,
+    squeezed_angles,
     take_scene,
 )
 from contacthandover.transforms import apply, invert
@@ -130,10 +134,11 @@ def _execute(ep: Episode, pose: HandPose, observer=None):
     world = ep.world
     saved = world.save_state()
     try:
+        q = squeezed_angles(_hand_model(world), pose.kind, pose.q, ep.config.take.squeeze)
         return execute_take(
             world,
             pose.T_world_hand,
-            pose.q,
+            q,
             ep.config.take.physics,
             rng=np.random.default_rng([ep.prepared.seed, 23]),
             observer=observer,
@@ -232,10 +237,17 @@ def _take(ep: Episode) -> None:
             approach_preshape=cfg.physics.preshape,
         )
         scene = dataclasses.replace(scene, config=way_in)
+        checks = []
         for i in chosen:
-            if poses[i].success:
-                clear = executable_pose(scene, maps[i])
-                poses[i] = clear if clear.success else poses[i]
+            checks.append(None)
+            if not poses[i].success:
+                continue
+            tries = ("path+hold", "path") if way_in.check_hold else ("path",)
+            for name in tries:
+                clear = executable_pose(scene, maps[i], check_hold=name == "path+hold")
+                if clear.success:
+                    poses[i], checks[-1] = clear, name
+                    break
     outcomes, frames = [], {}
     pictures = ep.prepared.out_dir is not None and ep.config.save_pictures
     with ep.timer("take_physics"):
@@ -263,6 +275,7 @@ def _take(ep: Episode) -> None:
         ],
         "participants": chosen,
         "poses": [_pose_json(poses[i]) for i in chosen],
+        "executed_checks": checks,
         "outcomes": [None if o is None else o.to_json() for o in outcomes],
     }
     ep.fields["take_failure"] = failure
