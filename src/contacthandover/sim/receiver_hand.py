@@ -306,18 +306,6 @@ def figure_hand_links(human, side: str, forearm: bool = False) -> list[int]:
 
 
 # ----------------------------------------------------------------------------- the body
-TOUCH_M = 0.0005  # a contact point at most this far apart touches (`touching`)
-
-
-def touching(points, tol_m: float | None = None) -> int:
-    """How many of PyBullet's contact points (``getContactPoints`` tuples) touch: contact
-    distance (entry 8; negative: penetrating) at most ``tol_m`` (default `TOUCH_M`). Bullet keeps manifold
-    points up to its contact threshold apart (about a millimetre and more), which are not
-    contacts."""
-    tol = TOUCH_M if tol_m is None else tol_m
-    return sum(1 for p in points if p[8] <= tol)
-
-
 class ReceiverHand:
     """The MPL hand loaded in a world's client (`load`); remove it with `remove`.
 
@@ -617,9 +605,8 @@ class ReceiverHand:
         return float(min(ds)) if ds else None
 
     def contacts(self, body: int) -> int:
-        """Number of contact points between this hand and `body` after the last step that
-        touch (`touching`: PyBullet's manifold also keeps points a little apart)."""
-        return touching(pb.getContactPoints(self.body, body, physicsClientId=self.client))
+        """Number of contact points between this hand and `body` after the last step."""
+        return len(pb.getContactPoints(self.body, body, physicsClientId=self.client))
 
     # ---- lifetime --------------------------------------------------------------------------
     def remove(self) -> None:

@@ -54,7 +54,6 @@ from contacthandover.sim.receiver_hand import (
     ReceiverHand,
     figure_hand_links,
     receiver_hand_scale,
-    touching,
     wrist_in_world,
 )
 from contacthandover.transforms import angle_between_rotations, invert
@@ -259,8 +258,7 @@ class _Monitor:
             if not self.released and not self.robot_contact:
                 self.robot_contact = any(self.hand.contacts(b) for b in self.giver.bodies)
             if not self.person_contact:
-                pts = pb.getContactPoints(self.obj, human, physicsClientId=c)
-                self.person_contact = touching(pts) > 0
+                self.person_contact = bool(pb.getContactPoints(self.obj, human, physicsClientId=c))
 
 
 def _frame(phase: str, hand: ReceiverHand, obj: int, giver: Giver, client: int) -> TakeFrame:
