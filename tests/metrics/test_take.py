@@ -427,6 +427,10 @@ def test_executed_pose_wraps_the_band_and_passes_the_hold_check(scene, hand):
     )
     pose = take.executable_pose(s, scene["band"])
     assert pose.success, pose.failure
+    # the closed hand keeps the executed pose's gap to the robot's boxes (dense samples)
+    pts = take.hand_points_world(pose, hand, 24)
+    gaps = [hs.box_clearance(pts[None], [b], pts.mean(0)[None], 1.0)[0] for b in scene["robot"]]
+    assert min(gaps) > 0.5 * s.config.exec_clearance_m
     assert take.pose_closure(s, pose) >= s.config.min_closure
     # the same hand held with its palm against the side only (fingers open) does not enclose
     open_hand = dataclasses.replace(pose, q=np.zeros_like(pose.q))

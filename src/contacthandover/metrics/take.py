@@ -116,6 +116,7 @@ class TakeSearchConfig:
     check_hold: bool = True  # with check_path: the closed hand's closure too (`hold_closure`)
     min_closure: float = -0.2  # closure quality a held pose needs (`hold_closure`)
     hold_contact_m: float = 0.004  # a closed-hand sample this near the surface bears on it
+    exec_clearance_m: float = 0.005  # with check_path: the hand's least gap to the robot
     approach_iters: int = 8
     contact_eps_m: float = 0.002  # a hand sample this close to the surface touches it
     coverage_radius_m: float = 0.01
@@ -149,7 +150,7 @@ class TakeSearchConfig:
         if isinstance(self.yaw_bins, bool) or self.yaw_bins < 4 or self.yaw_bins % 2:
             raise InputError(f"take yaw_bins must be an even number >= 4, got {self.yaw_bins}")
         _check_fields(self, _POSITIVE_M, lambda v: v > 0, "a finite length > 0")
-        _check_fields(self, _NONNEG_M, lambda v: v >= 0, "a finite length >= 0")
+        _check_fields(self, _NONNEG_M + _NONNEG_EXTRA, lambda v: v >= 0, "a finite length >= 0")
         _check_fields(self, _COUNTS, lambda v: v >= 1, "an integer >= 1", integer=True)
         _check_fields(self, ("yaw_neighbours", "seed"), lambda v: v >= 0, "an integer >= 0", True)
         _check_fields(self, ("min_coverage",), lambda v: 0 < v <= 1, "a share in (0, 1]")
@@ -172,6 +173,7 @@ _POSITIVE_M = (
     "field_cell_m",
     "hold_contact_m",
 )
+_NONNEG_EXTRA = ("exec_clearance_m",)
 _NONNEG_M = (
     "approach_back_m",
     "penetration_tol_m",
@@ -799,16 +801,20 @@ def pose_closure(scene: TakeScene, pose: HandPose) -> float:
 
 
 def _path_checked(scene, b, req, rows, flags, cov, best: int) -> int:
-    """While the best candidate is valid but its approach path (`path_clearance`) meets the
-    robot or the body, or (``check_hold``) its closed hand does not enclose the object
-    (`hold_closure` under ``min_closure``), mark it (``flags["path"]``) and rank again; at
-    most ``path_tries`` candidates are checked. Returns the best candidate then."""
+    """While the best candidate is valid but its approach path (`path_clearance`) or its
+    closed hand comes within ``exec_clearance_m`` of the robot's boxes (or meets the body),
+    or (``check_hold``) its closed hand does not enclose the object (`hold_closure` under
+    ``min_closure``), mark it (``flags["path"]``) and rank again; at most ``path_tries``
+    candidates are checked. Returns the best candidate then. (The margin: PyBullet's meshes
+    touch within their collision margins, and the samples leave gaps of a few millimetres
+    between them.)"""
     cfg = scene.config
     for _ in range(cfg.path_tries):
         if best < 0 or cov[best] < cfg.min_coverage or not all(v[best] for v in flags.values()):
             return best
         r = rows[[best]]
-        clear = path_clearance(scene, b, r)[0] > cfg.robot_clearance_m
+        gap = max(cfg.robot_clearance_m, cfg.exec_clearance_m)
+        clear = min(path_clearance(scene, b, r)[0], b.robot_clear[r[0]]) > gap
         if clear and (not cfg.check_hold or hold_closure(scene, b, r)[0] >= cfg.min_closure):
             return best
         flags["path"][best] = False
@@ -1003,13 +1009,18 @@ def search_all_maps(*args, **kwargs) -> list[HandPose]:
 
 
 def executable_pose(
-    scene: TakeScene, contacts_world: np.ndarray, check_hold: bool | None = None
+    scene: TakeScene,
+    contacts_world: np.ndarray,
+    check_hold: bool | None = None,
+    clearance_m: float | None = None,
 ) -> HandPose:
-    """The hand pose for one map whose way in is also clear (``check_path`` on) and, with
+    """The hand pose for one map whose way in is also clear (``check_path`` on, at least
+    ``clearance_m`` from the robot, default the config's ``exec_clearance_m``) and, with
     ``check_hold`` (default: the config's), whose closed hand encloses the object: the pose
     the physics take executes. Not valid when no candidate covering enough passes."""
     hold = scene.config.check_hold if check_hold is None else check_hold
-    cfg = dataclasses.replace(scene.config, check_path=True, check_hold=hold)
+    gap = scene.config.exec_clearance_m if clearance_m is None else clearance_m
+    cfg = dataclasses.replace(scene.config, check_path=True, check_hold=hold, exec_clearance_m=gap)
     return search_maps(dataclasses.replace(scene, config=cfg), [contacts_world])[0]
 
 

@@ -11,9 +11,10 @@
 2. **Take** (`sim.take`, physics): the best pose of the *median participant* (the map whose
    best coverage is the median over the maps; ``take.extra_participants`` more, nearest the
    median), searched again with its way in checked (`metrics.take.executable_pose`: the open
-   hand's approach clear of the robot's and the body's boxes, and the closed hand enclosing
-   the object, `metrics.take.hold_closure`; failing that, the way in only; the first pose
-   when none is clear; ``take.executed_checks`` records which held), is executed from the
+   hand's approach and the closed hand ``exec_clearance_m`` clear of the robot's boxes and
+   clear of the body's, and the closed hand enclosing the object, `metrics.take.hold_closure`;
+   failing that, without the hold check; then the way in only; the first pose when none is
+   clear; ``take.executed_checks`` records which passed), is executed from the
    delivered state with the fingers' targets squeezed beyond their contact angles
    (``take.squeeze``, `metrics.take.squeezed_angles`): approach, close, the robot lets go and
    retracts, 1 s of physics. ``held`` when every executed take held. The world is restored to
@@ -126,6 +127,18 @@ def median_participants(poses: list[HandPose], n: int) -> list[int]:
     dist = np.abs(cov[ok] - cov[median])
     near = ok[np.lexsort((np.abs(ok - median), dist))]
     return [int(i) for i in near[:n]]
+
+
+def _executable_tries(cfg) -> list[tuple[str, bool, float]]:
+    """The checks the executed pose is searched with, strictest first (name, hold check,
+    robot gap in metres): way in and closed hand ``exec_clearance_m`` clear of the robot and
+    the hand enclosing the object; then without the hold check; then the way in only."""
+    tries = [
+        ("path+gap+hold", True, cfg.exec_clearance_m),
+        ("path+gap", False, cfg.exec_clearance_m),
+    ]
+    tries = [t for t in tries if cfg.check_hold or not t[1]]
+    return tries + [("path", False, 0.0)]
 
 
 def _execute(ep: Episode, pose: HandPose, observer=None):
@@ -242,9 +255,8 @@ def _take(ep: Episode) -> None:
             checks.append(None)
             if not poses[i].success:
                 continue
-            tries = ("path+hold", "path") if way_in.check_hold else ("path",)
-            for name in tries:
-                clear = executable_pose(scene, maps[i], check_hold=name == "path+hold")
+            for name, hold, gap in _executable_tries(way_in):
+                clear = executable_pose(scene, maps[i], check_hold=hold, clearance_m=gap)
                 if clear.success:
                     poses[i], checks[-1] = clear, name
                     break
