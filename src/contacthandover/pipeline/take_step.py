@@ -145,7 +145,7 @@ def _execute(ep: Episode, pose: HandPose, observer=None):
     from contacthandover.sim.take import execute_take
 
     world = ep.world
-    saved = world.save_state()
+    saved = world.snapshot()  # with the motor commands: a second take starts as the first
     try:
         q = squeezed_angles(_hand_model(world), pose.kind, pose.q, ep.config.take.squeeze)
         return execute_take(
