@@ -412,9 +412,10 @@ def test_closure_quality_on_analytic_contact_sets():
 
 
 def test_executed_pose_wraps_the_band_and_passes_the_hold_check(scene, hand):
-    """The pose the physics take would execute on the band (way in and hold checked) is
-    valid and its closed hand encloses the cylinder at least as a wrap does (closure about 0
-    or better: only sliding along the axis is left to friction)."""
+    """With the optional checks on (off by default, docs/take.md), the pose the physics take
+    would execute on the band is valid, 5 mm clear of the robot, and its closed hand encloses
+    the cylinder at least as a wrap does (closure about 0 or better: only sliding along the
+    axis is left to friction); the open hand at the same pose does not."""
     s = take.take_scene(
         scene["pts"],
         scene["nrm"],
@@ -422,7 +423,7 @@ def test_executed_pose_wraps_the_band_and_passes_the_hold_check(scene, hand):
         body_boxes(),
         receiver(),
         hand,
-        take.TakeSearchConfig(),
+        take.TakeSearchConfig(check_hold=True, exec_clearance_m=0.005),
         scene["volumes"],
     )
     pose = take.executable_pose(s, scene["band"])
@@ -447,3 +448,12 @@ def test_squeezed_angles_press_on_only_the_flexion_hinges(hand):
     assert np.all(out >= hand.lower - 1e-12) and np.all(out <= hand.upper + 1e-12)
     assert np.array_equal(take.squeezed_angles(hand, "wrap", q, 0.0), q)
     assert (np.abs(out - q)[flex] > 0).any()
+
+
+def test_executed_checks_cascade():
+    from contacthandover.pipeline.take_step import _executable_tries
+
+    off = take.TakeSearchConfig()
+    assert _executable_tries(off) == [("path", False, 0.0)]
+    on = take.TakeSearchConfig(check_hold=True, exec_clearance_m=0.005)
+    assert [t[0] for t in _executable_tries(on)] == ["path+gap+hold", "path+gap", "path"]

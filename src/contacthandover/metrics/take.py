@@ -113,10 +113,10 @@ class TakeSearchConfig:
     approach_preshape: float = 0.0  # ... with the fingers so far closed (`TakeConfig.preshape`)
     path_tries: int = 6  # candidates whose approach is checked per map, best first
     check_path: bool = False  # check the approach (`executable_pose` turns it on)
-    check_hold: bool = True  # with check_path: the closed hand's closure too (`hold_closure`)
+    check_hold: bool = False  # with check_path: the closed hand's closure too (docs/take.md)
     min_closure: float = -0.2  # closure quality a held pose needs (`hold_closure`)
     hold_contact_m: float = 0.004  # a closed-hand sample this near the surface bears on it
-    exec_clearance_m: float = 0.005  # with check_path: the hand's least gap to the robot
+    exec_clearance_m: float = 0.0  # with check_path: the hand's least gap to the robot
     approach_iters: int = 8
     contact_eps_m: float = 0.002  # a hand sample this close to the surface touches it
     coverage_radius_m: float = 0.01

@@ -131,14 +131,14 @@ def median_participants(poses: list[HandPose], n: int) -> list[int]:
 
 def _executable_tries(cfg) -> list[tuple[str, bool, float]]:
     """The checks the executed pose is searched with, strictest first (name, hold check,
-    robot gap in metres): way in and closed hand ``exec_clearance_m`` clear of the robot and
-    the hand enclosing the object; then without the hold check; then the way in only."""
-    tries = [
-        ("path+gap+hold", True, cfg.exec_clearance_m),
-        ("path+gap", False, cfg.exec_clearance_m),
-    ]
-    tries = [t for t in tries if cfg.check_hold or not t[1]]
-    return tries + [("path", False, 0.0)]
+    robot gap in metres): with ``check_hold`` the closed hand enclosing the object and
+    with ``exec_clearance_m`` > 0 the way in and the closed hand that far from the robot's
+    boxes; then without the hold check; then the way in only (touching allowed)."""
+    gap = cfg.exec_clearance_m
+    tries = [(True, gap)] if cfg.check_hold else []
+    tries += [(False, gap)] if gap > 0 else []
+    tries.append((False, 0.0))
+    return [("path" + ("+gap" if g > 0 else "") + ("+hold" if h else ""), h, g) for h, g in tries]
 
 
 def _execute(ep: Episode, pose: HandPose, observer=None):
