@@ -11,8 +11,12 @@
 2. **Take** (`sim.take`, physics): the best pose of the *median participant* (the map whose
    best coverage is the median over the maps; ``take.extra_participants`` more, nearest the
    median), searched again with its way in checked (`metrics.take.executable_pose`: the open
-   hand's approach clear of the robot's and the body's boxes; the first pose when none is
-   clear), is executed from the delivered state: approach, close, the robot lets go and
+   hand's approach and the closed hand ``exec_clearance_m`` clear of the robot's boxes and
+   clear of the body's, and the closed hand enclosing the object, `metrics.take.hold_closure`;
+   failing that, without the hold check; then the way in only; the first pose when none is
+   clear; ``take.executed_checks`` records which passed), is executed from the
+   delivered state with the fingers' targets squeezed beyond their contact angles
+   (``take.squeeze``, `metrics.take.squeezed_angles`): approach, close, the robot lets go and
    retracts, 1 s of physics. ``held`` when every executed take held. The world is restored to
    the delivered state afterwards.
 3. ``metric_readings["take"]`` = {graspable, held, success = graspable > 0.5 and held};
@@ -38,6 +42,7 @@ from contacthandover.metrics.take import (
     graspable_share,
     grid_scene,
     search_maps,
+    squeezed_angles,
     take_scene,
 )
 from contacthandover.transforms import apply, invert
@@ -124,16 +129,29 @@ def median_participants(poses: list[HandPose], n: int) -> list[int]:
     return [int(i) for i in near[:n]]
 
 
+def _executable_tries(cfg) -> list[tuple[str, bool, float]]:
+    """The checks the executed pose is searched with, strictest first (name, hold check,
+    robot gap in metres): with ``check_hold`` the closed hand enclosing the object and
+    with ``exec_clearance_m`` > 0 the way in and the closed hand that far from the robot's
+    boxes; then without the hold check; then the way in only (touching allowed)."""
+    gap = cfg.exec_clearance_m
+    tries = [(True, gap)] if cfg.check_hold else []
+    tries += [(False, gap)] if gap > 0 else []
+    tries.append((False, 0.0))
+    return [("path" + ("+gap" if g > 0 else "") + ("+hold" if h else ""), h, g) for h, g in tries]
+
+
 def _execute(ep: Episode, pose: HandPose, observer=None):
     from contacthandover.sim.take import execute_take
 
     world = ep.world
-    saved = world.save_state()
+    saved = world.snapshot()  # with the motor commands: a second take starts as the first
     try:
+        q = squeezed_angles(_hand_model(world), pose.kind, pose.q, ep.config.take.squeeze)
         return execute_take(
             world,
             pose.T_world_hand,
-            pose.q,
+            q,
             ep.config.take.physics,
             rng=np.random.default_rng([ep.prepared.seed, 23]),
             observer=observer,
@@ -232,10 +250,16 @@ def _take(ep: Episode) -> None:
             approach_preshape=cfg.physics.preshape,
         )
         scene = dataclasses.replace(scene, config=way_in)
+        checks = []
         for i in chosen:
-            if poses[i].success:
-                clear = executable_pose(scene, maps[i])
-                poses[i] = clear if clear.success else poses[i]
+            checks.append(None)
+            if not poses[i].success:
+                continue
+            for name, hold, gap in _executable_tries(way_in):
+                clear = executable_pose(scene, maps[i], check_hold=hold, clearance_m=gap)
+                if clear.success:
+                    poses[i], checks[-1] = clear, name
+                    break
     outcomes, frames = [], {}
     pictures = ep.prepared.out_dir is not None and ep.config.save_pictures
     with ep.timer("take_physics"):
@@ -263,6 +287,7 @@ def _take(ep: Episode) -> None:
         ],
         "participants": chosen,
         "poses": [_pose_json(poses[i]) for i in chosen],
+        "executed_checks": checks,
         "outcomes": [None if o is None else o.to_json() for o in outcomes],
     }
     ep.fields["take_failure"] = failure
