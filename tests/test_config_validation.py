@@ -196,6 +196,7 @@ SIGNED = {
     "world.receiver.facing_deg",
     "receiver_plan.view.min_facing_cos",
     "take.search.min_forearm_cos",
+    "take.search.min_closure",  # a closure quality is a cosine: -1 (none) .. 1
     "position.arm.shoulder_range_deg",
     "position.arm.elbow_range_deg",
     "position.arm.shoulder_mid_deg",
@@ -215,6 +216,7 @@ FRACTIONS = {
     "receiver_plan.grasp.weight_score",
     "receiver_plan.view.min_facing_cos",
     "take.search.min_forearm_cos",
+    "take.search.min_closure",
     "motion.planning.edge_resolution",
     "world.decomposition.threshold",
     "cloud.discontinuity_ratio",
