@@ -247,11 +247,15 @@ def test_user_contact_maps_bad_input_one_line_exit_2(cache, tmp_path, capsys):
             load_user_maps(name, folder, cache)
         assert "\n" not in str(info.value)
         out = tmp_path / "out"
-        argv = ["handover", "--object", str(path), "--contact-data", str(folder)]
-        assert cli.main([*argv, "--out", str(out)]) == 2
-        err = capsys.readouterr().err.strip()
-        assert err.startswith("error: ") and "\n" not in err and pattern in err, err
-        assert not out.exists()
+        for argv in (
+            ["handover", "--object", str(path), "--contact-data", str(folder)],
+            ["benchmark", "--objects", str(path), "--seeds", "0", "--methods", "ours"]
+            + ["--contact-data", str(folder)],
+        ):
+            assert cli.main([*argv, "--out", str(out)]) == 2, argv[0]
+            err = capsys.readouterr().err.strip()
+            assert err.startswith("error: ") and "\n" not in err and pattern in err, err
+            assert not out.exists()
 
 
 def test_handover_scored_on_the_users_own_map(cache, tmp_path):

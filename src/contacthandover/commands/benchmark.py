@@ -81,10 +81,11 @@ def main(
     from contacthandover.report.tables import write_report
 
     objects = _mesh_objects(objects, object_scale)  # a bad mesh file stops before OUT is made
-    out = output_folder(out)
     config, objects = _resolve_pipeline(
         pipeline, contact_data, receiver, pictures, objects, episode_module
     )
+    _check_user_maps(objects, config)  # ... and so does a bad map of one
+    out = output_folder(out)
     run_settings = dict(workers=_resolve_workers(workers, executor), executor=executor)
     run_settings.update(episode_module=episode_module, ray_address=ray_address)
     run_settings.update(progress=progress, retry_errors=retry_errors, on_finish=write_report)
@@ -114,6 +115,21 @@ def _resolve_pipeline(pipeline, contact_data, receiver, pictures, objects, episo
     if episode_module != DEFAULT_EPISODE_MODULE and config == DEFAULT_PIPELINE:
         config = None  # a custom pipeline: its own default config, if it takes one
     return config, objects
+
+
+def _check_user_maps(objects: str, config) -> None:
+    """With ``--contact-data``, each registered mesh's own maps load (`InputError` naming the
+    file otherwise), as `handover` checks them, before anything is written."""
+    if config is None or config.contacts.data is None:
+        return
+    meshes = [s.strip() for s in objects.split(",") if s.strip().startswith("mesh:")]
+    if not meshes:
+        return
+    from contacthandover import assets
+    from contacthandover.contacts.user_maps import load_user_maps
+
+    for name in meshes:
+        load_user_maps(name, config.contacts.data, assets.cache_dir())
 
 
 def _mesh_objects(objects: str, scale: float) -> str:
