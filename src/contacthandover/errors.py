@@ -22,3 +22,8 @@ class InputError(ContactHandoverError):
 
 class CheckpointError(ContactHandoverError):
     """A model checkpoint is missing, corrupt or does not match the architecture."""
+
+
+class ObserverStop(ContactHandoverError):
+    """Raised by a caller's observer (e.g. of `sim.grasp_execution.execute_ranked_grasps`) to
+    end a step on purpose: recorded as "stopped", not reported as an error."""

@@ -45,7 +45,9 @@ def _forget(prepared, everything: bool) -> None:
         prepared.grasp_cache = GraspCache()
 
 
-def test_records_do_not_depend_on_order_or_method_set():
+def test_records_do_not_depend_on_order_or_method_set(caplog):
+    import logging
+
     from contacthandover import pipeline
     from contacthandover.config import PipelineConfig
 
@@ -53,6 +55,7 @@ def test_records_do_not_depend_on_order_or_method_set():
     config = dataclasses.replace(
         base, save_pictures=False, take=dataclasses.replace(base.take, enabled=False)
     )
+    caplog.set_level(logging.INFO, logger="contacthandover.sim.grasp_execution")
     prepared = pipeline.prepare("mug", 6, config)
     try:
         # a4 first (as alone: it executes its grasps), then a1 (same grasps, reused)
@@ -66,9 +69,12 @@ def test_records_do_not_depend_on_order_or_method_set():
         executed = prepared.grasp_cache.counts["executed"]
         again = pipeline.run_method(prepared, "a4").to_json()
         assert prepared.grasp_cache.counts["executed"] == executed  # nothing re-executed
+        scans = prepared.grasp_cache.counts["scans"]
     finally:
         prepared.close()
     assert first["a4"]["grasp"]["attempts"], "a4 tried no grasp"
+    # the cache's kinematic scans end on purpose at an executable pre-grasp: not an error
+    assert scans > 0 and not [r for r in caplog.records if "ScanStop" in r.getMessage()]
     _assert_same(first["a4"], second["a4"], "a4 alone vs after a1")
     _assert_same(first["a1"], second["a1"], "a1 after a4 vs alone")
     _assert_same(first["a4"], again, "a4 from reused candidate outcomes vs executed")

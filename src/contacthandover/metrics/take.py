@@ -103,7 +103,7 @@ class TakeSearchConfig:
     yaw_bins: int = 12  # yaw lattice about the palm normal (30 degrees)
     kinds: tuple[str, ...] = mpl.GRASP_KINDS  # the synergies allowed
     pinch_max_extent_m: float = 0.03  # a patch smaller than this is pinched
-    offsets: tuple[float, ...] = (0.0, 0.5, 1.0)  # centre toward the knuckles, share of the way
+    offsets: tuple[float, ...] = (0.0, 0.25, 0.5, 0.75, 1.0)  # centre toward the knuckles (share)
     yaw_neighbours: int = 1  # yaw bins tried either side of the nearest (per axis sense)
     closure_steps: int = 36  # closures from open to closed in the tables
     coarse_every: int = 5  # closing tests every 5th step, then the bracket

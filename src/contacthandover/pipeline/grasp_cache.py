@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
-from contacthandover.errors import ContactHandoverError
+from contacthandover.errors import ObserverStop
 
 if TYPE_CHECKING:
     from contacthandover.config import PipelineConfig
@@ -57,7 +57,7 @@ GRASP_STREAM = 1009  # the grasp executions' random stream: default_rng([seed, G
 EXECUTABLE = "executable"  # a verdict: the kinematic checks pass (physics decides)
 
 
-class _ScanStop(ContactHandoverError):
+class _ScanStop(ObserverStop):
     """Raised at an executable candidate's pre-grasp to end a kinematic scan."""
 
 

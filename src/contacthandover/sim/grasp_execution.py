@@ -63,7 +63,7 @@ from dataclasses import dataclass
 import numpy as np
 import pybullet as pb
 
-from contacthandover.errors import ContactHandoverError, InputError
+from contacthandover.errors import ContactHandoverError, InputError, ObserverStop
 from contacthandover.robot.gripper import (
     FetchGripperGeometry,
     fetch_gripper_geometry,
@@ -87,8 +87,9 @@ _DEFAULT_GRASP = GraspExecutionConfig()  # the default of the functions below
 class GraspAttempt:
     """One grasp tried (or skipped): ``index`` into the given arrays, ``outcome`` one of
     success / missed / slipped (physics) or skipped_table / empty / collision / ik_failed /
-    invalid (decided before any physics step: ``stage`` "kinematics"), or error (a raised
-    `ContactHandoverError`, recorded with its message), a reason."""
+    invalid (decided before any physics step: ``stage`` "kinematics"), error (a raised
+    `ContactHandoverError`, recorded with its message) or stopped (the observer's
+    `ObserverStop`), a reason."""
 
     index: int
     outcome: str
@@ -828,6 +829,8 @@ def execute_ranked_grasps(
                 outcome, reason, opening = _execute_one(
                     world, check.T, check.T_pre, check.q_pre, check.open_w, config, rng, observe
                 )
+            except ObserverStop as exc:  # the caller's observer ended the attempt on purpose
+                outcome, reason, opening = "stopped", str(exc), None
             except ContactHandoverError as exc:
                 outcome, reason, opening = "error", f"{type(exc).__name__}: {exc}", None
             timings["physics"] += time.perf_counter() - t1
@@ -840,7 +843,8 @@ def execute_ranked_grasps(
                 return GraspExecution(
                     True, index, tuple(attempts), invert(T_wo) @ T_wg, T_wg, T_wo, None, timings
                 )
-            log.info("grasp %d: %s (%s)", index, outcome, reason)
+            if outcome != "stopped":
+                log.info("grasp %d: %s (%s)", index, outcome, reason)
             pb.restoreState(state, physicsClientId=c)
             fetch.hold_position()
     finally:
