@@ -1,0 +1,110 @@
+"""The take's kinematic search (`metrics.take.search_maps`) on stored delivered states: time
+and graspable share of search settings side by side, in one process.
+
+1. ``collect``: for every object at the seed, ``pipeline.prepare`` and
+   ``pipeline.episode.run_method``; the take step's search is
+   wrapped so that its `TakeScene` and the participant maps' world contacts are stored under
+   ``--out`` (``<object>-s<seed>-<method>.pkl``, with the pipeline's own per-map coverage).
+2. ``compare``: every stored scene searched with each ``--offsets`` lattice (a ``;``-list
+   of comma lists), the variants alternating per scene; prints per scene the wall seconds
+   for all its maps and the graspable share, then the medians and means.
+
+Usage: .venv/bin/python -m benchmarks.take_search collect [--objects mug,...] [--seed 0]
+    [--method ours+] [--out runs/take_search]
+    .venv/bin/python -m benchmarks.take_search compare [--offsets "0,0.5,1;0,0.25,0.5,0.75,1"]
+    [--out runs/take_search]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import pickle
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def collect(objects: list[str], seed: int, method: str, out: Path) -> None:
+    from contacthandover.config import PipelineConfig
+    from contacthandover.pipeline import take_step
+    from contacthandover.pipeline.episode import run_method
+    from contacthandover.pipeline.prepare import prepare, release
+
+    out.mkdir(parents=True, exist_ok=True)
+    search, caught = take_step._search, {}
+
+    def keep(ep):
+        poses, scene, maps = search(ep)
+        caught["scene"] = (scene, maps, [p.coverage for p in poses])
+        return poses, scene, maps
+
+    take_step._search = keep
+    base = PipelineConfig(save_pictures=False)
+    for name in objects:
+        prepared = prepare(name, seed, base)
+        try:
+            caught.clear()
+            run_method(prepared, method)
+            if "scene" in caught:
+                with open(out / f"{name}-s{seed}-{method}.pkl", "wb") as f:
+                    pickle.dump(caught["scene"], f)
+                print(f"{name}: {len(caught['scene'][1])} maps stored", flush=True)
+            else:
+                print(f"{name}: no take search (the episode failed before it)", flush=True)
+        finally:
+            release(prepared)
+
+
+def compare(lattices: list[tuple[float, ...]], out: Path) -> None:
+    from contacthandover.errors import InputError
+    from contacthandover.metrics.take import search_maps
+
+    rows, paths = [], sorted(out.glob("*.pkl"))
+    if not paths:
+        raise InputError(f"no stored scenes (*.pkl) in {out}: run `collect` first")
+    for path in paths:
+        with open(path, "rb") as f:
+            scene, maps = pickle.load(f)[:2]
+        row = {}
+        for k in range(len(lattices)):
+            offsets = lattices[(k + len(rows)) % len(lattices)]  # alternate the order
+            cfg = dataclasses.replace(scene.config, offsets=offsets)
+            t = time.perf_counter()
+            poses = search_maps(dataclasses.replace(scene, config=cfg), maps)
+            row[offsets] = (time.perf_counter() - t, float(np.mean([p.success for p in poses])))
+        rows.append(row)
+        cells = "  ".join(f"{row[o][0]:.2f} s g={row[o][1]:.2f}" for o in lattices)
+        print(f"{path.stem:32s} {cells}", flush=True)
+    for o in lattices:
+        t = np.median([r[o][0] for r in rows])
+        g = np.mean([r[o][1] for r in rows])
+        print(f"offsets {o}: median {t:.2f} s per episode's maps, mean graspable {g:.3f}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("step", choices=("collect", "compare"))
+    ap.add_argument("--objects", default="mug,apple,cell_phone,door_knob,wine_glass")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--method", default="ours+")
+    ap.add_argument("--offsets", default="0,0.5,1;0,0.25,0.5,0.75,1")
+    ap.add_argument("--out", type=Path, default=Path("runs/take_search"))
+    args = ap.parse_args()
+    if args.step == "collect":
+        collect(args.objects.split(","), args.seed, args.method, args.out)
+    else:
+        lattices = [tuple(float(v) for v in s.split(",")) for s in args.offsets.split(";")]
+        compare(lattices, args.out)
+
+
+if __name__ == "__main__":
+    import sys
+
+    from contacthandover.errors import ContactHandoverError
+
+    try:
+        main()
+    except ContactHandoverError as exc:
+        sys.exit(f"take_search: {exc}")
