@@ -457,3 +457,45 @@ def test_executed_checks_cascade():
     assert _executable_tries(off) == [("path", False, 0.0)]
     on = take.TakeSearchConfig(check_hold=True, exec_clearance_m=0.005)
     assert [t[0] for t in _executable_tries(on)] == ["path+gap+hold", "path+gap", "path"]
+
+
+def test_the_executed_way_in_is_clear_along_the_direction_it_records(scene, hand):
+    """A box placed behind the band's executed pose, on its palm normal, blocks the straight
+    way in; with three ways in (`approach_directions`) the executed pose still has one, and
+    the open hand swept along its recorded `approach_back_world` stays out of every box, to
+    within the samples' spacing (checked point by point with other samples and the boxes'
+    own `contains`, not the search's clearance)."""
+    kw = dict(approach_dirs=1)
+    s1 = take.take_scene(
+        scene["pts"], scene["nrm"], scene["robot"], body_boxes(), receiver(), hand,
+        take.TakeSearchConfig(**kw), scene["volumes"],
+    )  # fmt: skip
+    first = take.executable_pose(s1, scene["band"])
+    assert first.success
+    back = first.T_world_hand[:3, 2]
+    assert np.allclose(first.approach_back_world, back)
+    T = np.eye(4)
+    T[:3, 3] = first.T_world_hand[:3, 3] + 0.09 * back
+    blocker = OrientedBox(T, np.array([0.04, 0.04, 0.04]))
+    s3 = take.take_scene(
+        scene["pts"], scene["nrm"], scene["robot"], [*body_boxes(), blocker], receiver(), hand,
+        take.TakeSearchConfig(approach_dirs=3), scene["volumes"],
+    )  # fmt: skip
+    pose = take.executable_pose(s3, scene["band"])
+    assert pose.success and np.all(np.isfinite(pose.approach_back_world))
+    # the same pose, come at from another side (the straight way in is blocked)
+    assert np.allclose(pose.T_world_hand, first.T_world_hand)
+    assert not np.allclose(pose.approach_back_world, back)
+    # with one way in, a pose is executable only with its way in checked and recorded
+    s1b = dataclasses.replace(s3, config=dataclasses.replace(s3.config, approach_dirs=1))
+    alone = take.executable_pose(s1b, scene["band"])
+    assert not alone.success or np.all(np.isfinite(alone.approach_back_world))
+    b = pose.approach_back_world
+    assert abs(np.linalg.norm(b) - 1.0) < 1e-9
+    keep = np.array([n.endswith("_ABD") or n.startswith("wrist") for n in hand.joint_names])
+    q_open = hand.clip(np.where(keep, pose.q, 0.0))  # the approach shape (`sim.take`)
+    pts = take.hand_points_world(dataclasses.replace(pose, q=q_open), hand, 12)
+    for d in np.linspace(0.0, 0.10, 11):
+        for box in [*s3.robot_boxes, *s3.body_boxes]:
+            inner = OrientedBox(box.T_frame_box, np.maximum(box.half_extents_m - 0.003, 0.0))
+            assert not inner.contains(pts + d * b).any(), (d, box)  # to the samples' 3 mm

@@ -417,3 +417,24 @@ def test_upright_cylinder_with_free_contacts_is_found_taken_and_held(right_world
     assert out.failure is None and out.in_hand
     assert out.drift_m < 0.02 and out.drift_deg < 15.0
     assert not out.person_contact
+
+
+def test_approach_path_along_a_given_way_in():
+    """The path starts ``approach_back_m`` out along the given back direction (normalised)
+    and ends at the take pose; without one it comes back along the palm normal (hand +z)."""
+    from contacthandover.sim.config import TakeConfig
+    from contacthandover.sim.take import approach_path
+
+    T = np.eye(4)
+    T[:3, :3] = [[0, -1, 0], [1, 0, 0], [0, 0, 1]]
+    T[:3, 3] = [0.4, -0.1, 1.0]
+    cfg = TakeConfig()
+    back = np.array([0.0, 3.0, 4.0])  # not unit on purpose
+    path = approach_path(T, cfg, back)
+    assert np.allclose(path[0][:3, 3], T[:3, 3] + cfg.approach_back_m * back / 5.0)
+    assert np.allclose(path[-1], T) and all(np.allclose(P[:3, :3], T[:3, :3]) for P in path)
+    steps = np.diff([P[:3, 3] for P in path], axis=0)
+    assert np.allclose(np.linalg.norm(steps, axis=1), cfg.approach_back_m / (len(path) - 1))
+    default = approach_path(T, cfg)
+    assert np.allclose(default[0][:3, 3], T[:3, 3] + cfg.approach_back_m * T[:3, 2])
+    assert np.allclose(approach_path(T, cfg, np.full(3, np.nan))[0], default[0])  # NaN: default

@@ -112,6 +112,7 @@ class TakeSearchConfig:
     approach_checks: int = 4  # ... checked at this many waypoints against the boxes
     approach_preshape: float = 0.0  # ... with the fingers so far closed (`TakeConfig.preshape`)
     path_tries: int = 6  # candidates whose approach is checked per map, best first
+    approach_dirs: int = 3  # ways in tried per candidate (`approach_directions`, 1..3)
     check_path: bool = False  # check the approach (`executable_pose` turns it on)
     check_hold: bool = False  # with check_path: the closed hand's closure too (docs/take.md)
     min_closure: float = -0.2  # closure quality a held pose needs (`hold_closure`)
@@ -157,6 +158,7 @@ class TakeSearchConfig:
         _check_fields(self, ("approach_preshape",), lambda v: 0 <= v <= 1, "a share in [0, 1]")
         _check_fields(self, ("min_forearm_cos",), lambda v: -1 <= v <= 1, "a cosine in [-1, 1]")
         _check_fields(self, ("min_closure",), lambda v: -1 <= v <= 1, "a cosine in [-1, 1]")
+        _check_fields(self, ("approach_dirs",), lambda v: 1 <= v <= 3, "1, 2 or 3", True)
         for name in ("avoid_body", "scale_to_receiver", "check_path", "check_hold"):
             if not isinstance(getattr(self, name), bool):
                 raise InputError(f"take {name} must be true or false, got {getattr(self, name)!r}")
@@ -217,7 +219,8 @@ class HandPose:
     forearm's direction against wrist -> shoulder), ``success`` (a valid
     pose), ``failure`` (one of `TAKE_FAILURES`, or None), the ``candidate_scores`` and
     ``candidate_coverage`` (C,) of the candidates tried, ``n_contacts``, ``mirrored`` (left
-    hand) and ``hand_scale`` (the model scale used)."""
+    hand), ``hand_scale`` (the model scale used) and ``approach_back_world`` (3,): the way
+    in found clear (`approach_directions`; NaN when the way in was not checked)."""
 
     T_world_hand: np.ndarray
     q: np.ndarray
@@ -237,6 +240,7 @@ class HandPose:
     n_contacts: int = 0
     mirrored: bool = False
     hand_scale: float = 1.0
+    approach_back_world: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
 
     def to_json(self) -> dict:
         out = {}
@@ -718,10 +722,13 @@ def _rank(scene: TakeScene, b: _Batch, req: _MapRequest, rows, flags, cov, todo)
     return int(top[np.argmax(score(top))])
 
 
-def path_clearance(scene: TakeScene, b: _Batch, r: np.ndarray) -> np.ndarray:
+def path_clearance(
+    scene: TakeScene, b: _Batch, r: np.ndarray, back_world: np.ndarray | None = None
+) -> np.ndarray:
     """(len(r),) least signed distance (metres) of the approaching hands of batch rows ``r``
     to the robot's and the body's boxes along the physics take's approach (`sim.take`):
-    ``approach_back_m`` back along the hand's approach direction (hand -z), at
+    ``approach_back_m`` back along ``back_world`` (len(r), 3) unit vectors, the way the hand
+    comes from (default: against its approach direction, hand +z), at
     ``approach_checks`` evenly spaced waypoints, in the approach shape of
     `sim.take.open_angles` (flexion hinges at ``approach_preshape`` of their closing angles,
     abduction and wrist hinges at theirs: the thumb already opposed); then at the take pose
@@ -732,6 +739,7 @@ def path_clearance(scene: TakeScene, b: _Batch, r: np.ndarray) -> np.ndarray:
     q_path = model.clip(np.where(keep, q, cfg.approach_preshape * q))
     R = b.R[r]
     A = R @ kit.M
+    back = R[:, :, 2] if back_world is None else np.asarray(back_world, float).reshape(-1, 3)
     boxes = scene.robot_boxes + (scene.body_boxes if cfg.avoid_body else ())
     out = np.full(len(r), np.inf)
     steps = [
@@ -741,7 +749,7 @@ def path_clearance(scene: TakeScene, b: _Batch, r: np.ndarray) -> np.ndarray:
     steps.append((0.0, q_path))  # at the take pose, before and halfway through the closing
     steps.append((0.0, 0.5 * (q_path + q)))
     for d, qk in steps:
-        o = b.origin[r] + d * R[:, :, 2]  # back = against the approach (hand -z)
+        o = b.origin[r] + d * back
         pts = hs.surface_world(model, qk, kit.close_surface, A, o)
         mid = o + R @ kit.palm_point
         out = np.minimum(out, hs.box_clearance(pts, boxes, mid, kit.radius_m))
@@ -800,12 +808,26 @@ def pose_closure(scene: TakeScene, pose: HandPose) -> float:
     return _touch_closure(scene, pts)
 
 
-def _path_checked(scene, b, req, rows, flags, cov, best: int) -> int:
+def approach_directions(scene: TakeScene, b: _Batch, row: int) -> np.ndarray:
+    """(k, 3) unit vectors, world, the ways batch row ``row``'s hand may come in from, in
+    the order tried: back along the palm normal (hand +z), back along the forearm (the arm
+    extending toward the object), halfway between (``approach_dirs`` of them)."""
+    R = b.R[row]
+    palm = R[:, 2]
+    arm = R @ scene.kit.forearm_dir
+    mid = palm + arm
+    dirs = [palm, arm, mid / max(np.linalg.norm(mid), 1e-9)]
+    return np.stack(dirs[: scene.config.approach_dirs])
+
+
+def _path_checked(scene, b, req, rows, flags, cov, best: int, way: dict | None = None) -> int:
     """While the best candidate is valid but its approach path (`path_clearance`) or its
     closed hand comes within ``exec_clearance_m`` of the robot's boxes (or meets the body),
     or (``check_hold``) its closed hand does not enclose the object (`hold_closure` under
     ``min_closure``), mark it (``flags["path"]``) and rank again; at most ``path_tries``
-    candidates are checked. Returns the best candidate then. (The margin: PyBullet's meshes
+    candidates are checked. The way in is tried along each of `approach_directions`; the
+    clear one is put in ``way`` (candidate -> (3,) back direction). Returns the best
+    candidate then. (The margin: PyBullet's meshes
     touch within their collision margins, and the samples leave gaps of a few millimetres
     between them.)"""
     cfg = scene.config
@@ -814,11 +836,17 @@ def _path_checked(scene, b, req, rows, flags, cov, best: int) -> int:
             return best
         r = rows[[best]]
         gap = max(cfg.robot_clearance_m, cfg.exec_clearance_m)
-        clear = min(path_clearance(scene, b, r)[0], b.robot_clear[r[0]]) > gap
-        if clear and (not cfg.check_hold or hold_closure(scene, b, r)[0] >= cfg.min_closure):
-            return best
+        held = not cfg.check_hold or hold_closure(scene, b, r)[0] >= cfg.min_closure
+        if held and b.robot_clear[r[0]] > gap:
+            for d in approach_directions(scene, b, int(r[0])):
+                if path_clearance(scene, b, r, d[None])[0] > gap:
+                    if way is not None:
+                        way[best] = d
+                    return best
         flags["path"][best] = False
         best = _rank(scene, b, req, rows, flags, cov, np.zeros(0, np.int64))
+    if best >= 0:  # the tries ran out before this candidate's way in was checked
+        flags["path"][best] = False
     return best
 
 
@@ -835,13 +863,14 @@ def _choose(scene: TakeScene, req: _MapRequest, b: _Batch) -> HandPose:
     # until then their coverage stays NaN.
     flags["path"] = np.ones(len(rows), bool)  # set False once a path check fails
     cov = np.full(len(rows), np.nan)
+    way: dict[int, np.ndarray] = {}
     best = _rank(scene, b, req, rows, flags, cov, np.flatnonzero(ok))
     if cfg.check_path:
-        best = _path_checked(scene, b, req, rows, flags, cov, best)
+        best = _path_checked(scene, b, req, rows, flags, cov, best, way)
     if best < 0 or cov[best] < cfg.min_coverage or not flags["path"][best]:
         best = _rank(scene, b, req, rows, flags, cov, np.flatnonzero(np.isnan(cov)))
         if cfg.check_path:
-            best = _path_checked(scene, b, req, rows, flags, cov, best)
+            best = _path_checked(scene, b, req, rows, flags, cov, best, way)
     score = _score(cov, flags, b.forearm_cos[rows])
     valid = bool(all(v[best] for v in flags.values()) and cov[best] >= cfg.min_coverage)
     reason = None
@@ -879,6 +908,7 @@ def _choose(scene: TakeScene, req: _MapRequest, b: _Batch) -> HandPose:
         K,
         scene.kit.mirror,
         scene.model.scale,
+        way.get(best, np.full(3, np.nan)),
     )
 
 

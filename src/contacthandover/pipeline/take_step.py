@@ -155,6 +155,7 @@ def _execute(ep: Episode, pose: HandPose, observer=None):
             ep.config.take.physics,
             rng=np.random.default_rng([ep.prepared.seed, 23]),
             observer=observer,
+            approach_back_world=pose.approach_back_world,
         )
     finally:
         world.restore_state(saved)

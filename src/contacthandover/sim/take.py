@@ -179,11 +179,19 @@ class ConstraintGiver:
 
 
 # ----------------------------------------------------------------------------- helpers
-def approach_path(T_world_hand: np.ndarray, config: TakeConfig = _DEFAULT_TAKE) -> list:
-    """Hand poses (4x4, world) from ``approach_back_m`` back along the approach direction
-    (hand -z) to `T_world_hand`, ``approach_step_m`` apart, both ends included."""
+def approach_path(
+    T_world_hand: np.ndarray,
+    config: TakeConfig = _DEFAULT_TAKE,
+    back_world: np.ndarray | None = None,
+) -> list:
+    """Hand poses (4x4, world) from ``approach_back_m`` back along ``back_world`` (a unit
+    vector, world: the way the hand comes from; default against the approach direction,
+    hand +z) to `T_world_hand`, ``approach_step_m`` apart, both ends included."""
     T = np.asarray(T_world_hand, float)
     a = -T[:3, 2]
+    if back_world is not None and np.all(np.isfinite(back_world)):
+        b = np.asarray(back_world, float).reshape(3)
+        a = -b / np.linalg.norm(b)
     n = max(1, int(np.ceil(config.approach_back_m / config.approach_step_m)))
     out = []
     for k in range(n + 1):
@@ -312,13 +320,15 @@ def execute_take(
     giver: Giver | None = None,
     rng: np.random.Generator | None = None,
     observer: Callable[[str, ReceiverHand], None] | None = None,
+    approach_back_world: np.ndarray | None = None,
 ) -> TakeOutcome:
     """Take the object at hand pose `T_world_hand` (4x4, world) with closing angles
     `q_closed` (22,) rad (module doc). `side`: the receiving hand (default: the receiver's);
     `obj`: the object's body (default: the world's object); `giver`: who lets go (default:
     the world's Fetch); `rng` for the retract IK; `observer(phase, hand)` is called at
-    "start", "approached", "closed", "released" and "end". The hand is scaled to the
-    receiver (`receiver_hand_scale`) and removed before returning."""
+    "start", "approached", "closed", "released" and "end"; `approach_back_world`: the way
+    the hand comes in from (`approach_path`; default back along the palm normal). The hand
+    is scaled to the receiver (`receiver_hand_scale`) and removed before returning."""
     t0 = time.perf_counter()
     T_world_hand = np.asarray(T_world_hand, float).reshape(4, 4)
     q_closed = np.asarray(q_closed, float).reshape(-1)
@@ -357,17 +367,17 @@ def execute_take(
         near_pairs_only=True,
     )
     try:
-        return _take(world, hand, T_world_hand, q_closed, config, obj, giver, rng, observer, t0)
+        path = approach_path(T_world_hand, config, approach_back_world)
+        return _take(world, hand, path, q_closed, config, obj, giver, rng, observer, t0)
     finally:
         hand.remove()
 
 
-def _take(world, hand, T_world_hand, q_closed, config, obj, giver, rng, observer, t0):
+def _take(world, hand, path, q_closed, config, obj, giver, rng, observer, t0):
     timings: dict[str, float] = {}
     frames: list[TakeFrame] = []
     base = dict(side=hand.side, scale=hand.scale, hand_length_m=hand.length_m)
     t = time.perf_counter()
-    path = approach_path(T_world_hand, config)
     q_open = open_angles(hand, q_closed, config.preshape)
     why = _path_collision(world, hand, path, q_open, config)
     timings["checks"] = time.perf_counter() - t
