@@ -109,6 +109,23 @@ def object_knowledge(
     )
 
 
+def held_scene(
+    knowledge: ObjectKnowledge, T_obj_gripper: np.ndarray, width_m: float, view: ViewConfig
+):
+    """The receiver-view scene (`receiver_view.build_held_scene`) of the estimated object held
+    by grasp ``T_obj_gripper`` (4, 4) at opening ``width_m``."""
+    return build_held_scene(
+        knowledge.object_rays,
+        knowledge.points_obj,
+        knowledge.normals_obj,
+        T_obj_gripper,
+        width_m,
+        knowledge.voxel_size_m,
+        view,
+        knowledge.weights,
+    )
+
+
 def problem_for(
     knowledge: ObjectKnowledge,
     receiver: Receiver,
@@ -117,18 +134,8 @@ def problem_for(
     config: ReceiverPlanConfig = ReceiverPlanConfig(),
 ) -> DeliveryProblem:
     """The `DeliveryProblem` of one grasp ``T_obj_gripper`` (4, 4) at opening ``width_m``."""
-    scene = build_held_scene(
-        knowledge.object_rays,
-        knowledge.points_obj,
-        knowledge.normals_obj,
-        T_obj_gripper,
-        width_m,
-        knowledge.voxel_size_m,
-        config.view,
-        knowledge.weights,
-    )
     return DeliveryProblem(
-        scene,
+        held_scene(knowledge, T_obj_gripper, width_m, config.view),
         knowledge.rule,
         np.asarray(receiver.point_world, float),
         np.asarray(receiver.anchor_obj, float),

@@ -734,7 +734,7 @@ def path_clearance(
     abduction and wrist hinges at theirs: the thumb already opposed); then at the take pose
     in that shape and halfway to the closing angles (the fingers sweep on their way in)."""
     cfg, kit, model = scene.config, scene.kit, scene.model
-    keep = np.array([n.endswith("_ABD") or n.startswith("wrist") for n in model.joint_names])
+    keep = mpl.posture_joints(model)
     q = b.q[r]
     q_path = model.clip(np.where(keep, q, cfg.approach_preshape * q))
     R = b.R[r]
@@ -1072,7 +1072,7 @@ def squeezed_angles(model: mpl.HandModel, kind: str, q: np.ndarray, squeeze: flo
     if squeeze == 0.0 or kind is None:
         return q.copy()
     syn = mpl.grasp_synergy(model, kind)
-    flex = np.array([not (n.endswith("_ABD") or n.startswith("wrist")) for n in model.joint_names])
+    flex = ~mpl.posture_joints(model)
     return model.clip(np.where(flex, q + squeeze * (syn.q_closed - syn.q_open), q))
 
 

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from contacthandover.errors import InputError
+from contacthandover.plan.frames import check_workspace
 
 MIN_OBJECT_POINTS = 50  # fewer object points than this cannot make a grid of the object
 MAX_OBJECT_EXTENT_M = 1.0  # as `--object` meshes: a larger object is not in metres
@@ -77,13 +78,7 @@ def check_cloud(
             f"cloud's object spans {extent:.3g} (outside {MIN_OBJECT_EXTENT_M}-"
             f"{MAX_OBJECT_EXTENT_M} m): not metres? millimetres need points * 0.001"
         )
-    box = [workspace_lo_world, workspace_hi_world]
-    if (box[0] is None) != (box[1] is None):
-        raise InputError("give both workspace_lo_world and workspace_hi_world, or neither")
-    if box[0] is not None:
-        box = [np.asarray(b, float).reshape(3) for b in box]
-        if not (box[0] < box[1]).all():
-            raise InputError("workspace_lo_world must be below workspace_hi_world on every axis")
+    box = check_workspace(workspace_lo_world, workspace_hi_world)
     return FusedCloud(pts, mask, box[0], box[1])
 
 

@@ -124,14 +124,21 @@ def check_frames(
     grasp = frames[-1] if grasp is None else check_frame("grasp", grasp)
     if not grasp.object_mask.any():
         raise InputError("the grasp frame does not show the object (its object_mask is empty)")
-    box = [workspace_lo_world, workspace_hi_world]
-    if (box[0] is None) != (box[1] is None):
-        raise InputError("give both workspace_lo_world and workspace_hi_world, or neither")
-    if box[0] is not None:
-        box = [np.asarray(b, float).reshape(3) for b in box]
-        if not (box[0] < box[1]).all():
-            raise InputError("workspace_lo_world must be below workspace_hi_world on every axis")
+    box = check_workspace(workspace_lo_world, workspace_hi_world)
     return Frames(tuple(frames), grasp, box[0], box[1])
+
+
+def check_workspace(lo_world, hi_world) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """A workspace box given by its lower and upper corners (3,) metres, world, both or
+    neither (None): the corners as arrays, or a one-line `InputError`."""
+    if (lo_world is None) != (hi_world is None):
+        raise InputError("give both workspace_lo_world and workspace_hi_world, or neither")
+    if lo_world is None:
+        return None, None
+    lo, hi = (np.asarray(b, float).reshape(3) for b in (lo_world, hi_world))
+    if not (lo < hi).all():
+        raise InputError("workspace_lo_world must be below workspace_hi_world on every axis")
+    return lo, hi
 
 
 def rgbd_views(frames) -> list:

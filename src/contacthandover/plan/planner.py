@@ -184,18 +184,10 @@ def deliver(mode: str, knowledge, target, T_obj_gripper, width_m: float, reachab
 def predicted_shares(delivery, knowledge, T_obj_gripper, width_m: float, human, config):
     """(visibility, reachability): the shares of the cluster's weight the receiver is
     predicted to see and reach at the delivery pose (ours+' ray casting on the estimate)."""
-    from contacthandover.delivery.receiver_view import build_held_scene, predict_scores
+    from contacthandover.delivery.receiver_plan import held_scene
+    from contacthandover.delivery.receiver_view import predict_scores
 
-    scene = build_held_scene(
-        knowledge.object_rays,
-        knowledge.points_obj,
-        knowledge.normals_obj,
-        T_obj_gripper,
-        width_m,
-        knowledge.voxel_size_m,
-        config.receiver_plan.view,
-        knowledge.weights,
-    )
+    scene = held_scene(knowledge, T_obj_gripper, width_m, config.receiver_plan.view)
     scores = predict_scores(scene, delivery.T_world_obj[None], human.eye_world, human)
     return float(scores.visibility[0]), float(scores.reachability[0])
 

@@ -335,6 +335,13 @@ def joint_chains(model: HandModel) -> np.ndarray:
     return out
 
 
+def posture_joints(model: HandModel) -> np.ndarray:
+    """(J,) bool: the hinges that set the hand's posture rather than close it (the wrist's
+    and the fingers' abduction): an approaching hand holds them at their closing angles and
+    closes only the others (flexion)."""
+    return np.array([n.endswith("_ABD") or n.startswith("wrist") for n in model.joint_names])
+
+
 def link_chains(model: HandModel) -> np.ndarray:
     """(L,) int: the chain moving each link (that of the nearest hinge on its path to the
     base), or -1 for links that move only with the wrist (forearm, wrist, palm, middle0)."""

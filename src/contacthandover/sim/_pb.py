@@ -47,6 +47,23 @@ def get_T_world_link(body: int, link: int, client: int) -> np.ndarray:
     return T_from_pos_quat_xyzw(state[4], state[5])
 
 
+def link_distances(
+    body: int, other: int, links, max_distance_m: float, client: int
+) -> list[tuple[int, float]]:
+    """(link index, signed distance m) of each of `body`'s `links` closer than
+    `max_distance_m` to body `other` (negative = penetration), from the current state
+    without stepping (one collision pass first)."""
+    pb.performCollisionDetection(physicsClientId=client)
+    out = []
+    for link in links:
+        pts = pb.getClosestPoints(
+            body, other, max_distance_m, linkIndexA=link, physicsClientId=client
+        )
+        if pts:
+            out.append((link, float(min(p[8] for p in pts))))
+    return out
+
+
 def link_index(body: int, name: str, client: int) -> int:
     """Index of the link called `name` (the base is -1); `AssetError` if absent."""
     base = pb.getBodyInfo(body, physicsClientId=client)[0].decode()

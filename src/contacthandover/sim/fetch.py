@@ -23,10 +23,12 @@ from contacthandover.sim import recorded
 from contacthandover.sim._pb import (
     get_T_world_base,
     get_T_world_link,
+    link_distances,
     link_index,
     load_urdf,
     set_T_world_base,
 )
+from contacthandover.sim.base_path import turn_drive_turn
 from contacthandover.sim.config import IkConfig
 from contacthandover.transforms import angle_between_rotations, make_T, rot_z
 
@@ -504,27 +506,11 @@ class Fetch:
         step_rad: float = 0.1,
         on_step=None,
     ) -> None:
-        """Move the base to (x, y, yaw) by a turn-drive-turn path of small resets; calls
-        ``on_step()`` after each reset (e.g. to render or check collisions)."""
-        x0, y0, yaw0 = self.base_pose_xy_yaw()
-        dist = float(np.hypot(x_m - x0, y_m - y0))
-        waypoints: list[tuple[float, float, float]] = []
-
-        def turn(xa: float, ya: float, a: float, b: float) -> float:
-            d = (b - a + np.pi) % (2 * np.pi) - np.pi
-            n = max(1, int(np.ceil(abs(d) / step_rad)))
-            waypoints.extend((xa, ya, a + d * k / n) for k in range(1, n + 1))
-            return a + d
-
-        yaw = yaw0
-        if dist > 1e-6:
-            yaw = turn(x0, y0, yaw, float(np.arctan2(y_m - y0, x_m - x0)))
-            n = max(1, int(np.ceil(dist / step_m)))
-            waypoints.extend(
-                (x0 + (x_m - x0) * k / n, y0 + (y_m - y0) * k / n, yaw) for k in range(1, n + 1)
-            )
-        turn(x_m, y_m, yaw, yaw_rad)
-        for wx, wy, wyaw in waypoints:
+        """Move the base to (x, y, yaw) by a turn-drive-turn path of small resets
+        (`sim.base_path.turn_drive_turn`); calls ``on_step()`` after each reset (e.g. to
+        render or check collisions)."""
+        goal = (x_m, y_m, yaw_rad)
+        for wx, wy, wyaw in turn_drive_turn(self.base_pose_xy_yaw(), goal, step_m, step_rad):
             self.set_base_pose(wx, wy, wyaw)
             if on_step is not None:
                 on_step()
@@ -570,15 +556,8 @@ class Fetch:
     ) -> list[tuple[int, float]]:
         """(robot link index, signed distance m) pairs closer than `max_distance_m` to `body`
         (negative = penetration), from the current state without stepping."""
-        pb.performCollisionDetection(physicsClientId=self.client)
-        out = []
-        for link in links if links is not None else range(-1, len(self.joint_index)):
-            pts = pb.getClosestPoints(
-                self.body, body, max_distance_m, linkIndexA=link, physicsClientId=self.client
-            )
-            if pts:
-                out.append((link, float(min(p[8] for p in pts))))
-        return out
+        links = links if links is not None else range(-1, len(self.joint_index))
+        return link_distances(self.body, body, links, max_distance_m, self.client)
 
     def in_collision(
         self, body: int, margin_m: float = 0.0, links: Sequence[int] | None = None

@@ -32,10 +32,12 @@ from contacthandover.robot.robots import PANDA
 from contacthandover.sim._pb import (
     get_T_world_base,
     get_T_world_link,
+    link_distances,
     link_index,
     load_urdf,
     set_T_world_base,
 )
+from contacthandover.sim.base_path import turn_drive_turn
 from contacthandover.sim.config import IkConfig
 from contacthandover.sim.fetch import BatchIkResult, IkResult, RobotState
 from contacthandover.transforms import angle_between_rotations, make_T, rot_z
@@ -412,8 +414,6 @@ class PedestalArm:
     ) -> None:
         """Move the pedestal to (x, y, yaw) along `sim.base_path.turn_drive_turn`, resetting
         it at each waypoint and calling ``on_step()`` after each (to step or check)."""
-        from contacthandover.sim.base_path import turn_drive_turn
-
         path = turn_drive_turn(self.base_pose_xy_yaw(), (x_m, y_m, yaw_rad), step_m, step_rad)
         for x, y, yaw in path:
             self.set_base_pose(x, y, yaw)
@@ -437,15 +437,8 @@ class PedestalArm:
     ) -> list[tuple[int, float]]:
         """(link index, signed distance m) pairs of the arm closer than `max_distance_m` to
         `body` (negative = penetration), without stepping."""
-        pb.performCollisionDetection(physicsClientId=self.client)
-        out = []
-        for link in links if links is not None else range(-1, len(self.joint_index)):
-            pts = pb.getClosestPoints(
-                self.body, body, max_distance_m, linkIndexA=link, physicsClientId=self.client
-            )
-            if pts:
-                out.append((link, float(min(p[8] for p in pts))))
-        return out
+        links = links if links is not None else range(-1, len(self.joint_index))
+        return link_distances(self.body, body, links, max_distance_m, self.client)
 
     def in_collision(
         self, body: int, margin_m: float = 0.0, links: Sequence[int] | None = None
