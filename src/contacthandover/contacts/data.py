@@ -924,6 +924,20 @@ def read_manifest(root: Path, intent: str = "use") -> dict[str, ManifestEntry]:
     return entries
 
 
+def manifest_entry(root: Path, name: str, note: str = "") -> ManifestEntry:
+    """The manifest folder ``root``'s entry for object ``name``, its sha256 checked; a
+    one-line `InputError` naming the folder when it lists none (``note``: what the name is,
+    put before the names it has)."""
+    entries = read_manifest(root)
+    if name not in entries:
+        raise InputError(
+            f"--contact-data {root}: no map of '{name}' in its manifest "
+            f"({note}has {', '.join(sorted(entries))})"
+        )
+    verify_entry(entries[name])
+    return entries[name]
+
+
 def verify_entry(entry: ManifestEntry) -> None:
     """`InputError` unless the file's sha256 is the manifest's."""
     from contacthandover.assets import file_sha256

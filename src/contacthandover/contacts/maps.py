@@ -305,14 +305,7 @@ def real_files(
 
     contact_data = resolve_contact_data(contact_data)
     if data.is_manifest_folder(contact_data):
-        entries = data.read_manifest(contact_data)
-        if object_name not in entries:
-            raise InputError(
-                f"--contact-data {contact_data}: no map of '{object_name}' in its manifest "
-                f"(has {', '.join(sorted(entries))})"
-            )
-        entry = entries[object_name]
-        data.verify_entry(entry)
+        entry = data.manifest_entry(contact_data, object_name)
         key = -1 if entry.participant is None else entry.participant
         return {key: entry.path}, {key: entry.provenance()}
     found = data.scan_contact_data(contact_data)

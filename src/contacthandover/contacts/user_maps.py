@@ -32,14 +32,7 @@ def _user_map_files(stem: str, root: Path) -> tuple[dict[int, Path], dict[int, d
     import contacthandover.contacts.data as data
 
     if data.is_manifest_folder(root):
-        entries = data.read_manifest(root)
-        if stem not in entries:
-            raise InputError(
-                f"--contact-data {root}: its manifest lists no map of '{stem}' (the mesh "
-                f"file's name; has {', '.join(sorted(entries))})"
-            )
-        entry = entries[stem]
-        data.verify_entry(entry)
+        entry = data.manifest_entry(root, stem, "the mesh file's name; ")
         key = -1 if entry.participant is None else entry.participant
         return (
             {key: entry.path},
