@@ -1,6 +1,7 @@
 """`robot.kinematics.KinematicChain` built from the Fetch's description (a prismatic torso and
-seven revolute joints) agrees with PyBullet's forward kinematics of the loaded Fetch and with
-`sim.fetch.BatchIk`, and its IK reaches poses of the Fetch's arm inside the limits."""
+seven revolute joints) agrees with PyBullet's forward kinematics of the loaded Fetch, is the
+chain `sim.fetch.BatchIk` computes with, and its IK reaches poses of the Fetch's arm inside the
+limits."""
 
 from __future__ import annotations
 
@@ -31,7 +32,9 @@ def test_fetch_chain_matches_pybullet_and_batch_ik():
         rng = np.random.default_rng(0)
         q = rng.uniform(FETCH.arm.lower, FETCH.arm.upper, (20, 8))
         T_chain = chain.forward(q)
-        np.testing.assert_allclose(T_chain, fetch.batch_ik.forward(q), atol=1e-12)
+        batch_chain = fetch.batch_ik.chain
+        assert (batch_chain.joints, batch_chain.ee_link) == (FETCH.arm.joints, FETCH.ee_link)
+        assert np.array_equal(T_chain, fetch.batch_ik.forward(q))
         for qi, Ti in zip(q, T_chain, strict=True):
             np.testing.assert_allclose(fetch.forward_kinematics(qi), Ti, atol=2e-6)
         # IK back to poses of the arm, from random starts, inside the limits

@@ -123,7 +123,8 @@ class KinematicChain:
         pri = self.prismatic[None, :, None]
         lin = np.where(pri, a, np.cross(a, r))
         ang = np.where(pri, 0.0, a)
-        return np.concatenate([np.swapaxes(lin, 1, 2), np.swapaxes(ang, 1, 2)], axis=1), T
+        J = np.concatenate([np.swapaxes(lin, 1, 2), np.swapaxes(ang, 1, 2)], axis=1)
+        return np.ascontiguousarray(J), T  # C order: the solvers' sums run in one order
 
     def solve_ik(
         self,
@@ -166,7 +167,7 @@ class KinematicChain:
             if idx.size == 0:
                 break
             J, T = self.jacobian(q[idx])
-            dp, dr = _pose_errors(T_rows[idx], T)
+            dp, dr = pose_errors(T_rows[idx], T)
             done = (np.linalg.norm(dp, axis=1) < tol_position_m) & (
                 np.linalg.norm(dr, axis=1) < tol_angle_rad
             )
@@ -183,14 +184,14 @@ class KinematicChain:
             dq = np.einsum("bji,bj->bi", Jw, np.linalg.solve(A, e[..., None])[..., 0])
             scale = np.minimum(1.0, max_step / np.maximum(np.abs(dq).max(1), 1e-12))
             q[idx[keep]] = np.clip(q[idx[keep]] + dq * scale[:, None], lower, upper)
-        dp, dr = _pose_errors(T_rows, self.forward(q))
+        dp, dr = pose_errors(T_rows, self.forward(q))
         e_p, e_r = np.linalg.norm(dp, axis=1), np.linalg.norm(dr, axis=1)
         if single:
             return q, e_p, e_r
         return q.reshape(M, K, n_j), e_p.reshape(M, K), e_r.reshape(M, K)
 
 
-def _pose_errors(T_target: np.ndarray, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def pose_errors(T_target: np.ndarray, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(B, 3) position errors (m) and (B, 3) rotation vectors (rad) from poses T to targets."""
     dp = T_target[:, :3, 3] - T[:, :3, 3]
     return dp, _rotvec(T_target[:, :3, :3] @ np.swapaxes(T[:, :3, :3], -1, -2))

@@ -1,5 +1,6 @@
-"""The Fetch robot: joint state, forward kinematics of ``gripper_link``, an inverse kinematics
-over the arm and torso, the gripper, base motion, the head camera and collision queries.
+"""The Fetch robot (`robot.robots.FETCH`, every name and the home pose read from it): an
+`ArmRobot` (joint state, forward kinematics of ``gripper_link``, the gripper, base motion,
+collision queries) with an inverse kinematics over the arm and torso and the head camera.
 
 The base is fixed in the physics (``useFixedBase``) and moved by resetting its pose, which is
 how the handover turns the robot around. The IK moves only `IK_JOINTS` (torso lift + the
@@ -12,165 +13,61 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pybullet as pb
 
 from contacthandover.camera_model import PinholeCamera, intrinsics_from_fov
-from contacthandover.sim import recorded
-from contacthandover.sim._pb import (
-    get_T_world_base,
-    get_T_world_link,
-    link_distances,
-    link_index,
-    load_urdf,
-    set_T_world_base,
-)
-from contacthandover.sim.base_path import turn_drive_turn
+from contacthandover.robot.kinematics import KinematicChain, pose_errors
+from contacthandover.robot.robots import FETCH
+from contacthandover.sim._pb import get_T_world_base, get_T_world_link, link_index, load_urdf
+from contacthandover.sim._pb import set_T_world_base as _set_T_world_base
+from contacthandover.sim.arm_robot import ArmRobot, BatchIkResult, IkResult
 from contacthandover.sim.config import IkConfig
-from contacthandover.transforms import angle_between_rotations, make_T, rot_z
+from contacthandover.transforms import make_T, rot_z
 
-ARM_JOINTS = (
-    "shoulder_pan_joint",
-    "shoulder_lift_joint",
-    "upperarm_roll_joint",
-    "elbow_flex_joint",
-    "forearm_roll_joint",
-    "wrist_flex_joint",
-    "wrist_roll_joint",
-)
-TORSO_JOINT = "torso_lift_joint"
-IK_JOINTS = (TORSO_JOINT, *ARM_JOINTS)
-FINGER_JOINTS = ("l_gripper_finger_joint", "r_gripper_finger_joint")
-HEAD_JOINTS = ("head_pan_joint", "head_tilt_joint")
-GRIPPER_LINK = "gripper_link"
-HEAD_CAMERA_LINK = "head_camera_rgb_optical_frame"
-FINGER_MAX_M = 0.05
+_ROBOT = FETCH
+IK_JOINTS = _ROBOT.arm.joints  # torso lift + the 7 arm joints
+TORSO_JOINT = IK_JOINTS[0]
+ARM_JOINTS = IK_JOINTS[1:]
+# (left, right): the order `sim.planning` and the grasp execution read the fingers in
+FINGER_JOINTS = (_ROBOT.gripper.finger_joints[1], _ROBOT.gripper.finger_joints[0])
+HEAD_JOINTS = (_ROBOT.camera.pan_joint, _ROBOT.camera.tilt_joint)
+GRIPPER_LINK = _ROBOT.ee_link
+HEAD_CAMERA_LINK = _ROBOT.camera.link
+FINGER_MAX_M = _ROBOT.gripper.finger_travel_m[1]
 # The usual Fetch "tucked" arm (radians), torso down: clear of a table in front.
-TUCKED_ARM = (1.32, 1.40, -0.2, 1.72, 0.0, 1.66, 0.0)
+TUCKED_ARM = _ROBOT.home[1:]
 _DEFAULT_IK = IkConfig()  # the default of the functions below
 log = logging.getLogger(__name__)
 
 
-@dataclass(frozen=True)
-class IkResult:
-    """`joint_positions` (8,) for `IK_JOINTS` (m for the torso, rad for the arm), the pose
-    error of ``gripper_link`` at that configuration and whether it meets the tolerances."""
-
-    joint_positions: np.ndarray
-    position_error_m: float
-    angle_error_rad: float
-    success: bool
-    attempts: int
-    seconds: float
-
-
-@dataclass(frozen=True)
-class RobotState:
-    """A snapshot of the base pose and every joint position (for `Fetch.restore`)."""
-
-    T_world_base: np.ndarray
-    joint_positions: tuple[float, ...]
-
-
-@dataclass(frozen=True)
-class BatchIkResult:
-    """`BatchIk.solve` for M targets: ``joint_positions`` (M, 8) for `IK_JOINTS`, the pose
-    errors (M,) m and rad of ``gripper_link`` there, and ``success`` (M,) bool (within the
-    `IkConfig` tolerances)."""
-
-    joint_positions: np.ndarray
-    position_error_m: np.ndarray
-    angle_error_rad: np.ndarray
-    success: np.ndarray
-
-
-def _axis_rotations(axes: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """(..., 3, 3) rotations about the unit `axes` (J, 3) by the angles `q` (..., J)."""
-    k = np.zeros((*axes.shape[:-1], 3, 3))
-    k[..., 0, 1], k[..., 0, 2], k[..., 1, 2] = -axes[..., 2], axes[..., 1], -axes[..., 0]
-    k = k - np.swapaxes(k, -1, -2)
-    s, c = np.sin(q)[..., None, None], np.cos(q)[..., None, None]
-    return np.eye(3) + s * k + (1.0 - c) * (k @ k)
-
-
-def _rotvec(R: np.ndarray) -> np.ndarray:
-    """(..., 3) rotation vectors of the rotations (..., 3, 3) (the log map)."""
-    from scipy.spatial.transform import Rotation
-
-    flat = R.reshape(-1, 3, 3)
-    return Rotation.from_matrix(flat).as_rotvec().reshape(*R.shape[:-2], 3)
-
-
 class BatchIk:
-    """Numpy kinematics of the `IK_JOINTS` chain (torso lift + 7 arm joints) from the URDF's
-    joint origins and axes, in the ``base_link`` frame: forward kinematics and a damped
-    least-squares IK with random restarts, vectorised over many targets (the grasp
-    candidates' reachability in one call). Pure arithmetic: no PyBullet state is touched;
-    the arm is treated as unobstructed (collisions are checked elsewhere)."""
+    """Numpy kinematics of the `IK_JOINTS` chain (torso lift + 7 arm joints) in the
+    ``base_link`` frame (`robot.kinematics.KinematicChain` from the URDF: forward kinematics
+    and the Jacobian) and a damped least-squares IK with random restarts, vectorised over
+    many targets (the grasp candidates' reachability in one call). Pure arithmetic: no
+    PyBullet state is touched; the arm is treated as unobstructed (collisions are checked
+    elsewhere)."""
 
     def __init__(self, urdf_path: Path, lower: np.ndarray, upper: np.ndarray):
-        import xml.etree.ElementTree as ET
-
-        from scipy.spatial.transform import Rotation
-
-        joints = {j.get("name"): j for j in ET.parse(urdf_path).getroot().findall("joint")}
-        origins, axes = [], []
-        for name in (*IK_JOINTS, "gripper_axis"):
-            j = joints.get(name)
-            if j is None:
-                raise_missing(urdf_path, name)
-            o = j.find("origin")
-            T = np.eye(4)
-            if o is not None:
-                T[:3, 3] = [float(v) for v in o.get("xyz", "0 0 0").split()]
-                rpy = [float(v) for v in o.get("rpy", "0 0 0").split()]
-                T[:3, :3] = Rotation.from_euler("xyz", rpy).as_matrix()
-            origins.append(T)
-            ax = j.find("axis")
-            axes.append([float(v) for v in (ax.get("xyz") if ax is not None else "1 0 0").split()])
-        self.T_parent_joint = np.array(origins)  # (9, 4, 4): 8 joints + the fixed gripper_axis
-        self.axes = np.array(axes[:-1]) / np.linalg.norm(axes[:-1], axis=1, keepdims=True)
-        self.prismatic = np.array([n == TORSO_JOINT for n in IK_JOINTS])
+        self.chain = KinematicChain.from_urdf(urdf_path, IK_JOINTS, GRIPPER_LINK)
         self.lower, self.upper = np.asarray(lower, float), np.asarray(upper, float)
 
     def frames(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Joint frames (..., 8, 4, 4) after each joint's origin (before its motion) and the
         ``gripper_link`` pose (..., 4, 4), base_link frame, for configurations (..., 8)."""
-        q = np.asarray(q, float)
-        R = _axis_rotations(self.axes, np.where(self.prismatic, 0.0, q))
-        T = np.broadcast_to(np.eye(4), (*q.shape[:-1], 4, 4)).copy()
-        joint_frames = []
-        for k in range(len(IK_JOINTS)):
-            T = T @ self.T_parent_joint[k]
-            joint_frames.append(T)
-            M = np.broadcast_to(np.eye(4), T.shape).copy()
-            if self.prismatic[k]:
-                M[..., :3, 3] = self.axes[k] * q[..., k : k + 1]
-            else:
-                M[..., :3, :3] = R[..., k, :, :]
-            T = T @ M
-        return np.stack(joint_frames, axis=-3), T @ self.T_parent_joint[-1]
+        return self.chain.frames(q)
 
     def forward(self, q: np.ndarray) -> np.ndarray:
         """``T_base_gripper`` (..., 4, 4) for configurations (..., 8)."""
-        return self.frames(q)[1]
+        return self.chain.forward(q)
 
     def _step(self, q, T_target, damping, max_step):
         """One damped least-squares step for each row: new q and the errors (m, rad)."""
-        frames, T = self.frames(q)
-        e_p = T_target[:, :3, 3] - T[:, :3, 3]
-        e_r = _rotvec(T_target[:, :3, :3] @ np.swapaxes(T[:, :3, :3], -1, -2))
-        a = np.einsum("bkij,kj->bki", frames[..., :3, :3], self.axes)  # joint axes (B, 8, 3)
-        r = T[:, None, :3, 3] - frames[..., :3, 3]
-        J = np.zeros((q.shape[0], 6, len(IK_JOINTS)))
-        lin = np.where(self.prismatic[None, :, None], a, np.cross(a, r))
-        J[:, :3], J[:, 3:] = (
-            np.swapaxes(lin, 1, 2),
-            np.swapaxes(np.where(self.prismatic[None, :, None], 0.0, a), 1, 2),
-        )
+        J, T = self.chain.jacobian(q)
+        e_p, e_r = pose_errors(T_target, T)
         w = 0.3  # metres per radian: the orientation rows' weight
         J[:, 3:] *= w
         e = np.concatenate([e_p, w * e_r], axis=1)
@@ -211,9 +108,8 @@ class BatchIk:
             solved[idx[done] // K] = True
             active &= ~np.repeat(solved, K)
         # errors at the final q of every row (rows still active moved after their last error)
-        T = self.forward(q)
-        e_p = np.linalg.norm(T_rep[:, :3, 3] - T[:, :3, 3], axis=1)
-        e_r = np.linalg.norm(_rotvec(T_rep[:, :3, :3] @ np.swapaxes(T[:, :3, :3], -1, -2)), axis=1)
+        dp, dr = pose_errors(T_rep, self.forward(q))
+        e_p, e_r = np.linalg.norm(dp, axis=1), np.linalg.norm(dr, axis=1)
         ok = (e_p < config.tol_position_m) & (e_r < config.tol_angle_rad)
         cost = (e_p + 0.1 * e_r).reshape(M, K) + np.where(ok, 0.0, 1e3).reshape(M, K)
         best = np.argmin(cost, axis=1)
@@ -221,34 +117,16 @@ class BatchIk:
         return BatchIkResult(q[pick], e_p[pick], e_r[pick], ok[pick])
 
 
-class Fetch:
-    """Wrapper around one loaded Fetch in a PyBullet client."""
+class Fetch(ArmRobot):
+    """One loaded Fetch in a PyBullet client (`ArmRobot` with the `FETCH` description; the
+    end-effector link is ``gripper_link``)."""
 
     def __init__(self, client: int, urdf_path: Path, T_world_base: np.ndarray | None = None):
-        self.client = client
-        self.urdf_path = Path(urdf_path)
         self._batch_ik: BatchIk | None = None
-        self.body = load_urdf(_fast_visuals(self.urdf_path), client, useFixedBase=True)
-        n = pb.getNumJoints(self.body, physicsClientId=client)
-        self.joint_index: dict[str, int] = {}
-        self.limits: dict[str, tuple[float, float]] = {}
-        self.max_force: dict[str, float] = {}
-        self.movable: list[int] = []  # joint indices with a DoF, in PyBullet's IK order
-        for j in range(n):
-            info = pb.getJointInfo(self.body, j, physicsClientId=client)
-            name = info[1].decode()
-            self.joint_index[name] = j
-            lo, hi = float(info[8]), float(info[9])
-            if info[2] == pb.JOINT_REVOLUTE and hi < lo:  # continuous
-                lo, hi = -np.pi, np.pi
-            self.limits[name] = (lo, hi)
-            self.max_force[name] = float(info[10])
-            if info[2] != pb.JOINT_FIXED:
-                self.movable.append(j)
-        for name in (*IK_JOINTS, *FINGER_JOINTS, *HEAD_JOINTS):
-            if name not in self.joint_index:
-                raise_missing(urdf_path, name)
-        self.gripper_link = link_index(self.body, GRIPPER_LINK, client)
+        body = load_urdf(_fast_visuals(Path(urdf_path)), client, useFixedBase=True)
+        hint = "is it the Fetch URDF of the assets?"
+        super().__init__(client, body, _ROBOT, urdf_path, hint, HEAD_JOINTS, FINGER_JOINTS)
+        self.gripper_link = self.ee_link
         self.head_camera_link = link_index(self.body, HEAD_CAMERA_LINK, client)
         self._ik_slots = [self.movable.index(self.joint_index[n]) for n in IK_JOINTS]
         self.lower = np.array([self.limits[n][0] for n in IK_JOINTS])
@@ -256,27 +134,11 @@ class Fetch:
         if T_world_base is not None:
             self.set_T_world_base(T_world_base)
         self.set_joint_positions(ARM_JOINTS, TUCKED_ARM)
-        self.set_joint_positions((TORSO_JOINT,), (0.0,))
+        self.set_joint_positions((TORSO_JOINT,), (_ROBOT.home[0],))
         self.set_gripper_opening(FINGER_MAX_M)
         self.hold_position()
 
     # ---- joint state ---------------------------------------------------------------------
-    def joint_positions(self, names: Sequence[str] = IK_JOINTS) -> np.ndarray:
-        """Current positions (rad or m) of the named joints."""
-        return np.array(
-            [
-                pb.getJointState(self.body, self.joint_index[n], physicsClientId=self.client)[0]
-                for n in names
-            ]
-        )
-
-    def set_joint_positions(self, names: Sequence[str], values: Sequence[float]) -> None:
-        """Reset joints to `values` (no physics; velocities zeroed)."""
-        for n, v in zip(names, values, strict=True):
-            pb.resetJointState(
-                self.body, self.joint_index[n], float(v), 0.0, physicsClientId=self.client
-            )
-
     def set_arm_configuration(self, arm_rad: Sequence[float], torso_m: float | None = None) -> None:
         """Reset the 7 arm joints (and the torso if given), clamped to their limits."""
         arm = np.clip(np.asarray(arm_rad, float), self.lower[1:], self.upper[1:])
@@ -286,54 +148,22 @@ class Fetch:
 
     def hold_position(self) -> None:
         """Position-control every movable joint at its current value (so stepping the physics
-        does not let the arm sag)."""
-        for j in self.movable:
-            q = pb.getJointState(self.body, j, physicsClientId=self.client)[0]
-            name = pb.getJointInfo(self.body, j, physicsClientId=self.client)[1].decode()
-            recorded.setJointMotorControl2(
-                self.body,
-                j,
-                pb.POSITION_CONTROL,
-                targetPosition=q,
-                force=max(self.max_force[name], 10.0),
-                physicsClientId=self.client,
-            )
-
-    def save(self) -> RobotState:
-        """Snapshot of base pose and all joint positions."""
-        n = pb.getNumJoints(self.body, physicsClientId=self.client)
-        q = tuple(pb.getJointState(self.body, j, physicsClientId=self.client)[0] for j in range(n))
-        return RobotState(self.T_world_base(), q)
-
-    def restore(self, state: RobotState) -> None:
-        """Reset base pose and joints to a snapshot (no physics)."""
-        self.set_T_world_base(state.T_world_base)
-        for j, q in enumerate(state.joint_positions):
-            pb.resetJointState(self.body, j, q, 0.0, physicsClientId=self.client)
+        does not let the arm sag), each with its URDF effort (at least 10)."""
+        names = [n for n, j in self.joint_index.items() if j in self.movable]
+        targets = [
+            pb.getJointState(self.body, self.joint_index[n], physicsClientId=self.client)[0]
+            for n in names
+        ]
+        self.position_control(names, targets, [max(self.max_force[n], 10.0) for n in names])
 
     # ---- kinematics ----------------------------------------------------------------------
     def T_world_gripper(self) -> np.ndarray:
-        """4x4 pose of ``gripper_link`` at the current joint state."""
-        return get_T_world_link(self.body, self.gripper_link, self.client)
-
-    def forward_kinematics(self, q_ik: Sequence[float]) -> np.ndarray:
-        """``T_world_gripper`` for `IK_JOINTS` positions `q_ik` (8,); the state is restored."""
-        saved = self.joint_positions(IK_JOINTS)
-        self.set_joint_positions(IK_JOINTS, q_ik)
-        T = self.T_world_gripper()
-        self.set_joint_positions(IK_JOINTS, saved)
-        return T
+        """4x4 pose of ``gripper_link`` at the current joint state (`T_world_ee`)."""
+        return self.T_world_ee()
 
     def random_configuration(self, rng: np.random.Generator) -> np.ndarray:
         """(8,) uniform sample inside the IK joints' limits."""
         return rng.uniform(self.lower, self.upper)
-
-    def _pose_error(self, T_target: np.ndarray) -> tuple[float, float]:
-        T = self.T_world_gripper()
-        return (
-            float(np.linalg.norm(T[:3, 3] - T_target[:3, 3])),
-            angle_between_rotations(T[:3, :3], T_target[:3, :3]),
-        )
 
     def solve_ik(
         self,
@@ -437,49 +267,22 @@ class Fetch:
         return self.batch_ik.solve(T_base @ T, seeds, config)
 
     # ---- gripper -------------------------------------------------------------------------
-    def gripper_opening_m(self) -> float:
-        """Distance between the finger pads (m): the sum of both finger joints."""
-        return float(self.joint_positions(FINGER_JOINTS).sum())
-
     def set_gripper_opening(self, finger_m: float) -> None:
         """Reset each finger joint to `finger_m` (0..0.05 m), no physics."""
-        v = float(np.clip(finger_m, 0.0, FINGER_MAX_M))
-        self.set_joint_positions(FINGER_JOINTS, (v, v))
+        self.reset_fingers(finger_m)
 
     def command_gripper(self, finger_m: float, force_n: float = 60.0) -> None:
         """Position-control both fingers towards `finger_m` each with at most `force_n`."""
-        v = float(np.clip(finger_m, 0.0, FINGER_MAX_M))
-        for n in FINGER_JOINTS:
-            recorded.setJointMotorControl2(
-                self.body,
-                self.joint_index[n],
-                pb.POSITION_CONTROL,
-                targetPosition=v,
-                force=force_n,
-                maxVelocity=0.1,
-                physicsClientId=self.client,
-            )
+        self.command_fingers(finger_m, force_n)
 
     def open_gripper(self, force_n: float = 60.0, steps: int = 120) -> float:
         """Open the fingers with `force_n`, stepping the physics; returns the opening (m)."""
-        self.command_gripper(FINGER_MAX_M, force_n)
-        for _ in range(steps):
-            pb.stepSimulation(physicsClientId=self.client)
-        return self.gripper_opening_m()
+        return super().open_gripper(force_n, steps)
 
     def close_gripper(self, force_n: float = 60.0, steps: int = 240) -> float:
         """Close the fingers with `force_n` (each), stepping the physics until they stop or
         `steps` pass; returns the final opening (m) (> 0 when something is held)."""
-        self.command_gripper(0.0, force_n)
-        last = self.gripper_opening_m()
-        for i in range(steps):
-            pb.stepSimulation(physicsClientId=self.client)
-            if i % 20 == 19:
-                now = self.gripper_opening_m()
-                if abs(now - last) < 1e-5:
-                    break
-                last = now
-        return self.gripper_opening_m()
+        return super().close_gripper(force_n, steps)
 
     # ---- base ----------------------------------------------------------------------------
     def T_world_base(self) -> np.ndarray:
@@ -487,53 +290,27 @@ class Fetch:
         return get_T_world_base(self.body, self.client)
 
     def set_T_world_base(self, T_world_base: np.ndarray) -> None:
-        set_T_world_base(self.body, T_world_base, self.client)
-
-    def base_pose_xy_yaw(self) -> tuple[float, float, float]:
-        T = self.T_world_base()
-        return float(T[0, 3]), float(T[1, 3]), float(np.arctan2(T[1, 0], T[0, 0]))
-
-    def set_base_pose(self, x_m: float, y_m: float, yaw_rad: float) -> None:
-        """Teleport the base to a planar pose (floor z = 0)."""
-        self.set_T_world_base(make_T(rot_z(yaw_rad), [x_m, y_m, 0.0]))
-
-    def drive_base_to(
-        self,
-        x_m: float,
-        y_m: float,
-        yaw_rad: float,
-        step_m: float = 0.05,
-        step_rad: float = 0.1,
-        on_step=None,
-    ) -> None:
-        """Move the base to (x, y, yaw) by a turn-drive-turn path of small resets
-        (`sim.base_path.turn_drive_turn`); calls ``on_step()`` after each reset (e.g. to
-        render or check collisions)."""
-        goal = (x_m, y_m, yaw_rad)
-        for wx, wy, wyaw in turn_drive_turn(self.base_pose_xy_yaw(), goal, step_m, step_rad):
-            self.set_base_pose(wx, wy, wyaw)
-            if on_step is not None:
-                on_step()
+        _set_T_world_base(self.body, T_world_base, self.client)
 
     # ---- head camera ---------------------------------------------------------------------
     def point_head(self, target_world: np.ndarray) -> None:
         """Pan and tilt the head (reset, within limits) so the camera looks at the target."""
-        T_pan = get_T_world_link(self.body, self.joint_index["head_pan_joint"], self.client)
-        pan_now = self.joint_positions(("head_pan_joint",))[0]
+        T_pan = get_T_world_link(self.body, self.joint_index[HEAD_JOINTS[0]], self.client)
+        pan_now = self.joint_positions(HEAD_JOINTS[:1])[0]
         T_body = T_pan @ make_T(rot_z(-pan_now))  # pan-joint frame at zero pan
         d = np.linalg.inv(T_body) @ np.append(np.asarray(target_world, float), 1.0)
-        pan = float(np.clip(np.arctan2(d[1], d[0]), *self.limits["head_pan_joint"]))
-        self.set_joint_positions(("head_pan_joint",), (pan,))
-        T_tilt = get_T_world_link(self.body, self.joint_index["head_tilt_joint"], self.client)
-        tilt_now = self.joint_positions(("head_tilt_joint",))[0]
+        pan = float(np.clip(np.arctan2(d[1], d[0]), *self.limits[HEAD_JOINTS[0]]))
+        self.set_joint_positions(HEAD_JOINTS[:1], (pan,))
+        T_tilt = get_T_world_link(self.body, self.joint_index[HEAD_JOINTS[1]], self.client)
+        tilt_now = self.joint_positions(HEAD_JOINTS[1:])[0]
         d = np.linalg.inv(T_tilt) @ np.append(np.asarray(target_world, float), 1.0)
         # positive tilt looks down (rotation about +y)
         tilt = float(
             np.clip(
-                tilt_now + np.arctan2(-d[2], np.hypot(d[0], d[1])), *self.limits["head_tilt_joint"]
+                tilt_now + np.arctan2(-d[2], np.hypot(d[0], d[1])), *self.limits[HEAD_JOINTS[1]]
             )
         )
-        self.set_joint_positions(("head_tilt_joint",), (tilt,))
+        self.set_joint_positions(HEAD_JOINTS[1:], (tilt,))
 
     def T_world_head_camera(self) -> np.ndarray:
         """4x4 pose of the head RGB optical frame (ROS optical axes = opencv axes)."""
@@ -543,30 +320,10 @@ class Fetch:
         self, width: int = 320, height: int = 240, fov_y_deg: float | None = None
     ) -> PinholeCamera:
         """The head camera as a pinhole (default: the PrimeSense's field of view)."""
-        from contacthandover.sim.cameras import FETCH_HEAD_FOV_Y_DEG
-
-        fov = FETCH_HEAD_FOV_Y_DEG if fov_y_deg is None else fov_y_deg
+        fov = _ROBOT.camera.fov_y_deg if fov_y_deg is None else fov_y_deg
         return PinholeCamera(
             intrinsics_from_fov(width, height, fov), width, height, self.T_world_head_camera()
         )
-
-    # ---- collisions ----------------------------------------------------------------------
-    def closest_points(
-        self, body: int, max_distance_m: float = 0.0, links: Sequence[int] | None = None
-    ) -> list[tuple[int, float]]:
-        """(robot link index, signed distance m) pairs closer than `max_distance_m` to `body`
-        (negative = penetration), from the current state without stepping."""
-        links = links if links is not None else range(-1, len(self.joint_index))
-        return link_distances(self.body, body, links, max_distance_m, self.client)
-
-    def in_collision(
-        self, body: int, margin_m: float = 0.0, links: Sequence[int] | None = None
-    ) -> bool:
-        """Whether any robot link is within `margin_m` of `body` (touching counts)."""
-        return any(d <= margin_m for _, d in self.closest_points(body, margin_m, links))
-
-    def links_named(self, names: Sequence[str]) -> list[int]:
-        return [link_index(self.body, n, self.client) for n in names]
 
 
 def _fast_visuals(urdf_path: Path) -> Path:
@@ -580,9 +337,3 @@ def _fast_visuals(urdf_path: Path) -> Path:
     except OSError as exc:
         log.warning("loading %s with its COLLADA visuals (cache not written: %s)", urdf_path, exc)
         return urdf_path
-
-
-def raise_missing(urdf_path: Path, joint: str) -> None:
-    from contacthandover.errors import AssetError
-
-    raise AssetError(f"{urdf_path} has no joint '{joint}'; is it the Fetch URDF of the assets?")

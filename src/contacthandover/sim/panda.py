@@ -1,6 +1,7 @@
-"""The Franka Panda on a pedestal: loading, joint state, IK of ``panda_hand``, the gripper and
-joint-limit safety. Every name and number comes from its description (`robot.robots.PANDA`),
-so `PedestalArm` carries any arm described with a pedestal base (`Panda` is its alias).
+"""The Franka Panda on a pedestal: an `ArmRobot` (`sim.arm_robot`: joint state, gripper, base
+pose, collision queries) with its loading, IK of ``panda_hand`` and joint-limit safety. Every
+name and number comes from its description (`robot.robots.PANDA`), so `PedestalArm` carries
+any arm described with a pedestal base (`Panda` is its alias).
 
 The base is a static box (the pedestal, `BaseDescription.pedestal_size_m` x height) with the
 arm's root link bolted on its top centre; both are moved together by resetting their pose,
@@ -29,24 +30,15 @@ from contacthandover.errors import AssetError, InputError
 from contacthandover.robot.description import RobotDescription
 from contacthandover.robot.kinematics import KinematicChain
 from contacthandover.robot.robots import PANDA
-from contacthandover.sim._pb import (
-    get_T_world_base,
-    get_T_world_link,
-    link_distances,
-    link_index,
-    load_urdf,
-    set_T_world_base,
-)
-from contacthandover.sim.base_path import turn_drive_turn
+from contacthandover.sim._pb import get_T_world_base, load_urdf, set_T_world_base
+from contacthandover.sim.arm_robot import ArmRobot, BatchIkResult, IkResult
 from contacthandover.sim.config import IkConfig
-from contacthandover.sim.fetch import BatchIkResult, IkResult, RobotState
-from contacthandover.transforms import angle_between_rotations, make_T, rot_z
 
 PEDESTAL_RGBA = (0.35, 0.35, 0.38, 1.0)
 _DEFAULT_IK = IkConfig(tol_position_m=1e-3, converged_position_m=2e-4, converged_angle_rad=2e-3)
 
 
-class PedestalArm:
+class PedestalArm(ArmRobot):
     """One arm on its pedestal in a PyBullet client, from its description (default: the
     Panda; any `RobotDescription` with a pedestal base and a parallel gripper)."""
 
@@ -61,9 +53,8 @@ class PedestalArm:
                 f"sim.panda builds a pedestal base; robot {description.name} has a "
                 f"{description.base.kind} base"
             )
-        self.client = client
-        self.description = d = description
-        self.urdf_path = d.urdf_path()
+        d = description
+        urdf_path = d.urdf_path()
         self.T_base_root = d.base.T_base_root()
         sx, sy = d.base.pedestal_size_m
         h = d.base.pedestal_height_m
@@ -73,34 +64,15 @@ class PedestalArm:
             pb.GEOM_BOX, halfExtents=half, rgbaColor=PEDESTAL_RGBA, physicsClientId=client
         )
         self.pedestal = pb.createMultiBody(0, col, vis, [0, 0, h / 2], physicsClientId=client)
-        self.body = load_urdf(self.urdf_path, client, useFixedBase=True, basePosition=[0, 0, h])
-        self.joint_index: dict[str, int] = {}
-        self.urdf_limits: dict[str, tuple[float, float]] = {}
-        self.max_force: dict[str, float] = {}
-        self.movable: list[int] = []
-        for j in range(pb.getNumJoints(self.body, physicsClientId=client)):
-            info = pb.getJointInfo(self.body, j, physicsClientId=client)
-            name = info[1].decode()
-            self.joint_index[name] = j
-            self.urdf_limits[name] = (float(info[8]), float(info[9]))
-            self.max_force[name] = float(info[10])
-            if info[2] != pb.JOINT_FIXED:
-                self.movable.append(j)
-        self.arm_joints = d.arm.joints
-        self.finger_joints = d.gripper.finger_joints
-        for name in (*self.arm_joints, *self.finger_joints):
-            if name not in self.joint_index:
-                raise AssetError(
-                    f"{self.urdf_path} has no joint {name!r}; is it the {d.name} URDF?"
-                )
+        body = load_urdf(urdf_path, client, useFixedBase=True, basePosition=[0, 0, h])
+        super().__init__(client, body, d, urdf_path, f"is it the {d.name} URDF?")
         self.lower, self.upper = d.arm.lower_array, d.arm.upper_array
         for name, lo, hi in zip(self.arm_joints, self.lower, self.upper, strict=True):
-            ulo, uhi = self.urdf_limits[name]
+            ulo, uhi = self.limits[name]
             if not ulo <= lo <= hi <= uhi:
                 raise AssetError(
                     f"{name}: the description's limits [{lo}, {hi}] leave the URDF's [{ulo}, {uhi}]"
                 )
-        self.ee_link = link_index(self.body, d.ee_link, client)
         self._chain: KinematicChain | None = None
         if T_world_base is not None:
             self.set_T_world_base(T_world_base)
@@ -109,16 +81,6 @@ class PedestalArm:
         self.hold_position()
 
     # ---- joint state ---------------------------------------------------------------------
-    def joint_positions(self, names: Sequence[str] | None = None) -> np.ndarray:
-        """Current positions (rad or m) of the named joints (default: the arm's)."""
-        names = self.arm_joints if names is None else names
-        return np.array(
-            [
-                pb.getJointState(self.body, self.joint_index[n], physicsClientId=self.client)[0]
-                for n in names
-            ]
-        )
-
     def set_joint_positions(self, names: Sequence[str], values: Sequence[float]) -> None:
         """Reset joints to `values` (no physics, velocities zeroed); arm joints are clamped to
         the description's limits, fingers to their travel."""
@@ -129,9 +91,7 @@ class PedestalArm:
                 v = np.clip(v, self.lower[k], self.upper[k])
             elif n in self.finger_joints:
                 v = np.clip(v, lo_f, hi_f)
-            pb.resetJointState(
-                self.body, self.joint_index[n], float(v), 0.0, physicsClientId=self.client
-            )
+            super().set_joint_positions((n,), (v,))
 
     def set_arm_configuration(self, q_rad: Sequence[float]) -> None:
         """Reset the arm joints (J,) (clamped to the limits)."""
@@ -146,20 +106,12 @@ class PedestalArm:
     def hold_position(self, arm_force_n: float | None = None) -> None:
         """Position-control every arm and finger joint at its current value (the URDF's effort
         limit each, or `arm_force_n` for the arm joints)."""
-        for n in (*self.arm_joints, *self.finger_joints):
-            j = self.joint_index[n]
-            q = pb.getJointState(self.body, j, physicsClientId=self.client)[0]
-            force = self.max_force[n]
-            if arm_force_n is not None and n in self.arm_joints:
-                force = arm_force_n
-            pb.setJointMotorControl2(
-                self.body,
-                j,
-                pb.POSITION_CONTROL,
-                targetPosition=q,
-                force=force,
-                physicsClientId=self.client,
-            )
+        names = (*self.arm_joints, *self.finger_joints)
+        forces = [
+            arm_force_n if arm_force_n is not None and n in self.arm_joints else self.max_force[n]
+            for n in names
+        ]
+        self.position_control(names, self.joint_positions(names), forces)
 
     def command_arm(self, q_rad: Sequence[float], arm_force_n: float | None = None) -> None:
         """Position-control the arm towards `q_rad` (J,); `InputError` if it leaves the
@@ -171,15 +123,9 @@ class PedestalArm:
         if (margin < -1e-9).any():
             bad = [n for n, m in zip(self.arm_joints, margin, strict=True) if m < -1e-9]
             raise InputError(f"arm target outside the joint limits at {', '.join(bad)}")
-        for n, v in zip(self.arm_joints, q, strict=True):
-            pb.setJointMotorControl2(
-                self.body,
-                self.joint_index[n],
-                pb.POSITION_CONTROL,
-                targetPosition=float(v),
-                force=self.max_force[n] if arm_force_n is None else arm_force_n,
-                physicsClientId=self.client,
-            )
+        arm = self.arm_joints
+        forces = [self.max_force[n] if arm_force_n is None else arm_force_n for n in arm]
+        self.position_control(arm, [float(v) for v in q], forces)
 
     def move_arm(
         self,
@@ -202,37 +148,7 @@ class PedestalArm:
             pb.stepSimulation(physicsClientId=self.client)
         return self.joint_positions()
 
-    def save(self) -> RobotState:
-        """Snapshot of the base pose and all joint positions."""
-        n = pb.getNumJoints(self.body, physicsClientId=self.client)
-        q = tuple(pb.getJointState(self.body, j, physicsClientId=self.client)[0] for j in range(n))
-        return RobotState(self.T_world_base(), q)
-
-    def restore(self, state: RobotState) -> None:
-        self.set_T_world_base(state.T_world_base)
-        for j, q in enumerate(state.joint_positions):
-            pb.resetJointState(self.body, j, q, 0.0, physicsClientId=self.client)
-
     # ---- kinematics ----------------------------------------------------------------------
-    def T_world_ee(self) -> np.ndarray:
-        """4x4 pose of the end-effector link (the Panda's ``panda_hand``) now."""
-        return get_T_world_link(self.body, self.ee_link, self.client)
-
-    def forward_kinematics(self, q_rad: Sequence[float]) -> np.ndarray:
-        """``T_world_ee`` for arm positions `q_rad` (J,); the joint state is restored."""
-        saved = self.joint_positions()
-        self.set_joint_positions(self.arm_joints, q_rad)
-        T = self.T_world_ee()
-        self.set_joint_positions(self.arm_joints, saved)
-        return T
-
-    def _pose_error(self, T_target: np.ndarray) -> tuple[float, float]:
-        T = self.T_world_ee()
-        return (
-            float(np.linalg.norm(T[:3, 3] - T_target[:3, 3])),
-            angle_between_rotations(T[:3, :3], T_target[:3, :3]),
-        )
-
     @property
     def chain(self) -> KinematicChain:
         """The arm's kinematic chain from the URDF (root link to the ee link), built once."""
@@ -334,54 +250,14 @@ class PedestalArm:
         return BatchIkResult(q[rows, pick], e_p, e_r, ok)
 
     # ---- gripper -------------------------------------------------------------------------
-    def gripper_opening_m(self) -> float:
-        """The sum of both finger joints (m): the gap between the fingers' inner faces to
-        0.3 mm (their meshes nearly touch at zero)."""
-        return float(self.joint_positions(self.finger_joints).sum())
-
     def set_gripper_opening(self, width_m: float) -> None:
         """Reset the fingers to an opening of `width_m` (clamped to the travel), no physics."""
-        self.set_joint_positions(self.finger_joints, (width_m / 2, width_m / 2))
+        self.reset_fingers(width_m / 2)
 
     def command_gripper(self, width_m: float, force_n: float | None = None) -> None:
         """Position-control both fingers towards an opening of `width_m`, each with at most
         `force_n` (default: the description's finger force)."""
-        lo, hi = self.description.gripper.finger_travel_m
-        v = float(np.clip(width_m / 2, lo, hi))
-        force = self.description.gripper.finger_force_n if force_n is None else force_n
-        if not (np.isfinite(force) and force > 0):
-            raise InputError(f"gripper force must be a finite number > 0 N, got {force_n}")
-        for n in self.finger_joints:
-            pb.setJointMotorControl2(
-                self.body,
-                self.joint_index[n],
-                pb.POSITION_CONTROL,
-                targetPosition=v,
-                force=force,
-                maxVelocity=0.1,
-                physicsClientId=self.client,
-            )
-
-    def open_gripper(self, force_n: float | None = None, steps: int = 120) -> float:
-        """Open fully, stepping the physics; returns the opening (m)."""
-        self.command_gripper(self.description.gripper.max_width_m + 1.0, force_n)
-        for _ in range(steps):
-            pb.stepSimulation(physicsClientId=self.client)
-        return self.gripper_opening_m()
-
-    def close_gripper(self, force_n: float | None = None, steps: int = 240) -> float:
-        """Close with `force_n` per finger, stepping until the fingers stop or `steps` pass;
-        returns the final opening (m) (> 0 when something is held)."""
-        self.command_gripper(0.0, force_n)
-        last = self.gripper_opening_m()
-        for i in range(steps):
-            pb.stepSimulation(physicsClientId=self.client)
-            if i % 20 == 19:
-                now = self.gripper_opening_m()
-                if abs(now - last) < 1e-5:
-                    break
-                last = now
-        return self.gripper_opening_m()
+        self.command_fingers(width_m / 2, force_n)
 
     # ---- base ----------------------------------------------------------------------------
     def T_world_base(self) -> np.ndarray:
@@ -395,31 +271,6 @@ class PedestalArm:
         T_ped[:3, 3] = T[:3, 3] + T[:3, 2] * (self.description.base.pedestal_height_m / 2)
         set_T_world_base(self.pedestal, T_ped, self.client)
 
-    def set_base_pose(self, x_m: float, y_m: float, yaw_rad: float) -> None:
-        """Teleport the pedestal (and arm) to a planar pose on the floor."""
-        self.set_T_world_base(make_T(rot_z(yaw_rad), [x_m, y_m, 0.0]))
-
-    def base_pose_xy_yaw(self) -> tuple[float, float, float]:
-        T = self.T_world_base()
-        return float(T[0, 3]), float(T[1, 3]), float(np.arctan2(T[1, 0], T[0, 0]))
-
-    def drive_base_to(
-        self,
-        x_m: float,
-        y_m: float,
-        yaw_rad: float,
-        step_m: float = 0.05,
-        step_rad: float = 0.1,
-        on_step=None,
-    ) -> None:
-        """Move the pedestal to (x, y, yaw) along `sim.base_path.turn_drive_turn`, resetting
-        it at each waypoint and calling ``on_step()`` after each (to step or check)."""
-        path = turn_drive_turn(self.base_pose_xy_yaw(), (x_m, y_m, yaw_rad), step_m, step_rad)
-        for x, y, yaw in path:
-            self.set_base_pose(x, y, yaw)
-            if on_step is not None:
-                on_step()
-
     # ---- camera --------------------------------------------------------------------------
     def camera(self, width: int = 320, height: int = 240):
         """The description's fixed camera as a pinhole (`PinholeCamera`) in the world."""
@@ -430,24 +281,6 @@ class PedestalArm:
         eye = T[:3, :3] @ np.array(cam.position_base_m) + T[:3, 3]
         target = T[:3, :3] @ np.array(cam.target_base_m) + T[:3, 3]
         return camera_looking_at(eye, target, width, height, cam.fov_y_deg)
-
-    # ---- collisions ----------------------------------------------------------------------
-    def closest_points(
-        self, body: int, max_distance_m: float = 0.0, links: Sequence[int] | None = None
-    ) -> list[tuple[int, float]]:
-        """(link index, signed distance m) pairs of the arm closer than `max_distance_m` to
-        `body` (negative = penetration), without stepping."""
-        links = links if links is not None else range(-1, len(self.joint_index))
-        return link_distances(self.body, body, links, max_distance_m, self.client)
-
-    def in_collision(
-        self, body: int, margin_m: float = 0.0, links: Sequence[int] | None = None
-    ) -> bool:
-        """Whether any arm link is within `margin_m` of `body` (touching counts)."""
-        return any(d <= margin_m for _, d in self.closest_points(body, margin_m, links))
-
-    def links_named(self, names: Sequence[str]) -> list[int]:
-        return [link_index(self.body, n, self.client) for n in names]
 
 
 Panda = PedestalArm  # the Panda is its default description
