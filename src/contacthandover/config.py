@@ -101,7 +101,8 @@ class PipelineConfig:
     what to rank by), grasp (execution in the simulator), motion (base and arm motion),
     position (handover point), orientation (object orientation and its mode), receiver_plan
     (the receiver-first scorer, constraints and delivery-aware grasp choice), visibility
-    (metric tolerances), take (the receiver hand's take reading), save_pictures.
+    (metric tolerances), take (the receiver hand's take reading), save_pictures; robot: the
+    robot that hands over (a name of `contacthandover.robot.robots`).
     """
 
     world: WorldConfig = field(default_factory=WorldConfig)
@@ -121,6 +122,7 @@ class PipelineConfig:
     visibility: VisibilityConfig = field(default_factory=VisibilityConfig)
     take: TakeReadingConfig = field(default_factory=TakeReadingConfig)
     save_pictures: bool = True
+    robot: str = "fetch"
 
     def __post_init__(self) -> None:
         # each stage checks its own fields; here only that each stage is its own config type
@@ -135,6 +137,10 @@ class PipelineConfig:
             raise InputError(
                 f"PipelineConfig.save_pictures must be true or false, got {self.save_pictures!r}"
             )
+        from contacthandover.robot.robots import ROBOTS
+
+        if not isinstance(self.robot, str) or self.robot not in ROBOTS:
+            raise InputError(f"robot {self.robot!r} is not known; use one of {', '.join(ROBOTS)}")
 
 
 _STAGE_TYPES: dict[str, type] = {
@@ -278,9 +284,25 @@ def read_config_json(path: Path, cls: type = PipelineConfig) -> Any:
     return config_from_json(data, cls)
 
 
+# fields added to PipelineConfig after runs were recorded without them, with the value every
+# such run had: a config.json that lacks one is read with it (a resume compares like with like)
+LEGACY_DEFAULTS: dict[str, Any] = {"robot": "fetch"}
+
+
+def with_legacy_defaults(on_file: dict, current: dict) -> dict:
+    """A recorded config tree with the `LEGACY_DEFAULTS` it lacks and `current` has."""
+    missing = {k: v for k, v in LEGACY_DEFAULTS.items() if k in current and k not in on_file}
+    return {**on_file, **missing}
+
+
 def config_sha256(config: Any) -> str:
-    """sha256 of the canonical JSON form (sorted keys, no whitespace) of the resolved tree."""
-    text = json.dumps(config_to_json(config), sort_keys=True, separators=(",", ":"))
+    """sha256 of the canonical JSON form (sorted keys, no whitespace) of the resolved tree; a
+    `PipelineConfig` field at its `LEGACY_DEFAULTS` value is left out (the config hashes as
+    it did before the field existed)."""
+    tree = config_to_json(config)
+    if isinstance(config, PipelineConfig):
+        tree = {k: v for k, v in tree.items() if LEGACY_DEFAULTS.get(k, ...) != v}
+    text = json.dumps(tree, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()
 
 

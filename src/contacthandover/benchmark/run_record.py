@@ -93,13 +93,13 @@ def check_or_write_config(out_dir: Path, config_tree: dict | None, has_episodes:
     """Write ``out_dir/config.json`` (the resolved pipeline config) for a new run; on resume,
     refuse a config that differs from the one on file, naming the first differing field.
     ``config_tree``: the JSON form of the config (None: the episode module takes none)."""
-    from contacthandover.config import first_difference
+    from contacthandover.config import first_difference, with_legacy_defaults
 
     path = Path(out_dir) / CONFIG_FILENAME
     if config_tree is None:
         return
     if path.exists():
-        on_file = _read_on_file(path)
+        on_file = with_legacy_defaults(_read_on_file(path), config_tree)
         field = first_difference(on_file, config_tree)
         if field is not None:
             from contacthandover.config import flatten

@@ -27,6 +27,7 @@ def main(
     contact_data: Path | None = None,
     receiver: str | None = None,
     receivers: str | None = None,
+    robot: str | None = None,
     pictures: bool = False,
     object_scale: float = 1.0,
     pipeline: PipelineConfig = DEFAULT_PIPELINE,
@@ -66,6 +67,8 @@ def main(
             each run into OUT/receivers/<name>/, or random:N (seeds 0..N-1, each with a
             receiver sampled from its seed); OUT/receivers.md holds one table per receiver
             plus their mean.
+        robot: the robot that hands over in every episode (fetch; panda is described but not
+            driven by the pipeline yet): sets --pipeline.robot.
         pictures: draw the episode pictures into OUT/episodes/<object>_s<seed>/ (each
             method's third-person, eye and eye-contacts PNGs, and contacts.png); off by
             default in a sweep (about half a second an episode): the tables and the HTML
@@ -82,7 +85,7 @@ def main(
 
     objects = _mesh_objects(objects, object_scale)  # a bad mesh file stops before OUT is made
     config, objects = _resolve_pipeline(
-        pipeline, contact_data, receiver, pictures, objects, episode_module
+        pipeline, contact_data, receiver, pictures, objects, episode_module, robot
     )
     _check_user_maps(objects, config)  # ... and so does a bad map of one
     out = output_folder(out)
@@ -98,14 +101,18 @@ def main(
     return 0
 
 
-def _resolve_pipeline(pipeline, contact_data, receiver, pictures, objects, episode_module):
+def _resolve_pipeline(pipeline, contact_data, receiver, pictures, objects, episode_module, robot):
     """The base config of every method (aliases and --pictures applied; None for a custom
     episode module left at the defaults: its own default config) and the object list
     ('real': the objects with a real map)."""
     from contacthandover.benchmark import DEFAULT_EPISODE_MODULE
     from contacthandover.commands.handover import apply_aliases
 
-    config = apply_aliases(pipeline, contact_data=contact_data, receiver=receiver)
+    config = apply_aliases(pipeline, contact_data=contact_data, receiver=receiver, robot=robot)
+    if episode_module == DEFAULT_EPISODE_MODULE:
+        from contacthandover.robot.robots import check_pipeline_robot
+
+        check_pipeline_robot(config.robot)
     if pictures:
         config = dataclasses.replace(config, save_pictures=True)
     if objects.strip() == "real":

@@ -18,10 +18,12 @@ def apply_aliases(
     alpha: float | None = None,
     contact_model: str | None = None,
     receiver: str | None = None,
+    robot: str | None = None,
 ) -> PipelineConfig:
     """The config with the short flags applied: each replaces exactly its one field
     (``--alpha`` is ``--pipeline.position.alpha``; the other position fields stay;
-    ``--receiver PRESET`` is ``--pipeline.world.receiver`` set to that preset)."""
+    ``--receiver PRESET`` is ``--pipeline.world.receiver`` set to that preset; ``--robot``
+    is ``--pipeline.robot``)."""
     import dataclasses
 
     from contacthandover.contacts.maps import resolve_contact_data
@@ -43,7 +45,10 @@ def apply_aliases(
         from contacthandover.human_model import receiver_preset
 
         world = dataclasses.replace(world, receiver=receiver_preset(receiver))
-    return dataclasses.replace(pipeline, contacts=contacts, position=position, world=world)
+    robot = pipeline.robot if robot is None else robot
+    return dataclasses.replace(
+        pipeline, contacts=contacts, position=position, world=world, robot=robot
+    )
 
 
 def main(
@@ -55,6 +60,7 @@ def main(
     alpha: float | None = None,
     contact_model: Literal["all", "heldout"] | None = None,
     receiver: str | None = None,
+    robot: str | None = None,
     object_scale: float = 1.0,
     pipeline: PipelineConfig = DEFAULT_PIPELINE,
 ) -> int:
@@ -80,6 +86,8 @@ def main(
         contact_model: alias of --pipeline.contacts.model: shipped contact-model checkpoint.
         receiver: receiver preset (standing, standing-short, standing-tall, seated,
             left-handed): sets --pipeline.world.receiver; default: the tree's (standing).
+        robot: the robot that hands over (fetch; panda is described but not driven by the
+            pipeline yet): sets --pipeline.robot; default: the tree's (fetch).
         object_scale: factor applied to a mesh file's coordinates (0.001 for millimetres).
         pipeline: every stage's settings (the base config the method's variant is built
             from).
@@ -89,13 +97,15 @@ def main(
     from contacthandover import methods
     from contacthandover import pipeline as episode
     from contacthandover.pipeline.episode import write_episode
+    from contacthandover.robot.robots import check_pipeline_robot
     from contacthandover.runtime import seed_everything
 
     seed_value = parse_seed(seed)
     object = known_object(object, object_scale)
     methods.get(method)
     seed_everything(seed_value)
-    config = apply_aliases(pipeline, contact_data, alpha, contact_model, receiver)
+    config = apply_aliases(pipeline, contact_data, alpha, contact_model, receiver, robot)
+    check_pipeline_robot(config.robot)
     if object.startswith("mesh:") and config.contacts.data is not None:
         from contacthandover import assets
         from contacthandover.contacts.user_maps import load_user_maps

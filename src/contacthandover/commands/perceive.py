@@ -57,6 +57,9 @@ def main(
     seed_value = parse_seed(seed)
     object = known_object(object, object_scale)
     pipeline = with_points(pipeline, points)
+    from contacthandover.robot.robots import check_pipeline_robot
+
+    check_pipeline_robot(pipeline.robot)  # the partial cloud is the Fetch's head camera's
     rng = seed_everything(seed_value)
     out = output_folder(out)
     seen = perceive(object, seed_value, pipeline, rng)  # an unknown object stops here

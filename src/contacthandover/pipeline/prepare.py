@@ -44,9 +44,11 @@ def prepare(
     """Build the world for (object, seed) and run the shared stages; see the module doc. The
     stages draw from one rng of the seed, in this order: fusion, the head camera's cloud,
     the grasp net."""
+    from contacthandover.robot.robots import check_pipeline_robot
     from contacthandover.sim.world import HandoverWorld
 
     config = config or PipelineConfig()
+    check_pipeline_robot(config.robot)
     timer = StageTimer()
     rng = np.random.default_rng(seed)
     with timer("world"):

@@ -114,11 +114,26 @@ PANDA = RobotDescription(
 )
 
 ROBOTS: dict[str, RobotDescription] = {r.name: r for r in (FETCH, PANDA)}
+# the robots the handover pipeline (grasp execution, motion, planning, delivery) drives
+PIPELINE_ROBOTS = ("fetch",)
 
 
 def robot_description(name: str) -> RobotDescription:
     """The description of the robot called `name`; `InputError` naming the known ones."""
     try:
         return ROBOTS[name]
-    except KeyError:
+    except (KeyError, TypeError):
         raise InputError(f"unknown robot {name!r}; use one of {', '.join(ROBOTS)}") from None
+
+
+def check_pipeline_robot(name: str) -> str:
+    """`name` if the handover pipeline drives that robot; a one-line `InputError` otherwise
+    (an unknown name, or a described robot the pipeline is not wired for yet)."""
+    robot_description(name)
+    if name not in PIPELINE_ROBOTS:
+        loader = "sim/panda.py" if ROBOTS[name].base.kind == "pedestal" else "sim/fetch.py"
+        raise InputError(
+            f"robot {name!r} is described and loads in {loader}, but the handover pipeline "
+            f"drives only the {', '.join(PIPELINE_ROBOTS)} so far"
+        )
+    return name
