@@ -1,9 +1,10 @@
 """Picture of the Panda on its pedestal in the Fetch's scene (TinyRenderer, CPU).
 
-The handover world with an object (default the mug), the Fetch moved 1.1 m to the side, the
-Panda at the Fetch's place: four panels, (1) overview with the hand over the table, (2) the
-same from behind the robot, (3) the hand in a handover pose (grasp point 0.70 m ahead at
-1.2 m, presented horizontally), (4) the view of the Panda's fixed camera at home.
+The handover world built with the Panda (``HandoverWorld(robot="panda")``: on its pedestal at
+the Fetch's place) and an object (default the mug): four panels, (1) overview with the hand
+over the table, (2) the same from behind the robot, (3) the hand in a handover pose (grasp
+point 0.70 m ahead at 1.2 m, presented horizontally), (4) the view of the Panda's fixed
+camera at home.
 
 Usage: python scripts/render_panda.py --out panda_scene.png [--object mug]
 """
@@ -17,7 +18,6 @@ from PIL import Image
 
 from contacthandover.robot.robots import PANDA
 from contacthandover.sim.cameras import camera_looking_at, render
-from contacthandover.sim.panda import Panda
 from contacthandover.sim.world import HandoverWorld
 from contacthandover.transforms import make_T
 
@@ -37,10 +37,9 @@ def main() -> None:
     ap.add_argument("--object", default="mug")
     args = ap.parse_args()
     rng = np.random.default_rng(0)
-    with HandoverWorld(args.object, seed=0) as world:
+    with HandoverWorld(args.object, seed=0, robot="panda") as world:
         c = world.client
-        world.fetch.set_base_pose(0.0, 1.1, 0.0)
-        panda = Panda(c, np.eye(4))
+        panda = world.robot
         top = world.table_top_height_m
         panels = []
         ik = panda.solve_ik(hand_pose([0.65, -0.12, top + 0.08], [0, 0, -1], [0, 1, 0]), rng)

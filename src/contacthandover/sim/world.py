@@ -1,8 +1,10 @@
-"""The handover world: floor, table, Fetch, the standing receiver and one object.
+"""The handover world: floor, table, the robot (the Fetch, or an arm on its pedestal, from
+its description in `robot.robots`), the standing receiver and one object.
 
 Layout (world frame, metres, z up; `WorldConfig` defaults):
 
-* robot ``base_link`` at the origin facing +x;
+* robot base frame (the Fetch's ``base_link``, a pedestal's footprint) at the origin facing
+  +x;
 * table: a solid box 0.50 m deep (x) x 0.80 m wide (y), top at 0.73 m, its near edge
   0.40 m in front of the robot (centre at x = 0.65 m);
 * the receiver (`ReceiverConfig`, default: the ``standing`` preset, 1.70 m, right-handed)
@@ -47,6 +49,8 @@ from contacthandover import assets
 from contacthandover.camera_model import PinholeCamera, RGBDView
 from contacthandover.errors import InputError
 from contacthandover.human_model import HumanModel
+from contacthandover.robot.description import RobotDescription
+from contacthandover.robot.robots import FETCH, robot_description
 from contacthandover.sim import cameras, recorded
 from contacthandover.sim._pb import body_aabb, get_T_world_base, set_T_world_base
 from contacthandover.sim.cameras import RenderConfig
@@ -80,6 +84,7 @@ class WorldSnapshot:
     config: WorldConfig
     placement: ObjectPlacement | None
     n_bodies: int
+    robot: RobotDescription = FETCH
     _finalizer: object = field(default=None, repr=False, compare=False)
 
     def discard(self) -> None:
@@ -102,7 +107,9 @@ class ObjectPlacement:
 
 class HandoverWorld:
     """Build with ``HandoverWorld(object_name, seed)``; use as a context manager or call
-    `close`. ``object_name=None`` builds the world without an object."""
+    `close`. ``object_name=None`` builds the world without an object. ``robot``: a
+    description or a name of `robot.robots`; ``world.robot`` is the loaded one (an
+    `ArmRobot`), ``world.fetch`` the same robot where it is the Fetch."""
 
     def __init__(
         self,
@@ -111,6 +118,7 @@ class HandoverWorld:
         config: WorldConfig = _DEFAULT_WORLD,
         gui: bool = False,
         place: bool = True,
+        robot: RobotDescription | str = FETCH,
     ):
         """``place=False`` loads the object without dropping it (`from_snapshot` sets its
         state)."""
@@ -119,7 +127,14 @@ class HandoverWorld:
         self.config = config
         self.object_name = object_name
         self.asset = assets.resolve_object(object_name) if object_name is not None else None
-        fetch_urdf = assets.asset_path("fetch/robots/fetch_pybullet.urdf")
+        d = robot if isinstance(robot, RobotDescription) else robot_description(robot)
+        if d.base.kind != "pedestal" and d != FETCH:
+            raise InputError(
+                f"robot {d.name}: the world loads a wheeled robot only as the Fetch; "
+                "describe an arm with a pedestal base"
+            )
+        self.robot_description = d
+        robot_urdf = d.urdf_path()  # a missing URDF stops here, before a client is made
         human_urdf = assets.asset_path("human/human.urdf")
         if gui and sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
             raise InputError("--gui needs a display (DISPLAY is not set); drop --gui")
@@ -134,9 +149,14 @@ class HandoverWorld:
                 pb.configureDebugVisualizer(pb.COV_ENABLE_GUI, 0, physicsClientId=c)
             self.floor = self._make_floor()
             self.table = self._make_table()
-            self.fetch = Fetch(c, fetch_urdf, np.eye(4))
-            self.fetch.point_head(self.table_top_centre_world())
-            self.fetch.hold_position()
+            if d == FETCH:
+                self.fetch = self.robot = Fetch(c, robot_urdf, np.eye(4))
+                self.fetch.point_head(self.table_top_centre_world())
+                self.fetch.hold_position()
+            else:  # on its pedestal where the Fetch stands, holding its home pose
+                from contacthandover.sim.panda import PedestalArm
+
+                self.robot = PedestalArm(c, np.eye(4), description=d)
             self.human = HumanFigure(c, human_urdf, config.receiver)
             self.obj: LoadedObject | None = None
             self.placement: ObjectPlacement | None = None
@@ -148,6 +168,15 @@ class HandoverWorld:
             self.close()
             raise
         self.seed = int(seed)
+
+    def __getattr__(self, name: str):
+        if name == "fetch":  # only a world without the Fetch gets here
+            robot = self.__dict__.get("robot_description")
+            raise AttributeError(
+                f"this world's robot is the {getattr(robot, 'name', '?')}, not the Fetch; "
+                "use world.robot"
+            )
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
 
     # ---- construction --------------------------------------------------------------------
     def _make_floor(self) -> int:
@@ -276,7 +305,7 @@ class HandoverWorld:
 
     @property
     def T_world_robot_base(self) -> np.ndarray:
-        return self.fetch.T_world_base()
+        return self.robot.T_world_base()
 
     def save_state(self) -> int:
         """Snapshot the physics state (bodies, joints, velocities, contacts) in memory; returns
@@ -312,6 +341,7 @@ class HandoverWorld:
             self.config,
             self.placement,
             pb.getNumBodies(physicsClientId=c),
+            self.robot_description,
         )
         object.__setattr__(snap, "_finalizer", weakref.finalize(snap, _remove_file, name))
         return snap
@@ -321,7 +351,7 @@ class HandoverWorld:
         """A fresh world (own client) built as the snapshot's was, in the snapshot's state,
         with its motor commands and dynamics settings: it steps exactly as any other world
         made from the same snapshot."""
-        world = cls(snap.object_name, snap.seed, config=snap.config, place=False)
+        world = cls(snap.object_name, snap.seed, config=snap.config, place=False, robot=snap.robot)
         try:
             world.placement = snap.placement
             world.restore_state(snap)
@@ -405,7 +435,11 @@ class HandoverWorld:
         )
 
     def head_camera_view(self, width: int = 320, height: int = 240) -> RGBDView:
-        return self.render(self.fetch.head_camera(width, height))
+        """The robot's camera for the partial cloud: the Fetch's head, a pedestal arm's fixed
+        camera (its description's)."""
+        if self.robot_description == FETCH:
+            return self.render(self.fetch.head_camera(width, height))
+        return self.render(self.robot.camera(width, height))
 
     # ---- lifetime ------------------------------------------------------------------------
     def close(self) -> None:
