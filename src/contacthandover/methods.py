@@ -319,3 +319,24 @@ def _oracle(base: PipelineConfig) -> PipelineConfig:
 )
 def _oracle_contacts_plus(base: PipelineConfig) -> PipelineConfig:
     return _majority_contacts(_ours_plus(base))
+
+
+# ---------------------------------------------------------------- the take (issue 23)
+
+
+@register(
+    "ours+take",
+    "extension",
+    "ours+ whose grasp choice also asks whether the receiver's hand can take the predicted "
+    "contacts: each of the top-k grasps' delivery value gains its predicted take, the share "
+    "of the contact cluster a valid hand pose covers at that grasp's planned delivery, clear "
+    "of the gripper (receiver_plan.grasp.take_aware=True; orientation.mode=receiver, "
+    "receiver_plan.grasp.delivery_aware=True as ours+)",
+    "orientation.mode",
+    "receiver_plan.grasp.delivery_aware",
+    "receiver_plan.grasp.take_aware",
+)
+def _ours_plus_take(base: PipelineConfig) -> PipelineConfig:
+    plus = _ours_plus(base)
+    plan = plus.receiver_plan
+    return replace(plus, receiver_plan=replace(plan, grasp=replace(plan.grasp, take_aware=True)))

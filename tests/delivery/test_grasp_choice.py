@@ -40,3 +40,15 @@ def test_bad_input():
         delivery_aware_order([0, 5], np.ones(2), lambda i: 0.0)
     with pytest.raises(InputError):
         GraspChoiceConfig(top_k=0)
+    with pytest.raises(InputError, match="take_aware"):
+        GraspChoiceConfig(take_aware="yes")
+    with pytest.raises(InputError, match="weight_take"):
+        GraspChoiceConfig(weight_take=-0.5)
+
+
+def test_take_aware_choice_needs_the_predicted_take():
+    from contacthandover.delivery.receiver_plan import ReceiverPlanConfig, choose_grasp
+
+    cfg = ReceiverPlanConfig(grasp=GraspChoiceConfig(delivery_aware=True, take_aware=True))
+    with pytest.raises(InputError, match="take_value"):
+        choose_grasp(None, None, np.eye(4), np.eye(4)[None], [0.05], [0], [0.9], None, cfg)

@@ -1,5 +1,6 @@
 """End to end: one ours+ episode on the mug (grasp chosen for the delivery, receiver-first
-pose, constraints recorded) next to the paper's ours on the same prepared scene."""
+pose, constraints recorded) next to the paper's ours on the same prepared scene, and ours+take
+(the grasp choice that also scores the receiver's predicted take)."""
 
 from __future__ import annotations
 
@@ -19,6 +20,7 @@ def test_ours_plus_episode_on_the_mug():
     try:
         plus = pipeline.run_method(prepared, "ours+")
         ours = pipeline.run_method(prepared, "ours")
+        take = pipeline.run_method(prepared, "ours+take")
     finally:
         prepared.close()
     assert plus.failure is None, plus.failure
@@ -36,3 +38,19 @@ def test_ours_plus_episode_on_the_mug():
     assert pose["success"] and 0.0 <= pose["visibility"] <= 1.0
     assert plus.grasp["shared_with"] is None  # its own grasp phase, not ours'
     assert plus.reachability > ours.reachability  # the gripper no longer sits between
+
+    # ours+take: the same top-k evaluated with the same delivery screening, each feasible
+    # grasp's value raised by its predicted take (a share in [0, 1]); the order follows it
+    plus_rec = {r["index"]: r for r in choice["evaluated"]}
+    evaluated = take.grasp["choice"]["evaluated"]
+    assert [r["index"] for r in evaluated] == [r["index"] for r in choice["evaluated"]]
+    for r in evaluated:
+        if r["value"] is None:
+            assert "take" not in r
+            continue
+        assert 0.0 <= r["take"] <= 1.0 and r["take_pose"]["coverage"] >= r["take"]
+        assert r["value"] == pytest.approx(plus_rec[r["index"]]["value"] + r["take"], abs=1e-9)
+    best = max((r for r in evaluated if r["combined"] is not None), key=lambda r: r["combined"])
+    assert take.grasp["choice"]["order_head"][0] == best["index"]
+    assert take.grasp["attempts"][0]["index"] == best["index"]
+    assert take.metric_readings["take"]["graspable"] is not None

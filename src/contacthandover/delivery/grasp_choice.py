@@ -11,6 +11,11 @@ IK-feasible. The grasps are then executed in the order of
 
 (grasps without a feasible delivery after those with one, in their re-ranked order), followed
 by the rest of the re-ranked order: the execution's fallback to the next grasp is kept.
+
+With ``take_aware`` (the ``ours+take`` method) the caller adds to a grasp's delivery value
+``weight_take`` times its predicted take: the share of the predicted contact cluster the
+receiver's hand can cover at that grasp's best delivery pose, clear of the gripper
+(`metrics.take` on the robot's own estimate of the object; 0 when no hand pose is valid).
 """
 
 from __future__ import annotations
@@ -30,9 +35,12 @@ class GraspChoiceConfig:
     ``weight_score`` the weight of the grasp confidence S against the delivery value (both
     in [0, 1]); ``max_ik_calls`` per grasp, and
     ``ik_restarts`` / ``ik_calls`` (PyBullet IK calls per solve) of each IK in this screening
-    (the executed grasp's delivery is then planned with the full IK budget)."""
+    (the executed grasp's delivery is then planned with the full IK budget); ``take_aware``:
+    add ``weight_take`` x the grasp's predicted take to its delivery value (module doc)."""
 
     delivery_aware: bool = False
+    take_aware: bool = False
+    weight_take: float = 1.0
     top_k: int = 8
     weight_score: float = 0.3
     max_ik_calls: int = 12
@@ -43,6 +51,14 @@ class GraspChoiceConfig:
         if not 0.0 <= self.weight_score <= 1.0:
             raise InputError(
                 f"grasp choice weight_score must be in [0, 1], got {self.weight_score}"
+            )
+        if not isinstance(self.take_aware, bool):
+            raise InputError(
+                f"grasp choice take_aware must be true or false, got {self.take_aware!r}"
+            )
+        if not (isinstance(self.weight_take, (int, float)) and 0.0 <= self.weight_take <= 10.0):
+            raise InputError(
+                f"grasp choice weight_take must be in [0, 10], got {self.weight_take!r}"
             )
         for name, low in (("top_k", 1), ("max_ik_calls", 1), ("ik_restarts", 0), ("ik_calls", 1)):
             if getattr(self, name) < low:

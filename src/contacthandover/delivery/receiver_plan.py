@@ -179,9 +179,15 @@ def choose_grasp(
     S: np.ndarray,
     reachable: ReachabilityCache | Callable[[np.ndarray], Any],
     config: ReceiverPlanConfig = ReceiverPlanConfig(),
+    take_value: Callable[[DeliveryPose, float], tuple[float, dict]] | None = None,
 ) -> GraspChoice:
     """The delivery-aware execution order of the grasps ``T_world_gripper`` (M, 4, 4, at the
-    rest pose) with openings ``widths_m`` (M,), from their re-ranked order and confidences S."""
+    rest pose) with openings ``widths_m`` (M,), from their re-ranked order and confidences S.
+    ``take_value(pose, width_m) -> (value in [0, 1], record)``: the predicted take at a
+    grasp's delivery pose, added ``config.grasp.weight_take`` times to its delivery value when
+    ``config.grasp.take_aware`` (`InputError` when that is set and no ``take_value`` given)."""
+    if config.grasp.take_aware and take_value is None:
+        raise InputError("grasp choice take_aware needs a take_value (the predicted take)")
     T_obj_world = invert(np.asarray(T_world_obj_rest, float))
     T_all = np.asarray(T_world_gripper, float)
     widths = np.asarray(widths_m, float).reshape(-1)
@@ -203,13 +209,20 @@ def choose_grasp(
             refine=False,
         )
         poses[i] = pose
-        return delivery_value(pose)
+        v = delivery_value(pose)
+        if v is None or not config.grasp.take_aware:
+            return v
+        takes[i] = take_value(pose, float(widths[i]))
+        return v + config.grasp.weight_take * float(takes[i][0])
 
+    takes: dict[int, tuple[float, dict]] = {}
     choice = delivery_aware_order(ranked_order, S, value, config.grasp)
     for rec in choice.evaluated:
         p = poses.get(rec["index"])
         if p is not None:
             rec.update(visibility=p.visibility, reachability=p.reachability, ik_calls=p.n_ik_calls)
+        if rec["index"] in takes:
+            rec.update(take=takes[rec["index"]][0], take_pose=takes[rec["index"]][1])
     return choice
 
 

@@ -306,6 +306,18 @@ def _boxes(boxes) -> tuple[OrientedBox, ...]:
     return tuple(as_box(b) for b in (boxes or ()))
 
 
+def scene_kit(model: mpl.HandModel, human: HumanModel, config: TakeSearchConfig) -> hs.HandKit:
+    """The hand kit (`hand_surface.hand_kit`) a `take_scene` of this receiver builds, for
+    scenes that share it (``config.scale_to_receiver`` off: ``model`` as given)."""
+    return hs.hand_kit(
+        model,
+        human.hand == "left",
+        config.closure_steps,
+        config.per_link_close,
+        config.per_link_cover,
+    )
+
+
 def take_scene(
     object_points_world: np.ndarray,
     object_normals_world: np.ndarray,
@@ -315,20 +327,21 @@ def take_scene(
     model: mpl.HandModel,
     config: TakeSearchConfig | None = None,
     closing_volumes: Sequence[OrientedBox] = (),
+    kit: hs.HandKit | None = None,
 ) -> TakeScene:
     """Build the map-independent `TakeScene` from the object's surface samples (S, 3) and
     outward normals (S, 3) at the delivered pose (world, metres), the robot's boxes (gripper
     and arm links, world), the receiver's body boxes (world; leave out the reaching arm), the
     receiver and the MPL hand model (rescaled to ``human.hand_m`` unless the config says not;
     mirrored for ``human.hand == "left"``). ``closing_volumes``: the gripper's closing boxes
-    (contacts inside them cannot be covered; the hand may enter them)."""
+    (contacts inside them cannot be covered; the hand may enter them). ``kit``: the hand kit
+    of an earlier scene with the same receiver, model and config, to reuse (`scene_kit`)."""
     cfg = config or TakeSearchConfig()
     if cfg.scale_to_receiver:
         scale = mpl.hand_scale_for(str(model.mjcf_path), human.hand_m)
         model = mpl.load_hand_model(str(model.mjcf_path), scale)
-    kit = hs.hand_kit(
-        model, human.hand == "left", cfg.closure_steps, cfg.per_link_close, cfg.per_link_cover
-    )
+    if kit is None:
+        kit = scene_kit(model, human, cfg)
     f = hs.build_object_field(
         object_points_world, object_normals_world, cfg.field_cell_m, cfg.field_margin_m
     )

@@ -62,10 +62,13 @@ def delivery_ranking(ep) -> tuple[Any, dict]:
     """(RerankResult with the delivery-aware order, the choice record) for the episode."""
     from contacthandover.delivery.position import handover_position
     from contacthandover.delivery.receiver_plan import choose_grasp
+    from contacthandover.pipeline.take_choice import take_value_function
     from contacthandover.sim import motion
 
     prepared, cfg, world = ep.prepared, ep.config, ep.world
     key = ("grasp_choice", cfg.rerank, cfg.receiver_plan, cfg.position, cfg.motion)
+    if cfg.receiver_plan.grasp.take_aware:
+        key += (cfg.take.search, cfg.contacts.source)
     if key in prepared.receiver_cache:
         return prepared.receiver_cache[key]
     ranking = prepared.ranking(cfg.rerank)
@@ -86,6 +89,7 @@ def delivery_ranking(ep) -> tuple[Any, dict]:
         ranking.S,
         reachable,
         cfg.receiver_plan,
+        take_value_function(ep) if cfg.receiver_plan.grasp.take_aware else None,
     )
     order = np.asarray(choice.order, int)
     rank = np.empty(len(order), int)

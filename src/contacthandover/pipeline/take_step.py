@@ -55,7 +55,8 @@ if TYPE_CHECKING:
 _PHYSICS_FAILURE = {"unreachable": "out_of_reach"}
 
 
-def _hand_model(world):
+def receiver_hand_model(world):
+    """The MPL hand model scaled to the world's receiver (`sim.receiver_hand`)."""
     from contacthandover.assets import receiver_hand_mjcf
     from contacthandover.robot.hand import load_hand_model
     from contacthandover.sim.receiver_hand import receiver_hand_scale
@@ -84,12 +85,10 @@ def search_poses(ep: Episode) -> list[HandPose]:
 def _search(ep: Episode):
     """Step 1's poses, and the search's scene and each map's world contacts (for the pose
     the physics take executes, `metrics.take.executable_pose`)."""
-    from contacthandover.metrics import hand_surface as hs
-
     prepared, cfg = ep.prepared, ep.config.take.search
     T_world_obj = np.asarray(ep.delivered.T_world_obj, float)
     robot, closing, body = _obstacles(ep)
-    model = _hand_model(ep.world)
+    model = receiver_hand_model(ep.world)
     gt = prepared.ground_truth
     if gt is not None:
         scene, maps = grid_scene(
@@ -97,9 +96,7 @@ def _search(ep: Episode):
         )
         return search_maps(scene, maps), scene, maps
     # no maps: the fused grid as the object and the predicted cluster as the one map
-    grid = prepared.grid
-    frame_obj = grid.frame.reframed(invert(prepared.T_world_obj_rest))
-    pts_obj, nrm_obj = hs.surface_samples(grid.occupancy, frame_obj)
+    pts_obj, nrm_obj = estimate_surface_obj(prepared)
     scene = take_scene(
         apply(T_world_obj, pts_obj),
         nrm_obj @ T_world_obj[:3, :3].T,
@@ -113,6 +110,18 @@ def _search(ep: Episode):
     cluster_obj = to_object_frame(prepared.T_world_obj_rest, prepared.cluster.points_world)
     maps = [apply(T_world_obj, cluster_obj)]
     return search_maps(scene, maps), scene, maps
+
+
+def estimate_surface_obj(prepared) -> tuple[np.ndarray, np.ndarray]:
+    """(S, 3) surface samples and outward normals of the robot's object estimate (the fused
+    grid), object frame, cached on the prepared (object, seed)."""
+    from contacthandover.metrics import hand_surface as hs
+
+    cache = prepared.receiver_cache
+    if "estimate_surface_obj" not in cache:
+        frame_obj = prepared.grid.frame.reframed(invert(prepared.T_world_obj_rest))
+        cache["estimate_surface_obj"] = hs.surface_samples(prepared.grid.occupancy, frame_obj)
+    return cache["estimate_surface_obj"]
 
 
 def median_participants(poses: list[HandPose], n: int) -> list[int]:
@@ -147,7 +156,7 @@ def _execute(ep: Episode, pose: HandPose, observer=None):
     world = ep.world
     saved = world.snapshot()  # with the motor commands: a second take starts as the first
     try:
-        q = squeezed_angles(_hand_model(world), pose.kind, pose.q, ep.config.take.squeeze)
+        q = squeezed_angles(receiver_hand_model(world), pose.kind, pose.q, ep.config.take.squeeze)
         return execute_take(
             world,
             pose.T_world_hand,
@@ -176,7 +185,7 @@ def _pictures(ep: Episode, poses, chosen: list[int], frames: dict) -> None:
     covered = np.zeros(len(contacts), bool)
     hand = np.zeros((0, 3))
     if len(contacts) and np.all(np.isfinite(pose.T_world_hand)):
-        hand = hand_points_world(pose, _hand_model(ep.world))
+        hand = hand_points_world(pose, receiver_hand_model(ep.world))
         dist, _ = cKDTree(hand).query(contacts)
         covered = dist <= ep.config.take.search.coverage_radius_m
     if not frames:  # no physics ran: the searched hand pose, drawn over the delivered state
