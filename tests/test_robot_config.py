@@ -86,22 +86,17 @@ def test_the_robot_alias_replaces_only_its_field():
 def test_robot_flag_reaches_prepare_and_prepare_refuses_the_panda(monkeypatch, tmp_path):
     from contacthandover import pipeline
     from contacthandover.cli import main
-    from contacthandover.errors import ContactHandoverError
     from contacthandover.pipeline.prepare import prepare
 
-    seen = {}
+    calls = []  # the configs handed to prepare
 
-    class Stop(ContactHandoverError):
-        pass
+    def stop_at_prepare(object_name, seed, config=None, out_dir=None):
+        calls.append(config)
+        raise InputError("stopped before the world is built")  # the command exits 2
 
-    def fake_prepare(object_name, seed, config=None, out_dir=None):
-        seen["config"] = config
-        raise Stop("stop here")
-
-    monkeypatch.setattr(pipeline, "prepare", fake_prepare)
-    argv = ["handover", "--object", "mug", "--out", str(tmp_path), "--robot", "fetch"]
-    assert main(argv) == 2 and seen["config"].robot == "fetch"
-    seen.clear()
-    assert main([*argv[:-1], "panda"]) == 2 and not seen  # refused before prepare
+    monkeypatch.setattr(pipeline, "prepare", stop_at_prepare)
+    argv = ["handover", "--object", "mug", "--out", str(tmp_path), "--robot"]
+    assert main([*argv, "fetch"]) == 2 and [c.robot for c in calls] == ["fetch"]
+    assert main([*argv, "panda"]) == 2 and len(calls) == 1  # refused before prepare
     with pytest.raises(InputError, match="drives only the fetch so far"):
         prepare("mug", 0, dataclasses.replace(PipelineConfig(), robot="panda"))
