@@ -167,10 +167,12 @@ def _predict_grasps(world, config: PipelineConfig, rng: np.random.Generator, tim
         grasps = select_candidates(lambda: one_pass(cloud), first, usable=usable)
     if grasps.selection["usable"]:
         return grasps
+    from contacthandover.sim.fetch import TORSO_JOINT
+
     fetch = world.fetch
     saved = fetch.save()
     try:
-        fetch.set_joint_positions(("torso_lift_joint",), (second_view_torso_m,))
+        fetch.set_joint_positions((TORSO_JOINT,), (second_view_torso_m,))
         fetch.point_head(world.object_centre_world())
         cloud2 = head_cloud()
     finally:

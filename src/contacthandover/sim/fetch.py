@@ -39,6 +39,37 @@ HEAD_CAMERA_LINK = _ROBOT.camera.link
 FINGER_MAX_M = _ROBOT.gripper.finger_travel_m[1]
 # The usual Fetch "tucked" arm (radians), torso down: clear of a table in front.
 TUCKED_ARM = _ROBOT.home[1:]
+# the palm and the fingers: (right, left) as the description lists them
+GRIPPER_LINKS = (GRIPPER_LINK, *_ROBOT.gripper.finger_links)
+# The Fetch's links as the motion planner (`sim.planning`) groups them: those that hold or
+# carry the object (never checked against it), the moving chain from the torso to the palm,
+# the fingers, the links that stay put while the arm moves, and the torso's (moved by its lift)
+HOLDING_LINKS = (GRIPPER_LINK, "l_gripper_finger_link", "r_gripper_finger_link", "wrist_roll_link")
+ARM_CHAIN = (
+    "torso_lift_link",
+    "shoulder_pan_link",
+    "shoulder_lift_link",
+    "upperarm_roll_link",
+    "elbow_flex_link",
+    "forearm_roll_link",
+    "wrist_flex_link",
+    "wrist_roll_link",
+    GRIPPER_LINK,
+)
+FINGER_LINKS = ("l_gripper_finger_link", "r_gripper_finger_link")  # (left, right)
+STATIC_LINKS = (
+    "base_link",
+    "r_wheel_link",
+    "l_wheel_link",
+    "head_pan_link",
+    "head_tilt_link",
+    "bellows_link",
+    "bellows_link2",
+    "estop_link",
+    "laser_link",
+    "torso_fixed_link",
+)
+TORSO_LINKS = ("torso_lift_link", "head_pan_link", "head_tilt_link", "bellows_link")
 _DEFAULT_IK = IkConfig()  # the default of the functions below
 log = logging.getLogger(__name__)
 

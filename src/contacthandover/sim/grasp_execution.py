@@ -71,6 +71,7 @@ from contacthandover.robot.gripper import (
     pose_closing_volumes,
     pose_gripper_boxes,
 )
+from contacthandover.robot.robots import FETCH
 from contacthandover.sim import recorded
 from contacthandover.sim._pb import body_aabb
 from contacthandover.sim.config import GraspExecutionConfig
@@ -79,7 +80,7 @@ from contacthandover.transforms import angle_between_rotations, apply, invert, m
 
 log = logging.getLogger(__name__)
 
-FINGER_LINKS = ("r_gripper_finger_link", "l_gripper_finger_link")
+FINGER_LINKS = FETCH.gripper.finger_links  # (right, left)
 _DEFAULT_GRASP = GraspExecutionConfig()  # the default of the functions below
 
 

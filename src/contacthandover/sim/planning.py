@@ -51,49 +51,22 @@ from contacthandover.errors import InputError
 from contacthandover.sim._pb import T_link_inertial, get_T_world_link
 from contacthandover.sim.config import PLANNERS, PlanningConfig
 from contacthandover.sim.fetch import (
+    ARM_CHAIN,
     ARM_JOINTS,
     FINGER_JOINTS,
     FINGER_MAX_M,
     GRIPPER_LINK,
+    HOLDING_LINKS,
     IK_JOINTS,
+    STATIC_LINKS,
     TORSO_JOINT,
+    TORSO_LINKS,
 )
+from contacthandover.sim.fetch import FINGER_LINKS as FINGERS
 from contacthandover.transforms import invert, pos_quat_xyzw_from_T
 
 log = logging.getLogger(__name__)
 _DEFAULT_PLANNING = PlanningConfig()  # the default of the functions below
-
-# links that hold or carry the object: never checked against it
-HOLDING_LINKS = (
-    "gripper_link",
-    "l_gripper_finger_link",
-    "r_gripper_finger_link",
-    "wrist_roll_link",
-)
-ARM_CHAIN = (
-    "torso_lift_link",
-    "shoulder_pan_link",
-    "shoulder_lift_link",
-    "upperarm_roll_link",
-    "elbow_flex_link",
-    "forearm_roll_link",
-    "wrist_flex_link",
-    "wrist_roll_link",
-    "gripper_link",
-)
-FINGERS = ("l_gripper_finger_link", "r_gripper_finger_link")
-STATIC_LINKS = (
-    "base_link",
-    "r_wheel_link",
-    "l_wheel_link",
-    "head_pan_link",
-    "head_tilt_link",
-    "bellows_link",
-    "bellows_link2",
-    "estop_link",
-    "laser_link",
-    "torso_fixed_link",
-)
 
 
 @dataclass(frozen=True)
@@ -210,7 +183,7 @@ class CollisionChecker:
         }
         self._moving_shaped = sorted(self.moving & shaped)
         self.self_pairs = self._self_pairs()
-        torso = set(link(("torso_lift_link", "head_pan_link", "head_tilt_link", "bellows_link")))
+        torso = set(link(TORSO_LINKS))
         self._torso_links = sorted(torso & shaped)
         self._static_robot_boxes = {
             j: np.concatenate(pb.getAABB(self.robot, j, physicsClientId=self.client))

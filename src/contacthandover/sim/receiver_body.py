@@ -15,9 +15,10 @@ import numpy as np
 import pybullet as pb
 
 from contacthandover.sim._pb import aabb
+from contacthandover.sim.fetch import FINGER_LINKS, GRIPPER_LINK
 from contacthandover.sim.human import SPHERE_PROBE
 
-GRIPPER_LINKS = ("gripper_link", "l_gripper_finger_link", "r_gripper_finger_link")
+GRIPPER_LINKS = (GRIPPER_LINK, *FINGER_LINKS)  # the palm, the left and the right finger
 
 
 def body_boxes(world) -> tuple[np.ndarray, np.ndarray]:

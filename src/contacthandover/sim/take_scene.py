@@ -17,10 +17,11 @@ import pybullet as pb
 
 from contacthandover.robot.boxes import OrientedBox
 from contacthandover.sim._pb import aabb
+from contacthandover.sim.fetch import GRIPPER_LINKS
 from contacthandover.transforms import T_from_pos_quat_xyzw
 
 # the Fetch links the gripper boxes already model exactly
-GRIPPER_LINK_NAMES = ("gripper_link", "r_gripper_finger_link", "l_gripper_finger_link")
+GRIPPER_LINK_NAMES = GRIPPER_LINKS
 # the reaching arm of the figure, shoulder joint's child link to the hand tip (sim.human)
 REACHING_ARM_LINKS = {
     "right": tuple(f"link{i}" for i in range(11, 18)) + ("end_effector_link",),
