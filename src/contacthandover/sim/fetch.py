@@ -44,7 +44,8 @@ GRIPPER_LINKS = (GRIPPER_LINK, *_ROBOT.gripper.finger_links)
 # The Fetch's links as the motion planner (`sim.planning`) groups them: those that hold or
 # carry the object (never checked against it), the moving chain from the torso to the palm,
 # the fingers, the links that stay put while the arm moves, and the torso's (moved by its lift)
-HOLDING_LINKS = (GRIPPER_LINK, "l_gripper_finger_link", "r_gripper_finger_link", "wrist_roll_link")
+FINGER_LINKS = (_ROBOT.gripper.finger_links[1], _ROBOT.gripper.finger_links[0])  # (left, right)
+HOLDING_LINKS = (GRIPPER_LINK, *FINGER_LINKS, "wrist_roll_link")
 ARM_CHAIN = (
     "torso_lift_link",
     "shoulder_pan_link",
@@ -56,7 +57,6 @@ ARM_CHAIN = (
     "wrist_roll_link",
     GRIPPER_LINK,
 )
-FINGER_LINKS = ("l_gripper_finger_link", "r_gripper_finger_link")  # (left, right)
 STATIC_LINKS = (
     "base_link",
     "r_wheel_link",
