@@ -24,12 +24,12 @@ from contacthandover.transforms import apply
 
 if TYPE_CHECKING:
     from contacthandover.delivery.delivery_pose import DeliveryPose
-    from contacthandover.pipeline.steps import Episode
 
 
-def take_value_function(ep: Episode) -> Callable[[DeliveryPose, float], tuple[float, dict]]:
-    """``take_value(pose, width_m) -> (value, record)`` for the episode's grasp choice (module
-    doc); the scene parts that do not depend on the grasp are built once here."""
+def take_value_function(ep) -> Callable[[DeliveryPose, float], tuple[float, dict]]:
+    """``take_value(pose, width_m) -> (value, record)`` for the pipeline's `Episode` ``ep``
+    (its grasp choice, module doc); the parts that do not depend on the grasp are built once
+    here."""
     from contacthandover.metrics.take import scene_kit, search_maps, take_scene
     from contacthandover.pipeline.take_step import estimate_surface_obj, receiver_hand_model
     from contacthandover.robot.gripper import pose_closing_volumes, pose_gripper_boxes
