@@ -4,7 +4,7 @@ if the robot delivers it with this grasp?
 
 For one grasp's screened delivery pose (`delivery.receiver_plan.choose_grasp`), the take
 search of the reading (`metrics.take.search_maps`) runs on what the robot knows, never on the
-ground truth: the object is the fused estimate (`take_step.estimate_surface_obj`), the map is
+ground truth: the object is the fused estimate (`take_inputs.estimate_surface_obj`), the map is
 the method's contact cluster, both posed at the planned delivery; the obstacles are the
 gripper's boxes and closing volumes at the planned gripper pose at the grasp's predicted
 opening, and the receiver's body without the reaching arm (the robot's other links are left
@@ -31,7 +31,7 @@ def take_value_function(ep) -> Callable[[DeliveryPose, float], tuple[float, dict
     (its grasp choice, module doc); the parts that do not depend on the grasp are built once
     here."""
     from contacthandover.metrics.take import scene_kit, search_maps, take_scene
-    from contacthandover.pipeline.take_step import estimate_surface_obj, receiver_hand_model
+    from contacthandover.pipeline.take_inputs import estimate_surface_obj, receiver_hand_model
     from contacthandover.robot.gripper import pose_closing_volumes, pose_gripper_boxes
     from contacthandover.sim.take_scene import receiver_body_boxes
 

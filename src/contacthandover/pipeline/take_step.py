@@ -45,7 +45,8 @@ from contacthandover.metrics.take import (
     squeezed_angles,
     take_scene,
 )
-from contacthandover.transforms import apply, invert
+from contacthandover.pipeline.take_inputs import estimate_surface_obj, receiver_hand_model
+from contacthandover.transforms import apply
 
 if TYPE_CHECKING:
     from contacthandover.metrics.take import HandPose
@@ -53,15 +54,6 @@ if TYPE_CHECKING:
 
 # the physics outcome's reasons, in the reading's vocabulary
 _PHYSICS_FAILURE = {"unreachable": "out_of_reach"}
-
-
-def receiver_hand_model(world):
-    """The MPL hand model scaled to the world's receiver (`sim.receiver_hand`)."""
-    from contacthandover.assets import receiver_hand_mjcf
-    from contacthandover.robot.hand import load_hand_model
-    from contacthandover.sim.receiver_hand import receiver_hand_scale
-
-    return load_hand_model(str(receiver_hand_mjcf()), receiver_hand_scale(world.human.config))
 
 
 def _obstacles(ep: Episode):
@@ -110,18 +102,6 @@ def _search(ep: Episode):
     cluster_obj = to_object_frame(prepared.T_world_obj_rest, prepared.cluster.points_world)
     maps = [apply(T_world_obj, cluster_obj)]
     return search_maps(scene, maps), scene, maps
-
-
-def estimate_surface_obj(prepared) -> tuple[np.ndarray, np.ndarray]:
-    """(S, 3) surface samples and outward normals of the robot's object estimate (the fused
-    grid), object frame, cached on the prepared (object, seed)."""
-    from contacthandover.metrics import hand_surface as hs
-
-    cache = prepared.receiver_cache
-    if "estimate_surface_obj" not in cache:
-        frame_obj = prepared.grid.frame.reframed(invert(prepared.T_world_obj_rest))
-        cache["estimate_surface_obj"] = hs.surface_samples(prepared.grid.occupancy, frame_obj)
-    return cache["estimate_surface_obj"]
 
 
 def median_participants(poses: list[HandPose], n: int) -> list[int]:
