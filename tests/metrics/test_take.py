@@ -17,6 +17,7 @@ import pytest
 from scipy.spatial import cKDTree
 
 from contacthandover.assets import asset_path
+from contacthandover.errors import InputError
 from contacthandover.human_model import HumanModel
 from contacthandover.metrics import hand_surface as hs
 from contacthandover.metrics import take
@@ -265,8 +266,9 @@ def test_band_on_the_upper_half_is_graspable(scene, hand):
     assert normal @ to_axis / np.linalg.norm(to_axis) > 0.3
     pts = take.hand_points_world(pose, hand, 24)
     assert cylinder_distance(pts, CENTRE).min() > -0.006  # no finger through the object
-    covered = cKDTree(pts).query(scene["band"])[0] <= 0.01
-    assert covered.mean() == pytest.approx(pose.coverage, abs=0.06)  # denser samples agree
+    dense = take.hand_points_world(pose, hand, 128)  # the measure's own density, sampled anew
+    covered = cKDTree(dense).query(scene["band"])[0] <= 0.01
+    assert covered.mean() == pytest.approx(pose.coverage, abs=0.02)
     assert np.all(pose.q >= hand.lower - 1e-9) and np.all(pose.q <= hand.upper + 1e-9)
     assert take.graspable_share([pose]) == 1.0
     assert len(pose.candidate_scores) == len(pose.candidate_coverage) >= 24
@@ -499,3 +501,36 @@ def test_the_executed_way_in_is_clear_along_the_direction_it_records(scene, hand
         for box in [*s3.robot_boxes, *s3.body_boxes]:
             inner = OrientedBox(box.T_frame_box, np.maximum(box.half_extents_m - 0.003, 0.0))
             assert not inner.contains(pts + d * b).any(), (d, box)  # to the samples' 3 mm
+
+
+def _posed_hand_mesh(pose: take.HandPose, hand: mpl.HandModel):
+    """The hand's link meshes at the pose, world frame (trimesh), for an exact distance."""
+    import trimesh
+
+    m = mpl.load_hand_model(str(hand.mjcf_path), pose.hand_scale)
+    T = m.forward_kinematics(pose.q)
+    parts = []
+    for i, link in enumerate(m.links):
+        if link.mesh_file is None:
+            continue
+        mesh = trimesh.load(str(link.mesh_file), force="mesh")
+        v = (np.asarray(mesh.vertices) * m.scale) @ T[i, :3, :3].T + T[i, :3, 3]
+        v = v @ pose.T_world_hand[:3, :3].T + pose.T_world_hand[:3, 3]
+        parts.append(trimesh.Trimesh(v, mesh.faces, process=False))
+    return trimesh.util.concatenate(parts)
+
+
+def test_coverage_is_measured_against_the_closed_hands_surface(scene, hand):
+    """The coverage that decides validity agrees with the share of contacts within 1 cm of
+    the posed link meshes themselves (trimesh's exact closest points), where the search's
+    sparse samples (16 per link) read low."""
+    import trimesh
+
+    pose = search(scene, scene["band"], hand)
+    _, d, _ = trimesh.proximity.closest_point(_posed_hand_mesh(pose, hand), scene["band"])
+    exact = float((d <= 0.01).mean())
+    assert pose.coverage == pytest.approx(exact, abs=0.03)
+    sparse = cKDTree(take.hand_points_world(pose, hand, 16)).query(scene["band"])[0]
+    assert float((sparse <= 0.01).mean()) <= exact + 1e-9
+    with pytest.raises(InputError, match="per_link_measure"):
+        take.TakeSearchConfig(per_link_measure=0)

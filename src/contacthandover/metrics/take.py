@@ -128,7 +128,8 @@ class TakeSearchConfig:
     robot_clearance_m: float = 0.0  # hand samples must be farther than this from robot boxes
     avoid_body: bool = True  # a hand inside a body box is invalid
     coverage_samples: int = 64  # contacts used to rank candidates (all for the finalists)
-    refine_top: int = 3  # finalists per map scored on all contacts
+    refine_top: int = 3  # finalists per map scored on all contacts ...
+    per_link_measure: int = 128  # ... against this many hand samples per link (`_measured`)
     field_cell_m: float = 0.003  # signed distance grid
     field_margin_m: float = 0.02
     per_link_close: int = 12  # hand samples per finger link for closing
@@ -195,6 +196,7 @@ _COUNTS = (
     "refine_top",
     "per_link_close",
     "per_link_cover",
+    "per_link_measure",
 )
 
 
@@ -273,6 +275,7 @@ class TakeScene:
     model: mpl.HandModel
     kit: hs.HandKit
     config: TakeSearchConfig
+    dense: dict = field(default_factory=dict)  # candidate key -> `_measured`'s KD-tree
 
     @property
     def reach_limit_m(self) -> float:
@@ -375,6 +378,7 @@ class _MapRequest:
     keys: np.ndarray
     sample: np.ndarray
     first: np.ndarray
+    measured: dict = field(default_factory=dict)  # candidate key -> `_measured` coverage
 
 
 def _patch_axis(points: np.ndarray, normals: np.ndarray) -> np.ndarray:
@@ -660,6 +664,33 @@ def _coverage(scene: TakeScene, b: _Batch, rows, req: _MapRequest, idx) -> np.nd
     return (hit & req.coverable[idx]).sum(1) / max(len(idx), 1)
 
 
+def _measured(scene: TakeScene, b: _Batch, rows: np.ndarray, req: _MapRequest) -> np.ndarray:
+    """(len(rows),) the share of all the map's contacts within ``coverage_radius_m`` of the
+    closed hand's surface, sampled with ``per_link_measure`` points per link: the coverage
+    that decides a pose's validity. The search's own samples (``per_link_cover``, 16 per
+    link, about a centimetre apart) leave gaps as wide as the radius and read low (docs/take.md,
+    "Measuring the cover"; `tests/metrics/test_take.py` checks the measure against the posed
+    link meshes). Memoised per map and candidate key; each candidate's dense samples near the
+    object are kept on the scene (``scene.dense``) for every map."""
+    cfg = scene.config
+    todo = [r for r in rows.tolist() if int(b.keys[r]) not in req.measured]
+    new = np.array([r for r in todo if int(b.keys[r]) not in scene.dense], np.int64)
+    if new.size:
+        dense = mpl.hand_surface_points(scene.model, cfg.per_link_measure)
+        pts = hs.surface_world(scene.model, b.q[new], dense, b.R[new] @ scene.kit.M, b.origin[new])
+        near = scene.field.distance(pts) < cfg.coverage_radius_m + 2 * scene.field.cell_m
+        for r, p, m in zip(new.tolist(), pts, near, strict=True):
+            scene.dense[int(b.keys[r])] = cKDTree(p[m]) if m.any() else None
+    for r in todo:
+        tree = scene.dense[int(b.keys[r])]
+        hit = np.zeros(len(req.contacts), bool)
+        if tree is not None and len(req.contacts):
+            hit = tree.query(req.contacts, distance_upper_bound=cfg.coverage_radius_m)[0]
+            hit = hit <= cfg.coverage_radius_m
+        req.measured[int(b.keys[r])] = float((hit & req.coverable).sum() / max(len(hit), 1))
+    return np.array([req.measured[int(b.keys[r])] for r in rows.tolist()], float)
+
+
 def _score(coverage: np.ndarray, flags: dict, fcos: np.ndarray) -> np.ndarray:
     penalty = sum((~v).astype(float) for v in flags.values())
     return coverage - penalty + 0.05 * np.clip(fcos, -1, 1)
@@ -719,7 +750,7 @@ def _rank(scene: TakeScene, b: _Batch, req: _MapRequest, rows, flags, cov, todo)
     """Score the candidates ``todo`` (indices into ``rows``) on the contact subsample, fill
     ``cov`` in place, rescore the ``refine_top`` best of everything scored so far on all
     contacts; returns the best candidate's index (-1 when nothing is scored)."""
-    cfg, K = scene.config, len(req.contacts)
+    cfg = scene.config
     if todo.size:
         cov[todo] = _coverage(scene, b, rows[todo], req, req.sample)
     scored = np.flatnonzero(~np.isnan(cov))
@@ -730,8 +761,7 @@ def _rank(scene: TakeScene, b: _Batch, req: _MapRequest, rows, flags, cov, todo)
         return _score(cov[sel], {k: v[sel] for k, v in flags.items()}, b.forearm_cos[rows[sel]])
 
     top = scored[np.argsort(-score(scored), kind="stable")[: cfg.refine_top]]
-    if len(req.sample) < K:
-        cov[top] = _coverage(scene, b, rows[top], req, np.arange(K))
+    cov[top] = _measured(scene, b, rows[top], req)
     return int(top[np.argmax(score(top))])
 
 

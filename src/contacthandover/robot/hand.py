@@ -280,8 +280,14 @@ def _farthest_points(points: np.ndarray, n: int) -> np.ndarray:
     return np.array(chosen)
 
 
+# farthest-point selection picks each link's samples among at most this many random ones
+_MAX_CANDIDATES = 8192
+
+
 @lru_cache(maxsize=16)
-def _surface_cached(mesh_files: tuple, scale: float, per_link: int) -> HandSurface:
+def _unit_surface(mesh_files: tuple, per_link: int) -> HandSurface:
+    """`hand_surface_points` of the meshes at scale 1 (the selection does not depend on the
+    scale, so every receiver's hand shares it)."""
     import trimesh
 
     meshes = {i: trimesh.load(f, force="mesh") for i, f in enumerate(mesh_files) if f is not None}
@@ -291,12 +297,18 @@ def _surface_cached(mesh_files: tuple, scale: float, per_link: int) -> HandSurfa
     pts, nrm, idx = [], [], []
     for i, mesh in meshes.items():
         n = max(per_link // 2, int(round(per_link * mesh.area / ref_area)))
-        dense, face = trimesh.sample.sample_surface(mesh, 40 * n, seed=i)
+        dense, face = trimesh.sample.sample_surface(mesh, min(40 * n, _MAX_CANDIDATES), seed=i)
         keep = _farthest_points(np.asarray(dense), n)
-        pts.append(scale * np.asarray(dense)[keep])
+        pts.append(np.asarray(dense)[keep])
         nrm.append(np.asarray(mesh.face_normals)[face[keep]])
         idx.append(np.full(len(keep), i, dtype=np.int64))
-    out = HandSurface(np.concatenate(pts), np.concatenate(nrm), np.concatenate(idx))
+    return HandSurface(np.concatenate(pts), np.concatenate(nrm), np.concatenate(idx))
+
+
+@lru_cache(maxsize=16)
+def _surface_cached(mesh_files: tuple, scale: float, per_link: int) -> HandSurface:
+    unit = _unit_surface(mesh_files, per_link)
+    out = HandSurface(scale * unit.points_link, unit.normals_link.copy(), unit.link.copy())
     for a in (out.points_link, out.normals_link, out.link):
         a.setflags(write=False)
     return out
