@@ -8,11 +8,17 @@ and graspable share of search settings side by side, in one process.
 2. ``compare``: every stored scene searched with each ``--offsets`` lattice (a ``;``-list
    of comma lists), the variants alternating per scene; prints per scene the wall seconds
    for all its maps and the graspable share, then the medians and means.
+3. ``cover``: every stored scene searched once; for each map's chosen pose (the first
+   ``--maps``) the coverage the search measured, the share read from the hand's sparse
+   samples (16 per link) and the exact share against the posed link meshes
+   (`metrics.take.hand_mesh_world`, trimesh closest points), contacts inside the gripper
+   excluded as the reading excludes them (docs/take.md, "Measuring the cover").
 
 Usage: .venv/bin/python -m benchmarks.take_search collect [--objects mug,...] [--seed 0]
     [--method ours+] [--out runs/take_search]
     .venv/bin/python -m benchmarks.take_search compare [--offsets "0,0.5,1;0,0.25,0.5,0.75,1"]
     [--out runs/take_search]
+    .venv/bin/python -m benchmarks.take_search cover [--maps 12] [--out runs/take_search]
 """
 
 from __future__ import annotations
@@ -57,6 +63,50 @@ def collect(objects: list[str], seed: int, method: str, out: Path) -> None:
             release(prepared)
 
 
+def _stored(path: Path):
+    """(scene, maps) of a stored scene, its measure cache empty (scenes stored before the
+    cache existed load too)."""
+    from contacthandover.metrics.take import TakeScene
+
+    with open(path, "rb") as f:
+        scene, maps = pickle.load(f)[:2]
+    parts = {f.name: getattr(scene, f.name, None) for f in dataclasses.fields(TakeScene)}
+    return TakeScene(**{**parts, "dense": {}}), maps
+
+
+def cover(out: Path, n_maps: int) -> None:
+    import trimesh
+    from scipy.spatial import cKDTree
+
+    from contacthandover.errors import InputError
+    from contacthandover.metrics.take import hand_mesh_world, hand_points_world, search_maps
+
+    paths = sorted(out.glob("*.pkl"))
+    if not paths:
+        raise InputError(f"no stored scenes (*.pkl) in {out}: run `collect` first")
+    for path in paths:
+        scene, maps = _stored(path)
+        r = scene.config.coverage_radius_m
+        rows = []
+        for pose, c in list(zip(search_maps(scene, maps), maps, strict=True))[:n_maps]:
+            if len(c) == 0 or not np.all(np.isfinite(pose.T_world_hand)):
+                continue
+            ok = np.ones(len(c), bool)
+            for box in scene.robot_boxes + scene.closing_volumes:
+                ok &= ~box.contains(c)
+            sparse = cKDTree(hand_points_world(pose, scene.model, 16)).query(c)[0] <= r
+            _, d, _ = trimesh.proximity.closest_point(hand_mesh_world(pose, scene.model), c)
+            rows.append((pose.coverage, (sparse & ok).mean(), ((d <= r) & ok).mean()))
+        a = np.array(rows)
+        diff = np.abs(a[:, 0] - a[:, 2])
+        print(
+            f"{path.stem:32s} measured {a[:, 0].mean():.3f}  sparse {a[:, 1].mean():.3f}  "
+            f"meshes {a[:, 2].mean():.3f}  |measured - meshes| mean {diff.mean():.3f} "
+            f"max {diff.max():.3f}  ({len(a)} maps)",
+            flush=True,
+        )
+
+
 def compare(lattices: list[tuple[float, ...]], out: Path) -> None:
     from contacthandover.errors import InputError
     from contacthandover.metrics.take import search_maps
@@ -65,8 +115,7 @@ def compare(lattices: list[tuple[float, ...]], out: Path) -> None:
     if not paths:
         raise InputError(f"no stored scenes (*.pkl) in {out}: run `collect` first")
     for path in paths:
-        with open(path, "rb") as f:
-            scene, maps = pickle.load(f)[:2]
+        scene, maps = _stored(path)
         row = {}
         for k in range(len(lattices)):
             offsets = lattices[(k + len(rows)) % len(lattices)]  # alternate the order
@@ -85,7 +134,8 @@ def compare(lattices: list[tuple[float, ...]], out: Path) -> None:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("step", choices=("collect", "compare"))
+    ap.add_argument("step", choices=("collect", "compare", "cover"))
+    ap.add_argument("--maps", type=int, default=12)
     ap.add_argument("--objects", default="mug,apple,cell_phone,door_knob,wine_glass")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--method", default="ours+")
@@ -94,6 +144,8 @@ def main() -> None:
     args = ap.parse_args()
     if args.step == "collect":
         collect(args.objects.split(","), args.seed, args.method, args.out)
+    elif args.step == "cover":
+        cover(args.out, args.maps)
     else:
         lattices = [tuple(float(v) for v in s.split(",")) for s in args.offsets.split(";")]
         compare(lattices, args.out)

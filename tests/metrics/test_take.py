@@ -503,23 +503,6 @@ def test_the_executed_way_in_is_clear_along_the_direction_it_records(scene, hand
             assert not inner.contains(pts + d * b).any(), (d, box)  # to the samples' 3 mm
 
 
-def _posed_hand_mesh(pose: take.HandPose, hand: mpl.HandModel):
-    """The hand's link meshes at the pose, world frame (trimesh), for an exact distance."""
-    import trimesh
-
-    m = mpl.load_hand_model(str(hand.mjcf_path), pose.hand_scale)
-    T = m.forward_kinematics(pose.q)
-    parts = []
-    for i, link in enumerate(m.links):
-        if link.mesh_file is None:
-            continue
-        mesh = trimesh.load(str(link.mesh_file), force="mesh")
-        v = (np.asarray(mesh.vertices) * m.scale) @ T[i, :3, :3].T + T[i, :3, 3]
-        v = v @ pose.T_world_hand[:3, :3].T + pose.T_world_hand[:3, 3]
-        parts.append(trimesh.Trimesh(v, mesh.faces, process=False))
-    return trimesh.util.concatenate(parts)
-
-
 def test_coverage_is_measured_against_the_closed_hands_surface(scene, hand):
     """The coverage that decides validity agrees with the share of contacts within 1 cm of
     the posed link meshes themselves (trimesh's exact closest points), where the search's
@@ -527,7 +510,7 @@ def test_coverage_is_measured_against_the_closed_hands_surface(scene, hand):
     import trimesh
 
     pose = search(scene, scene["band"], hand)
-    _, d, _ = trimesh.proximity.closest_point(_posed_hand_mesh(pose, hand), scene["band"])
+    _, d, _ = trimesh.proximity.closest_point(take.hand_mesh_world(pose, hand), scene["band"])
     exact = float((d <= 0.01).mean())
     assert pose.coverage == pytest.approx(exact, abs=0.03)
     sparse = cKDTree(take.hand_points_world(pose, hand, 16)).query(scene["band"])[0]

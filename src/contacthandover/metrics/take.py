@@ -1127,3 +1127,25 @@ def hand_points_world(pose: HandPose, model: mpl.HandModel, per_link: int = 16) 
     if pose.mirrored:
         pts = pts @ hs.MIRROR_X
     return apply(pose.T_world_hand, pts)
+
+
+def hand_mesh_world(pose: HandPose, model: mpl.HandModel):
+    """The hand's link meshes at ``pose`` as one world-frame ``trimesh.Trimesh`` (the surface
+    the coverage is defined on; for checks of the sampled measure and for pictures);
+    ``model`` at any scale of the same file."""
+    import trimesh
+
+    m = mpl.load_hand_model(str(model.mjcf_path), pose.hand_scale)
+    T = m.forward_kinematics(np.asarray(pose.q, float))
+    M = hs.MIRROR_X if pose.mirrored else np.eye(3)
+    parts = []
+    for i, link in enumerate(m.links):
+        if link.mesh_file is None:
+            continue
+        mesh = trimesh.load(str(link.mesh_file), force="mesh")
+        v = (np.asarray(mesh.vertices) * m.scale) @ T[i, :3, :3].T + T[i, :3, 3]
+        faces = np.asarray(mesh.faces)
+        parts.append(trimesh.Trimesh(apply(pose.T_world_hand, v @ M), faces, process=False))
+    if not parts:
+        raise InputError("the hand model has no link meshes")
+    return trimesh.util.concatenate(parts)
