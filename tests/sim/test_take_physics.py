@@ -267,6 +267,16 @@ def test_box_in_the_air_is_taken_and_held(right_world):
     assert out.to_json()["held"] is True
 
 
+def test_the_same_take_gives_the_same_answer(right_world):
+    """Three takes of the same box from the same state (each with a new box and a new hand in
+    the same world, as successive episodes and participants do) end in the same state to the
+    bit: Bullet's overlapping pairs are kept in a fixed order during the take."""
+    outs = [_take_box(right_world, "right") for _ in range(3)]
+    for out in outs[1:]:
+        assert (out.held, out.failure) == (outs[0].held, outs[0].failure)
+        assert out.drift_m == outs[0].drift_m and out.drift_deg == outs[0].drift_deg
+
+
 def test_left_hand_takes_the_mirrored_box(left_world):
     out = _take_box(left_world, "left")
     assert out.held, out

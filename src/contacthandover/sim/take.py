@@ -47,6 +47,7 @@ import numpy as np
 import pybullet as pb
 
 from contacthandover.errors import InputError
+from contacthandover.sim import recorded
 from contacthandover.sim._pb import get_T_world_base
 from contacthandover.sim.config import TakeConfig
 from contacthandover.sim.receiver_hand import (
@@ -358,6 +359,12 @@ def execute_take(
             detail=why,
             timings_s=timings,
         )
+    # Bullet's overlapping pairs in a fixed order: without it the same take from the same
+    # delivered state held in one run and slipped or touched the robot in the next (knife
+    # seed 0: drifts 3.6 mm / 7.5 deg, then 0.89 m; docs/take.md, "One take, one answer")
+    recorded.setPhysicsEngineParameter(
+        deterministicOverlappingPairs=1, physicsClientId=world.client
+    )
     hand = ReceiverHand.load(
         world,
         scale,
