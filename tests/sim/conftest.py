@@ -16,6 +16,12 @@ def _require_assets() -> None:
 
 
 @pytest.fixture(scope="module")
+def sim_assets() -> None:
+    """Skips the module's tests when the project's assets are not available."""
+    _require_assets()
+
+
+@pytest.fixture(scope="module")
 def world():
     """The handover world with the ContactDB hammer (a fast decomposition), seed 0."""
     _require_assets()

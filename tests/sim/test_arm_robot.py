@@ -15,13 +15,7 @@ pytestmark = pytest.mark.sim
 
 
 @pytest.fixture(scope="module")
-def robots():
-    from contacthandover import assets
-
-    try:
-        assets.assets_root()
-    except AssetError as exc:
-        pytest.skip(f"assets not available: {exc}")
+def robots(sim_assets):
     from contacthandover.sim.fetch import Fetch
     from contacthandover.sim.panda import PedestalArm
 

@@ -9,25 +9,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from contacthandover.errors import AssetError, InputError
+from contacthandover.errors import InputError
 from contacthandover.robot.robots import FETCH, PANDA
 
 pb = pytest.importorskip("pybullet")
 pytestmark = pytest.mark.sim
 
 
-def _skip_without_assets() -> None:
-    from contacthandover import assets
-
-    try:
-        assets.assets_root()
-    except AssetError as exc:
-        pytest.skip(f"assets not available: {exc}")
-
-
 @pytest.fixture(scope="module")
-def panda_world():
-    _skip_without_assets()
+def panda_world(sim_assets):
     from contacthandover.sim.world import HandoverWorld
 
     with HandoverWorld(None, seed=0, robot="panda") as world:
@@ -66,8 +56,7 @@ def test_the_world_loads_the_panda_where_the_fetch_stands(panda_world):
     assert table[40:80, 50:110].mean() > 0.5
 
 
-def test_the_default_world_is_the_fetchs():
-    _skip_without_assets()
+def test_the_default_world_is_the_fetchs(sim_assets):
     from contacthandover.sim.fetch import Fetch
     from contacthandover.sim.world import HandoverWorld
 
