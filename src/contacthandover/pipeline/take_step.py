@@ -165,8 +165,11 @@ def _pictures(ep: Episode, poses, chosen: list[int], frames: dict) -> None:
     covered = np.zeros(len(contacts), bool)
     hand = np.zeros((0, 3))
     if len(contacts) and np.all(np.isfinite(pose.T_world_hand)):
-        hand = hand_points_world(pose, receiver_hand_model(ep.world))
-        dist, _ = cKDTree(hand).query(contacts)
+        model = receiver_hand_model(ep.world)
+        hand = hand_points_world(pose, model)  # drawn
+        # covered as the reading measures it (`metrics.take._measured`: the dense samples)
+        dense = hand_points_world(pose, model, ep.config.take.search.per_link_measure)
+        dist, _ = cKDTree(dense).query(contacts)
         covered = dist <= ep.config.take.search.coverage_radius_m
     if not frames:  # no physics ran: the searched hand pose, drawn over the delivered state
         from contacthandover.pipeline.pictures import take_observer
