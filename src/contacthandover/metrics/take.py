@@ -275,7 +275,7 @@ class TakeScene:
     model: mpl.HandModel
     kit: hs.HandKit
     config: TakeSearchConfig
-    dense: dict = field(default_factory=dict)  # candidate key -> `_measured`'s KD-tree
+    dense: dict = field(default_factory=dict)  # closed candidate -> `_measured`'s KD-tree
 
     @property
     def reach_limit_m(self) -> float:
@@ -670,19 +670,24 @@ def _measured(scene: TakeScene, b: _Batch, rows: np.ndarray, req: _MapRequest) -
     that decides a pose's validity. The search's own samples (``per_link_cover``, 16 per
     link, about a centimetre apart) leave gaps as wide as the radius and read low (docs/take.md,
     "Measuring the cover"; `tests/metrics/test_take.py` checks the measure against the posed
-    link meshes). Memoised per map and candidate key; each candidate's dense samples near the
-    object are kept on the scene (``scene.dense``) for every map."""
+    link meshes). Memoised per map and candidate key; each closed candidate's dense samples
+    near the object are kept on the scene (``scene.dense``, keyed by the candidate's key and
+    its closed pose, so a scene reused with settings that close it elsewhere recomputes)."""
     cfg = scene.config
+
+    def closed(r: int) -> tuple:
+        return int(b.keys[r]), b.origin[r].tobytes(), b.R[r].tobytes(), b.q[r].tobytes()
+
     todo = [r for r in rows.tolist() if int(b.keys[r]) not in req.measured]
-    new = np.array([r for r in todo if int(b.keys[r]) not in scene.dense], np.int64)
+    new = np.array([r for r in todo if closed(r) not in scene.dense], np.int64)
     if new.size:
         dense = mpl.hand_surface_points(scene.model, cfg.per_link_measure)
         pts = hs.surface_world(scene.model, b.q[new], dense, b.R[new] @ scene.kit.M, b.origin[new])
         near = scene.field.distance(pts) < cfg.coverage_radius_m + 2 * scene.field.cell_m
         for r, p, m in zip(new.tolist(), pts, near, strict=True):
-            scene.dense[int(b.keys[r])] = cKDTree(p[m]) if m.any() else None
+            scene.dense[closed(r)] = cKDTree(p[m]) if m.any() else None
     for r in todo:
-        tree = scene.dense[int(b.keys[r])]
+        tree = scene.dense[closed(r)]
         hit = np.zeros(len(req.contacts), bool)
         if tree is not None and len(req.contacts):
             hit = tree.query(req.contacts, distance_upper_bound=cfg.coverage_radius_m)[0]
