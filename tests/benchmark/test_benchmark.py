@@ -375,11 +375,19 @@ def test_ray_executor_on_local_two_cpu_cluster(tmp_path, monkeypatch):
 @pytest.mark.slow
 @pytest.mark.sim
 def test_small_real_benchmark_two_objects_one_seed_five_methods(tmp_path):
-    """The real pipeline (contacthandover.pipeline) end to end through the benchmark."""
+    """The real pipeline (contacthandover.pipeline) end to end through the benchmark. The
+    receiver's take reading is off: nothing here checks it (it took over half of each
+    episode: tests/metrics/test_take.py and the ours+take episode test cover it), and the
+    run's config is then the one passed, not the default."""
     if importlib.util.find_spec("contacthandover.pipeline") is None:
         pytest.skip("contacthandover.pipeline does not exist yet (the episode function)")
-    from contacthandover.assets import benchmark_objects
+    import dataclasses
 
+    from contacthandover.assets import benchmark_objects
+    from contacthandover.config import PipelineConfig
+
+    base = PipelineConfig()
+    config = dataclasses.replace(base, take=dataclasses.replace(base.take, enabled=False))
     objects = list(benchmark_objects()[:2])
     s = run_benchmark(
         objects,
@@ -389,6 +397,7 @@ def test_small_real_benchmark_two_objects_one_seed_five_methods(tmp_path):
         workers=2,
         progress=False,
         on_finish=write_report,
+        config=config,
     )
     records = read_episodes(tmp_path / "episodes.jsonl")
     assert s.written == 10 and len(records) == 10
@@ -400,18 +409,19 @@ def test_small_real_benchmark_two_objects_one_seed_five_methods(tmp_path):
         assert r["failure"] is None or r["visibility"] == 0.0
         assert not str(r["failure"] or "").startswith("error:"), r["failure"]
         assert len(r["config_sha256"]) == 64
+        assert r["take"] is None  # the reading is off: the config reached the workers
     assert (tmp_path / "table.md").exists()
     from contacthandover.benchmark import episode_dir_name
-    from contacthandover.config import PipelineConfig, read_config_json
+    from contacthandover.config import read_config_json
 
-    assert read_config_json(tmp_path / "config.json") == PipelineConfig()
+    assert read_config_json(tmp_path / "config.json") == config
     for o in objects:  # one capture definition: scene.json records the fused cameras
         folder = tmp_path / "episodes" / episode_dir_name(o, 0)
         scene = json.loads((folder / "scene.json").read_text())
         capture = json.loads((folder / "capture.json").read_text())
         assert len(capture["cameras"]) == 16
         assert scene["cameras"]["capture"] == capture["cameras"]
-        assert read_config_json(folder / "config.json") == PipelineConfig()
+        assert read_config_json(folder / "config.json") == config
 
 
 CONFIG_FAKE = str(Path(__file__).with_name("config_episodes.py"))
