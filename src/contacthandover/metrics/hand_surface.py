@@ -20,6 +20,7 @@ from scipy.ndimage import binary_dilation, distance_transform_edt, gaussian_filt
 from scipy.spatial import cKDTree
 
 from contacthandover.errors import InputError
+from contacthandover.metrics import kernels
 from contacthandover.metrics.base import check_points
 from contacthandover.robot import hand as mpl
 from contacthandover.robot.boxes import OrientedBox, as_box
@@ -78,15 +79,15 @@ class ObjectField:
         an approach stepping by it never jumps through the surface; the distance to the grid
         is bounded below by its largest axis part and above by the sum of its parts)."""
         shape = np.shape(points_world)[:-1]
-        flat, f = self._cells(points_world)
-        out = self.values.ravel()[flat]
-        np.abs(f, out=f)
-        x, y, z = f[:, 0], f[:, 1], f[:, 2]  # (column arithmetic: reductions over 3 are slow)
-        lo, hi = np.maximum(np.maximum(x, y), z), x + y + z  # L-inf <= L2 <= L1
-        far = np.flatnonzero(hi)
-        if far.size:
-            c = np.float32(self.cell_m)
-            out[far] = np.maximum(c * lo[far], out[far] - c * hi[far])
+        pts = np.ascontiguousarray(np.reshape(points_world, (-1, 3)), np.float32)
+        out = kernels.grid_distance(
+            pts,
+            self.origin_world.astype(np.float32),
+            np.float32(1 / self.cell_m),
+            np.float32(self.cell_m),
+            np.asarray(self.values.shape, np.int64),
+            self.values.ravel(),
+        )
         return out.reshape(shape)
 
 
@@ -526,13 +527,13 @@ def surface_world(
     forward kinematics, then link by link ``A @ (T_hand_link p) + origin`` (``A`` (U, 3, 3)
     rotation times mirror, ``origin`` (U, 3))."""
     T = model.forward_kinematics(q)  # (U, L, 4, 4)
-    out = np.empty((len(q), len(surface), 3), np.float32)
-    for link in np.unique(surface.link):
-        idx = np.flatnonzero(surface.link == link)
-        G = A @ T[:, link, :3, :3]
-        g = np.einsum("uij,uj->ui", A, T[:, link, :3, 3]) + origin
-        out[:, idx] = xform(G, g, np.broadcast_to(surface.points_link[idx], (len(q), len(idx), 3)))
-    return out
+    return kernels.posed_points(
+        np.ascontiguousarray(T, float),
+        np.ascontiguousarray(np.broadcast_to(A, (len(q), 3, 3)), float),
+        np.ascontiguousarray(np.broadcast_to(origin, (len(q), 3)), float),
+        np.ascontiguousarray(surface.link, np.int64),
+        np.ascontiguousarray(surface.points_link, float),
+    )
 
 
 def box_clearance(
@@ -546,22 +547,20 @@ def box_clearance(
     reach about its centre ``centres_world`` (U, 3)) plus its own half diagonal from a hand is
     not tested point by point: that hand gets the lower bound of the centre distance."""
     U = points_world.shape[0]
-    out = np.full(U, np.inf)
-    for box in boxes:
-        T, half = as_box(box)
-        c, Rb = T[:3, 3], T[:3, :3]
-        gap = np.linalg.norm(centres_world - c, axis=1) - radius_m - float(np.linalg.norm(half))
-        near = np.flatnonzero(gap <= 0)
-        out = np.minimum(out, np.where(gap > 0, gap, np.inf))
-        if near.size:
-            local = (points_world[near] - c.astype(np.float32)) @ Rb.astype(np.float32)
-            local = np.abs(local) - half.astype(np.float32)
-            x, y, z = local[..., 0], local[..., 1], local[..., 2]
-            out3 = np.maximum(local, 0.0)
-            outside = np.sqrt(np.einsum("...k,...k->...", out3, out3))
-            sd = outside + np.minimum(np.maximum(np.maximum(x, y), z), 0.0)
-            out[near] = np.minimum(out[near], sd.min(-1))
-    return out
+    if len(boxes) == 0:
+        return np.full(U, np.inf)
+    posed = [as_box(box) for box in boxes]
+    T = np.stack([b.T_frame_box for b in posed])
+    half = np.stack([b.half_extents_m for b in posed])
+    return kernels.box_clearance(
+        np.ascontiguousarray(points_world),
+        np.ascontiguousarray(T[:, :3, 3]),
+        np.ascontiguousarray(T[:, :3, :3]),
+        half,
+        np.linalg.norm(half, axis=1),
+        np.ascontiguousarray(centres_world, float),
+        float(radius_m),
+    )
 
 
 def covered(
@@ -569,20 +568,14 @@ def covered(
 ) -> np.ndarray:
     """(U, K) bool: which contacts (K, 3) lie within ``radius_m`` of each hand's points
     (U, N, 3), testing only the points flagged ``near`` (U, N) (near the object surface;
-    points farther away cannot cover a contact on it) that lie within ``radius_m`` of the
-    contacts' bounding sphere. Brute force on centred float32 coordinates."""
+    points farther away cannot cover a contact on it); brute force, each contact's loop
+    stopping at its first covering point (`kernels.covered`)."""
     U, K = hand_world.shape[0], len(contacts_world)
     if K == 0 or U == 0:
         return np.zeros((U, K), bool)
-    centre = contacts_world.mean(0)
-    c = (contacts_world - centre).astype(np.float32)
-    reach = float(np.sqrt((c * c).sum(1).max())) + radius_m
-    h = (hand_world - centre).astype(np.float32)
-    near = near & (np.einsum("unk,unk->un", h, h) <= reach * reach)
-    counts = near.sum(1)
-    P = max(1, int(counts.max()))
-    order = np.argsort(~near, axis=1, kind="stable")[:, :P]
-    h = np.take_along_axis(h, order[..., None], 1)  # (U, P, 3)
-    h[np.arange(P)[None, :] >= counts[:, None]] = 1e3  # padding: far away
-    d2 = np.einsum("upk,upk->up", h, h)[:, None, :] - 2 * (c[None] @ np.swapaxes(h, 1, 2))
-    return d2.min(-1) + np.einsum("kd,kd->k", c, c)[None, :] <= radius_m * radius_m
+    return kernels.covered(
+        np.ascontiguousarray(hand_world),
+        np.ascontiguousarray(near, bool),
+        np.ascontiguousarray(contacts_world, float),
+        float(radius_m),
+    )

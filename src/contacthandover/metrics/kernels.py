@@ -1,0 +1,143 @@
+"""Compiled inner loops of the receiver-hand search (`metrics.hand_surface`, `metrics.take`).
+
+Each kernel is the loop form of one NumPy expression the search evaluated on arrays of
+(hands x samples x boxes or contacts): the same arithmetic, point by point, so no
+temporaries of that size are built and a loop stops as soon as its answer is known (a
+contact found covered, a box too far to matter). They are compiled once per machine by
+Numba (``cache=True``: the compiled code is kept beside this file, or in Numba's user cache
+when that is not writable) and take plain arrays only; the callers check their inputs.
+`tests/metrics/test_kernels.py` checks each against a brute-force NumPy form.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def box_clearance(
+    points, centre_box, R_box, half_box, diag_box, centres, radius_m
+):  # pragma: no cover
+    """(U,) float64: the least signed distance (metres, negative inside) from each hand's
+    points (U, N, 3) to B boxes (world centres (B, 3), rotations world <- box (B, 3, 3), half
+    extents (B, 3), half diagonals (B,)); a box farther than ``radius_m`` plus its half
+    diagonal from a hand's centre (U, 3) gives that hand the lower bound instead."""
+    U, N, B = points.shape[0], points.shape[1], centre_box.shape[0]
+    out = np.full(U, np.inf)
+    for u in range(U):
+        best = np.inf
+        for b in range(B):
+            dx = centres[u, 0] - centre_box[b, 0]
+            dy = centres[u, 1] - centre_box[b, 1]
+            dz = centres[u, 2] - centre_box[b, 2]
+            gap = np.sqrt(dx * dx + dy * dy + dz * dz) - radius_m - diag_box[b]
+            if gap > 0.0:
+                best = min(best, gap)
+                continue
+            for n in range(N):
+                px = np.float64(points[u, n, 0]) - centre_box[b, 0]
+                py = np.float64(points[u, n, 1]) - centre_box[b, 1]
+                pz = np.float64(points[u, n, 2]) - centre_box[b, 2]
+                lx = abs(px * R_box[b, 0, 0] + py * R_box[b, 1, 0] + pz * R_box[b, 2, 0])
+                ly = abs(px * R_box[b, 0, 1] + py * R_box[b, 1, 1] + pz * R_box[b, 2, 1])
+                lz = abs(px * R_box[b, 0, 2] + py * R_box[b, 1, 2] + pz * R_box[b, 2, 2])
+                lx -= half_box[b, 0]
+                ly -= half_box[b, 1]
+                lz -= half_box[b, 2]
+                ox, oy, oz = max(lx, 0.0), max(ly, 0.0), max(lz, 0.0)
+                sd = np.sqrt(ox * ox + oy * oy + oz * oz) + min(max(max(lx, ly), lz), 0.0)
+                best = min(best, sd)
+        out[u] = best
+    return out
+
+
+@njit(cache=True)
+def grid_distance(points, origin, inv_cell, cell, shape, values):  # pragma: no cover
+    """(M,) float32 signed distances of the (M, 3) float32 points on a grid field (float32
+    ``origin`` (3,), ``inv_cell`` = 1 / ``cell``, ``shape`` (3,) int, ``values`` flat): the
+    nearest cell's value; outside the grid the larger of ``cell`` times the L-inf offset
+    beyond it and the border value less ``cell`` times the L1 offset (float32 throughout,
+    as `hand_surface.ObjectField.distance` defines it)."""
+    M = points.shape[0]
+    out = np.empty(M, np.float32)
+    zero, half = np.float32(0.0), np.float32(0.5)
+    n0, n1, n2 = shape[0], shape[1], shape[2]
+    top = (np.float32(n0 - 1), np.float32(n1 - 1), np.float32(n2 - 1))
+    for m in range(M):
+        idx = 0
+        lo = zero
+        hi = zero
+        for a in range(3):
+            f = (points[m, a] - origin[a]) * inv_cell
+            fc = min(max(f, zero), top[a])
+            i = np.int64(np.int32(fc + half))
+            idx = idx * shape[a] + i
+            r = abs(f - fc)
+            lo = max(lo, r)
+            hi = hi + r
+        v = values[idx]
+        if hi != zero:
+            v = max(cell * lo, v - cell * hi)
+        out[m] = v
+    return out
+
+
+@njit(cache=True)
+def covered(hand, near, contacts, radius_m):  # pragma: no cover
+    """(U, K) bool: which contacts (K, 3) lie within ``radius_m`` of each hand's points
+    (U, N, 3) flagged ``near`` (U, N), all in one frame (differences taken in float64)."""
+    U, N, K = hand.shape[0], hand.shape[1], contacts.shape[0]
+    r2 = radius_m * radius_m
+    out = np.zeros((U, K), np.bool_)
+    idx = np.empty(N, np.int64)
+    for u in range(U):
+        P = 0
+        for n in range(N):
+            if near[u, n]:
+                idx[P] = n
+                P += 1
+        for k in range(K):
+            cx, cy, cz = contacts[k, 0], contacts[k, 1], contacts[k, 2]
+            for p in range(P):
+                n = idx[p]
+                dx = np.float64(hand[u, n, 0]) - cx
+                dy = np.float64(hand[u, n, 1]) - cy
+                dz = np.float64(hand[u, n, 2]) - cz
+                if dx * dx + dy * dy + dz * dz <= r2:
+                    out[u, k] = True
+                    break
+    return out
+
+
+@njit(cache=True)
+def posed_points(T_hand_link, A, origin, link, points_link):  # pragma: no cover
+    """(U, N, 3) float32 world points ``A (T_hand_link[link] p) + origin`` of N samples
+    (``points_link`` (N, 3) in their link's frame, ``link`` (N,) their link index) for U hand
+    poses: link transforms (U, L, 4, 4), linear maps ``A`` (U, 3, 3), offsets (U, 3);
+    products in float64, rounded once (`hand_surface.surface_world`)."""
+    U, L, N = T_hand_link.shape[0], T_hand_link.shape[1], link.shape[0]
+    out = np.empty((U, N, 3), np.float32)
+    G = np.empty((L, 3, 3))
+    g = np.empty((L, 3))
+    for u in range(U):
+        for m in range(L):
+            for i in range(3):
+                for j in range(3):
+                    G[m, i, j] = (
+                        A[u, i, 0] * T_hand_link[u, m, 0, j]
+                        + A[u, i, 1] * T_hand_link[u, m, 1, j]
+                        + A[u, i, 2] * T_hand_link[u, m, 2, j]
+                    )
+                g[m, i] = (
+                    A[u, i, 0] * T_hand_link[u, m, 0, 3]
+                    + A[u, i, 1] * T_hand_link[u, m, 1, 3]
+                    + A[u, i, 2] * T_hand_link[u, m, 2, 3]
+                    + origin[u, i]
+                )
+        for n in range(N):
+            m = link[n]
+            x, y, z = points_link[n, 0], points_link[n, 1], points_link[n, 2]
+            for i in range(3):
+                out[u, n, i] = G[m, i, 0] * x + G[m, i, 1] * y + G[m, i, 2] * z + g[m, i]
+    return out

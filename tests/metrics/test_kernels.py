@@ -1,0 +1,104 @@
+"""The compiled loops of the hand search against brute-force NumPy forms of their definitions."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from contacthandover.metrics import hand_surface as hs
+from contacthandover.metrics import kernels
+from contacthandover.robot.boxes import OrientedBox
+
+
+def _box_sdf(points: np.ndarray, box: OrientedBox) -> np.ndarray:
+    """Signed distance of (..., 3) points to a box (negative inside), by its definition."""
+    T, half = box
+    local = np.abs((points - T[:3, 3]) @ T[:3, :3]) - half
+    outside = np.linalg.norm(np.maximum(local, 0.0), axis=-1)
+    return outside + np.minimum(local.max(-1), 0.0)
+
+
+def _random_boxes(rng, n: int) -> list[OrientedBox]:
+    boxes = []
+    for R in Rotation.random(n, random_state=rng).as_matrix():
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = R, rng.normal(size=3) * 0.15
+        boxes.append(OrientedBox(T, rng.uniform(0.01, 0.08, size=3)))
+    return boxes
+
+
+def test_box_clearance_is_the_least_signed_distance_to_the_boxes():
+    rng = np.random.default_rng(0)
+    pts = (rng.normal(size=(40, 30, 3)) * 0.05 + rng.normal(size=(40, 1, 3)) * 0.2).astype(
+        np.float32
+    )
+    centres = pts.mean(1).astype(float)
+    radius = float(np.linalg.norm(pts - centres[:, None], axis=-1).max())
+    boxes = _random_boxes(rng, 7)
+    got = hs.box_clearance(pts, boxes, centres, radius)
+    exact = np.min([_box_sdf(pts.astype(float), b).min(1) for b in boxes], axis=0)
+    inside = exact < 0
+    assert inside.any() and (~inside).any()  # both cases exercised
+    # a box is skipped only when it cannot be nearer than the lower bound returned for it
+    assert np.all(got <= exact + 1e-6)
+    # by definition: each box's exact distance where the hand's reach sphere meets the box's
+    # bounding sphere, else the gap between the two spheres (a lower bound)
+    per_box = []
+    for b in boxes:
+        gap = np.linalg.norm(centres - b.T_frame_box[:3, 3], axis=1) - radius
+        gap -= np.linalg.norm(b.half_extents_m)
+        per_box.append(np.where(gap > 0, gap, _box_sdf(pts.astype(float), b).min(1)))
+    np.testing.assert_allclose(got, np.min(per_box, axis=0), atol=1e-6)
+    assert np.all(hs.box_clearance(pts, [], centres, radius) == np.inf)
+
+
+def test_grid_distance_matches_the_fields_definition():
+    rng = np.random.default_rng(1)
+    cell, n = 0.004, (9, 7, 5)
+    origin = np.array([0.1, -0.2, 0.3])
+    values = rng.normal(size=n).astype(np.float32) * 0.01
+    field = hs.ObjectField(origin, cell, values, np.zeros((1, 3)), np.zeros((1, 3)), cell)
+    lo, hi = origin - 0.03, origin + cell * (np.array(n) - 1) + 0.03
+    pts = rng.uniform(lo, hi, size=(500, 3)).astype(np.float32)
+    f = (pts - origin.astype(np.float32)) / np.float32(cell)
+    fc = np.clip(f, 0, np.array(n) - 1)
+    ijk = np.floor(fc + 0.5).astype(int)
+    beyond = np.abs(f - fc)
+    expect = values[tuple(ijk.T)].astype(float)
+    out = beyond.sum(1) > 0
+    assert out.any() and (~out).any()
+    expect[out] = np.maximum(cell * beyond[out].max(1), expect[out] - cell * beyond[out].sum(1))
+    np.testing.assert_allclose(field.distance(pts), expect, atol=1e-6)
+    assert field.distance(pts.reshape(50, 10, 3)).shape == (50, 10)
+
+
+@pytest.mark.parametrize("radius", [0.01, 0.03])
+def test_covered_is_a_nearest_point_test_on_the_flagged_points(radius):
+    rng = np.random.default_rng(2)
+    hand = rng.normal(size=(6, 80, 3)).astype(np.float32) * 0.05
+    near = rng.random((6, 80)) < 0.6
+    contacts = rng.normal(size=(50, 3)) * 0.05
+    got = hs.covered(hand, near, contacts, radius)
+    d = np.linalg.norm(hand[:, :, None, :].astype(float) - contacts[None, None], axis=-1)
+    expect = np.where(near[..., None], d, np.inf).min(1) <= radius
+    assert expect.any() and (~expect).any()
+    np.testing.assert_array_equal(got, expect)
+    assert hs.covered(hand, near, contacts[:0], radius).shape == (6, 0)
+
+
+def test_posed_points_are_the_link_transforms_applied():
+    rng = np.random.default_rng(3)
+    U, L, N = 4, 5, 60
+    T = np.tile(np.eye(4), (U, L, 1, 1))
+    T[:, :, :3, :3] = Rotation.random(U * L, random_state=rng).as_matrix().reshape(U, L, 3, 3)
+    T[:, :, :3, 3] = rng.normal(size=(U, L, 3)) * 0.1
+    A = Rotation.random(U, random_state=rng).as_matrix() @ np.diag([-1.0, 1.0, 1.0])
+    origin = rng.normal(size=(U, 3))
+    link = np.sort(rng.integers(0, L, N))
+    p = rng.normal(size=(N, 3)) * 0.02
+    got = kernels.posed_points(T, A, origin, link, p)
+    expect = np.einsum("uij,unj->uni", A, np.einsum("unij,nj->uni", T[:, link, :3, :3], p))
+    expect += np.einsum("uij,unj->uni", A, T[:, link][:, :, :3, 3]) + origin[:, None]
+    assert got.dtype == np.float32
+    np.testing.assert_allclose(got, expect, atol=1e-6)
