@@ -275,7 +275,9 @@ class TakeScene:
     model: mpl.HandModel
     kit: hs.HandKit
     config: TakeSearchConfig
-    dense: dict = field(default_factory=dict)  # closed candidate -> `_measured`'s KD-tree
+    dense: dict = field(
+        default_factory=dict
+    )  # closed candidate -> its dense samples near the object
 
     @property
     def reach_limit_m(self) -> float:
@@ -679,15 +681,16 @@ def _measured(scene: TakeScene, b: _Batch, rows: np.ndarray, req: _MapRequest) -
         return int(b.keys[r]), b.origin[r].tobytes(), b.R[r].tobytes(), b.q[r].tobytes()
 
     todo = [r for r in rows.tolist() if int(b.keys[r]) not in req.measured]
-    new = np.array([r for r in todo if closed(r) not in scene.dense], np.int64)
+    keys = {r: closed(r) for r in todo}
+    new = np.array([r for r in todo if keys[r] not in scene.dense], np.int64)
     if new.size:
         dense = mpl.hand_surface_points(scene.model, cfg.per_link_measure)
         pts = hs.surface_world(scene.model, b.q[new], dense, b.R[new] @ scene.kit.M, b.origin[new])
         near = scene.field.distance(pts) < cfg.coverage_radius_m + 2 * scene.field.cell_m
         for r, p, m in zip(new.tolist(), pts, near, strict=True):
-            scene.dense[closed(r)] = cKDTree(p[m]) if m.any() else None
+            scene.dense[keys[r]] = cKDTree(p[m]) if m.any() else None
     for r in todo:
-        tree = scene.dense[closed(r)]
+        tree = scene.dense[keys[r]]
         hit = np.zeros(len(req.contacts), bool)
         if tree is not None and len(req.contacts):
             hit = tree.query(req.contacts, distance_upper_bound=cfg.coverage_radius_m)[0]
