@@ -5,18 +5,27 @@ scoring at the staged state."""
 from __future__ import annotations
 
 import csv
+import dataclasses
 
 import numpy as np
 import pytest
 
 from contacthandover.benchmark import run_benchmark
 from contacthandover.benchmark.episodes import read_episodes
+from contacthandover.config import PipelineConfig
 from contacthandover.metrics.attribution import STAGES, failure_stage
 from contacthandover.report.tables import write_report
 
 pytestmark = [pytest.mark.slow, pytest.mark.sim]
 OBJECT = "mug"  # synthetic maps; ours' grasp holds at seed 0
 ORACLES = ("oracle-contacts", "oracle-orientation", "oracle")
+
+
+def _no_take(**changes) -> PipelineConfig:
+    """The default config without the receiver's take reading: nothing here checks it, and
+    it took about half of each episode (tests/metrics/test_take.py covers it)."""
+    base = PipelineConfig()
+    return dataclasses.replace(base, take=dataclasses.replace(base.take, enabled=False), **changes)
 
 
 def test_small_benchmark_with_the_oracles(tmp_path):
@@ -29,10 +38,12 @@ def test_small_benchmark_with_the_oracles(tmp_path):
         executor="serial",
         progress=False,
         on_finish=write_report,  # the tables, as the benchmark command draws them
+        config=_no_take(),
     )
     records = {r["method"]: r for r in read_episodes(tmp_path / "episodes.jsonl")}
     assert s.written == 4 and set(records) == set(methods)
     for r in records.values():
+        assert r["take"] is None  # the config reached the episodes
         assert not str(r["failure"] or "").startswith("error:"), r["failure"]
         assert r["failure_stage"] in STAGES and r["failure_stage"] == failure_stage(r)
         if r["failure"] is None:
@@ -65,11 +76,10 @@ def test_oracle_candidate_score_is_the_final_state_metric():
     """Stage the oracle's chosen candidate again and score it with `score_episode` (what
     scores a final state): the candidate score the oracle recorded comes back exactly."""
     from contacthandover import pipeline
-    from contacthandover.config import PipelineConfig
     from contacthandover.sim import motion
     from contacthandover.sim.staging import stage_held_object
 
-    prepared = pipeline.prepare(OBJECT, 0, PipelineConfig(save_pictures=False))
+    prepared = pipeline.prepare(OBJECT, 0, _no_take(save_pictures=False))
     try:
         result = pipeline.run_method(prepared, "oracle-orientation").to_json()
         assert result["handover"]["orientation"]["method"] == "oracle", result["failure"]
