@@ -28,6 +28,7 @@ def test_real_map_benchmark_two_objects(tmp_path):
     args = [
         *("benchmark", "--out", str(out), "--objects", ",".join(OBJECTS), "--seeds", "0"),
         *("--methods", "ours,a2", "--contact-data", "real", "--workers", "1", "--no-progress"),
+        "--pipeline.take.no-enabled",  # unchecked here, about half of each episode's time
     ]
     assert cli_main(args) == 0
     records = read_episodes(out / "episodes.jsonl")
@@ -36,6 +37,7 @@ def test_real_map_benchmark_two_objects(tmp_path):
     }
     for r in records:
         assert r["contact_source"] == "contactdb"
+        assert r["take"] is None  # the flag reached the episodes
         assert not str(r["failure"] or "").startswith("error:"), r["failure"]
         gt = r["ground_truth_maps"]
         assert gt["maps"] == 1 and gt["text"] == "real ContactDB maps, one per object"
