@@ -6,12 +6,15 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from contacthandover import pipeline
 from contacthandover.benchmark import run_benchmark
 from contacthandover.benchmark.episodes import read_episodes
+from contacthandover.benchmark.tasks import load_episode_module
 from contacthandover.config import PipelineConfig
 from contacthandover.metrics.attribution import STAGES, failure_stage
 from contacthandover.report.tables import write_report
@@ -28,18 +31,38 @@ def _no_take(**changes) -> PipelineConfig:
     return dataclasses.replace(base, take=dataclasses.replace(base.take, enabled=False), **changes)
 
 
-def test_small_benchmark_with_the_oracles(tmp_path):
-    methods = ("ours", *ORACLES)
-    s = run_benchmark(
+METHODS = ("ours", *ORACLES)
+KEPT = str(Path(__file__).with_name("kept_episodes.py"))
+
+
+@pytest.fixture(scope="module")
+def oracle_run(tmp_path_factory):
+    """The small benchmark (serial, in this process) through the real pipeline, its prepared
+    (object, seed) kept open (`kept_episodes`) for the candidate-score test; released after
+    the module's tests."""
+    out = tmp_path_factory.mktemp("oracles")
+    summary = run_benchmark(
         OBJECT,
         "0",
-        ",".join(methods),
-        out_dir=tmp_path,
+        ",".join(METHODS),
+        out_dir=out,
         executor="serial",
+        episode_module=KEPT,
         progress=False,
         on_finish=write_report,  # the tables, as the benchmark command draws them
         config=_no_take(),
     )
+    kept = load_episode_module(KEPT).KEPT
+    prepared = kept.pop((OBJECT, 0))
+    try:
+        yield out, summary, prepared
+    finally:
+        pipeline.release(prepared)
+
+
+def test_small_benchmark_with_the_oracles(oracle_run):
+    tmp_path, s, _ = oracle_run
+    methods = METHODS
     records = {r["method"]: r for r in read_episodes(tmp_path / "episodes.jsonl")}
     assert s.written == 4 and set(records) == set(methods)
     for r in records.values():
@@ -72,33 +95,30 @@ def test_small_benchmark_with_the_oracles(tmp_path):
     assert "Ceilings" in (tmp_path / "table.md").read_text()
 
 
-def test_oracle_candidate_score_is_the_final_state_metric():
+def test_oracle_candidate_score_is_the_final_state_metric(oracle_run):
     """Stage the oracle's chosen candidate again and score it with `score_episode` (what
-    scores a final state): the candidate score the oracle recorded comes back exactly."""
-    from contacthandover import pipeline
+    scores a final state): the candidate score the oracle recorded comes back exactly (the
+    benchmark's oracle-orientation episode, on its prepared scene kept open)."""
     from contacthandover.sim import motion
     from contacthandover.sim.staging import stage_held_object
 
-    prepared = pipeline.prepare(OBJECT, 0, _no_take(save_pictures=False))
-    try:
-        result = pipeline.run_method(prepared, "oracle-orientation").to_json()
-        assert result["handover"]["orientation"]["method"] == "oracle", result["failure"]
-        best = result["handover"]["orientation_oracle"]["best"]
-        carried = next(iter(prepared.carried.values()))
-        prepared.world.restore_state(carried.state_id)
-        T_world_obj = np.array(result["handover"]["orientation"]["T_world_obj"])
-        T_world_gripper = np.array(result["handover"]["orientation"]["T_world_gripper"])
-        ik = motion.reachability_checker(prepared.world, carried.moved.T_world_base)(
-            T_world_gripper
-        )
-        assert ik.success
-        stage_held_object(prepared.world, ik.joint_positions, T_world_obj)
-        np.testing.assert_allclose(prepared.world.T_world_obj(), T_world_obj, atol=1e-6)
-        fk = prepared.world.fetch.T_world_gripper()
-        assert np.linalg.norm(fk[:3, 3] - T_world_gripper[:3, 3]) < 0.01  # the IK tolerance
-        scores = pipeline.score_episode(prepared, T_world_obj, T_world_gripper)
-        assert scores["success"] == best["success"]
-        assert scores["visibility"] == pytest.approx(best["visibility"], abs=1e-12)
-        assert scores["reachability"] == pytest.approx(best["reachability"], abs=1e-12)
-    finally:
-        pipeline.release(prepared)
+    tmp_path, _, prepared = oracle_run
+    records = {r["method"]: r for r in read_episodes(tmp_path / "episodes.jsonl")}
+    result = records["oracle-orientation"]
+    assert result["handover"]["orientation"]["method"] == "oracle", result["failure"]
+    best = result["handover"]["orientation_oracle"]["best"]
+    assert result["grasp"]["shared_with"] == "ours"
+    (carried,) = [c for c in prepared.carried.values() if c.first_method == "ours"]
+    prepared.world.restore_state(carried.state_id)
+    T_world_obj = np.array(result["handover"]["orientation"]["T_world_obj"])
+    T_world_gripper = np.array(result["handover"]["orientation"]["T_world_gripper"])
+    ik = motion.reachability_checker(prepared.world, carried.moved.T_world_base)(T_world_gripper)
+    assert ik.success
+    stage_held_object(prepared.world, ik.joint_positions, T_world_obj)
+    np.testing.assert_allclose(prepared.world.T_world_obj(), T_world_obj, atol=1e-6)
+    fk = prepared.world.fetch.T_world_gripper()
+    assert np.linalg.norm(fk[:3, 3] - T_world_gripper[:3, 3]) < 0.01  # the IK tolerance
+    scores = pipeline.score_episode(prepared, T_world_obj, T_world_gripper)
+    assert scores["success"] == best["success"]
+    assert scores["visibility"] == pytest.approx(best["visibility"], abs=1e-12)
+    assert scores["reachability"] == pytest.approx(best["reachability"], abs=1e-12)
