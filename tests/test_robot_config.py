@@ -62,13 +62,14 @@ def test_a_run_recorded_before_the_field_resumes(tmp_path):
 
 
 def test_check_pipeline_robot():
-    from contacthandover.robot.robots import check_pipeline_robot
+    from contacthandover.robot.robots import PLAN_ROBOTS, check_pipeline_robot
 
     assert check_pipeline_robot("fetch") == "fetch"
+    assert check_pipeline_robot("panda") == "panda"  # the handover pipeline drives both
     with pytest.raises(InputError) as err:
-        check_pipeline_robot("panda")
+        check_pipeline_robot("panda", PLAN_ROBOTS, "the simulator-free plan")
     assert str(err.value) == (
-        "robot 'panda' is described and loads in sim/panda.py, but the handover pipeline "
+        "robot 'panda' is described and loads in sim/panda.py, but the simulator-free plan "
         "drives only the fetch so far"
     )
     with pytest.raises(InputError, match="unknown robot 'x'; use one of fetch, panda"):
@@ -83,10 +84,9 @@ def test_the_robot_alias_replaces_only_its_field():
     assert apply_aliases(base, robot="panda") == dataclasses.replace(base, robot="panda")
 
 
-def test_robot_flag_reaches_prepare_and_prepare_refuses_the_panda(monkeypatch, tmp_path):
+def test_robot_flag_reaches_prepare(monkeypatch, tmp_path):
     from contacthandover import pipeline
     from contacthandover.cli import main
-    from contacthandover.pipeline.prepare import prepare
 
     calls = []  # the configs handed to prepare
 
@@ -97,6 +97,4 @@ def test_robot_flag_reaches_prepare_and_prepare_refuses_the_panda(monkeypatch, t
     monkeypatch.setattr(pipeline, "prepare", stop_at_prepare)
     argv = ["handover", "--object", "mug", "--out", str(tmp_path), "--robot"]
     assert main([*argv, "fetch"]) == 2 and [c.robot for c in calls] == ["fetch"]
-    assert main([*argv, "panda"]) == 2 and len(calls) == 1  # refused before prepare
-    with pytest.raises(InputError, match="drives only the fetch so far"):
-        prepare("mug", 0, dataclasses.replace(PipelineConfig(), robot="panda"))
+    assert main([*argv, "panda"]) == 2 and [c.robot for c in calls] == ["fetch", "panda"]

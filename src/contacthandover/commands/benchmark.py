@@ -67,8 +67,8 @@ def main(
             each run into OUT/receivers/<name>/, or random:N (seeds 0..N-1, each with a
             receiver sampled from its seed); OUT/receivers.md holds one table per receiver
             plus their mean.
-        robot: the robot that hands over in every episode (fetch; panda is described but not
-            driven by the pipeline yet): sets --pipeline.robot.
+        robot: the robot that hands over in every episode (fetch, or panda: the Franka
+            Panda on a driven pedestal): sets --pipeline.robot.
         pictures: draw the episode pictures into OUT/episodes/<object>_s<seed>/ (each
             method's third-person, eye and eye-contacts PNGs, and contacts.png); off by
             default in a sweep (about half a second an episode): the tables and the HTML

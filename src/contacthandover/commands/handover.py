@@ -86,8 +86,8 @@ def main(
         contact_model: alias of --pipeline.contacts.model: shipped contact-model checkpoint.
         receiver: receiver preset (standing, standing-short, standing-tall, seated,
             left-handed): sets --pipeline.world.receiver; default: the tree's (standing).
-        robot: the robot that hands over (fetch; panda is described but not driven by the
-            pipeline yet): sets --pipeline.robot; default: the tree's (fetch).
+        robot: the robot that hands over (fetch, or panda: the Franka Panda on a driven
+            pedestal): sets --pipeline.robot; default: the tree's (fetch).
         object_scale: factor applied to a mesh file's coordinates (0.001 for millimetres).
         pipeline: every stage's settings (the base config the method's variant is built
             from).

@@ -59,7 +59,7 @@ def main(
     pipeline = with_points(pipeline, points)
     from contacthandover.robot.robots import check_pipeline_robot
 
-    check_pipeline_robot(pipeline.robot)  # the partial cloud is the Fetch's head camera's
+    check_pipeline_robot(pipeline.robot)  # the partial cloud is the robot's camera's
     rng = seed_everything(seed_value)
     out = output_folder(out)
     seen = perceive(object, seed_value, pipeline, rng)  # an unknown object stops here
@@ -128,7 +128,7 @@ def perceive(object: str, seed: int, pipeline: PipelineConfig, rng) -> Perceived
     from contacthandover.sim.scene import scene_record
     from contacthandover.sim.world import HandoverWorld
 
-    with HandoverWorld(object, seed=seed, config=pipeline.world) as world:
+    with HandoverWorld(object, seed=seed, config=pipeline.world, robot=pipeline.robot) as world:
         capture = capture_views(world, pipeline.capture)
         t0 = time.perf_counter()
         grid = fuse_object(capture.views, capture.object_id, pipeline.tsdf)

@@ -67,9 +67,10 @@ def main(
         raise InputError(f"--object-mass-kg must be > 0, got {object_mass_kg}")
     if (frames is None) == (cloud is None):
         raise InputError("give one of --frames DIR and --cloud FILE.npz")
-    from contacthandover.robot.robots import check_pipeline_robot
+    from contacthandover.robot.robots import PLAN_ROBOTS, check_pipeline_robot
 
-    check_pipeline_robot(pipeline.robot)  # the plan's gripper and reach are the Fetch's
+    # the plan's gripper and reach are the Fetch's
+    check_pipeline_robot(pipeline.robot, PLAN_ROBOTS, "the simulator-free plan")
     # every input checked before OUT is made
     checked = load_frames(frames) if cloud is None else load_cloud(cloud)
     keypoints = read_keypoints(receiver_keypoints)

@@ -20,6 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from contacthandover.errors import InputError
+from contacthandover.robot.description import RobotDescription
 from contacthandover.robot.gripper import GripperGeometry, T_grasp_ee, fetch_gripper_geometry
 from contacthandover.robot.robots import FETCH
 
@@ -54,3 +55,14 @@ def panda_to_fetch(
     if T.ndim != 3 or T.shape[1:] != (4, 4):
         raise InputError(f"Panda grasp poses must be (M, 4, 4), got shape {T.shape}")
     return T @ T_panda_fetch(pad_fraction, geometry)
+
+
+def grasps_to_ee(T_world_grasp: np.ndarray, robot: RobotDescription = FETCH) -> np.ndarray:
+    """(M, 4, 4) poses (world) of `robot`'s end-effector link for (M, 4, 4) Contact-GraspNet
+    grasp frames (`robot.gripper.T_grasp_ee`; the Fetch's is `panda_to_fetch`)."""
+    if robot == FETCH:
+        return panda_to_fetch(T_world_grasp)
+    T = np.asarray(T_world_grasp, dtype=float)
+    if T.ndim != 3 or T.shape[1:] != (4, 4):
+        raise InputError(f"grasp poses must be (M, 4, 4), got shape {T.shape}")
+    return T @ T_grasp_ee(robot)

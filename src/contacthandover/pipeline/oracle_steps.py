@@ -50,7 +50,7 @@ def oracle_orientation_in_world(
     )
     gt = prepared.ground_truth
     voxels = contact_voxels(gt.labels, gt.frame.resolution) if gt is not None else None
-    width = world.fetch.gripper_opening_m()
+    width = world.robot.gripper_opening_m()
     t_render = [0.0]
 
     def score(T_world_obj, T_world_gripper, ik_result) -> CandidateScore:
@@ -66,9 +66,16 @@ def oracle_orientation_in_world(
     if gt is not None:
 
         def bound(T_world_obj, T_world_gripper) -> float:
-            points = pose_gripper_boxes(T_world_gripper[None], [width]).surface_points(0)
+            points = pose_gripper_boxes(
+                T_world_gripper[None], [width], world.robot.gripper_geometry
+            ).surface_points(0)
             return reachability_readings(
-                voxels, gt.frame, T_world_obj, human, points, T_world_gripper[:3, 3]
+                voxels,
+                gt.frame,
+                T_world_obj,
+                human,
+                points,
+                world.robot.grip_point_world(T_world_gripper),
             )[reading]
 
     try:

@@ -176,8 +176,10 @@ def save_pictures(prepared, method: str, T_world_obj: np.ndarray) -> dict[str, s
     eye = world.render(world.eye_camera(target_world=T_world_obj[:3, 3], width=640, height=480))
     third = world.render(third_person_camera(world))
     points = _picture_contacts_world(prepared, T_world_obj)
-    T_g = world.fetch.T_world_gripper()
-    closing = pose_closing_volumes(T_g[None], [world.fetch.gripper_opening_m()]).world_boxes(0)
+    T_g = world.robot.T_world_gripper()
+    closing = pose_closing_volumes(
+        T_g[None], [world.robot.gripper_opening_m()], world.robot.gripper_geometry
+    ).world_boxes(0)
     voxel = (
         prepared.ground_truth.frame.voxel_size_m
         if prepared.ground_truth is not None

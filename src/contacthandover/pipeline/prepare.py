@@ -52,7 +52,7 @@ def prepare(
     timer = StageTimer()
     rng = np.random.default_rng(seed)
     with timer("world"):
-        world = HandoverWorld(object_name, seed, config=config.world)
+        world = HandoverWorld(object_name, seed, config=config.world, robot=config.robot)
     try:
         with timer("ground_truth"):
             gt = _ground_truth(object_name, config, world.asset)
@@ -60,7 +60,7 @@ def prepare(
         prob, surface, cluster = _predict_contacts(grid, config, timer)
         grasps = _predict_grasps(world, config, rng, timer)
         with timer("rerank"):
-            T_world_gripper, rankings = _rank_grasps(grasps, cluster, config)
+            T_world_gripper, rankings = _rank_grasps(grasps, cluster, config, world.robot)
         prepared = Prepared(
             object_name=object_name,
             seed=int(seed),
@@ -155,24 +155,23 @@ def _predict_grasps(world, config: PipelineConfig, rng: np.random.Generator, tim
         return predicted.subset(np.nonzero(on_object)[0])
 
     def usable(grasps) -> bool:  # any candidate the executor's kinematic checks pass
-        from contacthandover.grasping.frames import panda_to_fetch
+        from contacthandover.grasping.frames import grasps_to_ee
         from contacthandover.sim.grasp_execution import first_executable
 
-        T = panda_to_fetch(grasps.T_world_grasp)
+        T = grasps_to_ee(grasps.T_world_grasp, world.robot_description)
         order = np.argsort(-grasps.scores, kind="stable")
         return first_executable(world, T, grasps.widths_m, order, config.grasp) is not None
 
     cloud = head_cloud()
     with timer("grasp_net"):
         grasps = select_candidates(lambda: one_pass(cloud), first, usable=usable)
-    if grasps.selection["usable"]:
-        return grasps
-    from contacthandover.sim.fetch import TORSO_JOINT
-
-    fetch = world.fetch
+    if grasps.selection["usable"] or world.robot_description.camera.kind != "head":
+        return grasps  # a fixed camera has no second view
+    fetch = world.robot
     saved = fetch.save()
     try:
-        fetch.set_joint_positions((TORSO_JOINT,), (second_view_torso_m,))
+        torso = fetch.arm_joints[0]  # the second view: the torso raised (the Fetch's lift)
+        fetch.set_joint_positions((torso,), (second_view_torso_m,))
         fetch.point_head(world.object_centre_world())
         cloud2 = head_cloud()
     finally:
@@ -187,13 +186,15 @@ def _predict_grasps(world, config: PipelineConfig, rng: np.random.Generator, tim
     return chosen
 
 
-def _rank_grasps(grasps, cluster, config: PipelineConfig):
-    """The grasps as Fetch gripper poses (M, 4, 4, world) and their rankings under the
-    configured rerank settings and under every ``rank_by``, from one occlusion computation."""
-    from contacthandover.grasping.frames import panda_to_fetch
+def _rank_grasps(grasps, cluster, config: PipelineConfig, robot):
+    """The grasps as the robot's ee poses (M, 4, 4, world) and their rankings under the
+    configured rerank settings and under every ``rank_by``, from one occlusion computation
+    with the robot's own gripper boxes (`robot`: the world's `ArmRobot`)."""
+    from contacthandover.grasping.frames import grasps_to_ee
 
-    T_world_gripper = panda_to_fetch(grasps.T_world_grasp)
-    first = rerank_grasps(grasps, cluster, T_world_gripper, config.rerank)
+    T_world_gripper = grasps_to_ee(grasps.T_world_grasp, robot.description)
+    geometry = robot.gripper_geometry
+    first = rerank_grasps(grasps, cluster, T_world_gripper, config.rerank, geometry)
     rankings = {config.rerank: first}
     for rank_by in RANK_BY:
         other = dataclasses.replace(config.rerank, rank_by=rank_by)

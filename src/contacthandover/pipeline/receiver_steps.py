@@ -130,7 +130,7 @@ def orient_for_receiver(ep, reachable):
         knowledge(ep.prepared),
         _receiver(world, ep.position.position_world),
         ep.carried.execution.T_obj_gripper,
-        world.fetch.gripper_opening_m(),
+        world.robot.gripper_opening_m(),
         reachable,
         ep.config.receiver_plan,
     )
@@ -161,13 +161,13 @@ def correct_slip(ep, delivered):
     if all(c["ok"] for c in before.values()):
         return delivered
     T_obj_gripper = invert(delivered.T_world_obj) @ delivered.T_world_gripper
-    plain = motion.reachability_checker(world, world.fetch.T_world_base(), ep.config.motion.ik)
+    plain = motion.reachability_checker(world, world.robot.T_world_base(), ep.config.motion.ik)
     reachable = _pose_reachable(ep, plain, ep.config.motion.ik)
     pose = plan_delivery(
         knowledge(ep.prepared),
         _receiver(world, ep.position.position_world),
         T_obj_gripper,
-        world.fetch.gripper_opening_m(),
+        world.robot.gripper_opening_m(),
         reachable,
         ep.config.receiver_plan,
     )

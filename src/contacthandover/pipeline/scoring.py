@@ -51,16 +51,19 @@ def score_view(
     from contacthandover.robot.gripper import pose_closing_volumes, pose_gripper_boxes
 
     world = prepared.world
-    width = world.fetch.gripper_opening_m()
+    width = world.robot.gripper_opening_m()
+    g = world.robot.gripper_geometry  # the robot's own boxes: "inside" / "nearer than"
     T_world_gripper = np.asarray(T_world_gripper, float)
     scene = HandoverScene(
         view=view,
         object_body_id=world.obj.body,
         human=world.human_model(),
-        gripper_points_world=pose_gripper_boxes(T_world_gripper[None], [width]).surface_points(0),
-        closing_boxes=pose_closing_volumes(T_world_gripper[None], [width]).world_boxes(0),
+        gripper_points_world=pose_gripper_boxes(T_world_gripper[None], [width], g).surface_points(
+            0
+        ),
+        closing_boxes=pose_closing_volumes(T_world_gripper[None], [width], g).world_boxes(0),
         config=(config if config is not None else prepared.config).visibility,
-        gripper_origin_world=T_world_gripper[:3, 3],
+        gripper_origin_world=world.robot.grip_point_world(T_world_gripper),
     )
     gt = prepared.ground_truth
     if gt is not None:

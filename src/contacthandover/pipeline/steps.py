@@ -283,7 +283,7 @@ def delivery_step(ep: Episode) -> None:
         ep.fields["failure_stage"] = "planning"
         raise EpisodeFailed(delivered.failure)
     ep.fields["handover"]["T_world_gripper"] = delivered.T_world_gripper.tolist()
-    ep.fields["robot_T_world_base_at_handover"] = world.fetch.T_world_base().tolist()
+    ep.fields["robot_T_world_base_at_handover"] = world.robot.T_world_base().tolist()
     ep.fields["T_world_obj_at_handover"] = delivered.T_world_obj.tolist()
     if not delivered.object_held:
         raise EpisodeFailed("object dropped during the arm motion")

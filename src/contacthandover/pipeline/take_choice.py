@@ -44,6 +44,7 @@ def take_value_function(ep) -> Callable[[DeliveryPose, float], tuple[float, dict
     human = world.human_model()
     body = receiver_body_boxes(world, world.human.config.hand)
     kit = None if cfg.scale_to_receiver else scene_kit(model, human, cfg)
+    geometry = world.robot.gripper_geometry
 
     def take_value(pose: DeliveryPose, width_m: float) -> tuple[float, dict]:
         T_obj = np.asarray(pose.T_world_obj, float)
@@ -51,12 +52,12 @@ def take_value_function(ep) -> Callable[[DeliveryPose, float], tuple[float, dict
         scene = take_scene(
             apply(T_obj, pts_obj),
             nrm_obj @ T_obj[:3, :3].T,
-            pose_gripper_boxes(T_g, [width_m]).world_boxes(0),
+            pose_gripper_boxes(T_g, [width_m], geometry).world_boxes(0),
             body,
             human,
             model,
             cfg,
-            pose_closing_volumes(T_g, [width_m]).world_boxes(0),
+            pose_closing_volumes(T_g, [width_m], geometry).world_boxes(0),
             kit,
         )
         hand = search_maps(scene, [apply(T_obj, cluster_obj)])[0]

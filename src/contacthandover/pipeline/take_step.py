@@ -63,9 +63,11 @@ def _obstacles(ep: Episode):
 
     world = ep.world
     T_g = np.asarray(ep.delivered.T_world_gripper, float)[None]
-    width = [world.fetch.gripper_opening_m()]
-    robot = pose_gripper_boxes(T_g, width).world_boxes(0) + robot_link_boxes(world)
-    closing = pose_closing_volumes(T_g, width).world_boxes(0)
+    width = [world.robot.gripper_opening_m()]
+    robot = pose_gripper_boxes(T_g, width, world.robot.gripper_geometry).world_boxes(
+        0
+    ) + robot_link_boxes(world)
+    closing = pose_closing_volumes(T_g, width, world.robot.gripper_geometry).world_boxes(0)
     return robot, closing, receiver_body_boxes(world, world.human.config.hand)
 
 

@@ -115,7 +115,9 @@ PANDA = RobotDescription(
 
 ROBOTS: dict[str, RobotDescription] = {r.name: r for r in (FETCH, PANDA)}
 # the robots the handover pipeline (grasp execution, motion, planning, delivery) drives
-PIPELINE_ROBOTS = ("fetch",)
+PIPELINE_ROBOTS = ("fetch", "panda")
+# the robots the simulator-free plan (`contacthandover.plan`: its gripper and reach) models
+PLAN_ROBOTS = ("fetch",)
 
 
 def robot_description(name: str) -> RobotDescription:
@@ -126,14 +128,17 @@ def robot_description(name: str) -> RobotDescription:
         raise InputError(f"unknown robot {name!r}; use one of {', '.join(ROBOTS)}") from None
 
 
-def check_pipeline_robot(name: str) -> str:
-    """`name` if the handover pipeline drives that robot; a one-line `InputError` otherwise
-    (an unknown name, or a described robot the pipeline is not wired for yet)."""
+def check_pipeline_robot(
+    name: str, drives: tuple[str, ...] = PIPELINE_ROBOTS, what: str = "the handover pipeline"
+) -> str:
+    """`name` if `what` (default the handover pipeline, `PIPELINE_ROBOTS`) drives that robot
+    (one of `drives`); a one-line `InputError` otherwise (an unknown name, or a described
+    robot it is not wired for yet)."""
     robot_description(name)
-    if name not in PIPELINE_ROBOTS:
+    if name not in drives:
         loader = "sim/panda.py" if ROBOTS[name].base.kind == "pedestal" else "sim/fetch.py"
         raise InputError(
-            f"robot {name!r} is described and loads in {loader}, but the handover pipeline "
-            f"drives only the {', '.join(PIPELINE_ROBOTS)} so far"
+            f"robot {name!r} is described and loads in {loader}, but {what} "
+            f"drives only the {', '.join(drives)} so far"
         )
     return name

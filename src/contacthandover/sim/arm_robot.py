@@ -54,6 +54,21 @@ class BatchIkResult:
 
 
 @dataclass(frozen=True)
+class PlanningLinks:
+    """The robot's links as the motion planner (`sim.planning`) groups them, by name:
+    ``chain`` from the link the first IK joint moves (the Fetch's torso) or the arm's root
+    to the end-effector link, in kinematic order; ``holding``: the links that hold or carry
+    the object (never checked against it); ``static``: the links that stay put while the
+    arm moves; ``torso``: the links the first joint moves besides the arm (the Fetch's torso
+    lift), empty for an arm whose first joint is its shoulder."""
+
+    chain: tuple[str, ...]
+    holding: tuple[str, ...]
+    static: tuple[str, ...]
+    torso: tuple[str, ...]
+
+
+@dataclass(frozen=True)
 class RobotState:
     """A snapshot of the base pose and every joint position (for `ArmRobot.restore`)."""
 
@@ -108,6 +123,108 @@ class ArmRobot:
             )
         self.require_joints((*self.arm_joints, *self.finger_joints, *extra_joints), hint)
         self.ee_link = link_index(body, description.ee_link, client)
+
+    # ---- what the stages read from the description ---------------------------------------
+    @property
+    def gripper_geometry(self):
+        """The gripper's boxes (`robot.gripper.GripperGeometry`, ee-link frame), cached."""
+        from contacthandover.robot.gripper import fetch_gripper_geometry, gripper_geometry
+        from contacthandover.robot.robots import FETCH
+
+        if self.description is FETCH:
+            return fetch_gripper_geometry()
+        return gripper_geometry(self.description)
+
+    @property
+    def finger_links(self) -> tuple[str, str]:
+        """The two finger links, in the order of `finger_joints`."""
+        g = self.description.gripper
+        return tuple(g.finger_links[g.finger_joints.index(j)] for j in self.finger_joints)
+
+    @property
+    def gripper_links(self) -> tuple[str, str, str]:
+        """The palm (the ee link) and the two finger links as the description lists them."""
+        return (self.description.ee_link, *self.description.gripper.finger_links)
+
+    @property
+    def finger_max_m(self) -> float:
+        """Each finger joint's open position (m)."""
+        return float(self.description.gripper.finger_travel_m[1])
+
+    @property
+    def approach_column(self) -> tuple[int, float]:
+        """(column k, sign s) of the ee frame's rotation that is the gripper's approach
+        direction (``s * T_world_ee[:3, k]``), from the gripper boxes."""
+        a = self.gripper_geometry.approach_axis
+        k = int(np.argmax(np.abs(a)))
+        return k, float(np.sign(a[k]))
+
+    def approach_world(self, T_world_ee: np.ndarray) -> np.ndarray:
+        """(..., 3) unit approach direction (world) of ee poses (..., 4, 4)."""
+        k, s = self.approach_column
+        T = np.asarray(T_world_ee, float)
+        return T[..., :3, k] if s > 0 else -T[..., :3, k]
+
+    @property
+    def bodies(self) -> tuple[int, ...]:
+        """The PyBullet bodies that make up the robot (the arm, and a pedestal if any)."""
+        return (self.body,)
+
+    def T_world_gripper(self) -> np.ndarray:
+        """4x4 pose of the end-effector link (the gripper's palm) at the current state."""
+        return self.T_world_ee()
+
+    @property
+    def grip_point_ee(self) -> np.ndarray:
+        """(3,) m, ee frame: where a grasp's contact lands between the fingers (the
+        Contact-GraspNet contact through `robot.gripper.T_grasp_ee`); what "near the
+        gripper" is measured from."""
+        from contacthandover.robot.gripper import T_grasp_ee
+
+        depth = self.description.grasp_frame.contact_depth_m
+        T = T_grasp_ee(self.description, geometry=self.gripper_geometry)
+        return np.linalg.solve(T, np.array([0.0, 0.0, depth, 1.0]))[:3]
+
+    def grip_point_world(self, T_world_ee: np.ndarray | None = None) -> np.ndarray:
+        """(3,) world: `grip_point_ee` at the ee pose `T_world_ee` (default: the current one);
+        the pose's origin itself where that point is the ee origin."""
+        T = self.T_world_ee() if T_world_ee is None else np.asarray(T_world_ee, float)
+        p = self.grip_point_ee
+        if not p.any():
+            return T[:3, 3].copy()
+        return T[:3, :3] @ p + T[:3, 3]
+
+    def random_configuration(self, rng: np.random.Generator) -> np.ndarray:
+        """(J,) uniform sample inside the IK joints' limits."""
+        return rng.uniform(self.lower, self.upper)
+
+    @property
+    def planning_links(self) -> PlanningLinks:
+        """The planner's link groups (`PlanningLinks`), derived from the joint tree: the
+        chain from the arm's root (the parent of the first arm joint) to the ee link, the
+        links from the last arm joint's child to the ee and the fingers hold the object,
+        every other link not moved by the arm is static, no torso."""
+        c, b = self.client, self.body
+        names = {-1: pb.getBodyInfo(b, physicsClientId=c)[0].decode()}
+        parent = {}
+        for j in range(pb.getNumJoints(b, physicsClientId=c)):
+            info = pb.getJointInfo(b, j, physicsClientId=c)
+            names[j], parent[j] = info[12].decode(), int(info[16])
+        chain = [self.ee_link]
+        while chain[-1] != -1:
+            chain.append(parent[chain[-1]])
+        chain.reverse()  # root .. ee
+        last_arm = self.joint_index[self.arm_joints[-1]]
+        first_arm = self.joint_index[self.arm_joints[0]]
+        start = chain.index(parent[first_arm])
+        chain = chain[start:]
+        holding = [names[j] for j in chain[chain.index(last_arm) :]] + list(self.finger_links)
+        moved = set(chain[1:])
+        for j in sorted(parent):  # everything below a moved link moves too
+            if parent[j] in moved:
+                moved.add(j)
+        static = [names[j] for j in sorted(names) if j not in moved]
+        return PlanningLinks(tuple(names[j] for j in chain), tuple(holding), tuple(static), ())
 
     def require_joints(self, names: Sequence[str], hint: str) -> None:
         """`AssetError` naming the first of `names` the loaded URDF lacks (and `hint`)."""

@@ -73,7 +73,7 @@ def capture_views(world: HandoverWorld, setup: CaptureSetup | None = None) -> Ca
     if world.obj is None:
         raise InputError("the world has no object to capture; build it with an object name")
     cams = capture_cameras(world, setup)
-    hide = [world.fetch.body, *world.human.bodies] if setup.hide_robot_and_human else []
+    hide = [*world.robot.bodies, *world.human.bodies] if setup.hide_robot_and_human else []
     t0 = time.perf_counter()
     with world.hidden(hide):
         views = tuple(world.render(cam) for cam in cams)
@@ -95,5 +95,6 @@ def capture_object(
 
 
 def head_camera_view(world: HandoverWorld, width: int = 640, height: int = 480) -> RGBDView:
-    """The Fetch head camera's view (PrimeSense field of view), robot and receiver in place."""
-    return world.render(world.fetch.head_camera(width, height))
+    """The robot's camera view (the Fetch's head camera, a pedestal arm's fixed one; the
+    PrimeSense's field of view), robot and receiver in place."""
+    return world.head_camera_view(width, height)

@@ -254,7 +254,7 @@ class MotionConfig:
     arm_force_n: float = 1000.0
     reach_tol_m: float = 0.02  # realised vs target gripper pose, after settling
     reach_tol_rad: float = float(np.deg2rad(5.0))
-    held_max_distance_m: float = 0.15  # object's centre within this of gripper_link
+    held_max_distance_m: float = 0.15  # object centre to the grip point (ArmRobot.grip_point_ee)
     planner: str = "rrtconnect"  # "rrtconnect" (planned, checked) or "interpolate" (unchecked)
     goal_ik_tries: int = 4  # IK solutions tried for a collision-free handover configuration
     clearance_every_steps: int = 8  # physics steps between clearance measurements (30 Hz)

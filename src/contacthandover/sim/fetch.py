@@ -23,7 +23,7 @@ from contacthandover.robot.kinematics import KinematicChain, pose_errors
 from contacthandover.robot.robots import FETCH
 from contacthandover.sim._pb import get_T_world_base, get_T_world_link, link_index, load_urdf
 from contacthandover.sim._pb import set_T_world_base as _set_T_world_base
-from contacthandover.sim.arm_robot import ArmRobot, BatchIkResult, IkResult
+from contacthandover.sim.arm_robot import ArmRobot, BatchIkResult, IkResult, PlanningLinks
 from contacthandover.sim.config import IkConfig
 from contacthandover.transforms import make_T, rot_z
 
@@ -168,6 +168,17 @@ class Fetch(ArmRobot):
         self.set_joint_positions((TORSO_JOINT,), (_ROBOT.home[0],))
         self.set_gripper_opening(FINGER_MAX_M)
         self.hold_position()
+
+    @property
+    def grip_point_ee(self) -> np.ndarray:
+        """The origin of ``gripper_link``: it lies between the finger pads (1 mm from their
+        centre), and the Fetch's records measure "near the gripper" from it."""
+        return np.zeros(3)
+
+    @property
+    def planning_links(self) -> PlanningLinks:
+        """The Fetch's link groups for the planner (this module's constants)."""
+        return PlanningLinks(ARM_CHAIN, HOLDING_LINKS, STATIC_LINKS, TORSO_LINKS)
 
     # ---- joint state ---------------------------------------------------------------------
     def set_arm_configuration(self, arm_rad: Sequence[float], torso_m: float | None = None) -> None:

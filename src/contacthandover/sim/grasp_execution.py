@@ -1,4 +1,6 @@
-"""Execute ranked grasps with the Fetch: kinematic checks, then pre-grasp, approach, close,
+"""Execute ranked grasps with the world's robot (`world.robot`, an `ArmRobot`: the Fetch,
+or an arm on its pedestal; gripper boxes, finger joints and links, the approach axis from
+its description): kinematic checks, then pre-grasp, approach, close,
 lift, carry, check.
 
 The candidates are taken in the given order (each method's own ranking, never reordered).
@@ -66,21 +68,17 @@ import pybullet as pb
 from contacthandover.errors import ContactHandoverError, InputError, ObserverStop
 from contacthandover.robot.gripper import (
     FetchGripperGeometry,
-    fetch_gripper_geometry,
     points_in_boxes,
     pose_closing_volumes,
     pose_gripper_boxes,
 )
-from contacthandover.robot.robots import FETCH
 from contacthandover.sim import recorded
 from contacthandover.sim._pb import body_aabb
 from contacthandover.sim.config import GraspExecutionConfig
-from contacthandover.sim.fetch import FINGER_JOINTS, FINGER_MAX_M, IK_JOINTS
 from contacthandover.transforms import angle_between_rotations, apply, invert, make_T
 
 log = logging.getLogger(__name__)
 
-FINGER_LINKS = FETCH.gripper.finger_links  # (right, left)
 _DEFAULT_GRASP = GraspExecutionConfig()  # the default of the functions below
 
 
@@ -169,22 +167,36 @@ def obb_overlap(
     return True
 
 
-def pregrasp_pose(T_world_gripper: np.ndarray, backoff_m: float) -> np.ndarray:
-    """The grasp pose moved back by `backoff_m` along its approach axis (gripper_link -x)."""
+APPROACH_X = (0, 1.0)  # the Fetch's approach: gripper_link +x (`ArmRobot.approach_column`)
+
+
+def _approach(T: np.ndarray, column: tuple[int, float]) -> np.ndarray:
+    """(..., 3) the approach direction of ee poses (..., 4, 4): sign * rotation column."""
+    k, sign = column
+    return T[..., :3, k] if sign > 0 else -T[..., :3, k]
+
+
+def pregrasp_pose(
+    T_world_gripper: np.ndarray, backoff_m: float, approach: tuple[int, float] = APPROACH_X
+) -> np.ndarray:
+    """The grasp pose moved back by `backoff_m` against its approach axis (`approach`: the
+    ee frame's (column, sign), the Fetch's gripper_link +x by default)."""
     T = np.array(T_world_gripper, dtype=float)
-    T[:3, 3] -= backoff_m * T[:3, 0]
+    T[:3, 3] -= backoff_m * _approach(T, approach)
     return T
 
 
 def top_down_grasp(
     world, depth_m: float = 0.02, clearance_m: float = 0.012
 ) -> tuple[np.ndarray, float]:
-    """A hand-made top-down grasp of the world's object: ``(T_world_gripper (4, 4), width_m)``.
+    """A hand-made top-down grasp of the world's object by the world's robot:
+    ``(T_world_gripper (4, 4) of its ee link, width_m)``.
 
-    Approach straight down (gripper_link +x = world -z), closing across the footprint's narrow
-    principal axis through the object's centre of mass; the pads' centre `depth_m` below the
-    object's top there, but the fingertips at least `clearance_m` above the table. The width
-    is the object's extent along the closing axis within 3 cm of the grasp point."""
+    Approach straight down (the gripper's approach axis = world -z), closing across the
+    footprint's narrow principal axis through the object's centre of mass; the pads' centre
+    `depth_m` below the object's top there, but the fingertips at least `clearance_m` above
+    the table. The width is the object's extent along the closing axis within 3 cm of the
+    grasp point."""
     import trimesh
 
     obj = world._require_object()
@@ -202,16 +214,23 @@ def top_down_grasp(
     centre_xy = com[:2] + 0.5 * (s.max() + s.min()) * minor
     width = float(s.max() - s.min())
     top = float(v[near, 2].max())
-    g = fetch_gripper_geometry()
+    robot = world.robot
+    g = robot.gripper_geometry
+    ka, sa = robot.approach_column
     tip_x = max(
-        f.origin_m[0] + f.box_link.T_frame_box[0, 3] + f.box_link.half_extents_m[0]
+        f.origin_m[ka] * sa + f.box_link.T_frame_box[ka, 3] * sa + f.box_link.half_extents_m[ka]
         for f in g.fingers
     )
     z = max(top - depth_m, world.table_top_height_m + clearance_m + tip_x)
     y_axis = np.array([minor[0], minor[1], 0.0])
     y_axis /= np.linalg.norm(y_axis)
     x_axis = np.array([0.0, 0.0, -1.0])
-    R = np.stack([x_axis, y_axis, np.cross(x_axis, y_axis)], axis=1)
+    kc = int(np.argmax(np.abs(g.closing_axis)))
+    cols = [None, None, None]
+    cols[ka], cols[kc] = sa * x_axis, np.sign(g.closing_axis[kc]) * y_axis
+    kt = 3 - ka - kc
+    cols[kt] = np.cross(cols[(kt + 1) % 3], cols[(kt + 2) % 3])
+    R = np.stack(cols, axis=1)
     return make_T(R, [centre_xy[0], centre_xy[1], z]), width
 
 
@@ -278,7 +297,7 @@ def table_backoffs(
     M, S, B = len(T_all), len(shifts), len(backoffs)
     T = np.repeat(np.asarray(T_all, float)[:, None, None], S, 1).repeat(B, 2)  # (M, S, B, 4, 4)
     back = shifts[None, :, None] + np.asarray(backoffs)[None, None, :]
-    T[..., :3, 3] -= back[..., None] * T[..., :3, 0]
+    T[..., :3, 3] -= back[..., None] * _approach(T, world.robot.approach_column)
     w = np.repeat(np.asarray(open_w, float), S * B)
     hits = gripper_hits_table(world, T.reshape(-1, 4, 4), w, config.table_margin_m, geometry)
     hits = hits.reshape(M, S, B)
@@ -446,6 +465,7 @@ class KinematicPlan:
 
     def __init__(self, world, T_all, widths_m, config: GraspExecutionConfig, geometry, seed: int):
         self.world, self.config, self.geometry, self.seed = world, config, geometry, int(seed)
+        self.approach = world.robot.approach_column
         self.finite = np.isfinite(T_all).all((1, 2)) & np.isfinite(widths_m)
         self.T_all = np.where(self.finite[:, None, None], T_all, np.eye(4))
         w = np.where(self.finite, widths_m, 0.0)
@@ -519,7 +539,7 @@ class KinematicPlan:
             o_idx = np.array([options[i][r][1] for i in live])
             between = points_between_fingers(
                 self.points,
-                pregrasp_pose_batch(self.T_all[idx], self.shifts[s_idx]),
+                pregrasp_pose_batch(self.T_all[idx], self.shifts[s_idx], self.approach),
                 self.openings[idx, o_idx],
                 cfg.closing_margin_m,
                 self.geometry,
@@ -540,28 +560,28 @@ class KinematicPlan:
     def _arm(self, ready: list[int], chosen: dict[int, tuple[int, int]]) -> None:
         """Batch IK to the pre-grasps (the fallback back-offs where the first is out of
         reach), then to the grasps seeded there; records every verdict."""
-        cfg, fetch = self.config, self.world.fetch
+        cfg, fetch, ap = self.config, self.world.robot, self.approach
         idx = np.array(ready)
         s_idx = np.array([chosen[i][0] for i in ready])
         o_idx = np.array([chosen[i][1] for i in ready])
         sh = self.shifts[s_idx]
-        T = pregrasp_pose_batch(self.T_all[idx], sh)
+        T = pregrasp_pose_batch(self.T_all[idx], sh, ap)
         starts = np.stack(
             [
                 np.random.default_rng([self.seed, int(i)]).uniform(
-                    fetch.lower, fetch.upper, size=(cfg.batch_ik_restarts, 8)
+                    fetch.lower, fetch.upper, size=(cfg.batch_ik_restarts, len(fetch.lower))
                 )
                 for i in ready
             ]
         )
         backoff = np.full(len(idx), cfg.pregrasp_backoff_m)
-        pre = fetch.solve_ik_batch(pregrasp_pose_batch(T, backoff), starts, cfg.ik)
+        pre = fetch.solve_ik_batch(pregrasp_pose_batch(T, backoff, ap), starts, cfg.ik)
         for k, b in enumerate(cfg.pregrasp_fallback_backoffs_m, start=1):
             retry = ~pre.success & self.clear[idx, o_idx, s_idx, k]
             if not retry.any():
                 continue
             alt = fetch.solve_ik_batch(
-                pregrasp_pose_batch(T[retry], np.full(retry.sum(), b)), starts[retry], cfg.ik
+                pregrasp_pose_batch(T[retry], np.full(retry.sum(), b), ap), starts[retry], cfg.ik
             )
             pre = _merge(pre, alt, retry)
             backoff[retry] = np.where(alt.success, b, backoff[retry])
@@ -588,7 +608,7 @@ class KinematicPlan:
                 float(sh[k]),
                 opening,
                 T[k],
-                pregrasp_pose(T[k], float(backoff[k])),
+                pregrasp_pose(T[k], float(backoff[k]), ap),
                 pre.joint_positions[k],
                 grasp.joint_positions[k],
                 err,
@@ -605,7 +625,7 @@ def _grasp_hits(plan: KinematicPlan, i: int) -> bool:
 def _merge(a, b, rows: np.ndarray):
     """`a` (BatchIkResult) with the results of `b` (solved for the rows where `rows` is
     True) taken where `b` succeeded."""
-    from contacthandover.sim.fetch import BatchIkResult
+    from contacthandover.sim.arm_robot import BatchIkResult
 
     at = np.nonzero(rows)[0][b.success]
     fields = []
@@ -627,10 +647,12 @@ def _ik_reason(name: str, e_pos: float, e_ang: float) -> str:
     )
 
 
-def pregrasp_pose_batch(T_world_gripper: np.ndarray, backoff_m: np.ndarray) -> np.ndarray:
+def pregrasp_pose_batch(
+    T_world_gripper: np.ndarray, backoff_m: np.ndarray, approach: tuple[int, float] = APPROACH_X
+) -> np.ndarray:
     """`pregrasp_pose` for poses (K, 4, 4) and back-offs (K,) m."""
     T = np.array(T_world_gripper, dtype=float)
-    T[:, :3, 3] -= np.asarray(backoff_m, float)[:, None] * T[:, :3, 0]
+    T[:, :3, 3] -= np.asarray(backoff_m, float)[:, None] * _approach(T, approach)
     return T
 
 
@@ -641,11 +663,11 @@ def first_executable(
     order: Sequence[int],
     config: GraspExecutionConfig = _DEFAULT_GRASP,
 ) -> int | None:
-    """The first candidate of `order` (indices into the (M, 4, 4) Fetch gripper poses and
+    """The first candidate of `order` (indices into the (M, 4, 4) robot ee poses and
     (M,) widths) that the kinematic checks of `KinematicPlan` pass, from the robot's current
     state, or None; no physics step, the world is not changed."""
     T_all, w_all, order = _grasp_arrays(world, T_world_gripper, widths_m, order)
-    plan = KinematicPlan(world, T_all, w_all, config, fetch_gripper_geometry(), seed=0)
+    plan = KinematicPlan(world, T_all, w_all, config, world.robot.gripper_geometry, seed=0)
     for k, i in enumerate(order):
         if plan.check(i, order[k + 1 :]).outcome == "":
             return i
@@ -658,16 +680,16 @@ def _finger_anchors(world, on: bool) -> None:
     pins a finger where it first touches, so a finger landing on an edge stops there with
     1-3 N instead of squeezing with the grip force: teapot handle and spout grasps, issue
     28), on once the grip is made (the squeezed contacts then do not creep under the load)."""
-    fetch = world.fetch
-    for link in fetch.links_named(FINGER_LINKS):
+    fetch = world.robot
+    for link in fetch.links_named(fetch.description.gripper.finger_links):
         recorded.changeDynamics(
             fetch.body, link, frictionAnchor=int(on), physicsClientId=world.client
         )
 
 
 def _prepare_dynamics(world, config: GraspExecutionConfig) -> list[int]:
-    c, fetch = world.client, world.fetch
-    fingers = fetch.links_named(FINGER_LINKS)
+    c, fetch = world.client, world.robot
+    fingers = fetch.links_named(fetch.description.gripper.finger_links)
     for link in fingers:
         recorded.changeDynamics(
             fetch.body,
@@ -691,8 +713,9 @@ def _prepare_dynamics(world, config: GraspExecutionConfig) -> list[int]:
 
 
 def command_arm(fetch, q_ik: np.ndarray, force_n: float) -> None:
-    """Position-control the torso + arm joints towards `q_ik` (8,) with `force_n` each."""
-    idx = [fetch.joint_index[n] for n in IK_JOINTS]
+    """Position-control the robot's IK joints (the Fetch's torso + arm) towards `q_ik` (J,)
+    with `force_n` each."""
+    idx = [fetch.joint_index[n] for n in fetch.arm_joints]
     recorded.setJointMotorControlArray(
         fetch.body,
         idx,
@@ -715,10 +738,10 @@ def servo_cartesian(
     under joint position control, fingers held at `grip_m` with `grip_force_n`; then settle.
     Returns the worst waypoint IK position error (m). Fingers commanded closed (`grip_m`
     0) hold the object: `hold_steps` with `grip_force_n` and the config's centring."""
-    fetch = world.fetch
+    fetch = world.robot
     holding = grip_m <= 0.0
     hold = dataclasses.replace(config, grip_force_n=grip_force_n)
-    q = fetch.joint_positions(IK_JOINTS)
+    q = fetch.joint_positions(fetch.arm_joints)
     worst = 0.0
     for T in targets:
         res = fetch.solve_ik(T, rng, config.waypoint_ik, q_start=q)
@@ -728,7 +751,7 @@ def servo_cartesian(
         if holding:
             hold_steps(world, config.steps_per_waypoint, hold)
         else:
-            fetch.command_gripper(grip_m, grip_force_n)
+            fetch.command_fingers(grip_m, grip_force_n)
             world.step(config.steps_per_waypoint)
     if holding:
         hold_steps(world, config.settle_steps, hold)
@@ -752,12 +775,12 @@ def object_grip_state(
     world, config: GraspExecutionConfig, width_m: float | None = None
 ) -> tuple[bool, bool, str]:
     """(off_table, between_fingers, why-not) for the world's object, from the current state."""
-    c, fetch, obj = world.client, world.fetch, world.obj
+    c, fetch, obj = world.client, world.robot, world.obj
     lo, _ = body_aabb(obj.body, c)
     off = bool(lo[2] > world.table_top_height_m + config.off_table_m)
     pb.performCollisionDetection(physicsClientId=c)
     touching, near_points = [], []
-    for link in fetch.links_named(FINGER_LINKS):
+    for link in fetch.links_named(fetch.description.gripper.finger_links):
         pts = pb.getClosestPoints(fetch.body, obj.body, 0.05, linkIndexA=link, physicsClientId=c)
         touching.append(any(q[8] <= config.contact_distance_m for q in pts))
         near_points.extend(q[6] for q in pts)  # closest points on the object
@@ -767,7 +790,9 @@ def object_grip_state(
         # the fingers lie in the closing volume
         # the measured opening: under contact a closed finger sits a hair past its limit
         w = max(0.0, fetch.gripper_opening_m() if width_m is None else width_m)
-        box = pose_closing_volumes(fetch.T_world_gripper()[None], np.array([w]))
+        box = pose_closing_volumes(
+            fetch.T_world_gripper()[None], np.array([w]), fetch.gripper_geometry
+        )
         between = bool(points_in_boxes(np.array(near_points), box).any())
     why = []
     if not off:
@@ -788,7 +813,7 @@ def execute_ranked_grasps(
     max_attempts: int | None = None,
     observer: Callable[[str, int], None] | None = None,
 ) -> GraspExecution:
-    """Try the grasps ``T_world_gripper`` (M, 4, 4, Fetch gripper_link in world) with opening
+    """Try the grasps ``T_world_gripper`` (M, 4, 4, the robot's ee link in world) with opening
     ``widths_m`` (M,) metres in `order` (indices, default 0..M-1) until one succeeds or
     ``max_attempts`` (argument, else ``config.max_attempts``) have been executed with
     physics. Candidates the kinematic checks reject are recorded and skipped without
@@ -799,9 +824,9 @@ def execute_ranked_grasps(
     rng = rng if rng is not None else np.random.default_rng(0)
     limit = int(config.max_attempts if max_attempts is None else max_attempts)
     T_all, w_all, order = _grasp_arrays(world, T_world_gripper, widths_m, order)
-    fetch, c = world.fetch, world.client
+    fetch, c = world.robot, world.client
     _prepare_dynamics(world, config)
-    geometry = fetch_gripper_geometry()
+    geometry = fetch.gripper_geometry
     attempts: list[GraspAttempt] = []
     timings = {"checks": 0.0, "ik": 0.0, "physics": 0.0}
     seed = int(rng.integers(2**63))  # one draw: each candidate then has its own stream
@@ -892,7 +917,7 @@ def _grasp_arrays(
         raise InputError("the world has no object to grasp; build it with an object name")
     with np.errstate(invalid="ignore"):
         w_all = np.where(
-            np.isfinite(w_all), np.clip(w_all, 0.0, fetch_gripper_geometry().max_width_m), w_all
+            np.isfinite(w_all), np.clip(w_all, 0.0, world.robot.gripper_geometry.max_width_m), w_all
         )
     return T_all, w_all, order
 
@@ -932,7 +957,7 @@ def _ik_solutions(world, check: KinematicCheck, config, rng, timings):
     started, then seeded there for the grasp), the same from random configurations, then the
     batch solution; each as (q_pre, q_grasp (8,), worst (position m, angle rad) error), the errors
     of the batch one read from PyBullet's forward kinematics."""
-    fetch = world.fetch
+    fetch = world.robot
     for restarts in (0, config.ik.restarts):
         t1 = time.perf_counter()
         ik = dataclasses.replace(config.ik, restarts=restarts)
@@ -976,14 +1001,14 @@ def failure_summary(order: list[int], attempts: list[GraspAttempt]) -> str:
 
 def _configuration_collisions(world, q_pre, q_grasp, open_w, geometry) -> str:
     """Pure-state checks at the IK solutions; the robot is left at the pre-grasp."""
-    fetch = world.fetch
+    fetch = world.robot
     q_fingers = float(geometry.finger_position_for_width(np.array([open_w]))[0])
-    fetch.set_joint_positions(FINGER_JOINTS, (q_fingers, q_fingers))
-    fetch.set_joint_positions(IK_JOINTS, q_grasp)
+    fetch.set_joint_positions(fetch.finger_joints, (q_fingers, q_fingers))
+    fetch.set_joint_positions(fetch.arm_joints, q_grasp)
     hits = fetch.closest_points(world.table, 0.0)
     if hits:
         return f"robot link {hits[0][0]} touches the table at the grasp configuration"
-    fetch.set_joint_positions(IK_JOINTS, q_pre)
+    fetch.set_joint_positions(fetch.arm_joints, q_pre)
     hits = fetch.closest_points(world.table, 0.0)
     if hits:
         return f"robot link {hits[0][0]} touches the table at the pre-grasp configuration"
@@ -1005,12 +1030,12 @@ def hold_grip(fetch, force_n: float, centring_n_per_m: float) -> None:
     delivery's arm motion sat against a finger at 0 or 0.05 m); the Fetch's gripper
     controller centres its fingers in simulation for the same reason. Call before every
     physics step while the object is held (`hold_steps`)."""
-    q = fetch.joint_positions(FINGER_JOINTS)
+    q = fetch.joint_positions(fetch.finger_joints)
     c = float(np.clip(centring_n_per_m * (q[0] - q[1]), -0.5 * force_n, 0.5 * force_n))
-    fetch.command_gripper(0.0, force_n)  # target and velocity clamp as before
+    fetch.command_fingers(0.0, force_n)  # target and velocity clamp as before
     recorded.setJointMotorControlArray(
         fetch.body,
-        [fetch.joint_index[n] for n in FINGER_JOINTS],
+        [fetch.joint_index[n] for n in fetch.finger_joints],
         pb.POSITION_CONTROL,
         targetPositions=[0.0, 0.0],
         forces=[force_n + c, force_n - c],
@@ -1022,7 +1047,7 @@ def hold_steps(world, n: int, config: GraspExecutionConfig, after_step=None) -> 
     """`n` physics steps with the fingers squeezing (`hold_grip` with ``config``'s grip
     force and centring before each step); ``after_step(k)`` after step k when given."""
     for k in range(int(n)):
-        hold_grip(world.fetch, config.grip_force_n, config.grip_centring_n_per_m)
+        hold_grip(world.robot, config.grip_force_n, config.grip_centring_n_per_m)
         world.step(1)
         if after_step is not None:
             after_step(k)
@@ -1035,9 +1060,9 @@ def _object_between_fingers(world, finger_m: float, config: GraspExecutionConfig
     pts = object_solid_points(world, config.object_spacing_m)
     if pts is None:
         return True  # the shape cannot be read: let the physics decide
-    geometry = fetch_gripper_geometry()
+    geometry = world.robot.gripper_geometry
     open_w = np.array([float(geometry.inner_gap_m(np.array([finger_m]))[0])])
-    T = world.fetch.T_world_gripper()[None]
+    T = world.robot.T_world_gripper()[None]
     n = points_between_fingers(pts, T, open_w, config.closing_margin_m, geometry)[0]
     return bool(n >= config.closing_min_points)
 
@@ -1046,17 +1071,17 @@ def _execute_one(
     world, T, T_pre, q_pre, open_w, config, rng, observe=None
 ) -> tuple[str, str, float]:
     """Physics part of one attempt, from the pre-grasp configuration (reset)."""
-    fetch = world.fetch
+    fetch = world.robot
     _finger_anchors(world, False)  # closing without anchors (an earlier attempt set them)
-    fetch.set_joint_positions(IK_JOINTS, q_pre)
+    fetch.set_joint_positions(fetch.arm_joints, q_pre)
     q_f = float(
         np.clip(
-            fetch_gripper_geometry().finger_position_for_width(np.array([open_w]))[0],
+            fetch.gripper_geometry.finger_position_for_width(np.array([open_w]))[0],
             0.0,
-            FINGER_MAX_M,
+            fetch.finger_max_m,
         )
     )
-    fetch.set_joint_positions(FINGER_JOINTS, (q_f, q_f))
+    fetch.set_joint_positions(fetch.finger_joints, (q_f, q_f))
     fetch.hold_position()
     command_arm(fetch, q_pre, config.arm_force_n)
     world.step(10)
@@ -1085,7 +1110,7 @@ def _execute_one(
         short = f"closed {reach * 100:.1f} cm short of the grasp pose; "
     # hold the arm where the approach ended: a target inside the object would keep the
     # fingers pressed on its surface (300-800 N), their friction stronger than the closing force
-    command_arm(fetch, fetch.joint_positions(IK_JOINTS), config.arm_force_n)
+    command_arm(fetch, fetch.joint_positions(fetch.arm_joints), config.arm_force_n)
     world.step(HOLD_STEPS)
     if observe:
         observe("approached")

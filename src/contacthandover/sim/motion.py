@@ -42,8 +42,8 @@ import pybullet as pb
 
 from contacthandover.errors import InputError
 from contacthandover.sim._pb import set_T_world_base
+from contacthandover.sim.arm_robot import IkResult
 from contacthandover.sim.config import IkConfig, MotionConfig, PlanningConfig
-from contacthandover.sim.fetch import IK_JOINTS, IkResult
 from contacthandover.sim.grasp_execution import (
     command_arm,
     hold_grip,
@@ -80,7 +80,7 @@ class SafetyMonitor:
     def hand_excluded(self) -> bool:
         if self.goal is None:
             return False
-        p = self.world.fetch.T_world_gripper()[:3, 3]
+        p = self.world.robot.T_world_gripper()[:3, 3]
         return bool(np.linalg.norm(p - self.goal) < self.config.planning.hand_exclusion_m)
 
     def after_step(self, k: int) -> None:
@@ -205,7 +205,7 @@ def object_held(world, config: MotionConfig = _DEFAULT_MOTION) -> tuple[bool, st
     """Whether the object is between the fingers and near ``gripper_link`` (current state)."""
     _, between, why = object_grip_state(world, config.grip)
     centre = world.object_centre_world()
-    dist = float(np.linalg.norm(centre - world.fetch.T_world_gripper()[:3, 3]))
+    dist = float(np.linalg.norm(centre - world.robot.grip_point_world()))
     near = dist < config.held_max_distance_m
     reasons = []
     if not between:
@@ -221,14 +221,14 @@ def drive_to_delivery(
     """Turn, drive and turn the base to `T_world_base_target` (default `delivery_base_pose`)
     carrying the grasped object (see the module docstring for what is simulated)."""
     t0 = time.perf_counter()
-    fetch, obj = world.fetch, world._require_object()
+    fetch, obj = world.robot, world._require_object()
     T_target = (
         delivery_base_pose(world, config.distance_to_human_m)
         if T_world_base_target is None
         else np.asarray(T_world_base_target, float)
     )
-    command_arm(fetch, fetch.joint_positions(IK_JOINTS), config.arm_force_n)
-    fetch.command_gripper(0.0, config.grip_force_n)
+    command_arm(fetch, fetch.joint_positions(fetch.arm_joints), config.arm_force_n)
+    fetch.command_fingers(0.0, config.grip_force_n)
     T_link_mesh_inv = invert(obj.T_link_mesh)
     state = {"T_gripper_obj": invert(fetch.T_world_gripper()) @ world.T_world_obj()}
     counts = {"waypoints": 0, "table": 0}
@@ -283,7 +283,7 @@ def ik_reachable(
     T = np.asarray(T_world_gripper, float)
     if T.shape != (4, 4) or not np.isfinite(T).all():
         raise InputError(f"T_world_gripper must be a finite 4x4 pose, got shape {T.shape}")
-    fetch = world.fetch
+    fetch = world.robot
     saved = fetch.save()
     try:
         fetch.set_T_world_base(np.asarray(T_world_base, float))
@@ -298,7 +298,7 @@ def reachability_checker(
     """``reachable(T_world_gripper) -> IkResult`` from the delivery base pose, IK started from
     the arm configuration at the time of this call (so answers do not depend on call order),
     cached by the pose rounded to 1e-6."""
-    q0 = world.fetch.joint_positions(IK_JOINTS)
+    q0 = world.robot.joint_positions()
     cache: dict[bytes, IkResult] = {}
 
     def reachable(T_world_gripper: np.ndarray) -> IkResult:
@@ -324,7 +324,7 @@ def collision_free_checker(
     from the receiver's body, the raised configuration, which the motion ignores and finds
     again by raising the pose). ``reachable.rejected`` counts poses refused only for a
     collision, ``reachable.why`` the last reason. Pure state; the world is put back."""
-    fetch = world.fetch
+    fetch = world.robot
     ik = config.ik if ik is None else ik
     plain = reachability_checker(world, fetch.T_world_base(), ik)
     checker = CollisionChecker(world, config.planning)
@@ -374,7 +374,7 @@ def _free_configuration(
     (`_lifted_goal`) when the receiver's body is in the way -- or None, and the first
     reason of the unraised pose (None: free). The robot's state and the checker's are put
     back."""
-    fetch = world.fetch
+    fetch = world.robot
     checker.goal = T[:3, 3].copy()
     saved = fetch.save()
     try:
@@ -477,7 +477,7 @@ def _settled_delivery(
     plan=None,
     failure_stage=None,
 ) -> Delivery:
-    fetch = world.fetch
+    fetch = world.robot
     T_g, T_o = fetch.T_world_gripper(), world.T_world_obj()
     held, why = object_held(world, config)
     if target is not None:
@@ -522,8 +522,9 @@ def _monitor_from(world, config: MotionConfig, base: BaseMotion | None) -> Safet
 
 def _execute_path(world, path: np.ndarray, config: MotionConfig, monitor: SafetyMonitor) -> None:
     """Follow a (K, 8) joint path, time-parameterised at the physics step, physics on."""
-    fetch = world.fetch
-    targets = time_parameterise(path, world.config.timestep_s, config.planning)
+    fetch = world.robot
+    prismatic = world.robot.description.arm.prismatic
+    targets = time_parameterise(path, world.config.timestep_s, config.planning, prismatic)
     for k, q in enumerate(targets[1:]):
         command_arm(fetch, q, config.arm_force_n)
         hold_grip(fetch, config.grip_force_n, config.grip.grip_centring_n_per_m)
@@ -534,7 +535,7 @@ def _execute_path(world, path: np.ndarray, config: MotionConfig, monitor: Safety
 def _collision_free_goal(world, checker, target, q_goal, config, rng, max_tries):
     """A collision-free IK configuration for `target` (the given one, else up to
     ``max_tries - 1`` other IK solutions); (q or None, why, tries)."""
-    fetch = world.fetch
+    fetch = world.robot
     q = np.asarray(q_goal, float)
     why = checker.why(q)
     tries = 1
@@ -560,9 +561,9 @@ def plan_to_handover(
     handover pose is raised in `PlanningConfig.lift_step_m` steps up to
     `PlanningConfig.max_lift_m`. Returns the plan (its path ends at the chosen goal), the goal
     configuration and the (possibly raised) ``T_world_gripper`` target."""
-    fetch = world.fetch
+    fetch = world.robot
     t0 = time.perf_counter()
-    q0 = fetch.joint_positions(IK_JOINTS)
+    q0 = fetch.joint_positions(fetch.arm_joints)
     target = np.asarray(target, float)
     q_seed = np.asarray(q_goal, float)
     q1, target, lifted, checker, why = _handover_goal(world, target, q_seed, config, rng)
@@ -595,7 +596,7 @@ def _handover_goal(
     then, while only the receiver's body is in the way, raised by `PlanningConfig.lift_step_m`
     up to `max_lift_m` with one IK solution each. ``(q1 (8,), the chosen pose (4x4), its
     raise (m), the checker built for it, None)``, or ``(None, target, 0.0, None, why)``."""
-    fetch = world.fetch
+    fetch = world.robot
     pc = config.planning
     lifts = np.arange(0.0, pc.max_lift_m + 1e-9, pc.lift_step_m) if pc.lift_step_m > 0 else [0.0]
     first_why, tries_total = None, 0
@@ -637,7 +638,7 @@ def _pre_handover_via(
     back."""
     T_pre = np.array(target, float)
     T_pre[:3, 3] -= config.planning.pre_handover_backoff_m * T_pre[:3, 0]
-    pre = world.fetch.solve_ik(T_pre, rng, config.ik, q_start=q1)
+    pre = world.robot.solve_ik(T_pre, rng, config.ik, q_start=q1)
     via = None
     if pre.success and checker.why(pre.joint_positions) is None:
         via = pre.joint_positions
@@ -683,14 +684,14 @@ def move_gripper_to(
     whose clearance and contacts start the safety record. `q_goal`: an IK configuration
     (8,) for the target found before (`collision_free_checker`), the goal tried first."""
     t0 = time.perf_counter()
-    fetch = world.fetch
+    fetch = world.robot
     target = np.asarray(T_world_gripper, float)
     if target.shape != (4, 4) or not np.isfinite(target).all():
         raise InputError(f"T_world_gripper must be a finite 4x4 pose, got shape {target.shape}")
     rng = rng if rng is not None else np.random.default_rng(0)
     timings: dict[str, float] = {}
     monitor = _monitor_from(world, config, base)
-    q0 = fetch.joint_positions(IK_JOINTS)
+    q0 = fetch.joint_positions(fetch.arm_joints)
     ik = fetch.solve_ik(target, rng, config.ik, q_start=q0)
     timings["ik"] = time.perf_counter() - t0
     if not ik.success:
@@ -758,7 +759,7 @@ def keep_post_grasp_pose(
     its pose relative to the base); drives to `T_world_base` first when given and the base is
     not there yet; then settles and reports like `move_gripper_to` (no target, no plan)."""
     t0 = time.perf_counter()
-    fetch = world.fetch
+    fetch = world.robot
     timings: dict[str, float] = {}
     if T_world_base is not None:
         T = np.asarray(T_world_base, float)
@@ -768,6 +769,6 @@ def keep_post_grasp_pose(
             base = drive_to_delivery(world, T, config)
             timings["base"] = base.seconds
     monitor = _monitor_from(world, config, base)
-    command_arm(fetch, fetch.joint_positions(IK_JOINTS), config.arm_force_n)
+    command_arm(fetch, fetch.joint_positions(fetch.arm_joints), config.arm_force_n)
     monitor.hold(config.settle_steps)
     return _settled_delivery(world, None, None, t0, timings, config, monitor=monitor)

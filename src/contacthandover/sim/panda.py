@@ -80,6 +80,11 @@ class PedestalArm(ArmRobot):
         self.set_gripper_opening(d.gripper.max_width_m)
         self.hold_position()
 
+    @property
+    def bodies(self) -> tuple[int, ...]:
+        """The arm and its pedestal."""
+        return (self.body, self.pedestal)
+
     # ---- joint state ---------------------------------------------------------------------
     def set_joint_positions(self, names: Sequence[str], values: Sequence[float]) -> None:
         """Reset joints to `values` (no physics, velocities zeroed); arm joints are clamped to
@@ -207,16 +212,18 @@ class PedestalArm(ArmRobot):
     def solve_ik_batch(
         self,
         T_world_ee_targets: np.ndarray,
-        rng: np.random.Generator,
+        rng: np.random.Generator | np.ndarray,
         config: IkConfig = _DEFAULT_IK,
         q_start: np.ndarray | None = None,
         random_seeds: int = 12,
     ) -> BatchIkResult:
         """IK for M end-effector targets (M, 4, 4, world) at once, each from the current
         configuration (or its row of `q_start` (M, J)), home, carry and `random_seeds` uniform
-        samples: the best start per target (converged, then within tolerance, each by the
-        least joint travel). Errors are the URDF chain's (equal to PyBullet's forward
-        kinematics to 2e-6 m, tests/sim/test_panda.py); the joint state is not touched."""
+        samples drawn from `rng` (or, where `rng` is an array (M, R, J), those starts, as
+        `Fetch.solve_ik_batch` takes them): the best start per target (converged, then within
+        tolerance, each by the least joint travel). Errors are the URDF chain's (equal to
+        PyBullet's forward kinematics to 2e-6 m, tests/sim/test_panda.py); the joint state is
+        not touched."""
         T = np.asarray(T_world_ee_targets, float).reshape(-1, 4, 4)
         M, n_j = T.shape[0], self.lower.size
         d = self.description
@@ -226,11 +233,15 @@ class PedestalArm(ArmRobot):
             else np.asarray(q_start, float).reshape(M, n_j)
         )
         fixed = [np.array(d.home)] + ([np.array(d.carry)] if d.carry is not None else [])
+        if isinstance(rng, np.random.Generator):
+            starts = rng.uniform(self.lower, self.upper, (M, random_seeds, n_j))
+        else:
+            starts = np.asarray(rng, float).reshape(M, -1, n_j)
         seeds = np.concatenate(
             [
                 first[:, None],
                 np.broadcast_to(np.array(fixed), (M, len(fixed), n_j)),
-                rng.uniform(self.lower, self.upper, (M, random_seeds, n_j)),
+                starts,
             ],
             axis=1,
         )

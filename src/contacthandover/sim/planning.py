@@ -1,5 +1,7 @@
-"""Collision-free arm motion with the held object attached: OMPL RRT-Connect in the 8-D space
-of the torso lift and the 7 arm joints (`IK_JOINTS`), collision-checked in PyBullet.
+"""Collision-free arm motion with the held object attached: OMPL RRT-Connect in the joint
+space of the robot's IK joints (`ArmRobot.arm_joints`: the Fetch's torso lift and 7 arm
+joints, the Panda's 7), collision-checked in PyBullet; the link groups from
+`ArmRobot.planning_links`.
 
 **What a state is checked against** (`CollisionChecker.valid`): the joints are reset (no
 physics), the held object is placed at its grasp (the pose relative to ``gripper_link`` when
@@ -20,7 +22,7 @@ margins between
   more against the receiver's body at both ends of the slide the pair can make along the
   closing axis: the two finger joints are driven independently, so under the grip force the
   fingers and the object between them shift in the hand as one (the opening stays, each
-  finger within 0..`FINGER_MAX_M`) -- a finger at its stop with the object off-centre can
+  finger within its travel) -- a finger at its stop with the object off-centre can
   move centimetres during the motion, towards the receiver (a seated lap).
 
 **Planning** (`plan_arm_path`): RRT-Connect from the current configuration to the goal within
@@ -50,19 +52,6 @@ import pybullet as pb
 from contacthandover.errors import InputError
 from contacthandover.sim._pb import T_link_inertial, get_T_world_link
 from contacthandover.sim.config import PLANNERS, PlanningConfig
-from contacthandover.sim.fetch import (
-    ARM_CHAIN,
-    ARM_JOINTS,
-    FINGER_JOINTS,
-    FINGER_MAX_M,
-    GRIPPER_LINK,
-    HOLDING_LINKS,
-    IK_JOINTS,
-    STATIC_LINKS,
-    TORSO_JOINT,
-    TORSO_LINKS,
-)
-from contacthandover.sim.fetch import FINGER_LINKS as FINGERS
 from contacthandover.transforms import invert, pos_quat_xyzw_from_T
 
 log = logging.getLogger(__name__)
@@ -71,7 +60,7 @@ _DEFAULT_PLANNING = PlanningConfig()  # the default of the functions below
 
 @dataclass(frozen=True)
 class PlanResult:
-    """`path` (K, 8) joint waypoints for `IK_JOINTS` from start to goal (None on failure),
+    """`path` (K, 8) joint waypoints for the IK joints from start to goal (None on failure),
     planning seconds, joint-space path length (rad, torso metres counted as radians), the
     planner's name, the attempts used, and why it failed."""
 
@@ -145,7 +134,11 @@ class CollisionChecker:
         attach_object: bool = True,
     ):
         self.world, self.config = world, config
-        fetch = world.fetch
+        fetch = world.robot
+        groups = fetch.planning_links
+        self._chain, self._fingers_named = groups.chain, fetch.finger_links
+        self._static_named = groups.static
+        self._finger_max_m = fetch.finger_max_m
         self.client, self.robot = world.client, fetch.body
         self.obj = world.obj.body if (attach_object and world.obj is not None) else None
         self.goal = None if goal_position_world is None else np.asarray(goal_position_world, float)
@@ -155,9 +148,9 @@ class CollisionChecker:
             if self.obj is not None
             else None
         )
-        self.idx = [fetch.joint_index[n] for n in IK_JOINTS]
+        self.idx = [fetch.joint_index[n] for n in fetch.arm_joints]
         link = fetch.links_named
-        self.gripper = fetch.gripper_link
+        self.gripper = fetch.ee_link
         if self.obj is not None:
             T_world_gripper = get_T_world_link(self.robot, self.gripper, self.client)
             from contacthandover.sim._pb import get_T_world_base
@@ -166,8 +159,9 @@ class CollisionChecker:
                 self.obj, self.client
             )
             self._T_base_inertial = T_link_inertial(self.obj, -1, self.client)
-        self.holding = set(link(HOLDING_LINKS))
-        self.moving = set(link(ARM_CHAIN[1:] + FINGERS))
+        fingers = self._fingers_named
+        self.holding = set(link(groups.holding))
+        self.moving = set(link(groups.chain[1:] + fingers))
         human = world.human
         self.human_body = human.body
         self.hand = set(human.hand_links())
@@ -183,7 +177,7 @@ class CollisionChecker:
         }
         self._moving_shaped = sorted(self.moving & shaped)
         self.self_pairs = self._self_pairs()
-        torso = set(link(TORSO_LINKS))
+        torso = set(link(groups.torso))
         self._torso_links = sorted(torso & shaped)
         self._static_robot_boxes = {
             j: np.concatenate(pb.getAABB(self.robot, j, physicsClientId=self.client))
@@ -198,25 +192,26 @@ class CollisionChecker:
         self._not_holding = np.array([j not in self.holding for j in self._box_order], bool)
         self._targets = None
         self.checks = 0
-        self._fingers = [fetch.joint_index[n] for n in FINGER_JOINTS]
-        self._finger_links = sorted(set(link(FINGERS)) & shaped)
+        self._fingers = [fetch.joint_index[n] for n in fetch.finger_joints]
+        self._finger_links = sorted(set(link(fingers)) & shaped)
         self.slides = self._slides() if (self.obj is not None and config.finger_slide) else []
 
     # ---- setup ---------------------------------------------------------------------------
     def _self_pairs(self) -> list[tuple[int, int]]:
-        link = self.world.fetch.links_named
-        chain = link(ARM_CHAIN)
+        link = self.world.robot.links_named
+        arm_chain, fingers = self._chain, self._fingers_named
+        chain = link(arm_chain)
         order = {j: k for k, j in enumerate(chain)}
-        for f in link(FINGERS):
+        for f in link(fingers):
             order[f] = len(chain)  # the fingers are children of gripper_link
-        arm = link(ARM_CHAIN[2:] + FINGERS)  # from shoulder_lift on
-        static = [*link(STATIC_LINKS)]
+        arm = link(arm_chain[2:] + fingers)  # from shoulder_lift on
+        static = [*link(self._static_named)]
         pairs = [(a, s) for a in arm for s in static]
         pairs += [
             (a, b)
             for i, a in enumerate(arm)
             for b in arm[i + 1 :]
-            if abs(order[a] - order[b]) > 2 and not (a in link(FINGERS) and b in link(FINGERS))
+            if abs(order[a] - order[b]) > 2 and not (a in link(fingers) and b in link(fingers))
         ]
         has_shape = {
             j
@@ -245,7 +240,8 @@ class CollisionChecker:
         ql, qr = (
             pb.getJointState(self.robot, j, physicsClientId=self.client)[0] for j in self._fingers
         )
-        ends = (min(FINGER_MAX_M - ql, qr), -min(ql, FINGER_MAX_M - qr))
+        top = self._finger_max_m
+        ends = (min(top - ql, qr), -min(ql, top - qr))
         return [float(s) for s in ends if abs(s) > 1e-3]
 
     def _slid_collision(self, movers, boxes) -> bool:
@@ -310,7 +306,7 @@ class CollisionChecker:
             pb.resetBasePositionAndOrientation(self.obj, pos, quat, physicsClientId=self.client)
 
     def restore(self) -> None:
-        self.world.fetch.restore(self._saved_robot)
+        self.world.robot.restore(self._saved_robot)
         if self._saved_obj is not None:
             pb.resetBasePositionAndOrientation(
                 self.obj, *self._saved_obj, physicsClientId=self.client
@@ -460,13 +456,14 @@ def plan_arm_path(
     if planner not in PLANNERS:
         raise InputError(f"unknown motion planner {planner!r}; use one of {', '.join(PLANNERS)}")
     t0 = time.perf_counter()
-    fetch = world.fetch
-    q0 = fetch.joint_positions(IK_JOINTS) if q_start is None else np.asarray(q_start, float)
+    fetch = world.robot
+    q0 = fetch.joint_positions(fetch.arm_joints) if q_start is None else np.asarray(q_start, float)
     q1 = np.asarray(q_goal, float)
     lo, hi = fetch.lower, fetch.upper
+    n_joints = len(fetch.arm_joints)
     try:
-        if q1.shape != (len(IK_JOINTS),) or not np.isfinite(q1).all():
-            raise InputError(f"q_goal must be a finite ({len(IK_JOINTS)},) vector")
+        if q1.shape != (n_joints,) or not np.isfinite(q1).all():
+            raise InputError(f"q_goal must be a finite ({n_joints},) vector")
         refused = _refused_endpoints(checker, q0, q1, lo, hi)
         if refused is not None:
             return PlanResult.failed(planner, refused, seconds=time.perf_counter() - t0)
@@ -524,7 +521,7 @@ def _rrt_connect_attempt(
     joint limits `lo`, `hi` (8,) from `q0` (clipped to them) to `q1`, simplified when
     `PlanningConfig.simplify`, its ends set to exactly `q0` and `q1`, then re-checked densely:
     ``(path (K, 8), None)``, or ``(None, why)`` when no path was found or it failed the check."""
-    n = len(IK_JOINTS)
+    n = len(lo)
     space = ob.RealVectorStateSpace(n)
     bounds = ob.RealVectorBounds(n)
     for i, (a, b) in enumerate(zip(lo, hi, strict=True)):
@@ -558,14 +555,23 @@ def _rrt_connect_attempt(
 
 
 def time_parameterise(
-    path: np.ndarray, dt_s: float, config: PlanningConfig = _DEFAULT_PLANNING
+    path: np.ndarray,
+    dt_s: float,
+    config: PlanningConfig = _DEFAULT_PLANNING,
+    prismatic: tuple[bool, ...] | None = None,
 ) -> np.ndarray:
-    """(K, 8) waypoints -> (T, 8) joint targets every `dt_s` seconds, each segment a
-    rest-to-rest trapezoidal profile limited by the slowest joint (torso: m/s, arm: rad/s)."""
+    """(K, J) waypoints -> (T, J) joint targets every `dt_s` seconds, each segment a
+    rest-to-rest trapezoidal profile limited by the slowest joint (prismatic joints, the
+    Fetch's torso: m/s, the others: rad/s). `prismatic` (J,) flags: default the first joint
+    (the Fetch's torso lift)."""
     path = np.asarray(path, float)
-    vmax = np.array([config.max_torso_speed_m_s] + [config.max_joint_speed_rad_s] * len(ARM_JOINTS))
+    if prismatic is None:
+        prismatic = (True,) + (False,) * (path.shape[1] - 1)
+    vmax = np.array(
+        [config.max_torso_speed_m_s if p else config.max_joint_speed_rad_s for p in prismatic]
+    )
     amax = np.array(
-        [config.max_torso_accel_m_s2] + [config.max_joint_accel_rad_s2] * len(ARM_JOINTS)
+        [config.max_torso_accel_m_s2 if p else config.max_joint_accel_rad_s2 for p in prismatic]
     )
     out = [path[0]]
     for a, b in zip(path[:-1], path[1:], strict=True):
@@ -609,7 +615,7 @@ def clearance_to_human(
     c = world.client
     hand = set(world.human.hand_links()) if hand_excluded else set()
     best = max_distance_m
-    for body in (world.fetch.body, world.obj.body if world.obj is not None else None):
+    for body in (world.robot.body, world.obj.body if world.obj is not None else None):
         if body is None:
             continue
         for p in pb.getClosestPoints(body, world.human.body, max_distance_m, physicsClientId=c):
@@ -622,7 +628,7 @@ def human_contacts(world) -> int:
     """PyBullet contact points between the robot or the object and the receiver (after the
     last physics step)."""
     c = world.client
-    n = len(pb.getContactPoints(world.fetch.body, world.human.body, physicsClientId=c))
+    n = len(pb.getContactPoints(world.robot.body, world.human.body, physicsClientId=c))
     if world.obj is not None:
         n += len(pb.getContactPoints(world.obj.body, world.human.body, physicsClientId=c))
     return n
@@ -630,11 +636,9 @@ def human_contacts(world) -> int:
 
 __all__ = [
     "CollisionChecker",
-    "GRIPPER_LINK",
     "PLANNERS",
     "PlanResult",
     "PlanningConfig",
-    "TORSO_JOINT",
     "clearance_to_human",
     "densify",
     "human_contacts",

@@ -15,10 +15,7 @@ import numpy as np
 import pybullet as pb
 
 from contacthandover.sim._pb import aabb
-from contacthandover.sim.fetch import FINGER_LINKS, GRIPPER_LINK
 from contacthandover.sim.human import SPHERE_PROBE
-
-GRIPPER_LINKS = (GRIPPER_LINK, *FINGER_LINKS)  # the palm, the left and the right finger
 
 
 def body_boxes(world) -> tuple[np.ndarray, np.ndarray]:
@@ -56,10 +53,10 @@ def clearances_m(world, max_m: float = 1.0) -> dict[str, float]:
     pb.performCollisionDetection(physicsClientId=c)
     obj = _min_distance(c, world.obj.body, human, max_m)
     grip = min(
-        _min_distance(c, world.fetch.body, human, max_m, link)
-        for link in world.fetch.links_named(GRIPPER_LINKS)
+        _min_distance(c, world.robot.body, human, max_m, link)
+        for link in world.robot.links_named(world.robot.gripper_links)
     )
     return {"object": float(obj), "gripper": float(grip)}
 
 
-__all__ = ["body_boxes", "clearances_m", "GRIPPER_LINKS"]
+__all__ = ["body_boxes", "clearances_m"]

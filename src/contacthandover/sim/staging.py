@@ -15,24 +15,24 @@ import numpy as np
 
 from contacthandover.errors import InputError
 from contacthandover.sim._pb import set_T_world_base
-from contacthandover.sim.fetch import IK_JOINTS
 from contacthandover.transforms import invert
 
 
 def stage_held_object(world, q_ik: Sequence[float], T_world_obj: np.ndarray) -> np.ndarray:
-    """Reset the torso and arm joints (`IK_JOINTS`) to ``q_ik`` (8,) and the object's mesh
-    frame to ``T_world_obj`` (4, 4, world); no physics. Returns the gripper_link pose the
+    """Reset the robot's IK joints (the Fetch's torso and arm) to ``q_ik`` (J,) and the
+    object's mesh frame to ``T_world_obj`` (4, 4, world); no physics. Returns the ee pose the
     arm then has (4, 4, world; within the IK tolerance of the candidate's)."""
+    joints = world.robot.arm_joints
     q = np.asarray(q_ik, float).reshape(-1)
     T = np.asarray(T_world_obj, float)
-    if q.shape != (len(IK_JOINTS),) or T.shape != (4, 4):
+    if q.shape != (len(joints),) or T.shape != (4, 4):
         raise InputError(
-            f"staging needs {len(IK_JOINTS)} joint positions and a 4x4 T_world_obj, got "
+            f"staging needs {len(joints)} joint positions and a 4x4 T_world_obj, got "
             f"{q.shape} and {T.shape}"
         )
     if not (np.isfinite(q).all() and np.isfinite(T).all()):
         raise InputError("staging input contains NaN/inf")
-    world.fetch.set_joint_positions(IK_JOINTS, q)
+    world.robot.set_joint_positions(joints, q)
     obj = world.obj
     set_T_world_base(obj.body, T @ invert(obj.T_link_mesh), world.client)
-    return world.fetch.T_world_gripper()
+    return world.robot.T_world_gripper()

@@ -17,8 +17,8 @@ its -y, the palm facing -z) and the closing joint angles ``q_closed`` (22,) radi
 3. **Physics** (timestep of the world): the hand is placed at the start and driven along the
    path by its constraint (a floating hand: the figure's arm is not posed to follow it),
    then the fingers close (force-limited position control); the giver releases
-   (`FetchGiver`: opens the gripper and retracts ``retract_m`` along its approach axis,
-   gripper_link -x); ``hold_s`` of physics follow.
+   (`RobotGiver`: the world's robot opens its gripper and retracts ``retract_m`` against
+   its approach axis, the Fetch's gripper_link -x); ``hold_s`` of physics follow.
 4. **Held** when (a) the object stays in the hand: its pose relative to the palm moves less
    than ``max_drift_m`` and turns less than ``max_drift_rad`` over the hold, and it still
    touches the hand at its end (an object that fell out during the release would not drift
@@ -136,31 +136,32 @@ class Giver(Protocol):
     def T_world_gripper(self) -> np.ndarray | None: ...
 
 
-class FetchGiver:
-    """The world's Fetch: opens its gripper, then retracts along its approach axis."""
+class RobotGiver:
+    """The world's robot (`world.robot`): opens its gripper, then retracts against its
+    approach axis."""
 
     def __init__(self, world):
         self.world = world
-        self.bodies = (world.fetch.body,)
+        self.bodies = tuple(world.robot.bodies)
 
     def T_world_gripper(self) -> np.ndarray:
-        return self.world.fetch.T_world_gripper()
+        return self.world.robot.T_world_gripper()
 
     def release(self, world, step, config: TakeConfig, rng) -> None:
-        from contacthandover.sim.fetch import FINGER_MAX_M, IK_JOINTS
         from contacthandover.sim.grasp_execution import command_arm, line_poses
 
-        fetch = world.fetch
-        fetch.command_gripper(FINGER_MAX_M, config.gripper_force_n)
+        robot = world.robot
+        robot.command_fingers(robot.finger_max_m, config.gripper_force_n)
         step(config.release_steps)
-        T = fetch.T_world_gripper()
-        q = fetch.joint_positions(IK_JOINTS)
+        T = robot.T_world_gripper()
+        q = robot.joint_positions(robot.arm_joints)
         if config.retract_m <= 0:
             return
-        for T_k in line_poses(T, -config.retract_m * T[:3, 0], config.retract_step_m):
-            q = fetch.solve_ik(T_k, rng, config.retract_ik, q_start=q).joint_positions
-            command_arm(fetch, q, config.arm_force_n)
-            fetch.command_gripper(FINGER_MAX_M, config.gripper_force_n)
+        back = -config.retract_m * robot.approach_world(T)
+        for T_k in line_poses(T, back, config.retract_step_m):
+            q = robot.solve_ik(T_k, rng, config.retract_ik, q_start=q).joint_positions
+            command_arm(robot, q, config.arm_force_n)
+            robot.command_fingers(robot.finger_max_m, config.gripper_force_n)
             step(config.steps_per_retract_waypoint)
         step(config.settle_steps)
 
@@ -235,7 +236,7 @@ def _path_collision(world, hand: ReceiverHand, path, q_open, config: TakeConfig)
     skip = set(figure_hand_links(human, hand.side, forearm=True)) | set(
         _reaching_arm_links(human, hand.side)
     )
-    obstacles = [("robot", world.fetch.body, ()), ("table", world.table, ())]
+    obstacles = [("robot", b, ()) for b in world.robot.bodies] + [("table", world.table, ())]
     obstacles.append(("person", human.body, skip))
     if getattr(human, "chair", None) is not None:
         obstacles.append(("chair", human.chair, ()))
@@ -339,7 +340,7 @@ def execute_take(
         raise InputError("the take needs an object: the world has none and no obj was given")
     if q_closed.shape != (N_HAND_JOINTS,):
         raise InputError(f"q_closed needs {N_HAND_JOINTS} angles, got {q_closed.shape}")
-    giver = giver or FetchGiver(world)
+    giver = giver or RobotGiver(world)
     rng = rng if rng is not None else np.random.default_rng(0)
     scale = receiver_hand_scale(world.human.config)
     why = _reach_failure(world, wrist_in_world(T_world_hand, scale, side, q_closed), side, config)

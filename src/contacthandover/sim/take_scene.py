@@ -17,11 +17,8 @@ import pybullet as pb
 
 from contacthandover.robot.boxes import OrientedBox
 from contacthandover.sim._pb import aabb
-from contacthandover.sim.fetch import GRIPPER_LINKS
 from contacthandover.transforms import T_from_pos_quat_xyzw
 
-# the Fetch links the gripper boxes already model exactly
-GRIPPER_LINK_NAMES = GRIPPER_LINKS
 # the reaching arm of the figure, shoulder joint's child link to the hand tip (sim.human)
 REACHING_ARM_LINKS = {
     "right": tuple(f"link{i}" for i in range(11, 18)) + ("end_effector_link",),
@@ -88,12 +85,21 @@ def _T_world_inertial(client: int, body: int, link: int) -> np.ndarray:
 
 
 def robot_link_boxes(world) -> list[OrientedBox]:
-    """The robot's collision shapes except the gripper's, as oriented world boxes (each
-    shape's bounding box in its collision frame, which PyBullet places relative to the
-    link's inertial frame)."""
-    c, b = world.client, world.fetch.body
-    names = _link_names(c, b)
-    links = [-1] + [j for j, n in names.items() if n not in GRIPPER_LINK_NAMES]
+    """The robot's collision shapes except the gripper's (the gripper boxes already model
+    those exactly), as oriented world boxes (each shape's bounding box in its collision
+    frame, which PyBullet places relative to the link's inertial frame); a pedestal's too."""
+    c, robot = world.client, world.robot
+    out = []
+    for b in robot.bodies:
+        skip = robot.gripper_links if b == robot.body else ()
+        names = _link_names(c, b)
+        links = [-1] + [j for j, n in names.items() if n not in skip]
+        out.extend(_link_boxes(c, b, links))
+    return out
+
+
+def _link_boxes(c: int, b: int, links: list[int]) -> list[OrientedBox]:
+    """Oriented world boxes of the collision shapes of body `b`'s `links`."""
     out = []
     for j in links:
         for shape in pb.getCollisionShapeData(b, j, physicsClientId=c):
