@@ -53,6 +53,7 @@ def oracle_run(tmp_path_factory):
         config=_no_take(),
     )
     kept = load_episode_module(KEPT).KEPT
+    assert (OBJECT, 0) in kept, f"no prepared scene kept: {summary}"
     prepared = kept.pop((OBJECT, 0))
     try:
         yield out, summary, prepared
