@@ -201,7 +201,7 @@ CASES = [
     (["benchmark", *OUT, "--seeds", "-1"], "seeds are integers >= 0"),
     (["benchmark", "--out", "/proc/nope"], "--out /proc/nope: cannot create the folder"),
     (["benchmark", *OUT, "--receivers", "sitting"], "unknown receiver"),
-    (["benchmark", *OUT, "--robot", "panda"], "robot 'panda' is described and loads in sim/panda"),
+    (["benchmark", *OUT, "--robots", "fetch,ur5"], "unknown robot 'ur5'; use one of fetch, panda"),
     (["benchmark", *OUT, "--robot", "x"], "robot 'x' is not known"),
     (["benchmark", *OUT, "--contact-data", NOPE], f"--contact-data {NOPE}: no such folder"),
     (["benchmark"], "missing --out (required)"),

@@ -41,12 +41,11 @@ def _reset(world, state):
 
 
 def _finger_contacts(world):
-    from contacthandover.sim.grasp_execution import FINGER_LINKS
-
+    robot = world.robot
     out = []
-    for link in world.fetch.links_named(FINGER_LINKS):
+    for link in robot.links_named(robot.description.gripper.finger_links):
         pts = pb.getContactPoints(
-            world.fetch.body, world.obj.body, linkIndexA=link, physicsClientId=world.client
+            robot.body, world.obj.body, linkIndexA=link, physicsClientId=world.client
         )
         out.append(len(pts) > 0)
     return out

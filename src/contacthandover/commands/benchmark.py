@@ -28,6 +28,7 @@ def main(
     receiver: str | None = None,
     receivers: str | None = None,
     robot: str | None = None,
+    robots: str | None = None,
     pictures: bool = False,
     object_scale: float = 1.0,
     pipeline: PipelineConfig = DEFAULT_PIPELINE,
@@ -69,6 +70,9 @@ def main(
             plus their mean.
         robot: the robot that hands over in every episode (fetch, or panda: the Franka
             Panda on a driven pedestal): sets --pipeline.robot.
+        robots: a robot axis: a comma list of robots (fetch,panda), each run into
+            OUT/robots/<name>/; OUT/robots.md holds Table I with one block of columns per
+            robot.
         pictures: draw the episode pictures into OUT/episodes/<object>_s<seed>/ (each
             method's third-person, eye and eye-contacts PNGs, and contacts.png); off by
             default in a sweep (about half a second an episode): the tables and the HTML
@@ -88,6 +92,7 @@ def main(
         pipeline, contact_data, receiver, pictures, objects, episode_module, robot
     )
     _check_user_maps(objects, config)  # ... and so does a bad map of one
+    robot_runs = _robot_runs(robots, robot, receivers)  # ... and a bad robot list
     out = output_folder(out)
     run_settings = dict(workers=_resolve_workers(workers, executor), executor=executor)
     run_settings.update(episode_module=episode_module, ray_address=ray_address)
@@ -96,6 +101,8 @@ def main(
         return _run_receivers(
             receivers, receiver, objects, seeds, methods, out, config, run_settings
         )
+    if robots is not None:
+        return _run_robots(robot_runs, objects, seeds, methods, out, config, run_settings)
     summary = run_benchmark(objects, seeds, methods, out_dir=out, config=config, **run_settings)
     _print_summary(summary, out)
     return 0
@@ -183,6 +190,34 @@ def _run_receivers(receivers, receiver, objects, seeds, methods, out, config, ru
     written = sum(s.written for s in summaries)
     print(f"{written} episodes run over {len(runs)} receivers; tables: {out}/receivers.md")
     print((Path(out) / "receivers.md").read_text())
+    return 0
+
+
+def _robot_runs(robots: str | None, robot: str | None, receivers: str | None):
+    """The robots of ``--robots`` (None without it); one-line `InputError` for a bad list
+    or beside --robot or --receivers."""
+    if robots is None:
+        return None
+    from contacthandover.benchmark.robots import parse_robots
+    from contacthandover.errors import InputError
+
+    if robot is not None or receivers is not None:
+        raise InputError("--robots excludes --robot and --receivers; use one of them")
+    return parse_robots(robots)
+
+
+def _run_robots(robots, objects, seeds, methods, out, config, run_settings) -> int:
+    """The robot axis: one run per robot, then the per-robot table."""
+    from contacthandover.benchmark.robots import run_robot_axis
+    from contacthandover.report.robots import robot_tables
+
+    summaries = run_robot_axis(
+        robots, objects, seeds, methods, out_dir=out, config=config, **run_settings
+    )
+    robot_tables(out, robots)
+    written = sum(s.written for s in summaries)
+    print(f"{written} episodes run over {len(robots)} robots; tables: {out}/robots.md")
+    print((Path(out) / "robots.md").read_text())
     return 0
 
 

@@ -61,6 +61,7 @@ def run_method(prepared: Prepared, method: str) -> EpisodeResult:
             "seed": prepared.seed,
             "method": method,
             "contact_source": prepared.contact_source,
+            "robot": cfg.robot,
             **prepared.cluster_record(cfg.contacts.source),
             "config_sha256": config_sha256(cfg),
             "receiver": prepared.world.human.record(),

@@ -15,8 +15,9 @@ from typing import Any
 
 @dataclass(frozen=True)
 class EpisodeResult:
-    """``object``, ``seed``, ``method``: the key; ``contact_source``: where the ground truth
-    came from ("synthetic" | "contactdb" | "predicted" without maps); ``grasp``: the
+    """``object``, ``seed``, ``method``: the key; ``robot``: the robot that handed over (a
+    name of `contacthandover.robot.robots`, the config's); ``contact_source``: where the
+    ground truth came from ("synthetic" | "contactdb" | "predicted" without maps); ``grasp``: the
     executed grasp record (S, O, C, attempts, ranking, shared_with); ``handover``: position,
     orientation and the realised gripper pose; ``visibility``, ``reachability`` in [0, 1]
     (medians over the participant maps) and ``success`` (both > 0.5), 0/0/False when
@@ -45,6 +46,7 @@ class EpisodeResult:
     seed: int
     method: str
     contact_source: str
+    robot: str | None = None
     grasp: dict | None = None
     handover: dict | None = None
     robot_T_world_base_at_handover: list | None = None

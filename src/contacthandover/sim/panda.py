@@ -199,7 +199,7 @@ class PedestalArm(ArmRobot):
             tol_position_m=config.converged_position_m,
             tol_angle_rad=config.converged_angle_rad,
         )
-        q_best = q[int(np.argmin(_choice_cost(q, e_p, e_r, first, config)))]
+        q_best = q[int(np.argmin(_choice_cost(q, e_p, e_r, first, config, self.lower, self.upper)))]
         saved = self.save()
         self.set_arm_configuration(q_best)
         e_pos, e_ang = self._pose_error(T_target)  # measured in PyBullet
@@ -254,7 +254,9 @@ class PedestalArm(ArmRobot):
             tol_position_m=config.converged_position_m,
             tol_angle_rad=config.converged_angle_rad,
         )
-        pick = np.argmin(_choice_cost(q, e_p, e_r, first[:, None], config), axis=1)
+        pick = np.argmin(
+            _choice_cost(q, e_p, e_r, first[:, None], config, self.lower, self.upper), axis=1
+        )
         rows = np.arange(M)
         e_p, e_r = e_p[rows, pick], e_r[rows, pick]
         ok = (e_p < config.tol_position_m) & (e_r < config.tol_angle_rad)
@@ -297,10 +299,19 @@ class PedestalArm(ArmRobot):
 Panda = PedestalArm  # the Panda is its default description
 
 
-def _choice_cost(q, e_p, e_r, q_first, config: IkConfig) -> np.ndarray:
+LIMIT_CLEARANCE_RAD = 0.15  # a solution this near a joint limit is chosen only if no other is
+
+
+def _choice_cost(q, e_p, e_r, q_first, config: IkConfig, lower=None, upper=None) -> np.ndarray:
     """Which IK start wins (smallest): converged first, then within tolerance, each by the
-    least joint travel from `q_first`; the others by their error. Shapes (..., K)."""
+    least joint travel from `q_first`, a solution within `LIMIT_CLEARANCE_RAD` of a joint
+    limit (`lower`, `upper` (J,)) after those clear of them (a Cartesian line followed from
+    there would run into the limit and jump branches); the others by their error. Shapes
+    (..., K)."""
     converged = (e_p < config.converged_position_m) & (e_r < config.converged_angle_rad)
     ok = (e_p < config.tol_position_m) & (e_r < config.tol_angle_rad)
     travel = np.abs(q - q_first).sum(-1)
+    if lower is not None:
+        margin = np.minimum(q - lower, upper - q).min(-1)
+        travel = travel + np.where(margin < LIMIT_CLEARANCE_RAD, 50.0, 0.0)
     return np.where(converged, travel, np.where(ok, 100.0 + travel, 1e3 + e_p + 0.1 * e_r))
