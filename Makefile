@@ -34,7 +34,7 @@ browser:
 # BLAS/torch thread: tests/conftest.py); the 20 slowest tests listed at the end (what to slim
 # next); `make test PYTEST_ARGS=-n0`: one process
 test: setup browser
-	$(BIN)/python -m pytest -q -n auto --dist worksteal --durations=20 $(PYTEST_ARGS)
+	$(BIN)/python -m pytest -q -n auto --dist loadgroup --durations=20 $(PYTEST_ARGS)
 
 bench: setup
 	$(BIN)/python -m benchmarks.run_all $(BENCH_ARGS)

@@ -43,3 +43,18 @@ def sphere_mesh() -> trimesh.Trimesh:
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(0)
+
+
+def pytest_collection_modifyitems(config, items) -> None:
+    """Tests that share a module-scoped fixture run on one xdist worker (``make test`` runs
+    ``--dist loadgroup``): spread over two workers, such a fixture (a prepared scene, a small
+    benchmark) would be built once on each."""
+    for item in items:
+        info = getattr(item, "_fixtureinfo", None)
+        if info is None:
+            continue
+        for name in item.fixturenames:
+            defs = info.name2fixturedefs.get(name) or ()
+            if defs and defs[-1].scope == "module":
+                item.add_marker(pytest.mark.xdist_group(item.module.__name__))
+                break
