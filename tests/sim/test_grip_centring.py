@@ -97,6 +97,7 @@ def test_hold_grip_forces():
     class FakeFetch:
         body, client = 0, 0
         joint_index = {n: i for i, n in enumerate(FINGER_JOINTS)}
+        finger_joints = FINGER_JOINTS
 
         def __init__(self, q):
             self.q = np.array(q, float)
@@ -105,7 +106,7 @@ def test_hold_grip_forces():
         def joint_positions(self, names):
             return self.q
 
-        def command_gripper(self, finger_m, force_n):
+        def command_fingers(self, finger_m, force_n):
             self.calls.append(("both", finger_m, force_n))
 
     from contacthandover.sim import recorded

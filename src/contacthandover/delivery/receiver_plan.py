@@ -67,7 +67,9 @@ class ObjectKnowledge:
     """The object as the robot knows it, object frame (``weights``: the cluster points'
     predicted contact probabilities): ``object_rays`` (the object estimate's
     shared ray caster, `receiver_view.ObjectRays`), the cluster
-    ``points_obj`` / ``normals_obj`` (P, 3), ``voxel_size_m`` and the presentation ``rule``."""
+    ``points_obj`` / ``normals_obj`` (P, 3), ``voxel_size_m`` and the presentation ``rule``;
+    ``gripper``: the boxes of the gripper that holds it (`robot.gripper.GripperGeometry`,
+    None: the Fetch's)."""
 
     object_rays: ObjectRays
     points_obj: np.ndarray
@@ -75,6 +77,7 @@ class ObjectKnowledge:
     weights: np.ndarray
     voxel_size_m: float
     rule: cons.PresentationRule
+    gripper: Any = None
 
 
 @dataclass(frozen=True)
@@ -89,11 +92,12 @@ class Receiver:
 
 
 def object_knowledge(
-    object_name: str, grid, cluster, T_world_obj_rest: np.ndarray
+    object_name: str, grid, cluster, T_world_obj_rest: np.ndarray, gripper=None
 ) -> ObjectKnowledge:
     """`ObjectKnowledge` from the fused grid (`ObjectGrid`), the contact cluster
-    (`ContactCluster`, world frame at rest) and the rest pose ``T_world_obj_rest`` (4, 4).
-    `InputError` when the cluster is empty (nothing to show the receiver)."""
+    (`ContactCluster`, world frame at rest), the rest pose ``T_world_obj_rest`` (4, 4) and
+    the robot's gripper geometry (None: the Fetch's). `InputError` when the cluster is empty
+    (nothing to show the receiver)."""
     pts = np.asarray(cluster.points_world, float).reshape(-1, 3)
     if len(pts) == 0:
         raise InputError("no predicted contact cluster: ours+ has nothing to show the receiver")
@@ -106,6 +110,7 @@ def object_knowledge(
         np.asarray(cluster.probabilities, float).reshape(-1),
         float(grid.frame.voxel_size_m),
         cons.rule_for(object_name),
+        gripper,
     )
 
 
@@ -123,6 +128,7 @@ def held_scene(
         knowledge.voxel_size_m,
         view,
         knowledge.weights,
+        knowledge.gripper,
     )
 
 

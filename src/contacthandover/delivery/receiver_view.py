@@ -36,6 +36,7 @@ from contacthandover.errors import InputError
 from contacthandover.human_model import HumanModel
 from contacthandover.robot.boxes import OrientedBox, inside_any_box
 from contacthandover.robot.gripper import (
+    GripperGeometry,
     fetch_gripper_geometry,
     pose_closing_volumes,
     pose_gripper_boxes,
@@ -211,13 +212,16 @@ def build_held_scene(
     voxel_size_m: float,
     config: ViewConfig = ViewConfig(),
     weights: np.ndarray | None = None,
+    gripper: GripperGeometry | None = None,
 ) -> HeldScene:
     """Assemble the `HeldScene` of one grasp: ``object_estimate`` the object estimate (an
     `ObjectRays`, shared between grasps, or a trimesh in the object frame, e.g.
     `voxel_surface_mesh` moved into it), the cluster points and unit outward normals (P, 3,
     object frame), the grasp ``T_obj_gripper`` (4, 4) at opening ``width_m`` (m), the
     estimate's voxel size (m) and optional per-point ``weights`` (P,) >= 0 (e.g. the predicted
-    contact probabilities: the predicted fractions become weighted means; default equal)."""
+    contact probabilities: the predicted fractions become weighted means; default equal);
+    ``gripper``: the robot's gripper boxes, ``T_obj_gripper`` its palm link (default: the
+    Fetch's)."""
     rays = (
         object_estimate if isinstance(object_estimate, ObjectRays) else ObjectRays(object_estimate)
     )
@@ -237,19 +241,21 @@ def build_held_scene(
     keep = _subsample(len(pts), config.max_points)
     pts, nrm, w = pts[keep], nrm[keep], w[keep]
     nrm = nrm / np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-12)
-    posed = pose_gripper_boxes(T[None], [width_m])
+    gripper = gripper or fetch_gripper_geometry()
+    posed = pose_gripper_boxes(T[None], [width_m], gripper)
     boxes = list(posed.world_boxes(0))
-    # the wrist: a box behind the palm along the approach axis (gripper frame -x)
-    palm = fetch_gripper_geometry().palm
-    back = float(palm.T_frame_box[0, 3] - palm.half_extents_m[0])
+    # the wrist: a box behind the palm against the approach axis (the Fetch's gripper -x)
+    palm = gripper.palm
+    k = int(np.argmax(np.abs(gripper.approach_axis)))  # the approach's palm-frame axis
+    sign = float(np.sign(gripper.approach_axis[k]))
+    back = float(sign * palm.T_frame_box[k, 3] - palm.half_extents_m[k])
     if config.wrist_length_m > 0:
         Tw = np.eye(4)
-        Tw[0, 3] = back - 0.5 * config.wrist_length_m
-        half = np.array(
-            [0.5 * config.wrist_length_m, config.wrist_half_width_m, config.wrist_half_width_m]
-        )
+        Tw[k, 3] = sign * (back - 0.5 * config.wrist_length_m)
+        half = np.full(3, float(config.wrist_half_width_m))
+        half[k] = 0.5 * config.wrist_length_m
         boxes.append(OrientedBox(T @ Tw, half))
-    closing = pose_closing_volumes(T[None], [width_m]).world_boxes(0)
+    closing = pose_closing_volumes(T[None], [width_m], gripper).world_boxes(0)
     in_closing = inside_any_box(pts, closing)
     obj_pts = np.asarray(rays.mesh_obj.vertices, float)
     obj_pts = obj_pts[_subsample(len(obj_pts), 200)]

@@ -37,7 +37,11 @@ def knowledge(prepared) -> Any:
     cache = prepared.receiver_cache
     if "knowledge" not in cache:
         cache["knowledge"] = object_knowledge(
-            prepared.object_name, prepared.grid, prepared.cluster, prepared.T_world_obj_rest
+            prepared.object_name,
+            prepared.grid,
+            prepared.cluster,
+            prepared.T_world_obj_rest,
+            prepared.world.robot.gripper_geometry,
         )
     return cache["knowledge"]
 

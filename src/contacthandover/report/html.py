@@ -209,7 +209,7 @@ def grasp_picture(folder: Path, result: dict, path: Path, max_points: int = 2500
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from contacthandover.robot.gripper import pose_gripper_boxes
+    from contacthandover.robot.gripper import pose_gripper_boxes, robot_gripper_geometry
 
     with np.load(files[0]) as c:
         pts = np.asarray(c["points_world"])
@@ -223,7 +223,7 @@ def grasp_picture(folder: Path, result: dict, path: Path, max_points: int = 2500
     rng = np.random.default_rng(0)
     if len(pts) > max_points:
         pts = pts[rng.choice(len(pts), max_points, replace=False)]
-    boxes = pose_gripper_boxes(T[None], [width])
+    boxes = pose_gripper_boxes(T[None], [width], robot_gripper_geometry(result.get("robot")))
     fig = plt.figure(figsize=(3.6, 3.4), dpi=90)
     ax = fig.add_subplot(projection="3d")
     ax.scatter(*pts.T, c="#9aa0aa", alpha=0.35, s=2, depthshade=False)

@@ -144,18 +144,25 @@ def _object_layer(result: dict, T_world_obj: np.ndarray) -> dict:
     return {"object": _material_mesh(obj, _colour("object"))}
 
 
-def _gripper_layer(T_world_gripper: np.ndarray, width_m: float) -> tuple[dict, list]:
+def _gripper_layer(
+    T_world_gripper: np.ndarray, width_m: float, robot: str | None = None
+) -> tuple[dict, list]:
     """(``gripper``: the palm and finger boxes opened to ``width_m``, the world boxes of the
     gripper's closing volume)."""
     import trimesh
 
-    from contacthandover.robot.gripper import pose_closing_volumes, pose_gripper_boxes
+    from contacthandover.robot.gripper import (
+        pose_closing_volumes,
+        pose_gripper_boxes,
+        robot_gripper_geometry,
+    )
 
-    boxes = pose_gripper_boxes(T_world_gripper[None], [width_m])
+    geometry = robot_gripper_geometry(robot)  # the record's robot (None: the Fetch)
+    boxes = pose_gripper_boxes(T_world_gripper[None], [width_m], geometry)
     gripper = trimesh.util.concatenate(
         [trimesh.creation.box(extents=2 * h, transform=T) for T, h in boxes.world_boxes(0)]
     )
-    closing = pose_closing_volumes(T_world_gripper[None], [width_m]).world_boxes(0)
+    closing = pose_closing_volumes(T_world_gripper[None], [width_m], geometry).world_boxes(0)
     return {"gripper": _material_mesh(gripper, _colour("gripper"))}, closing
 
 
@@ -276,7 +283,9 @@ def build_scene(episode_dir: Path, method: str, contact_data: Path | None = None
     T_world_obj_rest = np.asarray(scene_rec["T_world_obj"], float)
 
     parts = _object_layer(result, T_world_obj)
-    gripper, closing = _gripper_layer(T_world_gripper, _finger_opening_m(result))
+    gripper, closing = _gripper_layer(
+        T_world_gripper, _finger_opening_m(result), result.get("robot")
+    )
     parts.update(gripper)
     parts.update(
         _contact_layers(episode_dir, result, T_world_obj, T_world_obj_rest, closing, contact_data)

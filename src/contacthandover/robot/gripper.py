@@ -264,6 +264,16 @@ def fetch_gripper_geometry(urdf_path: str | None = None) -> GripperGeometry:
     return gripper_geometry(FETCH, urdf_path)
 
 
+def robot_gripper_geometry(robot_name: str | None) -> GripperGeometry:
+    """The gripper boxes of the robot called `robot_name` (a record's ``robot``; None, as in
+    records written before robots were recorded: the Fetch's)."""
+    from contacthandover.robot.robots import robot_description
+
+    if robot_name is None or robot_name == FETCH.name:
+        return fetch_gripper_geometry()
+    return gripper_geometry(robot_description(robot_name))
+
+
 def T_grasp_ee(
     robot: RobotDescription = FETCH,
     pad_fraction: float | None = None,
