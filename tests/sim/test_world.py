@@ -84,6 +84,39 @@ def test_T_world_obj_matches_pybullet_aabb_ycb():
         _mesh_vs_aabb(w, w.obj, tol=0.008)  # VHACD hulls are looser than the mesh
 
 
+def test_hull_fidelity_on_a_cube():
+    from contacthandover.sim.objects import hull_fidelity
+
+    cube = trimesh.creation.box(extents=(1.0, 1.0, 1.0))  # faces at +-0.5
+    pts = np.array(
+        [[0.0, 0.0, 0.5], [0.5 + 0.002, 0.0, 0.0], [0.0, -0.5 - 0.004, 0.1], [0.0, 0.0, 0.52]]
+    )  # on it, 2 mm out, 4 mm out, 2 cm out
+    share, worst = hull_fidelity(pts, [cube], gap_m=0.003)
+    assert share == pytest.approx(0.5) and worst == pytest.approx(0.02)
+    assert hull_fidelity(pts, [cube, cube.copy().apply_translation([0, 0, 0.1])], 0.003)[0] == (
+        pytest.approx(0.25)  # the second cube covers the point 2 cm above
+    )
+    assert hull_fidelity(pts, [], 0.003)[0] == 1.0
+
+
+@pytest.mark.slow
+def test_cup_keeps_its_rim():
+    """The cup decimated to 2,000 faces lost its rim and most of one wall in CoACD's hulls
+    (docs/grasps.md); the decomposition now tries larger decimations until the hulls cover
+    its surface. Checked against trimesh's exact distances to the hulls."""
+    asset = assets.resolve_object("cup")
+    deco = convex_decomposition(asset.mesh_path)
+    assert deco.outside_share <= 0.01
+    mesh = trimesh.load(str(asset.mesh_path), force="mesh")
+    pts = trimesh.sample.sample_surface(mesh, 400, seed=7)[0]
+    depth = np.max(  # > 0 inside a hull
+        [trimesh.proximity.signed_distance(trimesh.convex.convex_hull(h), pts) for h in deco.hulls],
+        axis=0,
+    )
+    assert np.mean(depth < -0.003) <= 0.02
+    assert np.mean(depth < -0.01) == 0.0
+
+
 def test_mug_keeps_its_cavity():
     asset = assets.resolve_object("mug")
     deco = convex_decomposition(asset.mesh_path)

@@ -391,9 +391,10 @@ PREPROCESS_MODES = ("auto", "on", "off")  # CoACD's manifold preprocessing
 
 @dataclass(frozen=True)
 class DecompositionConfig:
-    """CoACD settings (chosen for speed: a few seconds per object) and mass rule: the
-    concavity threshold in (0, 1], hull, sampling and search sizes >= 1, ``max_faces`` >= 4,
-    ``preprocess_mode`` one of `PREPROCESS_MODES`, a positive density (kg/m^3) and mass range
+    """CoACD settings (chosen for speed: a few seconds per object), the shape check and the
+    mass rule: the concavity threshold in (0, 1], hull, sampling and search sizes >= 1,
+    ``max_faces`` and ``more_faces`` >= 4, ``preprocess_mode`` one of `PREPROCESS_MODES`,
+    the outside gap (m) >= 0 and share in [0, 1], a positive density (kg/m^3) and mass range
     (kg), the refit tolerance (m) >= 0."""
 
     threshold: float = 0.08  # concavity tolerance; smaller = more hulls, slower
@@ -403,12 +404,17 @@ class DecompositionConfig:
     mcts_max_depth: int = 2
     mcts_nodes: int = 10
     max_faces: int = 2000  # meshes above this are decimated (quadric) before decomposition
+    more_faces: tuple[int, ...] = (6000, 20000)  # ... then these, then the mesh, while the
+    # hulls leave more than `max_outside_share` of the surface `outside_gap_m` outside them
+    outside_gap_m: float = 0.003
+    max_outside_share: float = 0.01
+    fidelity_samples: int = 2000  # surface samples of that check
     preprocess_mode: str = "off"  # CoACD's manifold remeshing: "auto" is ~5x slower
     density_kg_m3: float = 1000.0
     min_mass_kg: float = 0.05
     max_mass_kg: float = 1.5
     refit_tolerance_m: float = 0.002
-    version: int = 4  # bump to invalidate the cache when these settings change
+    version: int = 5  # bump to invalidate the cache when these settings change
 
     def __post_init__(self) -> None:
         if not 0 < self.threshold <= 1:
@@ -421,7 +427,12 @@ class DecompositionConfig:
                 raise InputError(
                     f"DecompositionConfig.{name} must be >= 1, got {getattr(self, name)}"
                 )
-        for name, low in (("mcts_nodes", 1), ("max_faces", 4), ("version", 1)):
+        for name, low in (
+            ("mcts_nodes", 1),
+            ("max_faces", 4),
+            ("version", 1),
+            ("fidelity_samples", 1),
+        ):
             if getattr(self, name) < low:
                 raise InputError(
                     f"DecompositionConfig.{name} must be >= {low}, got {getattr(self, name)}"
@@ -439,6 +450,20 @@ class DecompositionConfig:
             raise InputError(
                 f"DecompositionConfig.max_mass_kg {self.max_mass_kg} must be finite and >= "
                 f"min_mass_kg {self.min_mass_kg}"
+            )
+        if any(int(f) < 4 for f in self.more_faces):
+            raise InputError(
+                f"DecompositionConfig.more_faces must all be >= 4, got {list(self.more_faces)}"
+            )
+        if not (np.isfinite(self.outside_gap_m) and self.outside_gap_m >= 0):
+            raise InputError(
+                f"DecompositionConfig.outside_gap_m must be a finite number >= 0, got "
+                f"{self.outside_gap_m}"
+            )
+        if not 0 <= self.max_outside_share <= 1:
+            raise InputError(
+                f"DecompositionConfig.max_outside_share must be in [0, 1], got "
+                f"{self.max_outside_share}"
             )
         if not (np.isfinite(self.refit_tolerance_m) and self.refit_tolerance_m >= 0):
             raise InputError(

@@ -7,6 +7,10 @@ convex hull, so each mesh is decomposed with CoACD once and the hulls are cached
 a ``.json`` holding the mass properties. Mass = volume x `DecompositionConfig.density_kg_m3`
 (1000 kg/m^3, household plastic/ceramic average), clamped to [`min_mass_kg`, `max_mass_kg`];
 the volume is the mesh's own when it is watertight, else the summed hull volume.
+A mesh above `DecompositionConfig.max_faces` is decimated first; when the hulls of the
+decimation leave more than ``max_outside_share`` of the surface ``outside_gap_m`` outside
+(`hull_fidelity`: thin walls and rims cut away), larger decimations and then the mesh itself
+are decomposed (`_faithful_hulls`); the JSON records each try.
 Both files are written atomically, the JSON last with the OBJ's sha256 and hull count; an
 entry that fails those checks when read (a cut or garbled file, a missing companion) is
 recomputed and overwritten with one warning line naming the file.
@@ -48,6 +52,7 @@ class ConvexDecomposition:
     seconds: float  # wall time the decomposition took when it was computed
     cache_path: Path
     cpu_seconds: float = float("nan")  # its CPU time (meaningful on a loaded machine)
+    outside_share: float = float("nan")  # share of the surface beyond the hulls (`hull_fidelity`)
 
 
 def _load_mesh(path: Path):
@@ -145,10 +150,9 @@ def convex_decomposition(
     import coacd
 
     mesh = _load_mesh(mesh_path)
-    work = _decimated(mesh, config.max_faces, mesh_path.name)
     coacd.set_log_level("error")
     t0, c0 = time.perf_counter(), time.process_time()
-    hulls = _solid_hulls(work, mesh, config)
+    hulls, work, fidelity = _faithful_hulls(mesh, config, mesh_path.name)
     seconds, cpu_seconds = time.perf_counter() - t0, time.process_time() - c0
     if not hulls:
         raise AssetError(
@@ -165,8 +169,11 @@ def convex_decomposition(
         seconds,
         obj_path,
         cpu_seconds,
+        fidelity["outside_share"],
     )
-    _write_cache(deco, hulls, meta_path, mesh_path, len(mesh.faces), len(work.faces), config)
+    _write_cache(
+        deco, hulls, meta_path, mesh_path, len(mesh.faces), len(work.faces), config, fidelity
+    )
     log.info(
         "convex decomposition of %s: %d hulls in %.1f s (%.1f s CPU; cached at %s)",
         mesh_path.name,
@@ -240,6 +247,7 @@ def _decomposition_from_meta(
         float(meta["seconds"]),
         obj_path,
         float(meta.get("cpu_seconds", float("nan"))),
+        float((meta.get("fidelity") or {}).get("outside_share", float("nan"))),
     )
 
 
@@ -258,6 +266,78 @@ def _decimated(mesh, max_faces: int, name: str):
             len(mesh.faces),
         )
         return mesh
+
+
+def hull_fidelity(points: np.ndarray, hulls: list, gap_m: float) -> tuple[float, float]:
+    """(share of the (N, 3) surface points more than ``gap_m`` outside every hull, the
+    largest such distance, metres): a point's distance outside a hull read as its largest
+    face-plane distance (exact inside, a lower bound outside, so a share is never
+    overstated)."""
+    points = np.asarray(points, float)
+    if not hulls or len(points) == 0:
+        return (1.0 if len(points) else 0.0), float("inf")
+    out = np.full(len(points), np.inf)
+    for h in hulls:
+        n = np.asarray(h.face_normals, float)
+        offset = np.einsum("ij,ij->i", n, np.asarray(h.triangles, float)[:, 0])
+        out = np.minimum(out, (points @ n.T - offset).max(1))
+    return float(np.mean(out > gap_m)), float(max(out.max(), 0.0))
+
+
+def _faithful_hulls(mesh, config: DecompositionConfig, name: str) -> tuple[list, object, dict]:
+    """CoACD's hulls of `mesh` decimated to ``max_faces``, then to each of ``more_faces``, then
+    the mesh itself, stopping at the first whose hulls leave at most ``max_outside_share`` of
+    the surface ``outside_gap_m`` outside (decimation can cut thin walls and rims away: the
+    cup lost its top 3.3 cm at 2,000 faces, docs/grasps.md); none passing, the most faithful.
+    Returns (hulls, the mesh they were computed on, the fidelity record)."""
+    import trimesh
+
+    points = trimesh.sample.sample_surface(mesh, config.fidelity_samples, seed=0)[0]
+    ladder = sorted({int(config.max_faces), *(int(f) for f in config.more_faces)})
+    sizes, done = [], set()
+    for faces in [*ladder, len(mesh.faces)]:
+        size = min(faces, len(mesh.faces))
+        if size not in done:
+            done.add(size)
+            sizes.append(size)
+    rungs, best = [], None
+    for size in sizes:
+        work = _decimated(mesh, size, name)
+        t = time.perf_counter()
+        hulls = _solid_hulls(work, mesh, config)
+        share, worst = hull_fidelity(points, hulls, config.outside_gap_m)
+        rungs.append(
+            dict(
+                faces=len(work.faces),
+                hulls=len(hulls),
+                outside_share=share,
+                max_outside_m=worst,
+                seconds=time.perf_counter() - t,
+            )
+        )
+        if hulls and (best is None or share < best[2]["outside_share"]):
+            best = (hulls, work, rungs[-1])
+        if hulls and share <= config.max_outside_share:
+            break
+    if best is None:
+        return [], mesh, dict(outside_share=1.0, rungs=rungs)
+    hulls, work, rung = best
+    if rung["outside_share"] > config.max_outside_share:
+        log.warning(
+            "convex decomposition of %s: %.1f %% of its surface lies more than %.0f mm "
+            "outside the best hulls found (%d faces); its physics shape is coarse",
+            name,
+            100 * rung["outside_share"],
+            1000 * config.outside_gap_m,
+            rung["faces"],
+        )
+    fidelity = dict(
+        outside_share=rung["outside_share"],
+        max_outside_m=rung["max_outside_m"],
+        faces=rung["faces"],
+        rungs=rungs,
+    )
+    return hulls, work, fidelity
 
 
 def _solid_hulls(work, mesh, config: DecompositionConfig) -> list:
@@ -328,6 +408,7 @@ def _write_cache(
     faces_in: int,
     faces_decomposed: int,
     config: DecompositionConfig,
+    fidelity: dict | None = None,
 ) -> None:
     """Write the cache entry of `deco`, each file atomically: its trimesh `hulls` as one OBJ
     (``deco.cache_path``, one ``o`` group per hull), then the OBJ's sha256, the mass
@@ -349,6 +430,7 @@ def _write_cache(
         "cpu_seconds": deco.cpu_seconds,
         "faces_in": faces_in,
         "faces_decomposed": faces_decomposed,
+        "fidelity": fidelity,
         "config": asdict(config),
     }
     write_text_atomic(meta_path, json.dumps(meta, indent=1))  # after the OBJ: the entry's seal
