@@ -9,7 +9,8 @@ the checker is built), then PyBullet's closest-point queries must find nothing w
 margins between
 
 * the robot and the object vs the obstacles: the table, the floor (moving links only: the
-  wheels stand on it), the receiver's chair when seated (`PlanningConfig.obstacle_margin_m`);
+  wheels stand on it), the receiver's chair when seated, a pedestal arm's pedestal
+  (`PlanningConfig.obstacle_margin_m`);
 * the robot and the object vs the receiver's body (`PlanningConfig.human_margin_m`), every
   link with a shape *except* the receiving hand (wrist onward) while ``gripper_link`` is
   within `PlanningConfig.hand_exclusion_m` of the handover pose's position: that hand is what
@@ -166,6 +167,8 @@ class CollisionChecker:
         self.human_body = human.body
         self.hand = set(human.hand_links())
         self.obstacles = [("table", world.table)]
+        # the robot's other bodies (a pedestal arm's pedestal): static while the arm moves
+        self.obstacles += [("robot's pedestal", b) for b in fetch.bodies[1:]]
         if getattr(human, "chair", None) is not None:
             self.obstacles.append(("chair", human.chair))
         self.floor = world.floor
