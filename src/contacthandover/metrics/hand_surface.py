@@ -19,8 +19,8 @@ import numpy as np
 from scipy.ndimage import binary_dilation, distance_transform_edt, gaussian_filter, label
 from scipy.spatial import cKDTree
 
+from contacthandover import kernels
 from contacthandover.errors import InputError
-from contacthandover.metrics import kernels
 from contacthandover.metrics.base import check_points
 from contacthandover.robot import hand as mpl
 from contacthandover.robot.boxes import OrientedBox, as_box

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from contacthandover import kernels
 from contacthandover.errors import AssetError, InputError
 
 MJCF_RELATIVE = "mpl_hand/MPL.xml"
@@ -269,15 +270,9 @@ class HandSurface:
 
 def _farthest_points(points: np.ndarray, n: int) -> np.ndarray:
     """Indices of ``n`` of the (M, 3) points picked by farthest-point selection (deterministic:
-    starts from the point farthest from the centroid)."""
-    n = min(n, len(points))
-    chosen = [int(np.argmax(np.linalg.norm(points - points.mean(0), axis=1)))]
-    d = np.linalg.norm(points - points[chosen[0]], axis=1)
-    for _ in range(n - 1):
-        k = int(np.argmax(d))
-        chosen.append(k)
-        d = np.minimum(d, np.linalg.norm(points - points[k], axis=1))
-    return np.array(chosen)
+    starts from the point farthest from the centroid; `kernels.farthest_points`)."""
+    points = np.ascontiguousarray(points, float)
+    return kernels.farthest_points(points, points.mean(0), min(n, len(points)))
 
 
 # farthest-point selection picks each link's samples among at most this many random ones

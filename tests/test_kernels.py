@@ -1,4 +1,5 @@
-"""The compiled loops of the hand search against brute-force NumPy forms of their definitions."""
+"""The compiled loops (`contacthandover.kernels`) against brute-force NumPy forms of their
+definitions."""
 
 from __future__ import annotations
 
@@ -6,8 +7,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from contacthandover import kernels
 from contacthandover.metrics import hand_surface as hs
-from contacthandover.metrics import kernels
 from contacthandover.robot.boxes import OrientedBox
 
 
@@ -102,3 +103,24 @@ def test_posed_points_are_the_link_transforms_applied():
     expect += np.einsum("uij,unj->uni", A, T[:, link][:, :, :3, 3]) + origin[:, None]
     assert got.dtype == np.float32
     np.testing.assert_allclose(got, expect, atol=1e-6)
+
+
+def _farthest_points_numpy(points: np.ndarray, n: int) -> np.ndarray:
+    chosen = [int(np.argmax(np.linalg.norm(points - points.mean(0), axis=1)))]
+    d = np.linalg.norm(points - points[chosen[0]], axis=1)
+    for _ in range(n - 1):
+        k = int(np.argmax(d))
+        chosen.append(k)
+        d = np.minimum(d, np.linalg.norm(points - points[k], axis=1))
+    return np.array(chosen)
+
+
+def test_farthest_points_pick_what_the_numpy_selection_picks():
+    from contacthandover.robot.hand import _farthest_points
+
+    rng = np.random.default_rng(4)
+    for M, n in ((500, 40), (3000, 120), (7, 7)):
+        pts = rng.normal(size=(M, 3)) * 0.03
+        np.testing.assert_array_equal(_farthest_points(pts, n), _farthest_points_numpy(pts, n))
+    grid = np.stack(np.meshgrid(*[np.arange(4.0)] * 3), -1).reshape(-1, 3)  # ties everywhere
+    np.testing.assert_array_equal(_farthest_points(grid, 20), _farthest_points_numpy(grid, 20))

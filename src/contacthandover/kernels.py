@@ -1,12 +1,13 @@
-"""Compiled inner loops of the receiver-hand search (`metrics.hand_surface`, `metrics.take`).
+"""Compiled inner loops of the receiver-hand search (`metrics.hand_surface`, `metrics.take`)
+and of the hand's surface sampling (`robot.hand`).
 
-Each kernel is the loop form of one NumPy expression the search evaluated on arrays of
-(hands x samples x boxes or contacts): the same arithmetic, point by point, so no
+Each kernel is the loop form of one NumPy expression evaluated on arrays of (hands x samples
+x boxes or contacts, or points x points): the same arithmetic, point by point, so no
 temporaries of that size are built and a loop stops as soon as its answer is known (a
 contact found covered, a box too far to matter). They are compiled once per machine by
 Numba (``cache=True``: the compiled code is kept beside this file, or in Numba's user cache
 when that is not writable) and take plain arrays only; the callers check their inputs.
-`tests/metrics/test_kernels.py` checks each against a brute-force NumPy form.
+`tests/test_kernels.py` checks each against a brute-force NumPy form.
 """
 
 from __future__ import annotations
@@ -140,4 +141,41 @@ def posed_points(T_hand_link, A, origin, link, points_link):  # pragma: no cover
             x, y, z = points_link[n, 0], points_link[n, 1], points_link[n, 2]
             for i in range(3):
                 out[u, n, i] = G[m, i, 0] * x + G[m, i, 1] * y + G[m, i, 2] * z + g[m, i]
+    return out
+
+
+@njit(cache=True)
+def farthest_points(points, centroid, n):  # pragma: no cover
+    """(n,) int64 indices of farthest-point selection on (M, 3) float64 points (n <= M),
+    starting from the point farthest from ``centroid`` (3,); Euclidean distances summed in
+    x, y, z order, the first maximum on ties (as `numpy.argmax`)."""
+    M = points.shape[0]
+    c0, c1, c2 = centroid[0], centroid[1], centroid[2]
+    out = np.empty(n, np.int64)
+    best, k = -1.0, 0
+    for m in range(M):
+        dx, dy, dz = points[m, 0] - c0, points[m, 1] - c1, points[m, 2] - c2
+        d = np.sqrt(dx * dx + dy * dy + dz * dz)
+        if d > best:
+            best, k = d, m
+    out[0] = k
+    d = np.empty(M)
+    for m in range(M):
+        dx = points[m, 0] - points[k, 0]
+        dy = points[m, 1] - points[k, 1]
+        dz = points[m, 2] - points[k, 2]
+        d[m] = np.sqrt(dx * dx + dy * dy + dz * dz)
+    for i in range(1, n):
+        best, k = -1.0, 0
+        for m in range(M):
+            if d[m] > best:
+                best, k = d[m], m
+        out[i] = k
+        for m in range(M):
+            dx = points[m, 0] - points[k, 0]
+            dy = points[m, 1] - points[k, 1]
+            dz = points[m, 2] - points[k, 2]
+            e = np.sqrt(dx * dx + dy * dy + dz * dz)
+            if e < d[m]:
+                d[m] = e
     return out
