@@ -1,13 +1,15 @@
 """Occlusion of the contact cluster by the gripper, and contact-guided re-ranking of grasps.
 
 ``O(g)``: the fraction of ``C_pred``'s points whose ray along the outward surface normal hits
-the Fetch gripper (palm and fingers as boxes, `robot/gripper.py`) posed at grasp g and opened to its
-width. ``C(g) = λ S(g) − (1 − λ) O(g)``; ``rank_by="combined"`` orders grasps by C,
-``"score"`` by S alone (the stage knows no method names: `methods.py` maps them to these).
+the robot's gripper (palm and fingers as boxes, `robot/gripper.py`; ``geometry``, default the
+Fetch's) posed at grasp g and opened to its width. ``C(g) = λ S(g) − (1 − λ) O(g)``;
+``rank_by="combined"`` orders grasps by C, ``"score"`` by S alone (the stage knows no method
+names: `methods.py` maps them to these).
 
-The occlusion works on Fetch ``gripper_link`` poses (x approach, y closing). Contact-GraspNet
-grasps come in the Panda convention (z approach, x closing), so callers pass the Fetch poses
-(converted by the Contact-GraspNet stage) rather than ``Grasps.T_world_grasp`` itself.
+The occlusion works on the robot's end-effector poses (the Fetch's ``gripper_link``: x
+approach, y closing; the Panda's hand: z approach, y closing), so callers pass the grasps
+converted to them (`grasping.frames.grasps_to_ee`) with that robot's boxes rather than
+``Grasps.T_world_grasp`` itself.
 """
 
 from __future__ import annotations
