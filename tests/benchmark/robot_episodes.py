@@ -6,10 +6,12 @@ from __future__ import annotations
 from contacthandover import methods
 from contacthandover.config import PipelineConfig
 
-OBJECTS = ("obj_a",)
+OBJECTS = ("obj_a", "broken")
 
 
 def prepare(object_name: str, seed: int, config: PipelineConfig | None = None) -> dict:
+    if object_name == "broken":
+        raise RuntimeError("this object cannot be prepared")
     return {"object": object_name, "seed": seed, "config": config or PipelineConfig()}
 
 

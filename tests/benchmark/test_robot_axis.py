@@ -58,6 +58,20 @@ def test_small_benchmark_with_a_robot_axis(tmp_path):
     ]  # resuming runs nothing new
 
 
+def test_an_episode_that_could_not_run_records_its_robot():
+    import dataclasses
+
+    from contacthandover.benchmark.tasks import Task, run_task
+    from contacthandover.config import PipelineConfig
+
+    module = str(Path(__file__).with_name("robot_episodes.py"))
+    config = dataclasses.replace(PipelineConfig(), robot="panda")
+    records: list[dict] = []
+    assert run_task(module, Task("broken", 0, ("ours",), None, config), records.append) == 1
+    assert records[0]["failure"].startswith("error: prepare: RuntimeError")
+    assert records[0]["robot"] == "panda"
+
+
 @pytest.mark.parametrize(
     "args, words",
     [

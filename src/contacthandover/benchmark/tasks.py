@@ -173,6 +173,9 @@ def run_task(spec: str, task: Task, emit: Callable[[dict], None]) -> int:
     ``len(task.methods)``: exceptions become failed episodes)."""
     module = _cached_module(spec)
     bench = {"episode_module": spec, "worker_pid": os.getpid(), "host": socket.gethostname()}
+    # an episode that could not run still says which robot it was for (the config's)
+    robot = getattr(task.config, "robot", None)
+    who = {"robot": robot} if isinstance(robot, str) else {}
     t0 = time.perf_counter()
     try:
         prepared = _prepare(module, task)
@@ -190,6 +193,7 @@ def run_task(spec: str, task: Task, emit: Callable[[dict], None]) -> int:
                     method,
                     reason,
                     bench={**bench, "prepare_s": prepare_s, "run_s": 0.0, "traceback": tb},
+                    **who,
                 )
             )
         return len(task.methods)
@@ -206,7 +210,11 @@ def run_task(spec: str, task: Task, emit: Callable[[dict], None]) -> int:
             except Exception as exc:  # noqa: BLE001 - recorded as the episode's failure
                 extra["traceback"] = _tb_tail()
                 record = failed_episode(
-                    task.object_name, task.seed, method, f"error: run_method: {_one_line(exc)}"
+                    task.object_name,
+                    task.seed,
+                    method,
+                    f"error: run_method: {_one_line(exc)}",
+                    **who,
                 )
             record["bench"] = {
                 **bench,
