@@ -262,8 +262,11 @@ def test_no_silent_nonsense_numbers(leaf):
 
 
 TUPLE_LEAVES = [leaf for leaf in LEAVES if get_origin(leaf.hint) is tuple]
-# Lists where () is a meaning: no fallback pre-grasp back-offs
-EMPTY_MEANS_NONE = {"grasp.pregrasp_fallback_backoffs_m"}
+# Lists where () is a meaning: no fallback pre-grasp back-offs, no intermediate decimations
+EMPTY_MEANS_NONE = {
+    "grasp.pregrasp_fallback_backoffs_m",
+    "world.decomposition.more_faces",  # () : from the first decimation straight to the mesh
+}
 
 
 @pytest.mark.parametrize("leaf", TUPLE_LEAVES, ids=[leaf.dotted for leaf in TUPLE_LEAVES])

@@ -451,9 +451,13 @@ class DecompositionConfig:
                 f"DecompositionConfig.max_mass_kg {self.max_mass_kg} must be finite and >= "
                 f"min_mass_kg {self.min_mass_kg}"
             )
-        if any(int(f) < 4 for f in self.more_faces):
+        if not all(
+            isinstance(f, (int, np.integer)) and not isinstance(f, bool) and f >= 4
+            for f in self.more_faces
+        ):
             raise InputError(
-                f"DecompositionConfig.more_faces must all be >= 4, got {list(self.more_faces)}"
+                f"DecompositionConfig.more_faces must be whole face counts >= 4, got "
+                f"{list(self.more_faces)}"
             )
         if not (np.isfinite(self.outside_gap_m) and self.outside_gap_m >= 0):
             raise InputError(
