@@ -187,9 +187,14 @@ def _run_receivers(receivers, receiver, objects, seeds, methods, out, config, ru
         runs, objects, seeds, methods, out_dir=out, config=config, **run_settings
     )
     receiver_tables(out, runs)
+    return _axis_done(summaries, len(runs), "receivers", out)
+
+
+def _axis_done(summaries, n: int, axis: str, out) -> int:
+    """Print an axis run's episode count and its table (``OUT/<axis>.md``); exit code 0."""
     written = sum(s.written for s in summaries)
-    print(f"{written} episodes run over {len(runs)} receivers; tables: {out}/receivers.md")
-    print((Path(out) / "receivers.md").read_text())
+    print(f"{written} episodes run over {n} {axis}; tables: {out}/{axis}.md")
+    print((Path(out) / f"{axis}.md").read_text())
     return 0
 
 
@@ -215,10 +220,7 @@ def _run_robots(robots, objects, seeds, methods, out, config, run_settings) -> i
         robots, objects, seeds, methods, out_dir=out, config=config, **run_settings
     )
     robot_tables(out, robots)
-    written = sum(s.written for s in summaries)
-    print(f"{written} episodes run over {len(robots)} robots; tables: {out}/robots.md")
-    print((Path(out) / "robots.md").read_text())
-    return 0
+    return _axis_done(summaries, len(robots), "robots", out)
 
 
 def _print_summary(summary, out: Path) -> None:
