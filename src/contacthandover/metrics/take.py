@@ -275,9 +275,7 @@ class TakeScene:
     model: mpl.HandModel
     kit: hs.HandKit
     config: TakeSearchConfig
-    dense: dict = field(
-        default_factory=dict
-    )  # closed candidate -> its dense samples near the object
+    dense: dict = field(default_factory=dict)  # closed candidate -> `_measured`'s KD-tree
 
     @property
     def reach_limit_m(self) -> float:

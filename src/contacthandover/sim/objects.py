@@ -293,13 +293,8 @@ def _faithful_hulls(mesh, config: DecompositionConfig, name: str) -> tuple[list,
     import trimesh
 
     points = trimesh.sample.sample_surface(mesh, config.fidelity_samples, seed=0)[0]
-    ladder = sorted({int(config.max_faces), *(int(f) for f in config.more_faces)})
-    sizes, done = [], set()
-    for faces in [*ladder, len(mesh.faces)]:
-        size = min(faces, len(mesh.faces))
-        if size not in done:
-            done.add(size)
-            sizes.append(size)
+    n = len(mesh.faces)
+    sizes = sorted({min(int(f), n) for f in (config.max_faces, *config.more_faces, n)})
     rungs, best = [], None
     for size in sizes:
         work = _decimated(mesh, size, name)
