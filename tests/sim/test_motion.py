@@ -114,6 +114,32 @@ def test_ik_reachable_is_pure_state_and_cached(grasped):
     assert r1 is r2 and len(reachable.cache) == 1 and r1.success
 
 
+def test_safety_monitor_tells_the_object_from_the_robot(grasped):
+    """An object dropped onto the receiver's foot counts as the object's contact, not the
+    robot's; the record keeps both and their sum."""
+    from contacthandover.sim.motion import SafetyMonitor, safety_record
+
+    world, state, _ = grasped
+    _reset(world, state)
+    lo, hi = pb.getAABB(world.human.body, physicsClientId=world.client)
+    centre = 0.5 * (np.asarray(lo) + np.asarray(hi))
+    # release the mug just above the receiver's lowest point (the feet), in front of the body
+    pb.resetBasePositionAndOrientation(
+        world.obj.body,
+        [centre[0], centre[1], lo[2] + 0.25],
+        [0, 0, 0, 1],
+        physicsClientId=world.client,
+    )
+    monitor = SafetyMonitor(world)
+    for k in range(240):
+        world.step(1)
+        monitor.after_step(k)
+    record = safety_record(monitor, None, "rrtconnect")
+    assert record["robot_contacts"] == 0 and record["object_contacts"] > 0
+    assert record["contacts"] == record["object_contacts"] and not record["safe"]
+    _reset(world, state)
+
+
 def test_merged_safety_covers_both_motions():
     from contacthandover.sim.motion import merged_safety
 
@@ -136,6 +162,8 @@ def test_merged_safety_covers_both_motions():
         clearance_samples=5,
         safe=False,
     )
+    merged = merged_safety(first, dict(then, robot_contacts=0, object_contacts=2))
+    assert merged["robot_contacts"] == 0 and merged["object_contacts"] == 2
     merged = merged_safety(first, then)
     assert merged["min_clearance_m"] == 0.04
     assert merged["contacts"] == 2 and merged["clearance_samples"] == 15

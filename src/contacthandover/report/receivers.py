@@ -20,11 +20,19 @@ def _rate(values: list[bool]) -> float | None:
     return float(np.mean(values)) if values else None
 
 
+def _split_total(safety: list[dict], key: str) -> int | None:
+    """Sum of `key` over the safety records; None when a record predates the split."""
+    if not safety or any(key not in s for s in safety):
+        return None
+    return int(sum(int(s[key] or 0) for s in safety))
+
+
 def safety_rows(records: list[dict]) -> dict[str, dict]:
     """Per method: episodes, safe share (episodes with a safety record whose ``safe`` holds,
     over the episodes with a record), planning success (over episodes that planned), median,
     90th percentile and largest planning seconds, total contacts, episodes with a contact,
-    smallest clearance."""
+    the contacts split into the robot's and the object's (held or dropped), smallest
+    clearance."""
     out: dict[str, dict] = {}
     for method in dict.fromkeys(r["method"] for r in records):
         rs = [r for r in records if r["method"] == method]
@@ -41,6 +49,9 @@ def safety_rows(records: list[dict]) -> dict[str, dict]:
             "planning_s_max": float(max(planning_s)) if planning_s else None,
             "contacts": int(sum(int(s.get("contacts") or 0) for s in safety)),
             "episodes_with_contact": sum(1 for s in safety if int(s.get("contacts") or 0) > 0),
+            # split by body where the record has it (older records: None)
+            "robot_contacts": _split_total(safety, "robot_contacts"),
+            "object_contacts": _split_total(safety, "object_contacts"),
             "min_clearance_m": float(min(clearances)) if clearances else None,
         }
     return out

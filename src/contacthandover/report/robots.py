@@ -2,7 +2,8 @@
 (``DIR/robots/<name>/episodes.jsonl``) back and writes ``DIR/robots.md`` and
 ``DIR/robots.json``: Table I with one block of columns per robot (success, visibility,
 reachability under the strict reading, the lenient success and the take's where recorded,
-grasp and planning success, contacts with the receiver, median episode seconds)."""
+grasp and planning success, contacts with the receiver (the robot's / the object's, held or
+dropped), median episode seconds)."""
 
 from __future__ import annotations
 
@@ -16,6 +17,14 @@ from contacthandover.report.receivers import safety_rows
 
 def _pct(x: float | None) -> str:
     return "–" if x is None or x != x else f"{100 * x:.1f}"
+
+
+def _contacts(safety: dict) -> str:
+    """Contact points with the receiver: "robot / object" where the records split them."""
+    robot, obj = safety.get("robot_contacts"), safety.get("object_contacts")
+    if robot is None or obj is None:
+        return str(safety.get("contacts", 0))
+    return f"{robot} / {obj}"
 
 
 def _grasp_rate(records: list[dict]) -> float | None:
@@ -54,7 +63,7 @@ def robot_tables(out_dir: Path, robots: list[str]) -> dict:
     head = "| method | " + " | ".join(
         f"{name}: n | {name}: grasp % | {name}: planning % | {name}: success % | "
         f"{name}: visibility % | {name}: reachability % | {name}: lenient success % | "
-        f"{name}: take % | {name}: contacts | {name}: episode s"
+        f"{name}: take % | {name}: contacts (robot / object) | {name}: episode s"
         for name in tables
     )
     lines = ["# Table I per robot", "", head + " |", "|---|" + "---|" * (10 * len(tables))]
@@ -72,7 +81,7 @@ def robot_tables(out_dir: Path, robots: list[str]) -> dict:
                 _pct(r.get("grasp_success")),
                 _pct(s.get("planning_success")),
                 *(_pct(r.get(k)) for k in cols),
-                str(s.get("contacts", 0)),
+                _contacts(s),
                 "–" if sec is None else f"{sec:.1f}",
             ]
         lines.append("| " + " | ".join(cells) + " |")

@@ -54,7 +54,7 @@ from contacthandover.sim.planning import (
     CollisionChecker,
     PlanResult,
     clearance_to_human,
-    human_contacts,
+    human_contacts_by_body,
     plan_arm_path,
     time_parameterise,
 )
@@ -65,17 +65,34 @@ _DEFAULT_MOTION = MotionConfig()  # the default of the functions below
 
 
 class SafetyMonitor:
-    """Smallest robot+object-to-receiver distance and contact count over a motion (see the
-    module docstring); `goal_position_world` (3,) switches the hand exclusion on near it."""
+    """Smallest robot+object-to-receiver distance and contact counts over a motion (see the
+    module docstring): ``robot_contacts`` (the robot's bodies), ``object_contacts`` (the
+    object, held or dropped) and their sum ``contacts``; `goal` (3,) switches the hand
+    exclusion on near it."""
 
     def __init__(
-        self, world, config: MotionConfig = _DEFAULT_MOTION, min_clearance_m=None, contacts: int = 0
+        self,
+        world,
+        config: MotionConfig = _DEFAULT_MOTION,
+        min_clearance_m=None,
+        robot_contacts: int = 0,
+        object_contacts: int = 0,
     ):
         self.world, self.config = world, config
         self.goal: np.ndarray | None = None
         self.min_clearance_m = float("inf") if min_clearance_m is None else float(min_clearance_m)
-        self.contacts = int(contacts)
+        self.robot_contacts, self.object_contacts = int(robot_contacts), int(object_contacts)
         self.samples = 0
+
+    @property
+    def contacts(self) -> int:
+        return self.robot_contacts + self.object_contacts
+
+    def count_contacts(self) -> None:
+        """Add the receiver's contact points after the last physics step."""
+        n_robot, n_obj = human_contacts_by_body(self.world)
+        self.robot_contacts += n_robot
+        self.object_contacts += n_obj
 
     def hand_excluded(self) -> bool:
         if self.goal is None:
@@ -86,7 +103,7 @@ class SafetyMonitor:
     def after_step(self, k: int) -> None:
         """Call after each physics step `k`: counts contacts; measures clearance every
         `MotionConfig.clearance_every_steps` steps."""
-        self.contacts += human_contacts(self.world)
+        self.count_contacts()
         if k % self.config.clearance_every_steps == 0:
             self.measure()
 
@@ -120,6 +137,7 @@ class BaseMotion:
     reason: str = ""
     min_clearance_m: float = float("inf")  # robot + object to the receiver's body, m
     human_contacts: int = 0  # PyBullet contact points with the receiver over the drive
+    robot_contacts: int = 0  # ... of them the robot's (the rest: the object's)
 
     def to_json(self) -> dict:
         return {
@@ -131,6 +149,7 @@ class BaseMotion:
             "reason": self.reason,
             "min_clearance_m": self.min_clearance_m,
             "human_contacts": self.human_contacts,
+            "robot_contacts": self.robot_contacts,
         }
 
 
@@ -240,7 +259,7 @@ def drive_to_delivery(
         for _ in range(config.steps_per_base_waypoint):
             hold_grip(fetch, config.grip_force_n, config.grip.grip_centring_n_per_m)
             world.step(1)
-            monitor.contacts += human_contacts(world)
+            monitor.count_contacts()
         monitor.measure()
         state["T_gripper_obj"] = invert(fetch.T_world_gripper()) @ world.T_world_obj()
         counts["waypoints"] += 1
@@ -259,6 +278,7 @@ def drive_to_delivery(
         why,
         monitor.min_clearance_m,
         monitor.contacts,
+        monitor.robot_contacts,
     )
 
 
@@ -424,13 +444,16 @@ def _lifted_goal(
 # ----------------------------------------------------------------------------- arm
 def safety_record(monitor: SafetyMonitor, plan: PlanResult | None, planner: str) -> dict:
     """The episode's ``safety`` record: smallest clearance (m; None when never measured),
-    contact points with the receiver, planner, planning seconds and joint path length, and
-    ``safe`` (no contact and a non-negative clearance)."""
+    contact points with the receiver (``contacts``; of them ``robot_contacts`` the robot's,
+    ``object_contacts`` the object's, held or dropped), planner, planning seconds and joint
+    path length, and ``safe`` (no contact and a non-negative clearance)."""
     d = monitor.min_clearance_m
     clearance = None if not np.isfinite(d) else float(d)
     return {
         "min_clearance_m": clearance,
         "contacts": int(monitor.contacts),
+        "robot_contacts": int(monitor.robot_contacts),
+        "object_contacts": int(monitor.object_contacts),
         "planner": planner,
         "planning_s": None if plan is None else float(plan.seconds),
         "path_length": None if plan is None else float(plan.length),
@@ -456,6 +479,9 @@ def merged_safety(first: dict | None, then: dict | None) -> dict | None:
     return {
         "min_clearance_m": min(clearances) if clearances else None,
         "contacts": int(first["contacts"]) + int(then["contacts"]),
+        "robot_contacts": int(first.get("robot_contacts", 0)) + int(then.get("robot_contacts", 0)),
+        "object_contacts": int(first.get("object_contacts", 0))
+        + int(then.get("object_contacts", 0)),
         "planner": then["planner"],
         "planning_s": total("planning_s"),
         "path_length": total("path_length"),
@@ -517,7 +543,8 @@ def _settled_delivery(
 def _monitor_from(world, config: MotionConfig, base: BaseMotion | None) -> SafetyMonitor:
     if base is None:
         return SafetyMonitor(world, config)
-    return SafetyMonitor(world, config, base.min_clearance_m, base.human_contacts)
+    n_robot, n_obj = base.robot_contacts, base.human_contacts - base.robot_contacts
+    return SafetyMonitor(world, config, base.min_clearance_m, n_robot, n_obj)
 
 
 def _execute_path(world, path: np.ndarray, config: MotionConfig, monitor: SafetyMonitor) -> None:

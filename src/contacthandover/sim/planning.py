@@ -627,14 +627,21 @@ def clearance_to_human(
     return best
 
 
+def human_contacts_by_body(world) -> tuple[int, int]:
+    """PyBullet contact points with the receiver after the last physics step: (the robot's,
+    the object's, held or falling)."""
+    c = world.client
+    n_robot = len(pb.getContactPoints(world.robot.body, world.human.body, physicsClientId=c))
+    n_obj = 0
+    if world.obj is not None:
+        n_obj = len(pb.getContactPoints(world.obj.body, world.human.body, physicsClientId=c))
+    return n_robot, n_obj
+
+
 def human_contacts(world) -> int:
     """PyBullet contact points between the robot or the object and the receiver (after the
     last physics step)."""
-    c = world.client
-    n = len(pb.getContactPoints(world.robot.body, world.human.body, physicsClientId=c))
-    if world.obj is not None:
-        n += len(pb.getContactPoints(world.obj.body, world.human.body, physicsClientId=c))
-    return n
+    return sum(human_contacts_by_body(world))
 
 
 __all__ = [
@@ -645,6 +652,7 @@ __all__ = [
     "clearance_to_human",
     "densify",
     "human_contacts",
+    "human_contacts_by_body",
     "path_length",
     "plan_arm_path",
     "time_parameterise",
