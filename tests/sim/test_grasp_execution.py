@@ -319,3 +319,37 @@ def test_teapot_and_cup_are_grasped_at_a_benchmark_pose(name, seed):
             assert sum(a.stage == "physics" for a in res.attempts) <= 3, res.attempts_json()
     finally:
         prepared.close()
+
+
+def test_finger_landing_on_the_object_is_rejected_before_physics(grasp_world, monkeypatch):
+    """A 5 cm box: a top-down grasp through its centre (fingers beside it) is accepted and
+    holds; the same grasp moved 3.5 cm along the closing axis with a 2 cm width (a pinch of
+    the box's edge, as a grasp net proposes on a handle beside a body) holds part of the box
+    between the fingers, but the inner finger comes down on the box's top at every back-off
+    and opening: rejected as ``collision`` without a physics step. Executed anyway (the check
+    off), that finger stops on the top and the grasp does not hold."""
+    from contacthandover.sim.grasp_execution import GraspExecutionConfig, execute_ranked_grasps
+
+    world, state = grasp_world
+    _reset(world, state)
+    half = np.array([0.025, 0.06, 0.04])
+    with _box_object(world, half) as centre:
+        T_good = _panda_top_grasp(centre, half, 2 * half[0])
+        T_edge = T_good.copy()
+        T_edge[0, :3, 3] += 0.035 * T_edge[0, :3, 1]  # along the closing axis
+        saved = pb.saveState(physicsClientId=world.client)
+        calls = _count_physics_steps(monkeypatch)
+        res = execute_ranked_grasps(world, T_edge, np.array([0.02]))
+        assert calls[0] == 0
+        assert [(a.outcome, a.stage) for a in res.attempts] == [("collision", "kinematics")]
+        assert "a finger runs into the object" in res.attempts[0].reason
+        unchecked = GraspExecutionConfig(check_fingers=False)
+        res = execute_ranked_grasps(world, T_edge, np.array([0.02]), config=unchecked)
+        assert calls[0] > 0
+        assert [a.stage for a in res.attempts] == ["physics"]
+        assert not res.success, res.attempts
+        pb.restoreState(saved, physicsClientId=world.client)
+        world.fetch.hold_position()
+        res = execute_ranked_grasps(world, T_good, np.array([2 * half[0]]))
+        assert res.success, res.attempts
+        assert all(_finger_contacts(world))

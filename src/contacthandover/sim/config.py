@@ -78,6 +78,14 @@ class GraspExecutionConfig:
     check_object: bool = True
     closing_margin_m: float = 0.005
     closing_min_points: int = 3  # fewer (a graze of a thin rim): 'empty'
+    # the fingers themselves, opened for the approach, must not sweep into the object on
+    # the way from the pre-grasp to the grasp (a fingertip planted on a teapot's body beside
+    # its handle is pinned there by its own friction while the other finger closes alone):
+    # no sample of the collision shape deeper than finger_clear_margin_m inside a finger box
+    # swept along the approach; the first (back-off, opening) that also clears the fingers is
+    # used, else 'collision' before any physics step (check_fingers False: not checked)
+    check_fingers: bool = True
+    finger_clear_margin_m: float = 0.001
     object_spacing_m: float = 0.004
     batch_ik_restarts: int = 12
     check_chunk: int = 16
@@ -138,6 +146,7 @@ class GraspExecutionConfig:
             "min_open_m",
             "table_backoff_max_m",
             "closing_margin_m",
+            "finger_clear_margin_m",
             "off_table_m",
             "contact_distance_m",
             "stop_short_max_m",

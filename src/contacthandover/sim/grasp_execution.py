@@ -15,10 +15,15 @@ and skipped without counting as an attempt:
 2. **Object:** at least ``closing_min_points`` samples of the object's collision shape as
    the physics has it (`object_hulls_world`: the convex parts PyBullet built) must lie in
    the closing volume (grown by ``closing_margin_m``), else ``empty``: the fingers would
-   close on nothing or graze a thin rim. (How
+   close on nothing or graze a thin rim; and no sample may lie more than
+   ``finger_clear_margin_m`` inside a finger box swept back along the approach (a fingertip
+   that lands on the object beside the part to be grasped is pinned there while the other
+   finger closes alone), else ``collision``. The first back-off and opening that passes
+   both is used. (How
    deep the fingers meet the object is not a test: in the benchmark, grasps that held and
    grasps that missed or slipped overlap it alike.) A candidate whose usual opening hits the
-   table at every back-off is tried with width + ``open_margin_m`` alone.
+   table, or runs a finger into the object, at every back-off is tried with width +
+   ``open_margin_m`` alone.
 3. **IK (batch):** `Fetch.solve_ik_batch` to the pre-grasp (``pregrasp_backoff_m``, or the
    fallback back-offs) and to the grasp seeded there, with per-candidate random restarts
    (streams ``[seed, index]``: a verdict does not depend on the candidates before it).
@@ -434,6 +439,34 @@ def points_between_fingers(
     return out
 
 
+def points_in_fingers(
+    points_world: np.ndarray,
+    T_world_gripper: np.ndarray,
+    open_w: np.ndarray,
+    sweep_m: float,
+    margin_m: float,
+    geometry: FetchGripperGeometry,
+) -> np.ndarray:
+    """(K,) int: how many of the object's points (N, 3) lie more than `margin_m` inside a
+    finger box of each of K grasp poses (K, 4, 4) opened to `open_w` (K,), each box swept
+    back along the approach by `sweep_m` (the straight approach from the pre-grasp): > 0,
+    a finger runs into the object instead of passing beside it."""
+    T = np.asarray(T_world_gripper, float).reshape(-1, 4, 4)
+    a = geometry.approach_axis
+    out = np.zeros(len(T), int)
+    for k in range(len(T)):
+        local = (points_world - T[k, :3, 3]) @ T[k, :3, :3]  # gripper_link frame
+        for box in geometry.boxes_in_gripper(float(open_w[k]))[1:]:
+            R, c = box.T_frame_box[:3, :3], box.T_frame_box[:3, 3]
+            half = box.half_extents_m - margin_m
+            along = np.abs(R.T @ a)  # the approach axis in the box frame
+            half = half + 0.5 * sweep_m * along
+            centre = c - 0.5 * sweep_m * a
+            inside = (np.abs((local - centre) @ R) <= half).all(1)
+            out[k] += int(inside.sum())
+    return out
+
+
 @dataclass(frozen=True)
 class KinematicCheck:
     """The pre-physics verdict on one candidate. ``outcome`` "" when it can be executed,
@@ -523,13 +556,16 @@ class KinematicPlan:
 
     def _object_options(self, todo: list[int]) -> dict[int, tuple[int, int]]:
         """Per candidate the first (shift, opening) of `_options` with some of the object's
-        collision shape between the fingers (tried in turn, the candidates of a round at
-        once); records the candidates that have none as ``empty``."""
+        collision shape between the fingers and none in the fingers' sweep
+        (`points_in_fingers`; tried in turn, the candidates of a round at once); records the
+        candidates that have none as ``empty``, or ``collision`` where the object lies
+        between the fingers but a finger runs into it at every option."""
         cfg = self.config
         options = {i: self._options(i) for i in todo}
         if self.points is None:
             return {i: v[0] for i, v in options.items()}
         out: dict[int, tuple[int, int]] = {}
+        blocked: dict[int, int] = {}  # held between the fingers, but a finger in the object
         for r in range(max((len(v) for v in options.values()), default=0)):
             live = [i for i in todo if i not in out and r < len(options[i])]
             if not live:
@@ -537,18 +573,38 @@ class KinematicPlan:
             idx = np.array(live)
             s_idx = np.array([options[i][r][0] for i in live])
             o_idx = np.array([options[i][r][1] for i in live])
+            T = pregrasp_pose_batch(self.T_all[idx], self.shifts[s_idx], self.approach)
             between = points_between_fingers(
-                self.points,
-                pregrasp_pose_batch(self.T_all[idx], self.shifts[s_idx], self.approach),
-                self.openings[idx, o_idx],
-                cfg.closing_margin_m,
-                self.geometry,
+                self.points, T, self.openings[idx, o_idx], cfg.closing_margin_m, self.geometry
             )
+            held = between >= cfg.closing_min_points
+            in_fingers = np.zeros(len(live), int)
+            if cfg.check_fingers and held.any():
+                in_fingers[held] = points_in_fingers(
+                    self.points,
+                    T[held],
+                    self.openings[idx[held], o_idx[held]],
+                    self._sweep_m(),
+                    cfg.finger_clear_margin_m,
+                    self.geometry,
+                )
             for k, i in enumerate(live):
-                if between[k] >= cfg.closing_min_points:
+                if held[k] and in_fingers[k] == 0:
                     out[i] = options[i][r]
+                elif held[k]:
+                    blocked[i] = max(blocked.get(i, 0), int(in_fingers[k]))
         for i in todo:
-            if i not in out:
+            if i in out:
+                continue
+            if i in blocked:
+                self.results[i] = KinematicCheck(
+                    "collision",
+                    "a finger runs into the object on the approach at every back-off and "
+                    f"opening that has the object between the fingers (up to {blocked[i]} "
+                    f"points of its collision shape more than "
+                    f"{cfg.finger_clear_margin_m * 1000:.0f} mm inside a finger box)",
+                )
+            else:
                 self.results[i] = KinematicCheck(
                     "empty",
                     f"fewer than {cfg.closing_min_points} points of the object's collision "
@@ -556,6 +612,11 @@ class KinematicPlan:
                     "mm) at any back-off and opening",
                 )
         return out
+
+    def _sweep_m(self) -> float:
+        """How far the fingers travel on the approach: the shortest pre-grasp back-off."""
+        cfg = self.config
+        return float(min((cfg.pregrasp_backoff_m, *cfg.pregrasp_fallback_backoffs_m)))
 
     def _arm(self, ready: list[int], chosen: dict[int, tuple[int, int]]) -> None:
         """Batch IK to the pre-grasps (the fallback back-offs where the first is out of
