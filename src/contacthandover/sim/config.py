@@ -81,11 +81,13 @@ class GraspExecutionConfig:
     # the fingers themselves, opened for the approach, must not sweep into the object on
     # the way from the pre-grasp to the grasp (a fingertip planted on a teapot's body beside
     # its handle is pinned there by its own friction while the other finger closes alone):
-    # no sample of the collision shape deeper than finger_clear_margin_m inside a finger box
-    # swept along the approach; the first (back-off, opening) that also clears the fingers is
-    # used, else 'collision' before any physics step (check_fingers False: not checked)
+    # no sample of the collision shape within finger_clear_margin_m of a finger box swept
+    # along the approach (the samples lie object_spacing_m apart: a surface that cuts a
+    # fingertip's corner holds none inside the box itself); the first (back-off, opening)
+    # that also clears the fingers is used, else 'collision' before any physics step
+    # (check_fingers False: not checked)
     check_fingers: bool = True
-    finger_clear_margin_m: float = 0.001
+    finger_clear_margin_m: float = 0.003
     object_spacing_m: float = 0.004
     batch_ik_restarts: int = 12
     check_chunk: int = 16

@@ -15,8 +15,8 @@ and skipped without counting as an attempt:
 2. **Object:** at least ``closing_min_points`` samples of the object's collision shape as
    the physics has it (`object_hulls_world`: the convex parts PyBullet built) must lie in
    the closing volume (grown by ``closing_margin_m``), else ``empty``: the fingers would
-   close on nothing or graze a thin rim; and no sample may lie more than
-   ``finger_clear_margin_m`` inside a finger box swept back along the approach (a fingertip
+   close on nothing or graze a thin rim; and no sample may lie within
+   ``finger_clear_margin_m`` of a finger box swept back along the approach (a fingertip
    that lands on the object beside the part to be grasped is pinned there while the other
    finger closes alone), else ``collision``. The first back-off and opening that passes
    both is used. (How
@@ -447,10 +447,10 @@ def points_in_fingers(
     margin_m: float,
     geometry: FetchGripperGeometry,
 ) -> np.ndarray:
-    """(K,) int: how many of the object's points (N, 3) lie more than `margin_m` inside a
-    finger box of each of K grasp poses (K, 4, 4) opened to `open_w` (K,), each box swept
-    back along the approach by `sweep_m` (the straight approach from the pre-grasp): > 0,
-    a finger runs into the object instead of passing beside it."""
+    """(K,) int: how many of the object's points (N, 3) lie within `margin_m` of a finger box
+    of each of K grasp poses (K, 4, 4) opened to `open_w` (K,), each box swept back along
+    the approach by `sweep_m` (the straight approach from the pre-grasp): > 0, a finger
+    runs into the object (or passes closer than the margin) instead of beside it."""
     T = np.asarray(T_world_gripper, float).reshape(-1, 4, 4)
     a = geometry.approach_axis
     out = np.zeros(len(T), int)
@@ -458,7 +458,7 @@ def points_in_fingers(
         local = (points_world - T[k, :3, 3]) @ T[k, :3, :3]  # gripper_link frame
         for box in geometry.boxes_in_gripper(float(open_w[k]))[1:]:
             R, c = box.T_frame_box[:3, :3], box.T_frame_box[:3, 3]
-            half = box.half_extents_m - margin_m
+            half = box.half_extents_m + margin_m
             along = np.abs(R.T @ a)  # the approach axis in the box frame
             half = half + 0.5 * sweep_m * along
             centre = c - 0.5 * sweep_m * a
@@ -601,8 +601,8 @@ class KinematicPlan:
                     "collision",
                     "a finger runs into the object on the approach at every back-off and "
                     f"opening that has the object between the fingers (up to {blocked[i]} "
-                    f"points of its collision shape more than "
-                    f"{cfg.finger_clear_margin_m * 1000:.0f} mm inside a finger box)",
+                    f"points of its collision shape within "
+                    f"{cfg.finger_clear_margin_m * 1000:.0f} mm of a finger box)",
                 )
             else:
                 self.results[i] = KinematicCheck(
