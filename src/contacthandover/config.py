@@ -68,7 +68,12 @@ class TakeReadingConfig:
     this many more participants (the next nearest the median) are taken with physics, and
     the take is held only when every one holds; ``squeeze``: the executed fingers' targets
     lie this share of their synergy's range beyond the angles where they met the object
-    (`metrics.take.squeezed_angles`), so that the force limit presses."""
+    (`metrics.take.squeezed_angles`), so that the force limit presses; ``way_ins``: how many
+    hand poses of a participant are tried when the physics take's own check finds the way
+    in blocked before any physics step (``approach_collides``; each next one the search's
+    best with the blocked ones excluded, `pipeline.take_step`): a receiver does not push
+    the hand into the robot when another grasp of the same contacts is open; 1 (default):
+    the first pose only."""
 
     enabled: bool = True
     search: TakeSearchConfig = field(
@@ -77,6 +82,7 @@ class TakeReadingConfig:
     physics: TakeConfig = field(default_factory=TakeConfig)
     extra_participants: int = 0
     squeeze: float = 0.0
+    way_ins: int = 1  # more: docs/take.md, "Another way in" (measured, off)
 
     def __post_init__(self) -> None:
         if not isinstance(self.enabled, bool):
@@ -86,6 +92,8 @@ class TakeReadingConfig:
                 f"take.extra_participants must be an integer in 0..49, got "
                 f"{self.extra_participants!r}"
             )
+        if isinstance(self.way_ins, bool) or not isinstance(self.way_ins, int) or self.way_ins < 1:
+            raise InputError(f"take.way_ins must be an integer >= 1, got {self.way_ins!r}")
         sq = self.squeeze
         if isinstance(sq, bool) or not isinstance(sq, (int, float)) or not 0.0 <= sq <= 1.0:
             raise InputError(f"take.squeeze must be a share in [0, 1], got {sq!r}")

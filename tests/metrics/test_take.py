@@ -461,6 +461,70 @@ def test_executed_checks_cascade():
     assert [t[0] for t in _executable_tries(on)] == ["path+gap+hold", "path+gap", "path"]
 
 
+def test_an_excluded_candidate_gives_way_to_the_next(scene, hand):
+    """`search_maps(exclude=...)`: the best pose's candidate, excluded (its way in found
+    blocked), is never chosen again; the next pose is a different, still valid candidate
+    that scores no better than the first (it was ranked below it)."""
+    s = take.take_scene(
+        scene["pts"], scene["nrm"], scene["robot"], body_boxes(), receiver(), hand,
+        take.TakeSearchConfig(), scene["volumes"],
+    )  # fmt: skip
+    first = take.search_maps(s, [scene["band"]])[0]
+    assert first.success and first.candidate_key >= 0
+    blocked = [first.candidate_key]
+    second = take.search_maps(s, [scene["band"]], exclude=blocked)[0]
+    assert second.success and second.candidate_key not in blocked
+    assert not np.allclose(second.T_world_hand, first.T_world_hand)
+    assert second.coverage <= first.coverage + 0.05  # the measure of the finalists can reorder
+    again = take.executable_pose(s, scene["band"], exclude=[*blocked, second.candidate_key])
+    assert again.candidate_key not in (first.candidate_key, second.candidate_key)
+    # every candidate of the map excluded: nothing valid is left
+    every = take._map_request(s, scene["band"]).keys
+    assert not take.search_maps(s, [scene["band"]], exclude=every)[0].success
+
+
+def test_a_blocked_way_in_tries_the_next_pose(scene, hand):
+    """`take_step.execute_ways_in`: an outcome ``approach_collides`` makes the step execute
+    the participant's next pose (a different candidate), up to ``take.way_ins`` poses; any
+    other outcome, or way_ins = 1, stops at the first."""
+    from types import SimpleNamespace
+
+    from contacthandover.pipeline.take_step import execute_ways_in
+
+    s = take.take_scene(
+        scene["pts"], scene["nrm"], scene["robot"], body_boxes(), receiver(), hand,
+        take.TakeSearchConfig(), scene["volumes"],
+    )  # fmt: skip
+    first = take.executable_pose(s, scene["band"])
+    executed = []
+
+    def execute(ep, pose, observer):  # the first two ways in are blocked
+        executed.append(pose.candidate_key)
+        failure = "approach_collides" if len(executed) <= 2 else None
+        return SimpleNamespace(failure=failure, held=failure is None)
+
+    def episode(n):
+        return SimpleNamespace(config=SimpleNamespace(take=SimpleNamespace(way_ins=n)))
+
+    pose, out, tried = execute_ways_in(episode(4), first, s, scene["band"], execute=execute)
+    assert (
+        tried == 3 and out.held and len(set(executed)) == 3 and executed[0] == first.candidate_key
+    )
+    assert pose.candidate_key == executed[-1] and pose.success
+    executed.clear()
+    pose, out, tried = execute_ways_in(episode(1), first, s, scene["band"], execute=execute)
+    assert tried == 1 and out.failure == "approach_collides" and pose is first
+
+
+def test_way_ins_is_checked():
+    from contacthandover.config import TakeReadingConfig
+
+    assert TakeReadingConfig().way_ins == 1 and TakeReadingConfig(way_ins=4).way_ins == 4
+    for bad in (0, -1, 1.5, True, "2"):
+        with pytest.raises(InputError, match="take.way_ins"):
+            TakeReadingConfig(way_ins=bad)
+
+
 def test_the_executed_way_in_is_clear_along_the_direction_it_records(scene, hand):
     """A box placed behind the band's executed pose, on its palm normal, blocks the straight
     way in; with three ways in (`approach_directions`) the executed pose still has one, and

@@ -221,8 +221,10 @@ class HandPose:
     forearm's direction against wrist -> shoulder), ``success`` (a valid
     pose), ``failure`` (one of `TAKE_FAILURES`, or None), the ``candidate_scores`` and
     ``candidate_coverage`` (C,) of the candidates tried, ``n_contacts``, ``mirrored`` (left
-    hand), ``hand_scale`` (the model scale used) and ``approach_back_world`` (3,): the way
-    in found clear (`approach_directions`; NaN when the way in was not checked)."""
+    hand), ``hand_scale`` (the model scale used), ``approach_back_world`` (3,): the way
+    in found clear (`approach_directions`; NaN when the way in was not checked), and
+    ``candidate_key``: the chosen candidate's key in the search's lattice (-1: none), which
+    a later search may ``exclude``."""
 
     T_world_hand: np.ndarray
     q: np.ndarray
@@ -243,6 +245,7 @@ class HandPose:
     mirrored: bool = False
     hand_scale: float = 1.0
     approach_back_world: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    candidate_key: int = -1
 
     def to_json(self) -> dict:
         out = {}
@@ -899,7 +902,9 @@ def _path_checked(scene, b, req, rows, flags, cov, best: int, way: dict | None =
     return best
 
 
-def _choose(scene: TakeScene, req: _MapRequest, b: _Batch) -> HandPose:
+def _choose(scene: TakeScene, req: _MapRequest, b: _Batch, exclude=()) -> HandPose:
+    """The map's best candidate (valid when one passes every check and covers enough);
+    candidates whose keys are in ``exclude`` count as failing their way in."""
     cfg = scene.config
     K = len(req.contacts)
     if K == 0 or len(req.keys) == 0:
@@ -910,7 +915,8 @@ def _choose(scene: TakeScene, req: _MapRequest, b: _Batch) -> HandPose:
     # A candidate passing every check outranks any that fails one (`_score`), so the others
     # are scored only when no such candidate covers enough (for the ranking and the reason);
     # until then their coverage stays NaN.
-    flags["path"] = np.ones(len(rows), bool)  # set False once a path check fails
+    flags["path"] = ~np.isin(b.keys[rows], np.asarray(exclude, np.int64))  # False: no way in
+    ok &= flags["path"]
     cov = np.full(len(rows), np.nan)
     way: dict[int, np.ndarray] = {}
     best = _rank(scene, b, req, rows, flags, cov, np.flatnonzero(ok))
@@ -958,6 +964,7 @@ def _choose(scene: TakeScene, req: _MapRequest, b: _Batch) -> HandPose:
         scene.kit.mirror,
         scene.model.scale,
         way.get(best, np.full(3, np.nan)),
+        int(b.keys[r]),
     )
 
 
@@ -983,24 +990,28 @@ def _subset(req: _MapRequest, keep: np.ndarray) -> _MapRequest:
     return dataclasses.replace(req, keys=req.keys[keep], first=req.first[keep])
 
 
-def search_maps(scene: TakeScene, contacts_world: Sequence[np.ndarray]) -> list[HandPose]:
+def search_maps(
+    scene: TakeScene, contacts_world: Sequence[np.ndarray], exclude: Sequence[int] = ()
+) -> list[HandPose]:
     """One `HandPose` per map, from each map's (K, 3) contact points (world, metres): the
     candidates of all maps are pooled and each distinct one is closed once. Two rounds: the
     first closes every map's leading candidates (its ``first_anchors`` best anchors, the yaw
-    nearest the patch axis); maps without a valid pose then get all their candidates."""
+    nearest the patch axis); maps without a valid pose then get all their candidates.
+    ``exclude``: candidate keys (`HandPose.candidate_key`) treated as having no way in (a
+    way in found blocked by a finer check than the search's)."""
     t0 = time.perf_counter()
     reqs = [_map_request(scene, c) for c in contacts_world]
     empty = [np.zeros(0, np.int64)]
     keys = np.unique(np.concatenate([r.keys[r.first] for r in reqs] + empty))
     t1 = time.perf_counter()
     batch = _evaluate(scene, keys)
-    out = [_choose(scene, _subset(r, r.first), batch) for r in reqs]
+    out = [_choose(scene, _subset(r, r.first), batch, exclude) for r in reqs]
     again = [i for i, p in enumerate(out) if not p.success and len(reqs[i].keys)]
     more = np.setdiff1d(np.concatenate([reqs[i].keys for i in again] + empty), keys)
     if more.size:
         batch = _merge(batch, _evaluate(scene, more))
     for i in again:
-        out[i] = _choose(scene, reqs[i], batch)
+        out[i] = _choose(scene, reqs[i], batch, exclude)
     log.debug(
         "take search: %d maps, %d + %d candidates (%d maps in round 2); requests %.3f s, "
         "closing and choice %.3f s",
@@ -1092,15 +1103,17 @@ def executable_pose(
     contacts_world: np.ndarray,
     check_hold: bool | None = None,
     clearance_m: float | None = None,
+    exclude: Sequence[int] = (),
 ) -> HandPose:
     """The hand pose for one map whose way in is also clear (``check_path`` on, at least
     ``clearance_m`` from the robot, default the config's ``exec_clearance_m``) and, with
     ``check_hold`` (default: the config's), whose closed hand encloses the object: the pose
-    the physics take executes. Not valid when no candidate covering enough passes."""
+    the physics take executes. Not valid when no candidate covering enough passes.
+    ``exclude``: candidate keys whose way in was found blocked (`search_maps`)."""
     hold = scene.config.check_hold if check_hold is None else check_hold
     gap = scene.config.exec_clearance_m if clearance_m is None else clearance_m
     cfg = dataclasses.replace(scene.config, check_path=True, check_hold=hold, exec_clearance_m=gap)
-    return search_maps(dataclasses.replace(scene, config=cfg), [contacts_world])[0]
+    return search_maps(dataclasses.replace(scene, config=cfg), [contacts_world], exclude)[0]
 
 
 def graspable_share(poses: Sequence[HandPose]) -> float:

@@ -14,11 +14,13 @@
    hand's approach and the closed hand ``exec_clearance_m`` clear of the robot's boxes and
    clear of the body's, and the closed hand enclosing the object, `metrics.take.hold_closure`;
    failing that, without the hold check; then the way in only; the first pose when none is
-   clear; ``take.executed_checks`` records which passed), is executed from the
-   delivered state with the fingers' targets squeezed beyond their contact angles
-   (``take.squeeze``, `metrics.take.squeezed_angles`): approach, close, the robot lets go and
-   retracts, 1 s of physics. ``held`` when every executed take held. The world is restored to
-   the delivered state afterwards.
+   clear; ``take.executed_checks`` records which passed), is executed from the delivered
+   state with the fingers' targets squeezed beyond their contact angles (``take.squeeze``,
+   `metrics.take.squeezed_angles`): approach, close, the robot lets go and retracts, 1 s of
+   physics. When the physics take's own check finds the way in blocked before any physics
+   step, the participant's next best pose is tried, up to ``take.way_ins`` poses (the
+   record's ``way_ins`` says how many). ``held`` when every executed take held. The world is
+   restored to the delivered state afterwards.
 3. ``metric_readings["take"]`` = {graspable, held, success = graspable > 0.5 and held};
    ``take`` the details (per-map coverage and reasons, the executed poses and outcomes);
    ``take_failure`` the reason when the reading fails: the executed take's failure
@@ -130,6 +132,37 @@ def _executable_tries(cfg) -> list[tuple[str, bool, float]]:
     tries += [(False, gap)] if gap > 0 else []
     tries.append((False, 0.0))
     return [("path" + ("+gap" if g > 0 else "") + ("+hold" if h else ""), h, g) for h, g in tries]
+
+
+def _another_way_in(scene, contacts_world: np.ndarray, blocked: list[int]) -> HandPose | None:
+    """The participant's next pose when the physics take found the way in of the ``blocked``
+    candidates obstructed: the best valid one with a clear way in under the strictest of
+    `_executable_tries` that finds one, else the best valid one; None when none is left."""
+    for _, hold, gap in _executable_tries(scene.config):
+        pose = executable_pose(scene, contacts_world, hold, gap, exclude=blocked)
+        if pose.success:
+            return pose
+    pose = search_maps(scene, [contacts_world], exclude=blocked)[0]
+    return pose if pose.success else None
+
+
+def execute_ways_in(
+    ep: Episode, pose: HandPose, scene, contacts_world, observer=None, execute=None
+):
+    """Execute ``pose``; while the physics take's own check finds the way in blocked
+    (``approach_collides``, before any physics step) and fewer than ``take.way_ins`` poses
+    were tried, execute the participant's next pose (`_another_way_in`). Returns (the pose
+    executed last, its outcome, the number tried). ``execute``: `_execute` (a stand-in for
+    tests)."""
+    execute = execute or _execute
+    out, tried, blocked = execute(ep, pose, observer), 1, [pose.candidate_key]
+    while out.failure == "approach_collides" and tried < ep.config.take.way_ins:
+        other = _another_way_in(scene, contacts_world, blocked)
+        if other is None:
+            break
+        blocked.append(other.candidate_key)
+        pose, out, tried = other, execute(ep, other, observer), tried + 1
+    return pose, out, tried
 
 
 def _execute(ep: Episode, pose: HandPose, observer=None):
@@ -255,7 +288,7 @@ def _take(ep: Episode) -> None:
                 if clear.success:
                     poses[i], checks[-1] = clear, name
                     break
-    outcomes, frames = [], {}
+    outcomes, frames, way_ins = [], {}, []
     pictures = ep.prepared.out_dir is not None and ep.config.save_pictures
     with ep.timer("take_physics"):
         for k, i in enumerate(chosen):
@@ -264,7 +297,11 @@ def _take(ep: Episode) -> None:
                 from contacthandover.pipeline.pictures import take_observer
 
                 observer = take_observer(ep.world, ep.delivered.T_world_obj, frames)
-            outcomes.append(_execute(ep, poses[i], observer) if poses[i].success else None)
+            out, tried = None, 0
+            if poses[i].success:
+                poses[i], out, tried = execute_ways_in(ep, poses[i], scene, maps[i], observer)
+            outcomes.append(out)
+            way_ins.append(tried)
     if pictures:
         with ep.timer("take_pictures"):
             _pictures(ep, poses, chosen, frames)
@@ -283,6 +320,7 @@ def _take(ep: Episode) -> None:
         "participants": chosen,
         "poses": [_pose_json(poses[i]) for i in chosen],
         "executed_checks": checks,
+        "way_ins": way_ins,
         "outcomes": [None if o is None else o.to_json() for o in outcomes],
     }
     ep.fields["take_failure"] = failure
