@@ -1,9 +1,9 @@
 """Grasp execution in PyBullet: a hand-made top-down grasp lifts a real object; candidates that
-hit the table, hold nothing between the fingers, are out of reach or put a robot link into
-the table are skipped before any physics step; a negative grasp-net width is clipped and
-executed; a Panda grasp converted to the Fetch frame lifts a box; the separating-axis box
-test against exact and sampled answers; the teapot and the cup are grasped from their
-Contact-GraspNet candidates at a benchmark pose."""
+hit the table, hold nothing between the fingers, run a finger into the object, are out of
+reach or put a robot link into the table are skipped before any physics step; a negative
+grasp-net width is clipped and executed; a Panda grasp converted to the Fetch frame lifts a
+box; the separating-axis box test against exact and sampled answers; the teapot and the
+cup are grasped from their Contact-GraspNet candidates at a benchmark pose."""
 
 from __future__ import annotations
 
