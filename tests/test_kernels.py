@@ -124,3 +124,28 @@ def test_farthest_points_pick_what_the_numpy_selection_picks():
         np.testing.assert_array_equal(_farthest_points(pts, n), _farthest_points_numpy(pts, n))
     grid = np.stack(np.meshgrid(*[np.arange(4.0)] * 3), -1).reshape(-1, 3)  # ties everywhere
     np.testing.assert_array_equal(_farthest_points(grid, 20), _farthest_points_numpy(grid, 20))
+
+
+def test_points_in_boxes_counts_what_the_box_test_counts():
+    """`points_in_boxes` against NumPy's box test in each box's frame, for random poses and
+    boxes (points on the faces included: the bound is <=)."""
+    from scipy.spatial.transform import Rotation
+
+    from contacthandover.kernels import points_in_boxes
+
+    rng = np.random.default_rng(4)
+    K, B, N = 7, 2, 3000
+    points = rng.uniform(-0.2, 0.2, (N, 3))
+    centres = rng.uniform(-0.1, 0.1, (K, B, 3))
+    R = Rotation.random(K * B, random_state=5).as_matrix().reshape(K, B, 3, 3)
+    half = rng.uniform(0.01, 0.08, (K, B, 3))
+    # a point exactly on a face of the first box counts
+    points[0] = centres[0, 0] + R[0, 0] @ (half[0, 0] * np.array([1.0, 0.0, 0.0]))
+    want = np.zeros(K, int)
+    for k in range(K):
+        for b in range(B):
+            local = (points - centres[k, b]) @ R[k, b]
+            want[k] += int((np.abs(local) <= half[k, b] + 1e-12).all(1).sum())
+    got = points_in_boxes(points, centres, R, half)
+    np.testing.assert_array_equal(got, want)
+    assert want.min() > 0

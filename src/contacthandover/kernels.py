@@ -1,5 +1,6 @@
-"""Compiled inner loops of the receiver-hand search (`metrics.hand_surface`, `metrics.take`)
-and of the hand's surface sampling (`robot.hand`).
+"""Compiled inner loops of the receiver-hand search (`metrics.hand_surface`, `metrics.take`),
+of the hand's surface sampling (`robot.hand`) and of the grasp executor's finger check
+(`sim.grasp_execution.points_in_fingers`).
 
 Each kernel is the loop form of one NumPy expression evaluated on arrays of (hands x samples
 x boxes or contacts, or points x points): the same arithmetic, point by point, so no
@@ -178,4 +179,36 @@ def farthest_points(points, centroid, n):  # pragma: no cover
             e = np.sqrt(dx * dx + dy * dy + dz * dz)
             if e < d[m]:
                 d[m] = e
+    return out
+
+
+@njit(cache=True)
+def points_in_boxes(points, centre_box, R_box, half_box):  # pragma: no cover
+    """(K,) int64: per pose k, the number of the (N, 3) points inside each of its B boxes
+    (world centres (K, B, 3), rotations world <- box (K, B, 3, 3), half extents (K, B, 3)),
+    summed over the boxes (a point in two boxes counts twice); a point farther from a box's
+    centre than its half diagonal is skipped before the box test."""
+    K, B, N = centre_box.shape[0], centre_box.shape[1], points.shape[0]
+    out = np.zeros(K, np.int64)
+    for k in range(K):
+        n_in = 0
+        for b in range(B):
+            hx, hy, hz = half_box[k, b, 0], half_box[k, b, 1], half_box[k, b, 2]
+            diag2 = hx * hx + hy * hy + hz * hz
+            for n in range(N):
+                px = points[n, 0] - centre_box[k, b, 0]
+                py = points[n, 1] - centre_box[k, b, 1]
+                pz = points[n, 2] - centre_box[k, b, 2]
+                if px * px + py * py + pz * pz > diag2:
+                    continue
+                lx = px * R_box[k, b, 0, 0] + py * R_box[k, b, 1, 0] + pz * R_box[k, b, 2, 0]
+                if abs(lx) > hx:
+                    continue
+                ly = px * R_box[k, b, 0, 1] + py * R_box[k, b, 1, 1] + pz * R_box[k, b, 2, 1]
+                if abs(ly) > hy:
+                    continue
+                lz = px * R_box[k, b, 0, 2] + py * R_box[k, b, 1, 2] + pz * R_box[k, b, 2, 2]
+                if abs(lz) <= hz:
+                    n_in += 1
+        out[k] = n_in
     return out

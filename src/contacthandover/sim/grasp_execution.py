@@ -451,20 +451,28 @@ def points_in_fingers(
     of each of K grasp poses (K, 4, 4) opened to `open_w` (K,), each box swept back along
     the approach by `sweep_m` (the straight approach from the pre-grasp): > 0, a finger
     runs into the object (or passes closer than the margin) instead of beside it."""
+    from contacthandover.kernels import points_in_boxes
+
     T = np.asarray(T_world_gripper, float).reshape(-1, 4, 4)
     a = geometry.approach_axis
-    out = np.zeros(len(T), int)
-    for k in range(len(T)):
-        local = (points_world - T[k, :3, 3]) @ T[k, :3, :3]  # gripper_link frame
+    centres, rotations, halves = [], [], []
+    for k in range(len(T)):  # each finger box swept back along the approach, in the world
+        Rg, tg = T[k, :3, :3], T[k, :3, 3]
         for box in geometry.boxes_in_gripper(float(open_w[k]))[1:]:
             R, c = box.T_frame_box[:3, :3], box.T_frame_box[:3, 3]
-            half = box.half_extents_m + margin_m
             along = np.abs(R.T @ a)  # the approach axis in the box frame
-            half = half + 0.5 * sweep_m * along
-            centre = c - 0.5 * sweep_m * a
-            inside = (np.abs((local - centre) @ R) <= half).all(1)
-            out[k] += int(inside.sum())
-    return out
+            halves.append(box.half_extents_m + margin_m + 0.5 * sweep_m * along)
+            centres.append(tg + Rg @ (c - 0.5 * sweep_m * a))
+            rotations.append(Rg @ R)
+    if not len(T):
+        return np.zeros(0, int)
+    shape = (len(T), len(centres) // len(T))
+    return points_in_boxes(
+        np.ascontiguousarray(np.asarray(points_world, dtype=np.float64).reshape(-1, 3)),
+        np.asarray(centres, float).reshape(*shape, 3),
+        np.asarray(rotations, float).reshape(*shape, 3, 3),
+        np.asarray(halves, float).reshape(*shape, 3),
+    ).astype(int)
 
 
 @dataclass(frozen=True)
