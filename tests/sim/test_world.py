@@ -275,3 +275,26 @@ def test_hidden_bodies_leave_the_views_as_moving_them_away_does(world):
         np.testing.assert_array_equal(a.rgb, m.rgb)
         np.testing.assert_array_equal(a.depth_m, m.depth_m)
         np.testing.assert_array_equal(a.segmentation, m.segmentation)
+
+
+@pytest.mark.parametrize("sorted_pairs", [True, False])
+def test_sorted_pairs_are_set_and_carried_by_snapshots(sorted_pairs):
+    """`WorldConfig.sorted_pairs` (default on) sorts Bullet's overlapping pairs once the
+    object is placed; the setting is recorded, so a snapshot carries it into the fresh
+    worlds the benchmark executes grasps in (docs/grasps.md, "One order of contacts")."""
+    import dataclasses
+
+    from contacthandover.sim.config import WorldConfig
+
+    assert WorldConfig().sorted_pairs is True
+    cfg = dataclasses.replace(WorldConfig(), sorted_pairs=sorted_pairs)
+    with HandoverWorld("hammer", seed=0, config=cfg) as source:
+        snap = source.snapshot()
+        assert snap.engine.get("deterministicOverlappingPairs") == (1 if sorted_pairs else None)
+        with HandoverWorld.from_snapshot(snap) as fresh:
+            _, _, engine = recorded.settings(fresh.client)
+            assert engine.get("deterministicOverlappingPairs") == snap.engine.get(
+                "deterministicOverlappingPairs"
+            )
+    with pytest.raises(InputError, match="sorted_pairs"):
+        WorldConfig(sorted_pairs=1)

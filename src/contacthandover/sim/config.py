@@ -504,6 +504,12 @@ class WorldConfig:
     settle_min_s: float = 0.25
     rest_speed_m_s: float = 2e-3
     rest_angular_rad_s: float = 2e-2
+    # Bullet's overlapping pairs sorted (deterministicOverlappingPairs) once the object is
+    # placed: every later contact (grasp, carry, arm motion, take) is solved in one order
+    # whatever the client's history; unsorted, the fresh worlds the benchmark grasps in
+    # slipped grasps their source world held (the `sim.world` docstring; docs/grasps.md,
+    # "One order of contacts"). The placement runs in a fresh client and is unchanged.
+    sorted_pairs: bool = True
     receiver: ReceiverConfig = field(default_factory=ReceiverConfig)
     decomposition: DecompositionConfig = field(default_factory=DecompositionConfig)
 
@@ -525,6 +531,10 @@ class WorldConfig:
                 raise InputError(f"WorldConfig.{name} must be a finite number >= 0, got {v}")
         if self.timestep_s > 0.1:
             raise InputError(f"WorldConfig.timestep_s {self.timestep_s} s is above 0.1 s")
+        if not isinstance(self.sorted_pairs, bool):
+            raise InputError(
+                f"WorldConfig.sorted_pairs must be true or false, got {self.sorted_pairs!r}"
+            )
         if self.settle_min_s > self.settle_max_s:
             raise InputError(
                 f"WorldConfig.settle_min_s {self.settle_min_s} is above settle_max_s "

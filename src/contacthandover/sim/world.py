@@ -27,7 +27,14 @@ file together with every motor command and dynamics setting in force (PyBullet c
 them back, so the sim modules set them through `contacthandover.sim.recorded`, which
 records them), and
 `HandoverWorld.from_snapshot` builds a fresh world the same way and loads it: the same
-snapshot always steps the same, whatever ran before (bit for bit).
+snapshot always steps the same, whatever ran before (bit for bit). Once the object is placed
+Bullet's overlapping pairs are also sorted (`WorldConfig.sorted_pairs`): a fresh client
+otherwise meets them in an order of its own, and the benchmark, which executes each grasp in
+a fresh world from the pre-grasp snapshot, slipped grasps that held in the world they were
+prepared in (5 objects x 5 seeds x ours, a1: 36 of 52 attempts held unsorted, 37 of 39
+sorted; docs/grasps.md, "One order of contacts"). Sorting does not make a fresh world step
+exactly as its source (the warm-start manifolds differ), only in one order whatever the
+history.
 """
 
 from __future__ import annotations
@@ -164,6 +171,10 @@ class HandoverWorld:
                 self.obj = load_object(self.asset, c, config.decomposition)
                 if place:
                     self.place_object(int(seed))
+            if config.sorted_pairs:  # recorded: a snapshot carries it to a fresh world
+                recorded.setPhysicsEngineParameter(
+                    deterministicOverlappingPairs=1, physicsClientId=c
+                )
         except BaseException:
             self.close()
             raise
