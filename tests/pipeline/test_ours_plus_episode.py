@@ -37,7 +37,11 @@ def test_ours_plus_episode_on_the_mug():
     pose = plus.handover["orientation"]
     assert pose["success"] and 0.0 <= pose["visibility"] <= 1.0
     assert plus.grasp["shared_with"] is None  # its own grasp phase, not ours'
-    assert plus.reachability > ours.reachability  # the gripper no longer sits between
+    # the gripper no longer sits between the handle and the receiver: under the lenient
+    # reading 0.78 against 0.13 (the strict one gives both about 0 on this mug: 0.007 / 0.0
+    # before Bullet's pairs were sorted, 0.0 / 0.0 after, too near to compare)
+    lenient = [r.metric_readings["lenient"]["reachability"] for r in (plus, ours)]
+    assert lenient[0] > lenient[1] + 0.3, lenient
 
     # ours+take: the same top-k evaluated with the same delivery screening, each feasible
     # grasp's value raised by its predicted take (a share in [0, 1]); the order follows it

@@ -42,7 +42,9 @@ def _deliver(centring_n_per_m: float):
     """Grasp the candidate, drive to the receiver and move the gripper 0.65 m ahead of the
     base, 1.05 m high, approach axis towards the person; (execution, drive, delivery or
     None, finger joint positions (l, r) m after the drive or None)."""
-    grasp = GraspExecutionConfig(grip_centring_n_per_m=centring_n_per_m)
+    # the finger-sweep check (docs/grasps.md, "Fingers that land on the object") rejects this
+    # candidate before physics; it stays off here, where the hold itself is the subject
+    grasp = GraspExecutionConfig(grip_centring_n_per_m=centring_n_per_m, check_fingers=False)
     cfg = MotionConfig(grip=grasp)
     with HandoverWorld("water_bottle", seed=SEED) as world:
         ex = execute_ranked_grasps(

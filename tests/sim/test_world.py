@@ -290,7 +290,7 @@ def test_sorted_pairs_are_set_and_carried_by_snapshots(sorted_pairs):
     cfg = dataclasses.replace(WorldConfig(), sorted_pairs=sorted_pairs)
     with HandoverWorld("hammer", seed=0, config=cfg) as source:
         snap = source.snapshot()
-        assert snap.engine.get("deterministicOverlappingPairs") == (1 if sorted_pairs else None)
+        assert snap.engine.get("deterministicOverlappingPairs") == int(sorted_pairs)
         with HandoverWorld.from_snapshot(snap) as fresh:
             _, _, engine = recorded.settings(fresh.client)
             assert engine.get("deterministicOverlappingPairs") == snap.engine.get(

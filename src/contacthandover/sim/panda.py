@@ -175,7 +175,8 @@ class PedestalArm(ArmRobot):
         """Arm joint positions (J,) putting the end-effector link at the target (4x4, world),
         inside the limits: damped least squares on the URDF's chain
         (`KinematicChain.solve_ik`) from the current configuration (or `q_start`), home, carry
-        and `random_seeds` uniform samples inside the limits at once; the chosen solution is
+        and `random_seeds` uniform samples inside the limits at once (with ``config.restarts``
+        0, a waypoint's continuation, from `q_start` alone); the chosen solution is
         then set in PyBullet and its error measured there (``success``: within the config's
         tolerances). Pure state: the physics never steps and the joint state is restored
         unless `apply`. An unreachable pose returns the best configuration found with
@@ -186,10 +187,17 @@ class PedestalArm(ArmRobot):
             raise InputError(f"an IK target must be a finite 4x4 pose, got shape {T_target.shape}")
         d = self.description
         first = self.joint_positions() if q_start is None else np.asarray(q_start, float)
-        fixed = [first, np.array(d.home)] + ([np.array(d.carry)] if d.carry is not None else [])
-        seeds = np.vstack(
-            [*fixed, rng.uniform(self.lower, self.upper, (random_seeds, self.lower.size))]
-        )
+        if config.restarts == 0:  # a continuation (waypoints of a Cartesian line): from the
+            # start only, as the Fetch's IK does; another seed's solution is another branch,
+            # and a line's waypoint solved there jumps the arm (a 5 cm swing in 3 steps of an
+            # approach, tests/sim/test_panda_grasp_execution.py)
+            seeds = first[None]
+        else:
+            fixed = [first, np.array(d.home)]
+            fixed += [np.array(d.carry)] if d.carry is not None else []
+            seeds = np.vstack(
+                [*fixed, rng.uniform(self.lower, self.upper, (random_seeds, self.lower.size))]
+            )
         T_world_root = self.T_world_base() @ self.T_base_root
         q, e_p, e_r = self.chain.solve_ik(
             np.linalg.inv(T_world_root) @ T_target,

@@ -246,8 +246,11 @@ class HandoverWorld:
         return 0.5 * (lo + hi)
 
     def place_object(self, seed: int) -> ObjectPlacement:
-        """Drop the object at the seed's pose on the table and let it settle."""
+        """Drop the object at the seed's pose on the table and let it settle (with Bullet's
+        pairs unsorted, as every placement has been: the rest poses do not depend on
+        `WorldConfig.sorted_pairs`, which is back in force afterwards)."""
         obj, cfg, c = self._require_object(), self.config, self.client
+        recorded.setPhysicsEngineParameter(deterministicOverlappingPairs=0, physicsClientId=c)
         rng = np.random.default_rng(seed)
         yaw = float(rng.uniform(-np.pi, np.pi))
         offset = rng.uniform(-cfg.object_offset_m, cfg.object_offset_m, size=2)
@@ -271,6 +274,8 @@ class HandoverWorld:
             )
         self.placement = ObjectPlacement(int(seed), yaw, offset, settled, t, on_table)
         self.seed = int(seed)
+        if cfg.sorted_pairs:
+            recorded.setPhysicsEngineParameter(deterministicOverlappingPairs=1, physicsClientId=c)
         return self.placement
 
     def object_on_table(self) -> bool:
