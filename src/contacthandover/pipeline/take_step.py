@@ -134,15 +134,26 @@ def _executable_tries(cfg) -> list[tuple[str, bool, float]]:
     return [("path" + ("+gap" if g > 0 else "") + ("+hold" if h else ""), h, g) for h, g in tries]
 
 
+def _clear_pose(
+    scene, contacts_world: np.ndarray, exclude=()
+) -> tuple[HandPose | None, str | None]:
+    """The map's best valid pose with a clear way in under the strictest of
+    `_executable_tries` that finds one, and that try's name; (None, None) when none does.
+    ``exclude``: candidate keys whose way in was found blocked."""
+    for name, hold, gap in _executable_tries(scene.config):
+        pose = executable_pose(scene, contacts_world, hold, gap, exclude=exclude)
+        if pose.success:
+            return pose, name
+    return None, None
+
+
 def _another_way_in(scene, contacts_world: np.ndarray, blocked: list[int]) -> HandPose | None:
     """The participant's next pose when the physics take found the way in of the ``blocked``
-    candidates obstructed: the best valid one with a clear way in under the strictest of
-    `_executable_tries` that finds one, else the best valid one; None when none is left."""
-    for _, hold, gap in _executable_tries(scene.config):
-        pose = executable_pose(scene, contacts_world, hold, gap, exclude=blocked)
-        if pose.success:
-            return pose
-    pose = search_maps(scene, [contacts_world], exclude=blocked)[0]
+    candidates obstructed: `_clear_pose` without them, else the best valid one; None when
+    none is left."""
+    pose = _clear_pose(scene, contacts_world, blocked)[0]
+    if pose is None:
+        pose = search_maps(scene, [contacts_world], exclude=blocked)[0]
     return pose if pose.success else None
 
 
@@ -283,11 +294,9 @@ def _take(ep: Episode) -> None:
             checks.append(None)
             if not poses[i].success:
                 continue
-            for name, hold, gap in _executable_tries(way_in):
-                clear = executable_pose(scene, maps[i], check_hold=hold, clearance_m=gap)
-                if clear.success:
-                    poses[i], checks[-1] = clear, name
-                    break
+            clear, checks[-1] = _clear_pose(scene, maps[i])
+            if clear is not None:
+                poses[i] = clear
     outcomes, frames, way_ins = [], {}, []
     pictures = ep.prepared.out_dir is not None and ep.config.save_pictures
     with ep.timer("take_physics"):

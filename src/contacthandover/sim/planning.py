@@ -638,12 +638,6 @@ def human_contacts_by_body(world) -> tuple[int, int]:
     return n_robot, n_obj
 
 
-def human_contacts(world) -> int:
-    """PyBullet contact points between the robot or the object and the receiver (after the
-    last physics step)."""
-    return sum(human_contacts_by_body(world))
-
-
 __all__ = [
     "CollisionChecker",
     "PLANNERS",
@@ -651,7 +645,6 @@ __all__ = [
     "PlanningConfig",
     "clearance_to_human",
     "densify",
-    "human_contacts",
     "human_contacts_by_body",
     "path_length",
     "plan_arm_path",

@@ -171,10 +171,7 @@ class HandoverWorld:
                 self.obj = load_object(self.asset, c, config.decomposition)
                 if place:
                     self.place_object(int(seed))
-            if config.sorted_pairs:  # recorded: a snapshot carries it to a fresh world
-                recorded.setPhysicsEngineParameter(
-                    deterministicOverlappingPairs=1, physicsClientId=c
-                )
+            self._sort_pairs(config.sorted_pairs)  # also where no object was placed
         except BaseException:
             self.close()
             raise
@@ -250,7 +247,7 @@ class HandoverWorld:
         pairs unsorted, as every placement has been: the rest poses do not depend on
         `WorldConfig.sorted_pairs`, which is back in force afterwards)."""
         obj, cfg, c = self._require_object(), self.config, self.client
-        recorded.setPhysicsEngineParameter(deterministicOverlappingPairs=0, physicsClientId=c)
+        self._sort_pairs(False)
         rng = np.random.default_rng(seed)
         yaw = float(rng.uniform(-np.pi, np.pi))
         offset = rng.uniform(-cfg.object_offset_m, cfg.object_offset_m, size=2)
@@ -274,9 +271,15 @@ class HandoverWorld:
             )
         self.placement = ObjectPlacement(int(seed), yaw, offset, settled, t, on_table)
         self.seed = int(seed)
-        if cfg.sorted_pairs:
-            recorded.setPhysicsEngineParameter(deterministicOverlappingPairs=1, physicsClientId=c)
+        self._sort_pairs(cfg.sorted_pairs)
         return self.placement
+
+    def _sort_pairs(self, on: bool) -> None:
+        """Bullet's overlapping pairs sorted or not (`WorldConfig.sorted_pairs`); recorded,
+        so a snapshot carries the setting to a fresh world."""
+        recorded.setPhysicsEngineParameter(
+            deterministicOverlappingPairs=int(on), physicsClientId=self.client
+        )
 
     def object_on_table(self) -> bool:
         """Whether the object touches the table top, not the floor, with its centre of mass
