@@ -116,6 +116,7 @@ def simulated(perceived):
             out["methods"][method] = {
                 "executed": executed.executed_index,
                 "shift_m": float(executed.attempts[-1].depth_shift_m),
+                "lifted_off": "fingertip lifted" in executed.attempts[-1].reason,
                 "choice": ep.grasp_choice,
                 "sim": ep.orientation,  # the planned delivery pose (before the arm moves)
                 "planned": plan_handover(frames, receiver, **common),
@@ -178,18 +179,24 @@ def test_plan_makes_the_simulated_pipelines_choices(simulated, method):
     its planned gripper pose too (the grasp as planned differs by the slip in the fingers,
     which the grasp execution sets: ours 13.4 mm / 11.8 deg, ours+ 8.4 mm / 13.0 deg with the
     finger centring of 70b5466). Where the executor backed the grasp off along its approach
-    (to clear the table or the fingers' sweep, `sim.grasp_execution.KinematicPlan`: ours+'
-    grasp 72 by 1 cm since the finger check), the grasp as planned is not the one held, and
-    only the plan given the held grasp must make the simulated delivery pose."""
+    (to clear the table, `sim.grasp_execution.KinematicPlan`) or lifted a fingertip off the
+    object before closing (``landing_retract_m``: ours+' grasp 72), the grasp as planned is
+    not the one held, and only the plan given the held grasp must make the simulated
+    delivery pose."""
     run = simulated["methods"][method]
     planned, held, sim = run["planned"], run["held"], run["sim"]
     assert planned.failure is None and planned.chosen == run["executed"]
     if method == "ours+":
         assert planned.record["grasp_choice"]["order_head"] == run["choice"]["order_head"]
-    if run["shift_m"] == 0.0:  # the grasp held where it was planned (but for the slip)
-        assert planned.record["orientation"]["level"] == sim.level
+    if run["shift_m"] == 0.0 and not run["lifted_off"]:  # held where planned (but the slip)
         mm, deg = _gap(planned.T_world_obj_delivery, sim.T_world_obj)
-        assert mm < 1.0 and deg < 1.0, (mm, deg)
+        upright = planned.record["orientation"].get("constraints", {}).get("upright")
+        if upright is None or upright["limit"] - upright["value"] > 1.0:
+            assert planned.record["orientation"]["level"] == sim.level
+            assert mm < 1.0 and deg < 1.0, (mm, deg)
+        # else the planned pose is within 1 degree of the upright limit (ours+ since the
+        # landing retract: 24.8 of 25 degrees) and the grasp's slip in the fingers decides:
+        # only the plan given the held grasp is compared
     assert held.chosen == run["executed"]
     for plan_T, sim_T in [
         (held.T_world_obj_delivery, sim.T_world_obj),

@@ -321,13 +321,54 @@ def test_teapot_and_cup_are_grasped_at_a_benchmark_pose(name, seed):
         prepared.close()
 
 
+@pytest.mark.slow
+def test_fingertip_on_the_lid_is_lifted_off_before_closing():
+    """The teapot at Table I's seed 1, candidates 11 and 5 (a lid-knob pinch and a handle
+    grasp, ranked first by both methods): the approach stops with a fingertip on the lid or
+    the body; closed there (``landing_retract_m`` 0) that finger is pinned and the teapot
+    slips at the lift; lifted 5 mm off first (the default), both hold after lift and carry,
+    the lift recorded in the attempt's reason."""
+    pytest.importorskip("torch")  # the grasp net
+    from contacthandover import pipeline
+    from contacthandover.config import PipelineConfig
+    from contacthandover.sim.grasp_execution import execute_ranked_grasps
+
+    try:
+        prepared = pipeline.prepare("utah_teapot", 1, PipelineConfig(save_pictures=False))
+    except AssetError as exc:
+        pytest.skip(f"assets not available: {exc}")
+    try:
+        for index in (11, 5):
+            got = {}
+            for retract in (0.0, 0.005):
+                prepared.world.restore_state(prepared.state_id)
+                prepared.world.fetch.hold_position()
+                config = dataclasses.replace(prepared.config.grasp, landing_retract_m=retract)
+                res = execute_ranked_grasps(
+                    prepared.world,
+                    prepared.T_world_gripper,
+                    prepared.grasps.widths_m,
+                    order=[index],
+                    config=config,
+                )
+                (attempt,) = res.attempts
+                got[retract] = (attempt.outcome, attempt.reason)
+            assert got[0.0][0] == "slipped", got
+            assert "lifted" not in got[0.0][1]
+            assert got[0.005][0] == "success", got
+            assert "fingertip lifted 5 mm off the object" in got[0.005][1]
+    finally:
+        prepared.close()
+
+
 def test_finger_landing_on_the_object_is_rejected_before_physics(grasp_world, monkeypatch):
     """A 5 cm box: a top-down grasp through its centre (fingers beside it) is accepted and
     holds; the same grasp moved 3.5 cm along the closing axis with a 2 cm width (a pinch of
     the box's edge, as a grasp net proposes on a handle beside a body) holds part of the box
     between the fingers, but the inner finger comes down on the box's top at every back-off
-    and opening: rejected as ``collision`` without a physics step. Executed anyway (the check
-    off), that finger stops on the top and the grasp does not hold."""
+    and opening: with the finger check on, rejected as ``collision`` without a physics step.
+    Executed anyway (the check off, the default) without the landing retract, that finger
+    stops on the top and the grasp does not hold; with it (the default) too."""
     from contacthandover.sim.grasp_execution import GraspExecutionConfig, execute_ranked_grasps
 
     world, state = grasp_world
@@ -339,14 +380,23 @@ def test_finger_landing_on_the_object_is_rejected_before_physics(grasp_world, mo
         T_edge[0, :3, 3] += 0.035 * T_edge[0, :3, 1]  # along the closing axis
         saved = pb.saveState(physicsClientId=world.client)
         calls = _count_physics_steps(monkeypatch)
-        res = execute_ranked_grasps(world, T_edge, np.array([0.02]))
+        checked = GraspExecutionConfig(check_fingers=True)
+        res = execute_ranked_grasps(world, T_edge, np.array([0.02]), config=checked)
         assert calls[0] == 0
         assert [(a.outcome, a.stage) for a in res.attempts] == [("collision", "kinematics")]
         assert "a finger runs into the object" in res.attempts[0].reason
-        unchecked = GraspExecutionConfig(check_fingers=False)
+        unchecked = GraspExecutionConfig(landing_retract_m=0.0)
         res = execute_ranked_grasps(world, T_edge, np.array([0.02]), config=unchecked)
         assert calls[0] > 0
         assert [a.stage for a in res.attempts] == ["physics"]
+        assert not res.success, res.attempts
+        pb.restoreState(saved, physicsClientId=world.client)
+        world.fetch.hold_position()
+        # the default lifts the fingertip off the top before closing, recorded; over the
+        # flat top the lifted finger closes on nothing and the pinch still cannot hold
+        res = execute_ranked_grasps(world, T_edge, np.array([0.02]))
+        assert [a.stage for a in res.attempts] == ["physics"]
+        assert "fingertip lifted 5 mm off the object" in res.attempts[0].reason
         assert not res.success, res.attempts
         pb.restoreState(saved, physicsClientId=world.client)
         world.fetch.hold_position()

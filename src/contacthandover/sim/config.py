@@ -84,9 +84,11 @@ class GraspExecutionConfig:
     # no sample of the collision shape within finger_clear_margin_m of a finger box swept
     # along the approach (the samples lie object_spacing_m apart: a surface that cuts a
     # fingertip's corner holds none inside the box itself); the first (back-off, opening)
-    # that also clears the fingers is used, else 'collision' before any physics step
-    # (check_fingers False: not checked)
-    check_fingers: bool = True
+    # that also clears the fingers is used, else 'collision' before any physics step.
+    # Off by default (issue 28): in Table I it rejected 147 grasps that held (the approach
+    # stops on the object and closes there); the pinned fingertip is lifted off instead
+    # (landing_retract_m)
+    check_fingers: bool = False
     finger_clear_margin_m: float = 0.003
     object_spacing_m: float = 0.004
     batch_ik_restarts: int = 12
@@ -96,6 +98,10 @@ class GraspExecutionConfig:
     # an approach that stops 2 cm to stop_short_max_m short of the grasp pose (fingertips on
     # the object) closes there when the object is between the fingers; further: 'missed'
     stop_short_max_m: float = 0.04
+    # an approach that stops more than 3 mm short with a finger touching the object backs off
+    # landing_retract_m along the approach before the fingers close (0: closes where it
+    # stopped): a fingertip pressed on the object is pinned by its friction
+    landing_retract_m: float = 0.005
     grip_force_n: float = 100.0  # per finger
     # while holding, the finger further out pushes harder by this times the fingers'
     # difference (N/m, up to half the grip force), the other less: the fingers stay centred
@@ -152,6 +158,7 @@ class GraspExecutionConfig:
             "off_table_m",
             "contact_distance_m",
             "stop_short_max_m",
+            "landing_retract_m",
             "grip_centring_n_per_m",
             "finger_lateral_friction",
             "finger_spinning_friction",

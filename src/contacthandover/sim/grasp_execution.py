@@ -15,10 +15,10 @@ and skipped without counting as an attempt:
 2. **Object:** at least ``closing_min_points`` samples of the object's collision shape as
    the physics has it (`object_hulls_world`: the convex parts PyBullet built) must lie in
    the closing volume (grown by ``closing_margin_m``), else ``empty``: the fingers would
-   close on nothing or graze a thin rim; and no sample may lie within
-   ``finger_clear_margin_m`` of a finger box swept back along the approach (a fingertip
-   that lands on the object beside the part to be grasped is pinned there while the other
-   finger closes alone), else ``collision``. The first back-off and opening that passes
+   close on nothing or graze a thin rim; and, with ``check_fingers`` (off by default), no
+   sample may lie within ``finger_clear_margin_m`` of a finger box swept back along the
+   approach (a fingertip that lands on the object beside the part to be grasped), else
+   ``collision``. The first back-off and opening that passes
    both is used. (How
    deep the fingers meet the object is not a test: in the benchmark, grasps that held and
    grasps that missed or slipped overlap it alike.) A candidate whose usual opening hits the
@@ -39,10 +39,12 @@ the pre-grasp configuration (no path planning from the tucked pose), the fingers
 there on everything is simulated: the approach along a straight Cartesian line (IK waypoints,
 joint position control at high force); the arm is then held where the approach ended (an
 approach stopped 2 cm to ``stop_short_max_m`` short, fingertips on the object, closes there
-when the object is between the fingers, else ``missed``); closing the fingers under
-force-limited position control (friction anchors on the fingers only once closed), a lift of
-``lift_m`` and a horizontal carry of ``carry_m`` towards the robot, the fingers squeezing
-and kept centred from the lift on (`hold_grip`, as in the delivery's motion).
+when the object is between the fingers, else ``missed``; an approach stopped short with a
+finger touching the object first backs off ``landing_retract_m``, as a fingertip pressed on
+the object is pinned there by its friction while the other finger closes alone); closing
+the fingers under force-limited position control (friction anchors on the fingers only once
+closed), a lift of ``lift_m`` and a horizontal carry of ``carry_m`` towards the robot, the
+fingers squeezing and kept centred from the lift on (`hold_grip`, as in the delivery's motion).
 **Success** = after the lift AND after the carry (and a short hold) the object's lowest point
 is above the table top + ``off_table_m`` and it touches both fingers (or one finger while
 overlapping the closing volume); else ``missed`` (stopped short, closed on nothing) or
@@ -1136,6 +1138,15 @@ def _object_between_fingers(world, finger_m: float, config: GraspExecutionConfig
     return bool(n >= config.closing_min_points)
 
 
+def _finger_on_object(world) -> bool:
+    """Whether a finger link touches the object now (PyBullet's contact points)."""
+    fetch, c = world.robot, world.client
+    return any(
+        pb.getContactPoints(fetch.body, world.obj.body, linkIndexA=link, physicsClientId=c)
+        for link in fetch.links_named(fetch.description.gripper.finger_links)
+    )
+
+
 def _execute_one(
     world, T, T_pre, q_pre, open_w, config, rng, observe=None
 ) -> tuple[str, str, float]:
@@ -1177,6 +1188,21 @@ def _execute_one(
                 float(fetch.gripper_opening_m()),
             )
         short = f"closed {reach * 100:.1f} cm short of the grasp pose; "
+    if config.landing_retract_m > 0 and reach > 0.003 and _finger_on_object(world):
+        # the approach stopped with a fingertip on the object (a teapot's body beside its
+        # handle, a lid): lift it off before closing, else its friction pins it there while
+        # the other finger closes alone
+        up = T_pre[:3, 3] - T[:3, 3]
+        up = config.landing_retract_m * up / max(float(np.linalg.norm(up)), 1e-9)
+        servo_cartesian(
+            world,
+            line_poses(fetch.T_world_gripper(), up, config.waypoint_m),
+            q_f,
+            config.grip_force_n,
+            config,
+            rng,
+        )
+        short = f"{short}fingertip lifted {config.landing_retract_m * 1000:.0f} mm off the object; "
     # hold the arm where the approach ended: a target inside the object would keep the
     # fingers pressed on its surface (300-800 N), their friction stronger than the closing force
     command_arm(fetch, fetch.joint_positions(fetch.arm_joints), config.arm_force_n)
