@@ -361,6 +361,45 @@ def test_fingertip_on_the_lid_is_lifted_off_before_closing():
         prepared.close()
 
 
+def test_kinematic_plan_verdicts_do_not_depend_on_the_candidates_tabled(grasp_world):
+    """A plan that runs the table test for one candidate only (as the benchmark's fresh
+    world for one grasp does) gives every candidate the verdict of the plan that tests all
+    of them at once: outcome, back-off, opening and the batch IK solution; a candidate
+    outside `candidates` is tested when it is checked."""
+    from contacthandover.sim.grasp_execution import GraspExecutionConfig, KinematicPlan
+
+    world, state = grasp_world
+    _reset(world, state)
+    half = np.array([0.025, 0.06, 0.04])
+    with _box_object(world, half) as centre:
+        T_good = _panda_top_grasp(centre, half, 2 * half[0])[0]
+        T_low = T_good.copy()
+        T_low[2, 3] -= 0.06  # into the table: backed off or skipped
+        T_edge = T_good.copy()
+        T_edge[:3, 3] += 0.035 * T_edge[:3, 1]
+        T_far = T_good.copy()
+        T_far[:3, 3] += [0.0, 0.0, 0.3]  # above the box: nothing between the fingers
+        T = np.stack([T_good, T_low, T_edge, T_far])
+        w = np.array([0.05, 0.05, 0.02, 0.05])
+        config, geometry = GraspExecutionConfig(), world.robot.gripper_geometry
+        full = KinematicPlan(world, T, w, config, geometry, seed=3)
+        for i in range(len(T)):
+            one = KinematicPlan(world, T, w, config, geometry, seed=3, candidates=[i])
+            late = KinematicPlan(world, T, w, config, geometry, seed=3, candidates=[])
+            a = full.check(i, [i])
+            for b in (one.check(i, [i]), late.check(i, [i])):
+                assert (a.outcome, a.reason, a.shift_m, a.open_w) == (
+                    b.outcome,
+                    b.reason,
+                    b.shift_m,
+                    b.open_w,
+                )
+                for x, y in ((a.q_pre, b.q_pre), (a.q_grasp, b.q_grasp), (a.T, b.T)):
+                    assert (x is None and y is None) or np.array_equal(x, y)
+        assert {full.check(i, [i]).outcome for i in range(len(T))} >= {"", "empty"}
+    _reset(world, state)
+
+
 def test_finger_landing_on_the_object_is_rejected_before_physics(grasp_world, monkeypatch):
     """A 5 cm box: a top-down grasp through its centre (fingers beside it) is accepted and
     holds; the same grasp moved 3.5 cm along the closing axis with a 2 cm width (a pinch of

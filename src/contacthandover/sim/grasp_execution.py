@@ -291,6 +291,13 @@ def gripper_hits_table(
     return bool(hit[0]) if single else hit
 
 
+def backoff_shifts(config: GraspExecutionConfig) -> np.ndarray:
+    """(S,) m: the back-offs along the approach tried to clear the table, 0 first, in steps
+    of ``table_backoff_step_m`` up to ``table_backoff_max_m``."""
+    n = int(round(config.table_backoff_max_m / config.table_backoff_step_m))
+    return np.arange(n + 1) * config.table_backoff_step_m
+
+
 def table_backoffs(
     world, T_all: np.ndarray, open_w: np.ndarray, config: GraspExecutionConfig, geometry
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -298,8 +305,7 @@ def table_backoffs(
     clear the table (``shifts`` (S,) m from 0 to ``table_backoff_max_m``) and an (M, S, 1 + F)
     bool: the grasp and its pre-grasp clear the table at shift s (column 0), and the
     fallback pre-grasps of ``pregrasp_fallback_backoffs_m`` clear it too (columns 1..F)."""
-    n = int(round(config.table_backoff_max_m / config.table_backoff_step_m))
-    shifts = np.arange(n + 1) * config.table_backoff_step_m
+    shifts = backoff_shifts(config)
     backoffs = (0.0, config.pregrasp_backoff_m, *config.pregrasp_fallback_backoffs_m)
     M, S, B = len(T_all), len(shifts), len(backoffs)
     T = np.repeat(np.asarray(T_all, float)[:, None, None], S, 1).repeat(B, 2)  # (M, S, B, 4, 4)
@@ -504,9 +510,20 @@ class KinematicPlan:
     object (some of its collision shape between the fingers), then the arm: batch IK
     (`Fetch.solve_ik_batch`) to the pre-grasp, then to the grasp seeded there. Every
     candidate draws its IK restarts from its own stream (``[seed, index]``), so a verdict
-    does not depend on which candidates were checked before it."""
+    does not depend on which candidates were checked before it. The table test runs for
+    `candidates` (indices; default all) at once, for any other candidate when it is checked
+    (each candidate's test is its own: the verdicts do not depend on the set)."""
 
-    def __init__(self, world, T_all, widths_m, config: GraspExecutionConfig, geometry, seed: int):
+    def __init__(
+        self,
+        world,
+        T_all,
+        widths_m,
+        config: GraspExecutionConfig,
+        geometry,
+        seed: int,
+        candidates: Sequence[int] | None = None,
+    ):
         self.world, self.config, self.geometry, self.seed = world, config, geometry, int(seed)
         self.approach = world.robot.approach_column
         self.finite = np.isfinite(T_all).all((1, 2)) & np.isfinite(widths_m)
@@ -519,15 +536,26 @@ class KinematicPlan:
             0.0,
             geometry.max_width_m,
         )
-        tables = [
-            table_backoffs(world, self.T_all, self.openings[:, o], config, geometry)
-            for o in range(self.openings.shape[1])
-        ]
-        self.shifts = tables[0][0]
-        self.clear = np.stack([t[1] for t in tables], 1)  # (M, openings, shifts, 1 + F)
+        M, F = len(self.T_all), len(config.pregrasp_fallback_backoffs_m)
+        self.shifts = backoff_shifts(config)
+        self.clear = np.zeros((M, self.openings.shape[1], len(self.shifts), 1 + F), bool)
+        self._tabled = np.zeros(M, bool)
+        self._table(range(M) if candidates is None else candidates)
         spacing = config.object_spacing_m
         self.points = object_solid_points(world, spacing) if config.check_object else None
         self.results: dict[int, KinematicCheck] = {}
+
+    def _table(self, rows) -> None:
+        """The table test (`table_backoffs`, both openings) for the `rows` not yet tested."""
+        rows = np.unique(np.asarray(list(rows), int))
+        rows = rows[~self._tabled[rows]] if len(rows) else rows
+        if not len(rows):
+            return
+        for o in range(self.openings.shape[1]):
+            self.clear[rows, o] = table_backoffs(
+                self.world, self.T_all[rows], self.openings[rows, o], self.config, self.geometry
+            )[1]
+        self._tabled[rows] = True
 
     def check(self, index: int, upcoming: Sequence[int]) -> KinematicCheck:
         """The verdict on candidate `index`; evaluates it with the next unchecked ones of
@@ -546,6 +574,7 @@ class KinematicPlan:
 
     def _evaluate(self, batch: list[int]) -> None:
         cfg = self.config
+        self._table(batch)
         todo = []
         for i in batch:
             if not self.finite[i]:
@@ -901,7 +930,7 @@ def execute_ranked_grasps(
     attempts: list[GraspAttempt] = []
     timings = {"checks": 0.0, "ik": 0.0, "physics": 0.0}
     seed = int(rng.integers(2**63))  # one draw: each candidate then has its own stream
-    plan = KinematicPlan(world, T_all, w_all, config, geometry, seed)
+    plan = KinematicPlan(world, T_all, w_all, config, geometry, seed, candidates=order)
     timings["checks"] += time.perf_counter() - t0
     state = pb.saveState(physicsClientId=c)
     robot_state = fetch.save()
