@@ -548,7 +548,7 @@ class KinematicPlan:
     def _table(self, rows) -> None:
         """The table test (`table_backoffs`, both openings) for the `rows` not yet tested."""
         rows = np.unique(np.asarray(list(rows), int))
-        rows = rows[~self._tabled[rows]] if len(rows) else rows
+        rows = rows[~self._tabled[rows]]
         if not len(rows):
             return
         for o in range(self.openings.shape[1]):
