@@ -3,6 +3,8 @@ the receiver refused, the time parameterisation's limits, and the safety record.
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pybullet as pb
 import pytest
@@ -83,7 +85,29 @@ def test_planner_goes_around_a_box_that_the_straight_line_hits(empty_world):
         assert plan.length > np.linalg.norm(q_b - q_a) - 1e-9
         # same seed, same path
         again = plan_arm_path(w, q_b, checker, np.random.default_rng(1), planner="rrtconnect")
-        np.testing.assert_allclose(again.path, plan.path)
+        np.testing.assert_array_equal(again.path, plan.path)
+        # ... on a busy CPU too: every check 1 ms slower, the same checks and the same path
+        # (the budgets count checks, not seconds)
+        fast, calls = checker.valid, [0]
+
+        def counted(q, delay_s=0.0):
+            calls[0] += 1
+            time.sleep(delay_s)
+            return fast(q)
+
+        runs = []
+        for delay_s in (0.0, 0.001):
+            calls[0] = 0
+            checker.valid = lambda q, d=delay_s: counted(q, d)
+            try:
+                p = plan_arm_path(
+                    w, q_b, checker, np.random.default_rng(1), PlanningConfig(range_rad=0.1)
+                )
+            finally:
+                checker.valid = fast
+            runs.append((calls[0], p.path))
+        assert runs[0][0] == runs[1][0]
+        np.testing.assert_array_equal(runs[1][1], runs[0][1])
         pb.removeBody(box, physicsClientId=w.client)
     finally:
         w.fetch.restore(saved)
@@ -151,8 +175,10 @@ def test_time_parameterisation_respects_the_limits():
 def test_bad_planner_inputs(empty_world):
     with pytest.raises(InputError, match="planner"):
         plan_arm_path(empty_world, np.zeros(8), None, np.random.default_rng(0), planner="prm")
-    with pytest.raises(InputError, match="time_limit_s"):
-        PlanningConfig(time_limit_s=0.0)
+    with pytest.raises(InputError, match="max_checks"):
+        PlanningConfig(max_checks=0)
+    with pytest.raises(InputError, match="simplify_checks"):
+        PlanningConfig(simplify_checks=-1)
     from contacthandover.sim.motion import MotionConfig
 
     with pytest.raises(InputError, match="rrtconnect"):

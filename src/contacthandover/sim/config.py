@@ -196,17 +196,23 @@ def _check_counts(owner: str, config, minimums: tuple[tuple[str, int], ...]) -> 
 # ----------------------------------------------------------------------------- motion
 @dataclass(frozen=True)
 class PlanningConfig:
-    """Planner settings (seconds, metres, radians): RRT-Connect time limit and range, the
-    collision margins, the hand-exclusion radius, the resolution of edge and final path checks,
-    and the speed/acceleration limits of the time parameterisation."""
+    """Planner settings (metres, radians): RRT-Connect's budget and range, the collision
+    margins, the hand-exclusion radius, the resolution of edge and final path checks, and the
+    speed/acceleration limits of the time parameterisation.
 
-    time_limit_s: float = 1.0
+    The planner's and the simplifier's budgets count state validity checks, not seconds: a
+    wall-clock limit cut the path's simplification at a point that depended on the CPU's
+    load, so the same episode delivered a different pose in a busy and in a quiet process.
+    ``max_checks`` bounds one RRT-Connect attempt (about 1 s of checks on a laptop core),
+    ``simplify_checks`` the shortcutting and smoothing after it (about 0.2 s)."""
+
+    max_checks: int = 2000
     attempts: int = 3
     range_rad: float = 0.0  # RRT-Connect's maximum step; 0: OMPL's default (20 % of extent)
     edge_resolution: float = 0.004  # OMPL validity-checking resolution, fraction of extent
     check_step_rad: float = 0.02  # dense re-check of the final path (largest joint change)
     simplify: bool = True
-    simplify_time_s: float = 0.2
+    simplify_checks: int = 400
     human_margin_m: float = 0.02
     obstacle_margin_m: float = 0.005
     hand_exclusion_m: float = 0.05
@@ -225,7 +231,6 @@ class PlanningConfig:
 
     def __post_init__(self) -> None:
         for name in (
-            "time_limit_s",
             "check_step_rad",
             "lift_step_m",
             "max_joint_speed_rad_s",
@@ -238,7 +243,6 @@ class PlanningConfig:
                 raise InputError(f"PlanningConfig.{name} must be a finite number > 0, got {v}")
         for name in (
             "range_rad",
-            "simplify_time_s",
             "human_margin_m",
             "obstacle_margin_m",
             "hand_exclusion_m",
@@ -253,8 +257,11 @@ class PlanningConfig:
                 f"PlanningConfig.edge_resolution must be in (0, 1] (a fraction of the extent), "
                 f"got {self.edge_resolution}"
             )
-        if self.attempts < 1:
-            raise InputError(f"PlanningConfig.attempts must be >= 1, got {self.attempts}")
+        _check_counts(
+            "PlanningConfig",
+            self,
+            (("attempts", 1), ("max_checks", 1), ("simplify_checks", 0)),
+        )
 
 
 @dataclass(frozen=True)
@@ -350,6 +357,9 @@ class TakeConfig:
     steps_per_retract_waypoint: int = 8
     arm_force_n: float = 1000.0
     hold_s: float = 1.0
+    # the constraint solver's iterations during the take (0: the world's, which the grasp
+    # executor sets to its own `GraspExecutionConfig.solver_iterations`)
+    solver_iterations: int = 0
     max_drift_m: float = 0.02
     max_drift_rad: float = float(np.deg2rad(15.0))
     retract_ik: IkConfig = field(
@@ -390,6 +400,7 @@ class TakeConfig:
             ("close_steps", 1),
             ("release_steps", 0),
             ("steps_per_retract_waypoint", 1),
+            ("solver_iterations", 0),
         ):
             if not getattr(self, name) >= least:
                 raise InputError(f"TakeConfig.{name} must be >= {least}, got {getattr(self, name)}")

@@ -27,13 +27,15 @@ margins between
   move centimetres during the motion, towards the receiver (a seated lap).
 
 **Planning** (`plan_arm_path`): RRT-Connect from the current configuration to the goal within
-`PlanningConfig.time_limit_s`, OMPL's path simplification (shortcutting + B-spline smoothing
-inside the valid set), then the simplified path is re-checked densely (every
-`PlanningConfig.check_step_rad` of the largest joint change): a path that fails that check is
-thrown away and the planner tries again (up to `PlanningConfig.attempts` times), so a
-returned path never passes through something at that resolution. A goal state in collision is
-refused before planning ("inside the receiver's body", "in the table", ...). The random seed
-of OMPL is set from the caller's rng before every attempt (same seed, same path).
+`PlanningConfig.max_checks` state validity checks, OMPL's path simplification (shortcutting +
+B-spline smoothing inside the valid set) within `PlanningConfig.simplify_checks` more
+(budgets in checks, not seconds: the same seed gives the same path on a busy or a quiet
+CPU), then the simplified path is re-checked densely (every `PlanningConfig.check_step_rad`
+of the largest joint change): a path that fails that check is thrown away and the planner
+tries again (up to `PlanningConfig.attempts` times), so a returned path never passes through
+something at that resolution. A goal state in collision is refused before planning ("inside
+the receiver's body", "in the table", ...). The random seed of OMPL is set from the caller's
+rng before every attempt (same seed, same path).
 
 **Time parameterisation** (`time_parameterise`): the piecewise-linear joint path is followed
 segment by segment with a rest-to-rest trapezoidal velocity profile whose speed and
@@ -532,7 +534,18 @@ def _rrt_connect_attempt(
         bounds.setHigh(i, float(b))
     space.setBounds(bounds)
     ss = og.SimpleSetup(space)
-    ss.setStateValidityChecker(lambda s: checker.valid(np.array([s[i] for i in range(n)])))
+    checks = [0]
+
+    def valid(s) -> bool:
+        checks[0] += 1
+        return checker.valid(np.array([s[i] for i in range(n)]))
+
+    def spent(budget: int):
+        """OMPL's termination condition: ``budget`` more validity checks done."""
+        end = checks[0] + budget
+        return ob.PlannerTerminationCondition(lambda: checks[0] >= end)
+
+    ss.setStateValidityChecker(valid)
     si = ss.getSpaceInformation()
     si.setStateValidityCheckingResolution(config.edge_resolution)
     start, goal = space.allocState(), space.allocState()
@@ -544,12 +557,12 @@ def _rrt_connect_attempt(
     if config.range_rad > 0:
         rrt.setRange(config.range_rad)
     ss.setPlanner(rrt)
-    status = ss.solve(config.time_limit_s)
+    status = ss.solve(spent(config.max_checks))
     if not (status and ss.haveExactSolutionPath()):
-        return None, f"RRT-Connect found no path in {config.time_limit_s:g} s"
-    if config.simplify:
-        ss.simplifySolution(config.simplify_time_s)
+        return None, f"RRT-Connect found no path in {config.max_checks} state checks"
     sol = ss.getSolutionPath()
+    if config.simplify:
+        ss.getPathSimplifier().simplify(sol, spent(config.simplify_checks))
     path = np.array([[sol.getState(k)[i] for i in range(n)] for k in range(sol.getStateCount())])
     path[0], path[-1] = q0, q1
     if checker.first_invalid(path, config.check_step_rad) is not None:
