@@ -448,3 +448,45 @@ def test_approach_path_along_a_given_way_in():
     default = approach_path(T, cfg)
     assert np.allclose(default[0][:3, 3], T[:3, 3] + cfg.approach_back_m * T[:3, 2])
     assert np.allclose(approach_path(T, cfg, np.full(3, np.nan))[0], default[0])  # NaN: default
+
+
+def test_touch_is_penetrating_or_pressing_not_near():
+    from contacthandover.sim.receiver_hand import is_touch
+
+    assert is_touch(-1e-5, 0.0) and is_touch(0.0015, 0.2)
+    assert not is_touch(0.0015, 0.0) and not is_touch(0.0, 0.0)
+
+
+def test_first_touch_ignores_a_box_near_the_hand_and_finds_one_inside_it(right_world):
+    """A static box 0.3 mm from the hand gives a Bullet contact point inside its margin with
+    no force (what the take once counted as touching the robot); pushed 0.5 mm into the hand
+    it is a touch, with the hand link named."""
+    from contacthandover.sim.receiver_hand import ReceiverHand, receiver_hand_scale
+
+    w, c = right_world, right_world.client
+    hand = ReceiverHand.load(w, receiver_hand_scale(w.human.config), "right")
+    half = [0.05, 0.05, 0.05]
+    col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half, physicsClientId=c)
+    lo, hi = (np.asarray(v) for v in pb.getAABB(hand.body, -1, physicsClientId=c))
+    start = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, hi[2] + 0.1])
+    box = pb.createMultiBody(0.0, col, -1, list(start), physicsClientId=c)
+    try:
+
+        def gap_to(target_m: float) -> None:
+            pts = pb.getClosestPoints(hand.body, box, 1.0, physicsClientId=c)
+            d = min(p[8] for p in pts)
+            pos = np.asarray(pb.getBasePositionAndOrientation(box, physicsClientId=c)[0])
+            pos[2] -= d - target_m
+            pb.resetBasePositionAndOrientation(box, list(pos), [0, 0, 0, 1], physicsClientId=c)
+            pb.performCollisionDetection(physicsClientId=c)
+
+        gap_to(0.0003)
+        assert hand.contacts(box) > 0  # Bullet reports the near box ...
+        assert hand.first_touch(box) is None  # ... which does not touch
+        gap_to(-0.0005)
+        touch = hand.first_touch(box)
+        assert touch is not None and touch[2] < 0.0
+        assert touch[0] in hand.links or touch[0] == "base"
+    finally:
+        pb.removeBody(box, physicsClientId=c)
+        hand.remove()

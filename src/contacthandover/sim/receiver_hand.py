@@ -320,6 +320,13 @@ def figure_hand_links(human, side: str, forearm: bool = False) -> list[int]:
 
 
 # ----------------------------------------------------------------------------- the body
+def is_touch(distance_m: float, normal_force_n: float) -> bool:
+    """Whether a PyBullet contact point is a touch: the bodies penetrate (signed distance
+    below 0) or press on each other (normal force above 0). Points apart within the
+    collision margin with no force are near misses."""
+    return bool(distance_m < 0.0 or normal_force_n > 0.0)
+
+
 class ReceiverHand:
     """The MPL hand loaded in a world's client (`load`); remove it with `remove`.
 
@@ -665,6 +672,18 @@ class ReceiverHand:
     def contacts(self, body: int) -> int:
         """Number of contact points between this hand and `body` after the last step."""
         return len(pb.getContactPoints(self.body, body, physicsClientId=self.client))
+
+    def first_touch(self, body: int) -> tuple[str, int, float, float] | None:
+        """The first contact point (after the last step) at which this hand touches `body`:
+        (hand link name, `body` link index, signed distance m, normal force N); None when
+        none does. A point touches when it penetrates (distance < 0) or pushes (normal
+        force > 0): Bullet also reports points up to its collision margin apart (~2 mm)
+        with no force, which are near, not touching."""
+        for p in pb.getContactPoints(self.body, body, physicsClientId=self.client):
+            if is_touch(p[8], p[9]):
+                name = next((n for n, i in self.links.items() if i == p[3]), "base")
+                return name, int(p[4]), float(p[8]), float(p[9])
+        return None
 
     # ---- lifetime --------------------------------------------------------------------------
     def remove(self) -> None:

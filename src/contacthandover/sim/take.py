@@ -23,8 +23,10 @@ its -y, the palm facing -z) and the closing joint angles ``q_closed`` (22,) radi
    than ``max_drift_m`` and turns less than ``max_drift_rad`` over the hold, and it still
    touches the hand at its end (an object that fell out during the release would not drift
    relative to a palm it no longer touches), (b) the hand never touched the giver before the
-   release started, and (c) the object touched nothing of the person (the figure's body; its
-   hidden hand excepted) during the whole take. The failure recorded is the first of
+   release started (a contact point that penetrates or presses, `receiver_hand.is_touch`;
+   Bullet's points up to its margin apart with no force are near, not touching), and (c)
+   the object touched nothing of the person (the figure's body; its hidden hand excepted)
+   during the whole take. The failure recorded is the first of
    ``robot_contact``, ``slipped``, ``person_contact``. How far the object settled in the hand
    between the closed fingers and the start of the hold (the giver letting go) is recorded
    too (``settle_m``, ``settle_rad``): the giver held it where the fingers pushed it from.
@@ -93,7 +95,8 @@ class TakeOutcome:
     """Result of `execute_take`. ``drift_m`` / ``drift_rad``: the object's motion relative to
     the palm over the hold; ``settle_m`` / ``settle_rad``: from the closed fingers to the
     start of the hold; ``in_hand``: whether it touches the hand at the end (all None when no
-    physics ran); ``detail``: why the take stopped before the physics ("" otherwise);
+    physics ran); ``detail``: why the take stopped before the physics, or where the hand
+    first touched the robot ("" otherwise);
     ``timings_s``: wall-clock seconds per phase and ``total``."""
 
     held: bool
@@ -269,6 +272,7 @@ class _Monitor:
         self.person_contact = False
         self.steps = 0
         self.figure_pair_contacts = 0
+        self.robot_touch = ""  # the first touch of the giver, described
 
     def step(self, n: int) -> None:
         c = self.world.client
@@ -280,9 +284,26 @@ class _Monitor:
             pb.stepSimulation(physicsClientId=c)
             self.figure_pair_contacts += self.hand.figure_pair_contacts()
             if not self.released and not self.robot_contact:
-                self.robot_contact = any(self.hand.contacts(b) for b in self.giver.bodies)
+                self._check_giver()
             if not self.person_contact:
                 self.person_contact = bool(pb.getContactPoints(self.obj, human, physicsClientId=c))
+
+    def _check_giver(self) -> None:
+        """Sets ``robot_contact`` (and ``robot_touch``) at the hand's first touch of a giver
+        body (`ReceiverHand.first_touch`: penetrating or pressing, not merely near)."""
+        c = self.world.client
+        for b in self.giver.bodies:
+            touch = self.hand.first_touch(b)
+            if touch is None:
+                continue
+            hand_link, link, dist_m, force_n = touch
+            name = pb.getJointInfo(b, link, physicsClientId=c)[12].decode() if link >= 0 else "base"
+            self.robot_contact = True
+            self.robot_touch = (
+                f"hand {hand_link} on the robot's {name} at step {self.steps}: "
+                f"{dist_m * 1000:.2f} mm, {force_n:.1f} N"
+            )
+            return
 
 
 def _frame(phase: str, hand: ReceiverHand, obj: int, giver: Giver, client: int) -> TakeFrame:
@@ -366,6 +387,10 @@ def execute_take(
     recorded.setPhysicsEngineParameter(
         deterministicOverlappingPairs=1, physicsClientId=world.client
     )
+    if config.solver_iterations:
+        recorded.setPhysicsEngineParameter(
+            numSolverIterations=config.solver_iterations, physicsClientId=world.client
+        )
     hand = ReceiverHand.load(
         world,
         scale,
@@ -482,6 +507,7 @@ def _outcome(monitor, poses, in_hand, config, timings, frames, base, t0) -> Take
         drift_rad,
         monitor.robot_contact,
         monitor.person_contact,
+        detail=monitor.robot_touch,
         settle_m=settle_m,
         settle_rad=settle_rad,
         in_hand=bool(in_hand),
