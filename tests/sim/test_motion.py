@@ -140,6 +140,30 @@ def test_safety_monitor_tells_the_object_from_the_robot(grasped):
     _reset(world, state)
 
 
+def test_safety_monitor_minimum_equals_the_full_query(grasped):
+    """The monitor's query looks no farther than its running minimum; with the object moved
+    from 0.6 m beside the receiver's torso into it and back out (far, near, inside, out), its
+    minimum after each sample is the minimum of the full 0.5 m query's values, to the bit."""
+    from contacthandover.sim.motion import SafetyMonitor
+    from contacthandover.sim.planning import clearance_to_human
+
+    world, state, _ = grasped
+    _reset(world, state)
+    c = world.client
+    lo, hi = (np.asarray(v) for v in pb.getAABB(world.human.body, physicsClientId=c))
+    centre = 0.5 * (lo + hi)
+    monitor, full, seen = SafetyMonitor(world), float("inf"), []
+    for dx in [*np.linspace(0.6, 0.0, 25), *np.linspace(0.0, 0.3, 10)]:
+        p = [hi[0] + dx - 0.5 * (hi[0] - lo[0]), centre[1], centre[2] + 0.25]
+        pb.resetBasePositionAndOrientation(world.obj.body, p, [0, 0, 0, 1], physicsClientId=c)
+        seen.append(clearance_to_human(world, False))
+        full = min(full, seen[-1])
+        monitor.measure()
+        assert monitor.min_clearance_m == full
+    assert seen[0] > 0.05 and min(seen) < 0.0 and seen[-1] > min(seen)
+    _reset(world, state)
+
+
 def test_merged_safety_covers_both_motions():
     from contacthandover.sim.motion import merged_safety
 

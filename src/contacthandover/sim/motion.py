@@ -51,6 +51,7 @@ from contacthandover.sim.grasp_execution import (
     object_grip_state,
 )
 from contacthandover.sim.planning import (
+    CLEARANCE_CAP_M,
     CollisionChecker,
     PlanResult,
     clearance_to_human,
@@ -108,8 +109,13 @@ class SafetyMonitor:
             self.measure()
 
     def measure(self) -> None:
+        """One clearance sample into the running minimum. The query looks no farther than
+        that minimum (nothing beyond it can lower it; 0 once in contact, so that every
+        penetration is still found): the minimum is the same as with the full 0.5 m query,
+        at a third of the arm motion's query time."""
         self.samples += 1
-        d = clearance_to_human(self.world, self.hand_excluded())
+        reach = max(0.0, min(CLEARANCE_CAP_M, self.min_clearance_m))
+        d = clearance_to_human(self.world, self.hand_excluded(), reach)
         self.min_clearance_m = min(self.min_clearance_m, d)
 
     def step(self, n: int) -> None:
