@@ -337,6 +337,9 @@ def test_take_from_the_fetch_opens_retracts_and_records(grasped_mug):
         assert out.held == (out.failure is None)
         if out.robot_contact_before_release:
             assert out.failure == "robot_contact"
+            assert "on the robot's" in out.detail and " N" in out.detail  # the first touch
+        else:
+            assert out.detail == ""
         closed, released = out.frames[2], out.frames[3]
         assert (closed.phase, released.phase) == ("closed", "released")
         T0, T1 = closed.T_world_gripper, released.T_world_gripper
