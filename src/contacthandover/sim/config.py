@@ -203,8 +203,9 @@ class PlanningConfig:
     The planner's and the simplifier's budgets count state validity checks, not seconds: a
     wall-clock limit cut the path's simplification at a point that depended on the CPU's
     load, so the same episode delivered a different pose in a busy and in a quiet process.
-    ``max_checks`` bounds one RRT-Connect attempt (about 1 s of checks on a laptop core),
-    ``simplify_checks`` the shortcutting and smoothing after it (about 0.2 s)."""
+    ``max_checks`` bounds one RRT-Connect attempt, ``simplify_checks`` the shortcutting and
+    smoothing after it (a check costs 0.25 to 1 ms on these cores: 0.5 to 2 s and 0.1 to
+    0.4 s; docs/receivers_and_planning.md)."""
 
     max_checks: int = 2000
     attempts: int = 3
@@ -358,7 +359,8 @@ class TakeConfig:
     arm_force_n: float = 1000.0
     hold_s: float = 1.0
     # the constraint solver's iterations during the take (0: the world's, which the grasp
-    # executor sets to its own `GraspExecutionConfig.solver_iterations`)
+    # executor sets to its own `GraspExecutionConfig.solver_iterations`, 150); 50 lost 14 of
+    # 82 held takes to slips (docs/take.md, "Squeeze, a gap to the robot, ...")
     solver_iterations: int = 0
     max_drift_m: float = 0.02
     max_drift_rad: float = float(np.deg2rad(15.0))
