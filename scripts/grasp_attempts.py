@@ -13,18 +13,18 @@ from __future__ import annotations
 
 import argparse
 import collections
-import json
 import sys
 from pathlib import Path
 
 
 def load(folder: Path) -> dict[tuple, dict]:
-    """The run's episodes by (object, seed, method)."""
-    path = folder / "episodes.jsonl"
+    """The run's episodes by (object, seed, method) (`benchmark.episodes.read_episodes`)."""
+    from contacthandover.benchmark.episodes import FILENAME, episode_key, read_episodes
+
+    path = folder / FILENAME
     if not path.is_file():
-        sys.exit(f"grasp_attempts: no episodes.jsonl in {folder}")
-    with path.open() as f:
-        return {(r["object"], r["seed"], r["method"]): r for r in map(json.loads, f)}
+        sys.exit(f"grasp_attempts: no {FILENAME} in {folder}")
+    return {episode_key(r): r for r in read_episodes(path)}
 
 
 def tally(episodes: dict[tuple, dict], keys: list[tuple]) -> dict:
