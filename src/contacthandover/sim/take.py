@@ -268,11 +268,15 @@ class _Monitor:
     def __init__(self, world, hand: ReceiverHand, obj: int, giver: Giver):
         self.world, self.hand, self.obj, self.giver = world, hand, obj, giver
         self.released = False
-        self.robot_contact = False
         self.person_contact = False
         self.steps = 0
         self.figure_pair_contacts = 0
-        self.robot_touch = ""  # the first touch of the giver, described
+        self.robot_touch = ""  # the first touch of the giver, described ("": none yet)
+
+    @property
+    def robot_contact(self) -> bool:
+        """Whether the hand has touched the giver (before the release)."""
+        return bool(self.robot_touch)
 
     def step(self, n: int) -> None:
         c = self.world.client
@@ -289,8 +293,8 @@ class _Monitor:
                 self.person_contact = bool(pb.getContactPoints(self.obj, human, physicsClientId=c))
 
     def _check_giver(self) -> None:
-        """Sets ``robot_contact`` (and ``robot_touch``) at the hand's first touch of a giver
-        body (`ReceiverHand.first_touch`: penetrating or pressing, not merely near)."""
+        """Sets ``robot_touch`` at the hand's first touch of a giver body
+        (`ReceiverHand.first_touch`: penetrating or pressing, not merely near)."""
         c = self.world.client
         for b in self.giver.bodies:
             touch = self.hand.first_touch(b)
@@ -298,7 +302,6 @@ class _Monitor:
                 continue
             hand_link, link, dist_m, force_n = touch
             name = pb.getJointInfo(b, link, physicsClientId=c)[12].decode() if link >= 0 else "base"
-            self.robot_contact = True
             self.robot_touch = (
                 f"hand {hand_link} on the robot's {name} at step {self.steps}: "
                 f"{dist_m * 1000:.2f} mm, {force_n:.1f} N"
