@@ -58,6 +58,10 @@ class GraspFilterConfig:
             )
 
 
+# when the take's squeezed finger targets are commanded (`TakeReadingConfig.squeeze_at`)
+SQUEEZE_AT = ("close", "release")
+
+
 @dataclass(frozen=True)
 class TakeReadingConfig:
     """The take reading (`contacthandover.pipeline.take_step`): a receiver hand takes the
@@ -68,7 +72,11 @@ class TakeReadingConfig:
     this many more participants (the next nearest the median) are taken with physics, and
     the take is held only when every one holds; ``squeeze``: the executed fingers' targets
     lie this share of their synergy's range beyond the angles where they met the object
-    (`metrics.take.squeezed_angles`), so that the force limit presses; ``way_ins``: how many
+    (`metrics.take.squeezed_angles`), so that the force limit presses; ``squeeze_at``: when
+    those targets are commanded: ``close`` (default) as the fingers close, while the robot
+    still holds the object, or ``release``: the fingers close to the contact angles and
+    squeeze when the robot starts to let go, as a receiver's grip force rises while the
+    giver's falls (docs/take.md, "Why held objects fall"); ``way_ins``: how many
     hand poses of a participant are tried when the physics take's own check finds the way
     in blocked before any physics step (``approach_collides``; each next one the search's
     best with the blocked ones excluded, `pipeline.take_step`): a receiver does not push
@@ -82,6 +90,7 @@ class TakeReadingConfig:
     physics: TakeConfig = field(default_factory=TakeConfig)
     extra_participants: int = 0
     squeeze: float = 0.0
+    squeeze_at: str = "close"
     way_ins: int = 1  # more: docs/take.md, "Another way in" (measured, off)
 
     def __post_init__(self) -> None:
@@ -97,6 +106,10 @@ class TakeReadingConfig:
         sq = self.squeeze
         if isinstance(sq, bool) or not isinstance(sq, (int, float)) or not 0.0 <= sq <= 1.0:
             raise InputError(f"take.squeeze must be a share in [0, 1], got {sq!r}")
+        if self.squeeze_at not in SQUEEZE_AT:
+            raise InputError(
+                f"take.squeeze_at must be one of {', '.join(SQUEEZE_AT)}, got {self.squeeze_at!r}"
+            )
 
 
 @dataclass(frozen=True)

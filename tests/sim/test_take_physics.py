@@ -109,7 +109,10 @@ def _box_world(world, side: str) -> np.ndarray:
     return np.array([sh[0] + 0.38, sh[1] - 0.075 * (1 if side == "right" else -1), 1.05])
 
 
-def _take_box(world, side: str):
+def _take_box(world, side: str, grip_squeeze: float | None = None):
+    """Take the box in the air; ``grip_squeeze``: the fingers squeeze by this share of the
+    wrap synergy from the release on (`execute_take`'s ``q_grip``)."""
+    from contacthandover.metrics.take import squeezed_angles
     from contacthandover.sim.take import ConstraintGiver, execute_take
 
     c = world.client
@@ -122,6 +125,9 @@ def _take_box(world, side: str):
 
         model = load_hand_model(str(hand_mjcf(receiver_hand_scale(world.human.config))), 1.0)
         q = closing_angles(model.joint_names)
+        q_grip = None
+        if grip_squeeze is not None:
+            q_grip = squeezed_angles(model, "wrap", q, grip_squeeze)
         out = execute_take(
             world,
             take_pose(centre, side),
@@ -129,6 +135,7 @@ def _take_box(world, side: str):
             side=side,
             obj=box,
             giver=ConstraintGiver(c, cid),
+            q_grip=q_grip,
         )
         assert pb.getNumBodies(physicsClientId=c) == n_before  # the hand is gone
         return out
@@ -275,6 +282,59 @@ def test_the_same_take_gives_the_same_answer(right_world):
     for out in outs[1:]:
         assert (out.held, out.failure) == (outs[0].held, outs[0].failure)
         assert out.drift_m == outs[0].drift_m and out.drift_deg == outs[0].drift_deg
+
+
+def test_grip_targets_act_from_the_release_on(right_world, monkeypatch):
+    """``q_grip`` is commanded when the giver lets go, not before: the hand's commands, in
+    order, are the open hand, the closing angles, then the grip, right before the release;
+    without it nothing is commanded between closing and release. The gripping hand holds."""
+    from contacthandover.sim import take as take_mod
+    from contacthandover.sim.receiver_hand import ReceiverHand
+
+    log: list = []
+    command, release = ReceiverHand.command, take_mod.ConstraintGiver.release
+
+    def logged_command(self, q, *args, **kwargs):
+        log.append(("command", np.array(q, float)))
+        return command(self, q, *args, **kwargs)
+
+    def logged_release(self, *args, **kwargs):
+        log.append(("release", None))
+        return release(self, *args, **kwargs)
+
+    monkeypatch.setattr(ReceiverHand, "command", logged_command)
+    monkeypatch.setattr(take_mod.ConstraintGiver, "release", logged_release)
+    plain_log = log = []
+    _take_box(right_world, "right")
+    grip_log = log = []
+    grip = _take_box(right_world, "right", grip_squeeze=0.25)
+
+    from contacthandover.robot.hand import load_hand_model
+    from contacthandover.sim.receiver_hand import hand_mjcf, receiver_hand_scale
+
+    scale = receiver_hand_scale(right_world.human.config)
+    q_closed = closing_angles(load_hand_model(str(hand_mjcf(scale)), 1.0).joint_names)
+
+    def after_close(entries):
+        k = next(
+            i for i, (n, q) in enumerate(entries) if n == "command" and np.array_equal(q, q_closed)
+        )
+        return entries[k + 1 :]  # what follows the closing command
+
+    plain, gripped = after_close(plain_log), after_close(grip_log)
+    assert [n for n, _ in plain] == ["release"]
+    assert [n for n, _ in gripped] == ["command", "release"]
+    q_grip = gripped[0][1]
+    assert np.all(q_grip >= q_closed) and q_grip.sum() > q_closed.sum() + 0.5
+    assert grip.held, grip
+
+
+def test_grip_targets_need_one_angle_per_hinge(right_world):
+    from contacthandover.errors import InputError
+    from contacthandover.sim.take import execute_take
+
+    with pytest.raises(InputError, match="q_grip needs 22 angles"):
+        execute_take(right_world, np.eye(4), np.zeros(22), obj=0, q_grip=np.zeros(3))
 
 
 def test_left_hand_takes_the_mirrored_box(left_world):

@@ -16,7 +16,8 @@
    failing that, without the hold check; then the way in only; the first pose when none is
    clear; ``take.executed_checks`` records which passed), is executed from the delivered
    state with the fingers' targets squeezed beyond their contact angles (``take.squeeze``,
-   `metrics.take.squeezed_angles`): approach, close, the robot lets go and retracts, 1 s of
+   `metrics.take.squeezed_angles`; as they close, or from the release on with
+   ``take.squeeze_at`` = release): approach, close, the robot lets go and retracts, 1 s of
    physics. When the physics take's own check finds the way in blocked before any physics
    step, the participant's next best pose is tried, up to ``take.way_ins`` poses (the
    record's ``way_ins`` says how many). ``held`` when every executed take held. The world is
@@ -182,12 +183,15 @@ def _execute(ep: Episode, pose: HandPose, observer=None):
     world = ep.world
     saved = world.snapshot()  # with the motor commands: a second take starts as the first
     try:
-        q = squeezed_angles(receiver_hand_model(world), pose.kind, pose.q, ep.config.take.squeeze)
+        take = ep.config.take
+        q = squeezed_angles(receiver_hand_model(world), pose.kind, pose.q, take.squeeze)
+        q_close, q_grip = (q, None) if take.squeeze_at == "close" else (pose.q, q)
         return execute_take(
             world,
             pose.T_world_hand,
-            q,
-            ep.config.take.physics,
+            q_close,
+            take.physics,
+            q_grip=q_grip,
             rng=np.random.default_rng([ep.prepared.seed, 23]),
             observer=observer,
             approach_back_world=pose.approach_back_world,

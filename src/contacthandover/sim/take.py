@@ -347,13 +347,16 @@ def execute_take(
     rng: np.random.Generator | None = None,
     observer: Callable[[str, ReceiverHand], None] | None = None,
     approach_back_world: np.ndarray | None = None,
+    q_grip: np.ndarray | None = None,
 ) -> TakeOutcome:
     """Take the object at hand pose `T_world_hand` (4x4, world) with closing angles
     `q_closed` (22,) rad (module doc). `side`: the receiving hand (default: the receiver's);
     `obj`: the object's body (default: the world's object); `giver`: who lets go (default:
     the world's Fetch); `rng` for the retract IK; `observer(phase, hand)` is called at
     "start", "approached", "closed", "released" and "end"; `approach_back_world`: the way
-    the hand comes in from (`approach_path`; default back along the palm normal). The hand
+    the hand comes in from (`approach_path`; default back along the palm normal); `q_grip`
+    (22,) rad: finger targets commanded when the giver starts to let go (default: the
+    fingers stay at `q_closed`). The hand
     is scaled to the receiver (`receiver_hand_scale`) and removed before returning."""
     t0 = time.perf_counter()
     T_world_hand = np.asarray(T_world_hand, float).reshape(4, 4)
@@ -364,6 +367,10 @@ def execute_take(
         raise InputError("the take needs an object: the world has none and no obj was given")
     if q_closed.shape != (N_HAND_JOINTS,):
         raise InputError(f"q_closed needs {N_HAND_JOINTS} angles, got {q_closed.shape}")
+    if q_grip is not None:
+        q_grip = np.asarray(q_grip, float).reshape(-1)
+        if q_grip.shape != (N_HAND_JOINTS,):
+            raise InputError(f"q_grip needs {N_HAND_JOINTS} angles, got {q_grip.shape}")
     giver = giver or RobotGiver(world)
     rng = rng if rng is not None else np.random.default_rng(0)
     scale = receiver_hand_scale(world.human.config)
@@ -404,12 +411,13 @@ def execute_take(
     )
     try:
         path = approach_path(T_world_hand, config, approach_back_world)
-        return _take(world, hand, path, q_closed, config, obj, giver, rng, observer, t0)
+        return _take(world, hand, path, (q_closed, q_grip), config, obj, giver, rng, observer, t0)
     finally:
         hand.remove()
 
 
-def _take(world, hand, path, q_closed, config, obj, giver, rng, observer, t0):
+def _take(world, hand, path, targets, config, obj, giver, rng, observer, t0):
+    q_closed, q_grip = targets
     timings: dict[str, float] = {}
     frames: list[TakeFrame] = []
     base = dict(side=hand.side, scale=hand.scale, hand_length_m=hand.length_m)
@@ -459,6 +467,10 @@ def _take(world, hand, path, q_closed, config, obj, giver, rng, observer, t0):
     phase("closed", t)
     t = time.perf_counter()
     monitor.released = True
+    if q_grip is not None:  # the grip tightens as the giver lets go
+        hand.command(
+            q_grip, config.finger_torque_nm, config.wrist_torque_nm, config.finger_max_speed_rad_s
+        )
     giver.release(world, monitor.step, config, rng)
     T_released = _T_palm_obj(hand, obj)
     phase("released", t)
