@@ -83,6 +83,9 @@ def test_flips_counted_and_interval_by_hand():
     text = markdown(cmp, "A", "B")
     assert "| knife | 3 | ours | take | fail | success | held, graspable 0.75 |" in text
     assert "11 of 12" in text
+    # the take's outcomes per method: knife's 4 "slipped" before, one of them held after
+    assert cmp.take_failures["ours"] == {"held": (8, 9), "slipped": (4, 3)}
+    assert "| ours | held 8 -> 9, slipped 4 -> 3 |" in text
 
 
 def test_unmatched_episodes_named_not_compared():

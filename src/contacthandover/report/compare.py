@@ -11,8 +11,9 @@ counted and named, never mixed into the comparison.
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -70,6 +71,8 @@ class RunComparison:
     same_pose: int  # episodes whose delivered object pose agrees within ``pose_tol_m``
     with_pose: int  # episodes both runs delivered (a pose on both sides)
     pose_tol_m: float
+    # per method: {take_failure or "held": (episodes before, episodes after)}, common episodes
+    take_failures: dict[str, dict[str, tuple[int, int]]] = field(default_factory=dict)
 
 
 def _success(record: dict, reading: str) -> float:
@@ -93,6 +96,16 @@ def _why(record: dict, reading: str) -> str:
     if vis is None or reach is None:
         return "no metrics"
     return f"visibility {float(vis):.3f}, reachability {float(reach):.3f}"
+
+
+def _take_label(record: dict) -> str | None:
+    """ "held", the take's failure, or None when the episode has no take reading."""
+    if record.get("failure") is not None:
+        return None
+    take = (record.get("metric_readings") or {}).get("take")
+    if not take:
+        return None
+    return "held" if take.get("success") else str(record.get("take_failure") or "not graspable")
 
 
 def _pose(record: dict) -> np.ndarray | None:
@@ -144,6 +157,14 @@ def compare_runs(
             for k, x, y in zip(keys, sa, sb, strict=True):
                 if np.isfinite(x) and np.isfinite(y) and x != y:
                     flips.append(Flip(k, reading, bool(x), bool(y), _why(b[k], reading)))
+    take_failures = {}
+    for method in _method_order({k[2] for k in both}):
+        keys = [k for k in both if k[2] == method]
+        ca, cb = (Counter(_take_label(run[k]) for k in keys) for run in (a, b))
+        ca.pop(None, None), cb.pop(None, None)
+        if ca or cb:
+            labels = sorted(set(ca) | set(cb), key=lambda x: (x != "held", -ca[x] - cb[x], x))
+            take_failures[method] = {x: (ca[x], cb[x]) for x in labels}
     poses = [(_pose(a[k]), _pose(b[k])) for k in both]
     poses = [(pa, pb) for pa, pb in poses if pa is not None and pb is not None]
     same = sum(bool(np.max(np.abs(pa - pb)) <= pose_tol_m) for pa, pb in poses)
@@ -155,6 +176,7 @@ def compare_runs(
         same,
         len(poses),
         pose_tol_m,
+        take_failures,
     )
 
 
@@ -198,6 +220,19 @@ def markdown(cmp: RunComparison, before: str = "before", after: str = "after") -
             shown = ", ".join(f"{o} s{s} {m}" for o, s, m in keys[:10])
             more = f" and {len(keys) - 10} more" if len(keys) > 10 else ""
             out.append(f"Only in {name} (not compared): {len(keys)}: {shown}{more}.")
+    if cmp.take_failures:
+        out += [
+            "",
+            "## The take's outcomes",
+            "",
+            f"Delivered episodes per outcome of the take reading, {before} -> {after}.",
+            "",
+            "| method | outcomes |",
+            "|---|---|",
+        ]
+        for method, counts in cmp.take_failures.items():
+            cells = ", ".join(f"{k} {x} -> {y}" for k, (x, y) in counts.items())
+            out.append(f"| {method} | {cells} |")
     out += ["", f"## Flips ({len(cmp.flips)})", ""]
     if cmp.flips:
         out += [f"| object | seed | method | reading | {before} | {after} | {after} recorded |"]
