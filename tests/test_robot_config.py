@@ -31,6 +31,7 @@ def test_the_robot_is_a_validated_field_of_the_config(tmp_path):
     assert config_sha256(panda) != config_sha256(base)
     # the Fetch's config hashes as it did before the field existed (episodes' config_sha256)
     before = {k: v for k, v in config_to_json(base).items() if k != "robot"}
+    del before["take"]["squeeze_at"]  # a later field of the same kind (test below)
     text = json.dumps(before, sort_keys=True, separators=(",", ":"))
     assert config_sha256(base) == hashlib.sha256(text.encode()).hexdigest()
     for bad in ("ur5", "", 3, None):
@@ -98,3 +99,24 @@ def test_robot_flag_reaches_prepare(monkeypatch, tmp_path):
     argv = ["handover", "--object", "mug", "--out", str(tmp_path), "--robot"]
     assert main([*argv, "fetch"]) == 2 and [c.robot for c in calls] == ["fetch"]
     assert main([*argv, "panda"]) == 2 and [c.robot for c in calls] == ["fetch", "panda"]
+
+
+def test_a_nested_field_added_later_resumes_and_hashes_as_before(tmp_path):
+    """``take.squeeze_at`` (a `LEGACY_DEFAULTS` entry by dotted path): a run recorded before
+    it existed resumes at its old value and is refused at another; a config at the old value
+    hashes as the tree without the field did."""
+    from contacthandover.benchmark.run_record import check_or_write_config
+
+    base = PipelineConfig()
+    tree = config_to_json(base)
+    old = json.loads(json.dumps(tree))
+    del old["take"]["squeeze_at"]
+    (tmp_path / "config.json").write_text(json.dumps(old))
+    check_or_write_config(tmp_path, tree, has_episodes=True)  # "close": accepted
+    release = dataclasses.replace(base, take=dataclasses.replace(base.take, squeeze_at="release"))
+    with pytest.raises(InputError, match="take.squeeze_at is 'close' there, 'release' now"):
+        check_or_write_config(tmp_path, config_to_json(release), has_episodes=True)
+    before = {k: v for k, v in old.items() if k != "robot"}
+    text = json.dumps(before, sort_keys=True, separators=(",", ":"))
+    assert config_sha256(base) == hashlib.sha256(text.encode()).hexdigest()
+    assert config_sha256(release) != config_sha256(base)

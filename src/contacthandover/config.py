@@ -11,6 +11,7 @@ floats as the strings ``"inf"``, ``"-inf"``, ``"nan"`` (so the file stays strict
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import hashlib
 import json
@@ -305,15 +306,30 @@ def read_config_json(path: Path, cls: type = PipelineConfig) -> Any:
     return config_from_json(data, cls)
 
 
-# fields added to PipelineConfig after runs were recorded without them, with the value every
-# such run had: a config.json that lacks one is read with it (a resume compares like with like)
-LEGACY_DEFAULTS: dict[str, Any] = {"robot": "fetch"}
+# fields added to PipelineConfig after runs were recorded without them, by dotted path, with
+# the value every such run had: a config.json that lacks one is read with it (a resume
+# compares like with like), and a config at that value hashes as before the field existed
+LEGACY_DEFAULTS: dict[str, Any] = {"robot": "fetch", "take.squeeze_at": "close"}
+
+
+def _parent(tree: dict, dotted: str) -> tuple[dict | None, str]:
+    """(the dict holding the leaf of ``dotted`` in ``tree``, or None; the leaf's key)."""
+    *parents, leaf = dotted.split(".")
+    node: Any = tree
+    for key in parents:
+        node = node.get(key) if isinstance(node, dict) else None
+    return (node if isinstance(node, dict) else None), leaf
 
 
 def with_legacy_defaults(on_file: dict, current: dict) -> dict:
     """A recorded config tree with the `LEGACY_DEFAULTS` it lacks and `current` has."""
-    missing = {k: v for k, v in LEGACY_DEFAULTS.items() if k in current and k not in on_file}
-    return {**on_file, **missing}
+    out = copy.deepcopy(on_file)
+    for dotted, value in LEGACY_DEFAULTS.items():
+        node, leaf = _parent(out, dotted)
+        now, _ = _parent(current, dotted)
+        if node is not None and now is not None and leaf in now and leaf not in node:
+            node[leaf] = value
+    return out
 
 
 def config_sha256(config: Any) -> str:
@@ -322,7 +338,11 @@ def config_sha256(config: Any) -> str:
     it did before the field existed)."""
     tree = config_to_json(config)
     if isinstance(config, PipelineConfig):
-        tree = {k: v for k, v in tree.items() if LEGACY_DEFAULTS.get(k, ...) != v}
+        tree = copy.deepcopy(tree)
+        for dotted, value in LEGACY_DEFAULTS.items():
+            node, leaf = _parent(tree, dotted)
+            if node is not None and node.get(leaf, ...) == value:
+                del node[leaf]
     text = json.dumps(tree, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()
 
