@@ -411,13 +411,12 @@ def execute_take(
     )
     try:
         path = approach_path(T_world_hand, config, approach_back_world)
-        return _take(world, hand, path, (q_closed, q_grip), config, obj, giver, rng, observer, t0)
+        return _take(world, hand, path, q_closed, config, obj, giver, rng, observer, t0, q_grip)
     finally:
         hand.remove()
 
 
-def _take(world, hand, path, targets, config, obj, giver, rng, observer, t0):
-    q_closed, q_grip = targets
+def _take(world, hand, path, q_closed, config, obj, giver, rng, observer, t0, q_grip=None):
     timings: dict[str, float] = {}
     frames: list[TakeFrame] = []
     base = dict(side=hand.side, scale=hand.scale, hand_length_m=hand.length_m)
