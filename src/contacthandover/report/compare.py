@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from collections import Counter
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -72,7 +72,7 @@ class RunComparison:
     with_pose: int  # episodes both runs delivered (a pose on both sides)
     pose_tol_m: float
     # per method: {take_failure or "held": (episodes before, episodes after)}, common episodes
-    take_failures: dict[str, dict[str, tuple[int, int]]] = field(default_factory=dict)
+    take_failures: dict[str, dict[str, tuple[int, int]]]
 
 
 def _success(record: dict, reading: str) -> float:
@@ -127,9 +127,14 @@ def compare_runs(
         raise InputError("the two runs have no episode (object, seed, method) in common")
     rows_a = {r["method"]: r for r in method_rows([a[k] for k in both])}
     rows_b = {r["method"]: r for r in method_rows([b[k] for k in both])}
-    rows, flips = [], []
+    rows, flips, take_failures = [], [], {}
     for method in _method_order({k[2] for k in both}):
         keys = [k for k in both if k[2] == method]
+        ca, cb = (Counter(_take_label(run[k]) for k in keys) for run in (a, b))
+        ca.pop(None, None), cb.pop(None, None)
+        if ca or cb:
+            labels = sorted(set(ca) | set(cb), key=lambda x: (x != "held", -ca[x] - cb[x], x))
+            take_failures[method] = {x: (ca[x], cb[x]) for x in labels}
         for reading in READINGS:
             sa = np.array([_success(a[k], reading) for k in keys])
             sb = np.array([_success(b[k], reading) for k in keys])
@@ -157,14 +162,6 @@ def compare_runs(
             for k, x, y in zip(keys, sa, sb, strict=True):
                 if np.isfinite(x) and np.isfinite(y) and x != y:
                     flips.append(Flip(k, reading, bool(x), bool(y), _why(b[k], reading)))
-    take_failures = {}
-    for method in _method_order({k[2] for k in both}):
-        keys = [k for k in both if k[2] == method]
-        ca, cb = (Counter(_take_label(run[k]) for k in keys) for run in (a, b))
-        ca.pop(None, None), cb.pop(None, None)
-        if ca or cb:
-            labels = sorted(set(ca) | set(cb), key=lambda x: (x != "held", -ca[x] - cb[x], x))
-            take_failures[method] = {x: (ca[x], cb[x]) for x in labels}
     poses = [(_pose(a[k]), _pose(b[k])) for k in both]
     poses = [(pa, pb) for pa, pb in poses if pa is not None and pb is not None]
     same = sum(bool(np.max(np.abs(pa - pb)) <= pose_tol_m) for pa, pb in poses)
