@@ -60,6 +60,14 @@ def closing_angles(names) -> np.ndarray:
     return q
 
 
+def scaled_hand(world):
+    """The hand model of the receiver-scaled MJCF copy the physics take loads."""
+    from contacthandover.robot.hand import load_hand_model
+    from contacthandover.sim.receiver_hand import hand_mjcf, receiver_hand_scale
+
+    return load_hand_model(str(hand_mjcf(receiver_hand_scale(world.human.config))), 1.0)
+
+
 def held_in_air(world, mass_kg: float, col: int, vis: int, centre_world):
     """A free body of these shapes at `centre_world` (friction as the hand's tests need),
     held there by a fixed constraint of at most 200 N; returns (body, constraint)."""
@@ -120,10 +128,7 @@ def _take_box(world, side: str, grip_squeeze: float | None = None):
     box, cid = box_in_air(world, centre)
     n_before = pb.getNumBodies(physicsClientId=c)
     try:
-        from contacthandover.robot.hand import load_hand_model
-        from contacthandover.sim.receiver_hand import hand_mjcf, receiver_hand_scale
-
-        model = load_hand_model(str(hand_mjcf(receiver_hand_scale(world.human.config))), 1.0)
+        model = scaled_hand(world)
         q = closing_angles(model.joint_names)
         q_grip = None
         if grip_squeeze is not None:
@@ -309,11 +314,7 @@ def test_grip_targets_act_from_the_release_on(right_world, monkeypatch):
     grip_log = log = []
     grip = _take_box(right_world, "right", grip_squeeze=0.25)
 
-    from contacthandover.robot.hand import load_hand_model
-    from contacthandover.sim.receiver_hand import hand_mjcf, receiver_hand_scale
-
-    scale = receiver_hand_scale(right_world.human.config)
-    q_closed = closing_angles(load_hand_model(str(hand_mjcf(scale)), 1.0).joint_names)
+    q_closed = closing_angles(scaled_hand(right_world).joint_names)
 
     def after_close(entries):
         k = next(
@@ -344,13 +345,10 @@ def test_left_hand_takes_the_mirrored_box(left_world):
 
 
 def test_out_of_reach_and_colliding_approach_give_their_reason(right_world):
-    from contacthandover.robot.hand import load_hand_model
-    from contacthandover.sim.receiver_hand import hand_mjcf, receiver_hand_scale
     from contacthandover.sim.take import ConstraintGiver, execute_take
 
     w, c = right_world, right_world.client
-    names = load_hand_model(str(hand_mjcf(receiver_hand_scale(w.human.config))), 1.0).joint_names
-    q = closing_angles(names)
+    q = closing_angles(scaled_hand(w).joint_names)
     hm = w.human_model()
     far = _box_world(w, "right") + np.array([0.6, 0.0, 0.0])
     # close to the chest: 10 cm back along the approach the hand is inside the torso
@@ -375,9 +373,7 @@ def test_take_from_the_fetch_opens_retracts_and_records(grasped_mug):
     approach: the table is under it; reach not checked: the robot is at the table, 2 m from
     the receiver). Whatever the outcome, the gripper opened and retracted 10 cm along its
     approach axis, the frames are recorded and the hand is gone."""
-    from contacthandover.robot.hand import load_hand_model
     from contacthandover.sim.config import TakeConfig
-    from contacthandover.sim.receiver_hand import hand_mjcf, receiver_hand_scale
     from contacthandover.sim.take import FAILURES, execute_take
     from contacthandover.transforms import make_T
 
@@ -388,7 +384,7 @@ def test_take_from_the_fetch_opens_retracts_and_records(grasped_mug):
         R = np.diag([1.0, -1.0, -1.0])  # palm up (hand -z = world +z), fingers along +y
         centre = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, lo[2] + 0.02])
         T_world_hand = make_T(R, centre - R @ np.array([0.0, -0.15, -0.045]))
-        model = load_hand_model(str(hand_mjcf(receiver_hand_scale(w.human.config))), 1.0)
+        model = scaled_hand(w)
         cfg = TakeConfig(approach_back_m=0.05, reach_margin_m=5.0)
         n_before = pb.getNumBodies(physicsClientId=c)
         out = execute_take(w, T_world_hand, closing_angles(model.joint_names), cfg)
