@@ -181,6 +181,7 @@ def test_rerank_settings_reach_the_ranking():
     O = np.array([0.8, 0.0, 0.1])
     base = RerankConfig()
     prepared = Prepared.__new__(Prepared)
+    prepared.config, prepared.cluster = PipelineConfig(), None  # the prepared contacts
     prepared.rankings = {base: rank_from_scores(S, O, base)}
     r = prepared.ranking(RerankConfig(lam=0.3))
     np.testing.assert_allclose(r.C, 0.3 * S - 0.7 * O)

@@ -340,3 +340,23 @@ def _ours_plus_take(base: PipelineConfig) -> PipelineConfig:
     plus = _ours_plus(base)
     plan = plus.receiver_plan
     return replace(plus, receiver_plan=replace(plan, grasp=replace(plan.grasp, take_aware=True)))
+
+
+# ---------------------------------------------------------------- the contact rule (issue 27)
+
+
+@register(
+    "ours+share",
+    "extension",
+    "ours+ whose contacts are the expected share of the predicted probabilities (the most "
+    "probable surface points up to their summed probability; contacts.rule=expected_share) "
+    "instead of the paper's threshold; its cluster, grasp choice and delivery read that "
+    "rule's largest cluster (orientation.mode=receiver, receiver_plan.grasp.delivery_aware="
+    "True as ours+)",
+    "contacts.rule",
+    "orientation.mode",
+    "receiver_plan.grasp.delivery_aware",
+)
+def _ours_plus_share(base: PipelineConfig) -> PipelineConfig:
+    plus = _ours_plus(base)
+    return replace(plus, contacts=replace(plus.contacts, rule="expected_share", threshold=None))

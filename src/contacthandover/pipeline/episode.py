@@ -62,7 +62,7 @@ def run_method(prepared: Prepared, method: str) -> EpisodeResult:
             "method": method,
             "contact_source": prepared.contact_source,
             "robot": cfg.robot,
-            **prepared.cluster_record(cfg.contacts.source),
+            **prepared.cluster_record(cfg.contacts),
             "config_sha256": config_sha256(cfg),
             "receiver": prepared.world.human.record(),
             "ground_truth_maps": (

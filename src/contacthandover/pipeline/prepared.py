@@ -29,6 +29,7 @@ from contacthandover.pipeline.grasp_cache import GraspCache
 
 if TYPE_CHECKING:
     from contacthandover.camera_model import PinholeCamera
+    from contacthandover.contacts.config import ContactsConfig
     from contacthandover.contacts.maps import ContactMaps
     from contacthandover.contacts.voxnet import ContactModel, SurfaceContacts
     from contacthandover.grasping.cluster import ContactCluster
@@ -105,8 +106,9 @@ class Prepared:
     out_dir: Path | None = None
     carried: dict[tuple, CarriedGrasp] = field(default_factory=dict)
     receiver_cache: dict = field(default_factory=dict)  # receiver-first steps' lazy state
-    # contacts.source "ground_truth_majority": its cluster and rankings (`contact_cluster`)
-    oracle: dict = field(default_factory=dict)
+    # the clusters, rankings and precisions of the contacts other methods ask for (another
+    # rule, the ground-truth majority map: `contact_cluster`)
+    variants: dict = field(default_factory=dict)
     home: HandoverWorld | None = None
     grasp_cache: GraspCache = field(default_factory=GraspCache)
 
@@ -134,43 +136,65 @@ class Prepared:
             old.close()
         return new
 
-    def contact_cluster(self, source: str = "predicted") -> ContactCluster:
-        """The contact cluster of ``contacts.source``: the predicted one, or ours' cluster
-        stage run on the ground-truth majority map (`oracle_contacts`; the predicted one for
-        an object without maps, recorded by `cluster_record`)."""
-        if source == "predicted":
+    def contacts_key(self, contacts: ContactsConfig | None) -> tuple:
+        """Which contacts ``contacts`` (a method's `ContactsConfig`; None: the prepared
+        config's) asks for: ("ground_truth_majority",) or ("predicted", rule, threshold)."""
+        c = contacts if contacts is not None else self.config.contacts
+        if c.source != "predicted":
+            return (c.source,)
+        return ("predicted", c.rule, c.threshold)
+
+    def contact_cluster(self, contacts: ContactsConfig | None = None) -> ContactCluster:
+        """The contact cluster a method's ``contacts`` config asks for: the prepared one
+        (``cluster``) when its source is "predicted" under the prepared rule; the predicted
+        probabilities under the method's own ``contacts.rule`` (`prepare.rule_cluster`); or,
+        for ``source`` "ground_truth_majority", ours' cluster stage run on the ground-truth
+        majority map (`oracle_contacts`; the predicted one for an object without maps,
+        recorded by `cluster_record`). Each is computed once per (object, seed)."""
+        key = self.contacts_key(contacts)
+        if key == self.contacts_key(None):
             return self.cluster
-        if "cluster" not in self.oracle:
-            from contacthandover.pipeline.oracle_contacts import majority_cluster
+        if ("cluster", key) not in self.variants:
+            if key[0] == "predicted":
+                from contacthandover.pipeline.prepare import rule_cluster
 
-            self.oracle["cluster"] = majority_cluster(self)
-        return self.oracle["cluster"] if self.oracle["cluster"] is not None else self.cluster
+                c = dataclasses.replace(self.config.contacts, rule=key[1], threshold=key[2])
+                cluster = rule_cluster(self.grid, self.contact_prob, c, self.config.cluster)[1]
+            else:
+                from contacthandover.pipeline.oracle_contacts import majority_cluster
 
-    def cluster_record(self, source: str = "predicted") -> dict:
+                cluster = majority_cluster(self)
+            self.variants[("cluster", key)] = cluster if cluster is not None else self.cluster
+        return self.variants[("cluster", key)]
+
+    def cluster_record(self, contacts: ContactsConfig | None = None) -> dict:
         """The cluster's JSON record with its ``source`` and ``cluster_precision`` (share of
         its points within one voxel of the majority map; None without maps)."""
         from contacthandover.pipeline.oracle_contacts import cluster_precision_of
 
-        cluster = self.contact_cluster(source)
-        used = source if cluster is not self.cluster else "predicted"
-        key = ("precision", used)
-        if key not in self.oracle:
-            self.oracle[key] = cluster_precision_of(self, cluster)
+        source = (contacts if contacts is not None else self.config.contacts).source
+        cluster = self.contact_cluster(contacts)
+        used = "predicted" if source != "predicted" and cluster is self.cluster else source
+        key = ("precision", self.contacts_key(contacts))
+        if key not in self.variants:
+            self.variants[key] = cluster_precision_of(self, cluster)
         record = {**cluster.to_json(), "source": used}
         if used != source:
             record["source_fallback"] = f"no ground-truth maps for {self.object_name}"
-        return {"cluster": record, "cluster_precision": self.oracle[key]}
+        return {"cluster": record, "cluster_precision": self.variants[key]}
 
-    def ranking(self, rerank: RerankConfig, source: str = "predicted") -> RerankResult:
+    def ranking(self, rerank: RerankConfig, contacts: ContactsConfig | None = None) -> RerankResult:
         """The grasp ranking under ``rerank`` (cached; the occlusion O is reused when only
         ``lam`` or ``rank_by`` differ from a ranking already computed) against the contact
-        cluster of ``source``."""
-        if source != "predicted" and self.contact_cluster(source) is not self.cluster:
-            key = ("ranking", rerank)
-            if key not in self.oracle:
-                cluster = self.contact_cluster(source)
-                self.oracle[key] = rerank_grasps(self.grasps, cluster, self.T_world_gripper, rerank)
-            return self.oracle[key]
+        cluster ``contacts`` asks for (`contact_cluster`)."""
+        cluster = self.contact_cluster(contacts)
+        if cluster is not self.cluster:
+            key = ("ranking", self.contacts_key(contacts), rerank)
+            if key not in self.variants:
+                self.variants[key] = rerank_grasps(
+                    self.grasps, cluster, self.T_world_gripper, rerank
+                )
+            return self.variants[key]
         if rerank not in self.rankings:
             same_rays = next(
                 (

@@ -29,21 +29,23 @@ from typing import Any
 import numpy as np
 
 
-def knowledge(prepared) -> Any:
-    """The object as the robot knows it (object-estimate rays, cluster, rule), once per
-    prepared (object, seed)."""
+def knowledge(prepared, contacts=None) -> Any:
+    """The object as the robot knows it (object-estimate rays, the contact cluster that
+    ``contacts`` asks for (`Prepared.contact_cluster`; None: the prepared one), the
+    presentation rule), once per prepared (object, seed) and cluster."""
     from contacthandover.delivery.receiver_plan import object_knowledge
 
     cache = prepared.receiver_cache
-    if "knowledge" not in cache:
-        cache["knowledge"] = object_knowledge(
+    key = ("knowledge", prepared.contacts_key(contacts))
+    if key not in cache:
+        cache[key] = object_knowledge(
             prepared.object_name,
             prepared.grid,
-            prepared.cluster,
+            prepared.contact_cluster(contacts),
             prepared.T_world_obj_rest,
             prepared.world.robot.gripper_geometry,
         )
-    return cache["knowledge"]
+    return cache[key]
 
 
 def _body(world):
@@ -71,11 +73,12 @@ def delivery_ranking(ep) -> tuple[Any, dict]:
 
     prepared, cfg, world = ep.prepared, ep.config, ep.world
     key = ("grasp_choice", cfg.rerank, cfg.receiver_plan, cfg.position, cfg.motion)
+    key += (prepared.contacts_key(cfg.contacts),)
     if cfg.receiver_plan.grasp.take_aware:
-        key += (cfg.take.search, cfg.contacts.source)
+        key += (cfg.take.search,)
     if key in prepared.receiver_cache:
         return prepared.receiver_cache[key]
-    ranking = prepared.ranking(cfg.rerank)
+    ranking = prepared.ranking(cfg.rerank, cfg.contacts)
     position = handover_position(world.human_model(), float(world.obj.mass_kg), cfg.position)
     choice_cfg = cfg.receiver_plan.grasp
     screening = dataclasses.replace(
@@ -84,7 +87,7 @@ def delivery_ranking(ep) -> tuple[Any, dict]:
     base = motion.delivery_base_pose(world, cfg.motion.distance_to_human_m)
     reachable = motion.reachability_checker(world, base, screening)
     choice = choose_grasp(
-        knowledge(prepared),
+        knowledge(prepared, cfg.contacts),
         _receiver(world, position.position_world),
         prepared.T_world_obj_rest,
         prepared.T_world_gripper,
@@ -131,7 +134,7 @@ def orient_for_receiver(ep, reachable):
     world = ep.world
     reachable = _pose_reachable(ep, reachable, motion.DEFAULT_IK)
     pose = plan_delivery(
-        knowledge(ep.prepared),
+        knowledge(ep.prepared, ep.config.contacts),
         _receiver(world, ep.position.position_world),
         ep.carried.execution.T_obj_gripper,
         world.robot.gripper_opening_m(),
@@ -168,7 +171,7 @@ def correct_slip(ep, delivered):
     plain = motion.reachability_checker(world, world.robot.T_world_base(), ep.config.motion.ik)
     reachable = _pose_reachable(ep, plain, ep.config.motion.ik)
     pose = plan_delivery(
-        knowledge(ep.prepared),
+        knowledge(ep.prepared, ep.config.contacts),
         _receiver(world, ep.position.position_world),
         T_obj_gripper,
         world.robot.gripper_opening_m(),

@@ -82,7 +82,7 @@ def execute_grasp(
         prepared.world,
         prepared.T_world_gripper,
         prepared.grasps.widths_m,
-        prepared.ranking(config.rerank).order if order is None else order,
+        prepared.ranking(config.rerank, config.contacts).order if order is None else order,
         config=config.grasp,
         rng=np.random.default_rng([prepared.seed, RANK_BY.index(config.rerank.rank_by)]),
     )
@@ -121,7 +121,7 @@ def grasp_phase(ep: Episode) -> None:
     (`grasp_cache`); the episode then goes on in a fresh world made from the snapshot after
     the drive, so its record does not depend on the methods run before it."""
     prepared, cfg = ep.prepared, ep.config
-    ep.ranking = prepared.ranking(cfg.rerank, cfg.contacts.source)
+    ep.ranking = prepared.ranking(cfg.rerank, cfg.contacts)
     if len(prepared.grasps) == 0:
         ep.fields["grasp"] = {
             "S": None,
@@ -158,7 +158,7 @@ def grasp_phase(ep: Episode) -> None:
         raise EpisodeFailed(f"grasp failed: {carried.execution.failure}")
     with ep.timer("world"):
         prepared.use_world(carried.state_id)
-    cluster = prepared.contact_cluster(cfg.contacts.source)
+    cluster = prepared.contact_cluster(cfg.contacts)
     ep.cluster_obj = to_object_frame(prepared.T_world_obj_rest, cluster.points_world)
     ep.human = ep.world.human_model()
     if not carried.moved.object_held:

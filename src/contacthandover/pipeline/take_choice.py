@@ -38,7 +38,7 @@ def take_value_function(ep) -> Callable[[DeliveryPose, float], tuple[float, dict
     prepared, world = ep.prepared, ep.world
     cfg = ep.config.take.search
     pts_obj, nrm_obj = estimate_surface_obj(prepared)
-    cluster = prepared.contact_cluster(ep.config.contacts.source)
+    cluster = prepared.contact_cluster(ep.config.contacts)
     cluster_obj = to_object_frame(prepared.T_world_obj_rest, cluster.points_world)
     model = receiver_hand_model(world)
     human = world.human_model()
