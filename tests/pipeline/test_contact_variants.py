@@ -118,3 +118,36 @@ def test_rule_cluster_records_its_rule(rule):
     c = dataclasses.replace(prepared.config.contacts, rule=rule)
     _, cluster = rule_cluster(grid, prepared.contact_prob, c, prepared.config.cluster)
     assert cluster.contact_rule["rule"] == rule
+
+
+def test_the_receiver_first_delivery_plans_with_the_methods_contacts(monkeypatch):
+    """`orient_for_receiver` hands the planner the knowledge of the episode's own contacts
+    config (an oracle's majority map, another rule), not the prepared cluster's: the bug that
+    made `oracle-contacts+` plan with the predicted cluster until git 07f7886."""
+    import contacthandover.delivery.receiver_plan as receiver_plan
+    from contacthandover import methods
+    from contacthandover.pipeline import receiver_steps
+
+    asked, planned = [], []
+    monkeypatch.setattr(
+        receiver_steps, "knowledge", lambda prepared, contacts=None: asked.append(contacts) or "K"
+    )
+    monkeypatch.setattr(receiver_steps, "_receiver", lambda world, position: "receiver")
+    monkeypatch.setattr(
+        receiver_plan, "plan_delivery", lambda k, *args: planned.append(k) or SimpleNamespace()
+    )
+    for name in ("oracle-contacts+", "ours+share"):
+        cfg = methods.get(name).config()
+        cfg = dataclasses.replace(
+            cfg, receiver_plan=dataclasses.replace(cfg.receiver_plan, collision_free_pose=False)
+        )
+        ep = SimpleNamespace(
+            prepared=None,
+            config=cfg,
+            world=SimpleNamespace(robot=SimpleNamespace(gripper_opening_m=lambda: 0.05)),
+            position=SimpleNamespace(position_world=np.zeros(3)),
+            carried=SimpleNamespace(execution=SimpleNamespace(T_obj_gripper=np.eye(4))),
+            fields={"handover": {}},
+        )
+        receiver_steps.orient_for_receiver(ep, reachable=object())
+        assert asked[-1] is cfg.contacts and planned[-1] == "K"
