@@ -15,7 +15,7 @@ from contacthandover.config import PipelineConfig
 from contacthandover.delivery.orientation import to_object_frame
 from contacthandover.perception.grid import ObjectGrid
 from contacthandover.pipeline import Prepared
-from contacthandover.pipeline.prepare import rule_cluster
+from contacthandover.pipeline.prepared import rule_cluster
 from contacthandover.pipeline.receiver_steps import knowledge
 from contacthandover.voxelgrid import frame_cube, surface_of
 

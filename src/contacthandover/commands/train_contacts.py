@@ -62,7 +62,6 @@ def main(
 
     check_counts(epochs, batch_size, threads, widths, seed)
     out = weights_file(out)
-    check_training_data(contact_data, inputs, fused_cache)
     cfg = T.TrainConfig(
         split=split,
         epochs=epochs,
@@ -75,7 +74,8 @@ def main(
         class_weights=(float(class_weights[0]), float(class_weights[1])),
         tta_views=int(tta_views),
         loss_norm=loss_norm,
-    )
+    )  # the flags' values are checked here, before the data on disk
+    check_training_data(contact_data, inputs, fused_cache)
     result, held = train_split(cfg, out, resume, contact_data, fused_cache)
     print_metrics(result, out, held)
     return 0

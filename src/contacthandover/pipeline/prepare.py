@@ -12,15 +12,18 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from contacthandover.config import PipelineConfig
-from contacthandover.contacts.rules import apply_rule
-from contacthandover.grasping.cluster import largest_contact_cluster
 from contacthandover.grasping.grasps import contacts_on_mask
 from contacthandover.grasping.rerank import RANK_BY, rank_from_scores, rerank_grasps
 from contacthandover.perception.tsdf import fuse_object
-from contacthandover.pipeline.prepared import Prepared, StageTimer, contact_model, grasp_net
+from contacthandover.pipeline.prepared import (
+    Prepared,
+    StageTimer,
+    contact_model,
+    grasp_net,
+    rule_cluster,
+)
 
 if TYPE_CHECKING:
-    from contacthandover.contacts.config import ContactsConfig
     from contacthandover.contacts.maps import ContactMaps
 
 
@@ -112,27 +115,6 @@ def _predict_contacts(grid, config: PipelineConfig, timer: StageTimer):
         prob = contact_model(config.contacts.model).predict(grid)
     surface, cluster = rule_cluster(grid, prob, config.contacts, config.cluster, timer)
     return prob, surface, cluster
-
-
-def rule_cluster(grid, prob, contacts: ContactsConfig, cluster_config, timer=None):
-    """The surface contacts of the probability grid ``prob`` under ``contacts.rule`` (and
-    ``contacts.threshold``) and their largest cluster under ``cluster_config``: (
-    `SurfaceContacts`, `ContactCluster` with the rule's record), world frame. The prepared
-    cluster, and a method's own rule (`Prepared.contact_cluster`), both come from here."""
-    timer = timer if timer is not None else StageTimer()
-    with timer("contacts"):
-        model = contact_model(contacts.model)
-        surface = model.surface_contacts(grid, prob, contacts.threshold)
-        surface, marking = apply_rule(surface, contacts.rule, surface.threshold)
-    with timer("cluster"):
-        cluster = largest_contact_cluster(
-            surface.points_world,
-            surface.normals_world,
-            surface.prob_points,
-            cluster_config,
-            default_threshold=surface.threshold,
-        )
-    return surface, dataclasses.replace(cluster, contact_rule=marking.record())
 
 
 def _predict_grasps(world, config: PipelineConfig, rng: np.random.Generator, timer: StageTimer):

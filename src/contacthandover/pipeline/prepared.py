@@ -147,7 +147,7 @@ class Prepared:
     def contact_cluster(self, contacts: ContactsConfig | None = None) -> ContactCluster:
         """The contact cluster a method's ``contacts`` config asks for: the prepared one
         (``cluster``) when its source is "predicted" under the prepared rule; the predicted
-        probabilities under the method's own ``contacts.rule`` (`prepare.rule_cluster`); or,
+        probabilities under the method's own ``contacts.rule`` (`rule_cluster`); or,
         for ``source`` "ground_truth_majority", ours' cluster stage run on the ground-truth
         majority map (`oracle_contacts`; the predicted one for an object without maps,
         recorded by `cluster_record`). Each is computed once per (object, seed)."""
@@ -156,8 +156,6 @@ class Prepared:
             return self.cluster
         if ("cluster", key) not in self.variants:
             if key[0] == "predicted":
-                from contacthandover.pipeline.prepare import rule_cluster
-
                 c = dataclasses.replace(self.config.contacts, rule=key[1], threshold=key[2])
                 cluster = rule_cluster(self.grid, self.contact_prob, c, self.config.cluster)[1]
             else:
@@ -224,6 +222,31 @@ def contact_model(split: str) -> ContactModel:
     if ("contacts", split) not in _MODELS:
         _MODELS[("contacts", split)] = ContactModel.from_pretrained(split)
     return _MODELS[("contacts", split)]
+
+
+def rule_cluster(grid, prob, contacts: ContactsConfig, cluster_config, timer=None):
+    """The surface contacts of the probability grid ``prob`` under ``contacts.rule`` (and
+    ``contacts.threshold``) and their largest cluster under ``cluster_config``: (
+    `SurfaceContacts`, `ContactCluster` with the rule's record), world frame. The prepared
+    cluster (`prepare`, the prepared config's rule) and a method's own rule
+    (`Prepared.contact_cluster`) both come from here."""
+    from contacthandover.contacts.rules import apply_rule
+    from contacthandover.grasping.cluster import largest_contact_cluster
+
+    timer = timer if timer is not None else StageTimer()
+    with timer("contacts"):
+        model = contact_model(contacts.model)
+        surface = model.surface_contacts(grid, prob, contacts.threshold)
+        surface, marking = apply_rule(surface, contacts.rule, surface.threshold)
+    with timer("cluster"):
+        cluster = largest_contact_cluster(
+            surface.points_world,
+            surface.normals_world,
+            surface.prob_points,
+            cluster_config,
+            default_threshold=surface.threshold,
+        )
+    return surface, dataclasses.replace(cluster, contact_rule=marking.record())
 
 
 def artifacts(config: PipelineConfig) -> dict[str, dict]:
