@@ -85,6 +85,15 @@ def test_each_rule_gets_its_own_cluster_of_the_same_probabilities():
     assert record["cluster"]["n_points"] == len(cluster)
 
 
+def test_another_contact_model_is_refused_not_read_as_the_prepared_one():
+    from contacthandover.errors import InputError
+
+    prepared, _ = _prepared()
+    other = dataclasses.replace(prepared.config.contacts, model="heldout")
+    with pytest.raises(InputError, match="contacts.model 'heldout' differs"):
+        prepared.contact_cluster(other)
+
+
 def test_receiver_knowledge_reads_the_methods_cluster():
     """ours+'s delivery and its variants plan with the contacts of their own config: the
     knowledge of another rule holds that rule's cluster, the default one the prepared one."""

@@ -138,8 +138,18 @@ class Prepared:
 
     def contacts_key(self, contacts: ContactsConfig | None) -> tuple:
         """Which contacts ``contacts`` (a method's `ContactsConfig`; None: the prepared
-        config's) asks for: ("ground_truth_majority",) or ("predicted", rule, threshold)."""
+        config's) asks for: ("ground_truth_majority",) or ("predicted", rule, threshold).
+        The probabilities are the prepared model's, so a ``contacts.model`` other than the
+        prepared one is an `InputError` (it would be read as the prepared model's)."""
         c = contacts if contacts is not None else self.config.contacts
+        if c.model != self.config.contacts.model:
+            from contacthandover.errors import InputError
+
+            raise InputError(
+                f"contacts.model {c.model!r} differs from the prepared "
+                f"{self.config.contacts.model!r}: a method cannot change the contact model; "
+                "set it on the base config"
+            )
         if c.source != "predicted":
             return (c.source,)
         return ("predicted", c.rule, c.threshold)
