@@ -207,22 +207,66 @@ def _orient_oracle(ep: Episode, reachable) -> OrientationResult:
     """A ceiling: the reachable candidate the metric scores best (`oracle_steps`);
     candidates ordered by the majority map's eye distance (the cluster's without maps)."""
     from contacthandover.pipeline.oracle_contacts import majority_points_obj
-    from contacthandover.pipeline.oracle_steps import oracle_orientation_in_world
 
     points = majority_points_obj(ep.prepared)
     if len(points) == 0:
         points = ep.cluster_obj
-    out = oracle_orientation_in_world(
-        ep.prepared,
+    args = (
         ep.position.position_world,
         ep.carried.execution.T_obj_gripper,
         points,
-        reachable,
         ep.carried.moved.T_world_base,
-        ep.config,
     )
-    ep.fields["handover"]["orientation_oracle"] = out.to_json()["oracle"]
+    key = _oracle_key(ep, args)
+    shared = ep.prepared.variants.get(key)
+    if shared is None:
+        out = _oracle_in_scratch_world(ep, args)
+        ep.prepared.variants[key] = shared = (out, ep.method)
+    out, first = shared
+    ep.fields["handover"]["orientation_oracle"] = {
+        **out.to_json()["oracle"],
+        "shared_with": None if first == ep.method else first,
+    }
     return out.result
+
+
+def _oracle_in_scratch_world(ep: Episode, args: tuple):
+    """The orientation oracle run in a fresh world made from a snapshot of the episode's (its
+    staging and IK resets would otherwise stay in the episode client's history, and the arm
+    motion after them stepped centimetres apart from the same state reached without them):
+    the episode world is only read, so an episode that reuses another's answer goes on
+    exactly as one that computed it."""
+    from contacthandover.pipeline.oracle_steps import oracle_orientation_in_world
+    from contacthandover.sim import motion
+    from contacthandover.sim.world import HandoverWorld
+
+    prepared = ep.prepared
+    episode_world = prepared.world
+    scratch = HandoverWorld.from_snapshot(episode_world.snapshot())
+    try:
+        prepared.world = scratch
+        reachable = motion.reachability_checker(scratch, args[3])
+        return oracle_orientation_in_world(prepared, *args[:3], reachable, args[3], ep.config)
+    finally:
+        prepared.world = episode_world
+        scratch.close()
+
+
+def _oracle_key(ep: Episode, args: tuple) -> tuple:
+    """What the orientation oracle's answer is a function of, within one task: the world's
+    state (`HandoverWorld.state_digest`: the carried arm, base and object, which the
+    reachability checker starts from), its array inputs (exact bytes), and the settings it
+    reads (``orientation`` and ``visibility``; the ground truth is the task's). Methods whose
+    carried states and inputs agree (``oracle`` and ``oracle-orientation`` after the same
+    grasp) share one search: its answer is what each would compute (pure state)."""
+    arrays = tuple(np.ascontiguousarray(a, np.float64).tobytes() for a in args)
+    return (
+        "orientation oracle",
+        ep.world.state_digest(),
+        arrays,
+        repr(ep.config.orientation),
+        repr(ep.config.visibility),
+    )
 
 
 # orientation.mode -> how the delivery orientation is chosen; None: keep the post-grasp pose

@@ -40,6 +40,7 @@ history.
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import logging
 import os
 import sys
@@ -339,6 +340,29 @@ class HandoverWorld:
             self._load_snapshot(state_id)
             return
         pb.restoreState(int(state_id), physicsClientId=self.client)
+
+    def state_digest(self) -> str:
+        """A hex digest of everything a pure-state computation or the next physics step reads
+        of this world: per body (in id order) its base pose and velocity and every joint's
+        position and velocity, exact to the bit, plus the recorded motor commands, dynamics
+        and engine settings. Two worlds with the same digest are in the same state (their
+        clients' history aside: `from_snapshot` worlds that reached it the same way step
+        alike); the pipeline keys what methods share within a task by it."""
+        c = self.client
+        h = hashlib.sha256()
+        for i in range(pb.getNumBodies(physicsClientId=c)):
+            body = pb.getBodyUniqueId(i, physicsClientId=c)
+            pos, orn = pb.getBasePositionAndOrientation(body, physicsClientId=c)
+            lin, ang = pb.getBaseVelocity(body, physicsClientId=c)
+            values = [body, *pos, *orn, *lin, *ang]
+            n = pb.getNumJoints(body, physicsClientId=c)
+            if n:
+                for state in pb.getJointStates(body, range(n), physicsClientId=c):
+                    values += [state[0], state[1]]
+            h.update(np.asarray(values, np.float64).tobytes())
+        for part in recorded.settings(c):
+            h.update(repr(sorted(part.items())).encode())
+        return h.hexdigest()
 
     def snapshot(self) -> WorldSnapshot:
         """The complete state (see the module doc), for `from_snapshot` or `restore_state`.
