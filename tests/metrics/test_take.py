@@ -581,3 +581,52 @@ def test_coverage_is_measured_against_the_closed_hands_surface(scene, hand):
     assert float((sparse <= 0.01).mean()) <= exact + 1e-9
     with pytest.raises(InputError, match="per_link_measure"):
         take.TakeSearchConfig(per_link_measure=0)
+
+
+def test_the_take_search_is_shared_by_episodes_that_delivered_the_same_state(monkeypatch):
+    """`take_step._searched`: a second episode whose world has the same state digest and take
+    settings gets the first's search (copies: its poses list is its own) and the first
+    method's name; another state or other settings search again."""
+    import dataclasses
+    from types import SimpleNamespace
+
+    from contacthandover.config import TakeReadingConfig
+    from contacthandover.pipeline import take_step
+
+    @dataclasses.dataclass(frozen=True)
+    class Scene:
+        config: take.TakeSearchConfig
+
+    calls = []
+    pose = SimpleNamespace(coverage=0.8, n_contacts=10, success=False)
+
+    def fake_search(ep):
+        calls.append(ep.method)
+        return [pose], Scene(take.TakeSearchConfig()), ["map"]
+
+    monkeypatch.setattr(take_step, "_search", fake_search)
+    prepared = SimpleNamespace(variants={})
+
+    class Timer:
+        def __call__(self, name):
+            import contextlib
+
+            return contextlib.nullcontext()
+
+    def episode(method, digest, cfg=None):
+        cfg = cfg if cfg is not None else TakeReadingConfig()
+        world = SimpleNamespace(state_digest=lambda: digest)
+        return SimpleNamespace(
+            method=method, world=world, prepared=prepared, timer=Timer(),
+            config=SimpleNamespace(take=cfg),
+        )  # fmt: skip
+
+    first = take_step._searched(episode("ours", "A"))
+    again = take_step._searched(episode("a1", "A"))
+    assert calls == ["ours"] and first[-1] == "ours" and again[-1] == "ours"
+    assert again[0] == first[0] and again[0] is not first[0]
+    again[0].append("mutated")
+    assert len(take_step._searched(episode("a2", "A"))[0]) == 1
+    take_step._searched(episode("a3", "B"))
+    take_step._searched(episode("a4", "A", TakeReadingConfig(way_ins=3)))
+    assert calls == ["ours", "a3", "a4"]

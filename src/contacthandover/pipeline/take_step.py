@@ -280,8 +280,17 @@ def take_step(ep: Episode) -> None:
         ep.fields["take_failure"] = f"error: {exc}"
 
 
-def _take(ep: Episode) -> None:
+def _searched(ep: Episode):
+    """Steps 1 and the executed poses' search (no physics): (poses, scene, maps, graspable,
+    chosen, checks). A pure function of the delivered state's positions, the task's maps and
+    the take settings, so episodes that delivered the same state
+    (`HandoverWorld.state_digest`) share one search (``shared_with`` in the record)."""
     cfg = ep.config.take
+    key = ("take search", ep.world.state_digest(), repr(cfg))
+    shared = ep.prepared.variants.get(key)
+    if shared is not None:
+        poses, scene, maps, graspable, chosen, checks, first = shared
+        return list(poses), scene, maps, graspable, list(chosen), list(checks), first
     with ep.timer("take_search"):
         poses, scene, maps = _search(ep)
     graspable = graspable_share(poses)
@@ -301,6 +310,20 @@ def _take(ep: Episode) -> None:
             clear, checks[-1] = _clear_pose(scene, maps[i])
             if clear is not None:
                 poses[i] = clear
+    ep.prepared.variants[key] = (
+        tuple(poses),
+        scene,
+        maps,
+        graspable,
+        tuple(chosen),
+        tuple(checks),
+        ep.method,
+    )
+    return poses, scene, maps, graspable, chosen, checks, ep.method
+
+
+def _take(ep: Episode) -> None:
+    poses, scene, maps, graspable, chosen, checks, first = _searched(ep)
     outcomes, frames, way_ins = [], {}, []
     pictures = ep.prepared.out_dir is not None and ep.config.save_pictures
     with ep.timer("take_physics"):
@@ -335,6 +358,7 @@ def _take(ep: Episode) -> None:
         "executed_checks": checks,
         "way_ins": way_ins,
         "outcomes": [None if o is None else o.to_json() for o in outcomes],
+        "search_shared_with": None if first == ep.method else first,
     }
     ep.fields["take_failure"] = failure
     ep.take = (poses, chosen, outcomes)
