@@ -79,31 +79,3 @@ def test_records_do_not_depend_on_order_or_method_set(caplog):
     _assert_same(first["a1"], second["a1"], "a1 after a4 vs alone")
     _assert_same(first["a4"], again, "a4 from reused candidate outcomes vs executed")
 
-
-def test_orientation_oracle_shared_between_methods_gives_the_same_record():
-    """``oracle`` after ``oracle-orientation`` (same grasp, same carried state) reuses its
-    orientation search and ends exactly where ``oracle`` alone does: the search runs in a
-    scratch world, so computing it leaves nothing in the episode world's history."""
-    from contacthandover import pipeline
-    from contacthandover.config import PipelineConfig
-
-    base = PipelineConfig()
-    config = dataclasses.replace(
-        base, save_pictures=False, take=dataclasses.replace(base.take, enabled=False)
-    )
-    records = []
-    for methods in (("oracle",), ("oracle-orientation", "oracle")):
-        prepared = pipeline.prepare("mug", 0, config)
-        try:
-            records.append({m: pipeline.run_method(prepared, m).to_json() for m in methods})
-        finally:
-            prepared.close()
-    alone, after = records[0]["oracle"], records[1]["oracle"]
-    assert alone["handover"]["orientation_oracle"]["shared_with"] is None
-    assert after["handover"]["orientation_oracle"]["shared_with"] == "oracle-orientation"
-    assert after["timings_s"]["orientation"] < 0.5 * alone["timings_s"]["orientation"]
-    _assert_same(alone, after, "oracle alone vs after oracle-orientation")
-    assert (
-        alone["handover"]["orientation"]["T_world_obj"]
-        == (after["handover"]["orientation"]["T_world_obj"])
-    )

@@ -123,3 +123,28 @@ def test_oracle_candidate_score_is_the_final_state_metric(oracle_run):
     assert scores["success"] == best["success"]
     assert scores["visibility"] == pytest.approx(best["visibility"], abs=1e-12)
     assert scores["reachability"] == pytest.approx(best["reachability"], abs=1e-12)
+
+
+def test_the_shared_orientation_search_gives_the_oracle_its_own_record(oracle_run):
+    """The benchmark's ``oracle`` (after ``oracle-orientation``, same grasp and carried
+    state) reused that method's orientation search, and ends exactly where ``oracle`` run
+    alone ends: the search runs in a scratch world, so computing it leaves nothing in the
+    episode world's history (computed in the episode world, this mug's oracle ended 4.1 cm
+    apart)."""
+    from tests.pipeline.test_episode_order import _assert_same
+
+    tmp_path, _, _ = oracle_run
+    records = {r["method"]: r for r in read_episodes(tmp_path / "episodes.jsonl")}
+    after = records["oracle"]
+    assert after["handover"]["orientation_oracle"]["shared_with"] == "oracle-orientation"
+    prepared = pipeline.prepare(OBJECT, 0, _no_take())
+    try:
+        alone = pipeline.run_method(prepared, "oracle").to_json()
+    finally:
+        prepared.close()
+    assert alone["handover"]["orientation_oracle"]["shared_with"] is None
+    assert after["timings_s"]["orientation"] < 0.5 * alone["timings_s"]["orientation"]
+    assert alone["handover"]["orientation"]["T_world_obj"] == (
+        after["handover"]["orientation"]["T_world_obj"]
+    )
+    _assert_same(alone, after, "oracle alone vs after oracle-orientation")
