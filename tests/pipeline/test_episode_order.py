@@ -78,4 +78,3 @@ def test_records_do_not_depend_on_order_or_method_set(caplog):
     _assert_same(first["a4"], second["a4"], "a4 alone vs after a1")
     _assert_same(first["a1"], second["a1"], "a1 after a4 vs alone")
     _assert_same(first["a4"], again, "a4 from reused candidate outcomes vs executed")
-

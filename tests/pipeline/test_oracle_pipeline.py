@@ -144,7 +144,8 @@ def test_the_shared_orientation_search_gives_the_oracle_its_own_record(oracle_ru
         prepared.close()
     assert alone["handover"]["orientation_oracle"]["shared_with"] is None
     assert after["timings_s"]["orientation"] < 0.5 * alone["timings_s"]["orientation"]
-    assert alone["handover"]["orientation"]["T_world_obj"] == (
-        after["handover"]["orientation"]["T_world_obj"]
+    assert (
+        alone["handover"]["orientation"]["T_world_obj"]
+        == (after["handover"]["orientation"]["T_world_obj"])
     )
     _assert_same(alone, after, "oracle alone vs after oracle-orientation")
