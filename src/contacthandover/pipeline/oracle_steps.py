@@ -2,7 +2,9 @@
 reads the ground truth): of the reachable candidates of ours' set, the one the metric scores
 best, each scored by `contacthandover.pipeline.scoring.score_view` (the function that scores
 the final state) on the eye view rendered with the robot staged at that candidate
-(`contacthandover.sim.staging`)."""
+(`contacthandover.sim.staging`). The pipeline calls it on a scratch world made from a
+snapshot of the episode's (`pipeline.steps`), so the staging leaves the episode world as it
+was, and methods in the same carried state share one search."""
 
 from __future__ import annotations
 
