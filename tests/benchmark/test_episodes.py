@@ -88,3 +88,24 @@ def test_failed_episode_scores_zero_and_missing_metrics_become_failure():
 def test_success_follows_the_rule_not_the_report():
     r = normalise_episode(rec(visibility=0.5, reachability=0.9, success=True), "mug", 0, "ours")
     assert r["success"] is False and r["success_reported"] is True
+
+
+def test_a_run_records_the_checkout_it_ran_from():
+    """`git_revision` finds the checkout the package runs from (run.json's ``git``): its
+    HEAD commit and whether tracked files changed. (It looked four folders up from
+    `run_record.py`, one above the repository, and recorded None for every run.)"""
+    import subprocess
+    from pathlib import Path
+
+    import contacthandover
+    from contacthandover.benchmark import git_revision
+
+    root = Path(contacthandover.__file__).resolve().parents[2]
+    if not (root / ".git").exists():
+        pytest.skip("the package does not run from a git checkout here")
+    head = subprocess.run(
+        ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True
+    ).stdout.strip()
+    info = git_revision()
+    assert info["commit"] == head and len(head) == 40
+    assert isinstance(info["dirty"], bool)

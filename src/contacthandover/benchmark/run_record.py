@@ -20,9 +20,13 @@ log = logging.getLogger(__name__)
 
 
 def git_revision() -> dict:
-    """The package checkout's git commit and whether it had uncommitted changes."""
-    root = Path(__file__).resolve().parents[4]
+    """The package checkout's git commit and whether it had uncommitted changes (both None
+    for an installed package outside a checkout)."""
+    here = Path(__file__).resolve()
+    root = next((p for p in here.parents if (p / ".git").exists()), None)
     out: dict = {"commit": None, "dirty": None}
+    if root is None:
+        return out
     try:
         out["commit"] = (
             subprocess.run(
