@@ -234,6 +234,17 @@ def contact_model(split: str) -> ContactModel:
     return _MODELS[("contacts", split)]
 
 
+def share_once(variants: dict, key, method: str, compute):
+    """The value under ``key`` in a task's ``variants``, computed by ``compute()`` for the
+    first method that asks and kept with that method's name; returns (value, the first
+    method's name, or None when ``method`` computed it). The key must hold everything the
+    value depends on within the task, so every method gets what it would compute itself."""
+    if key not in variants:
+        variants[key] = (compute(), method)
+    value, first = variants[key]
+    return value, None if first == method else first
+
+
 def rule_cluster(grid, prob, contacts: ContactsConfig, cluster_config, timer=None):
     """The surface contacts of the probability grid ``prob`` under ``contacts.rule`` (and
     ``contacts.threshold``) and their largest cluster under ``cluster_config``: (

@@ -26,7 +26,7 @@ from contacthandover.delivery.position import handover_position, load_failure
 from contacthandover.errors import ContactHandoverError
 from contacthandover.grasping.rerank import RANK_BY, RerankResult
 from contacthandover.pipeline.pictures import save_pictures
-from contacthandover.pipeline.prepared import CarriedGrasp, Prepared, StageTimer
+from contacthandover.pipeline.prepared import CarriedGrasp, Prepared, StageTimer, share_once
 from contacthandover.pipeline.scoring import score_episode
 
 if TYPE_CHECKING:
@@ -205,7 +205,9 @@ def _orient_random(ep: Episode, reachable) -> OrientationResult:
 
 def _orient_oracle(ep: Episode, reachable) -> OrientationResult:
     """A ceiling: the reachable candidate the metric scores best (`oracle_steps`);
-    candidates ordered by the majority map's eye distance (the cluster's without maps)."""
+    candidates ordered by the majority map's eye distance (the cluster's without maps).
+    ``reachable`` (the episode world's checker) is not used: the search asks a checker of
+    its scratch world, in the same state."""
     from contacthandover.pipeline.oracle_contacts import majority_points_obj
 
     points = majority_points_obj(ep.prepared)
@@ -217,15 +219,15 @@ def _orient_oracle(ep: Episode, reachable) -> OrientationResult:
         points,
         ep.carried.moved.T_world_base,
     )
-    key = _oracle_key(ep, args)
-    shared = ep.prepared.variants.get(key)
-    if shared is None:
-        out = _oracle_in_scratch_world(ep, args)
-        ep.prepared.variants[key] = shared = (out, ep.method)
-    out, first = shared
+    out, shared_with = share_once(
+        ep.prepared.variants,
+        _oracle_key(ep, args),
+        ep.method,
+        lambda: _oracle_in_scratch_world(ep, args),
+    )
     ep.fields["handover"]["orientation_oracle"] = {
         **out.to_json()["oracle"],
-        "shared_with": None if first == ep.method else first,
+        "shared_with": shared_with,
     }
     return out.result
 

@@ -48,6 +48,7 @@ from contacthandover.metrics.take import (
     squeezed_angles,
     take_scene,
 )
+from contacthandover.pipeline.prepared import share_once
 from contacthandover.pipeline.take_inputs import estimate_surface_obj, receiver_hand_model
 from contacthandover.transforms import apply
 
@@ -281,16 +282,22 @@ def take_step(ep: Episode) -> None:
 
 
 def _searched(ep: Episode):
-    """Steps 1 and the executed poses' search (no physics): (poses, scene, maps, graspable,
-    chosen, checks). A pure function of the delivered state's positions, the task's maps and
-    the take settings, so episodes that delivered the same state
-    (`HandoverWorld.state_digest`) share one search (``shared_with`` in the record)."""
+    """Step 1 and the executed poses' search (no physics): (poses, scene, maps, graspable,
+    chosen, checks, the method that searched: this one or an earlier one). A pure function
+    of the delivered state's positions, the task's maps and the take settings, so episodes
+    that delivered the same state (`HandoverWorld.state_digest`) share one search
+    (``search_shared_with`` in the record); each gets its own lists."""
+    key = ("take search", ep.world.state_digest(), repr(ep.config.take))
+    found, shared_with = share_once(ep.prepared.variants, key, ep.method, lambda: _search_all(ep))
+    poses, scene, maps, graspable, chosen, checks = found
+    first = shared_with or ep.method
+    return list(poses), scene, maps, graspable, list(chosen), list(checks), first
+
+
+def _search_all(ep: Episode) -> tuple:
+    """`_searched`'s search itself: every map's pose, the median participants and, for
+    each, the pose with a clear way in where one exists (tuples: shared, not changed)."""
     cfg = ep.config.take
-    key = ("take search", ep.world.state_digest(), repr(cfg))
-    shared = ep.prepared.variants.get(key)
-    if shared is not None:
-        poses, scene, maps, graspable, chosen, checks, first = shared
-        return list(poses), scene, maps, graspable, list(chosen), list(checks), first
     with ep.timer("take_search"):
         poses, scene, maps = _search(ep)
     graspable = graspable_share(poses)
@@ -310,16 +317,7 @@ def _searched(ep: Episode):
             clear, checks[-1] = _clear_pose(scene, maps[i])
             if clear is not None:
                 poses[i] = clear
-    ep.prepared.variants[key] = (
-        tuple(poses),
-        scene,
-        maps,
-        graspable,
-        tuple(chosen),
-        tuple(checks),
-        ep.method,
-    )
-    return poses, scene, maps, graspable, chosen, checks, ep.method
+    return tuple(poses), scene, maps, graspable, tuple(chosen), tuple(checks)
 
 
 def _take(ep: Episode) -> None:
