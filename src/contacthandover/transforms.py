@@ -6,6 +6,8 @@ Quaternions name their order; PyBullet uses ``quat_xyzw`` (as scipy does).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.spatial.transform import Rotation
 
@@ -62,6 +64,19 @@ def rot_z(yaw_rad: float) -> np.ndarray:
 def angle_between_rotations(R_a: np.ndarray, R_b: np.ndarray) -> float:
     """Geodesic angle (rad) between two rotation matrices."""
     return float(Rotation.from_matrix(R_a.T @ R_b).magnitude())
+
+
+def quaternion_angle(quat_a_xyzw, quat_b_xyzw) -> float:
+    """Geodesic angle (rad) between two rotations given as unit (x, y, z, w) quaternions:
+    2 atan2(|v|, |w|) of the relative rotation conj(a) b (the same angle as
+    `angle_between_rotations` of their matrices, without building them)."""
+    xa, ya, za, wa = (float(v) for v in quat_a_xyzw)
+    xb, yb, zb, wb = (float(v) for v in quat_b_xyzw)
+    w = wa * wb + xa * xb + ya * yb + za * zb
+    x = wa * xb - wb * xa - (ya * zb - za * yb)
+    y = wa * yb - wb * ya - (za * xb - xa * zb)
+    z = wa * zb - wb * za - (xa * yb - ya * xb)
+    return 2.0 * math.atan2(math.sqrt(x * x + y * y + z * z), abs(w))
 
 
 def look_at(eye: np.ndarray, target: np.ndarray, up=(0.0, 0.0, 1.0)) -> np.ndarray:

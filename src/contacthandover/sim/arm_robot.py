@@ -18,13 +18,14 @@ from pathlib import Path
 
 import numpy as np
 import pybullet as pb
+from scipy.spatial.transform import Rotation
 
 from contacthandover.errors import AssetError, InputError
 from contacthandover.robot.description import RobotDescription
 from contacthandover.sim import recorded
 from contacthandover.sim._pb import get_T_world_link, link_distances, link_index
 from contacthandover.sim.base_path import turn_drive_turn
-from contacthandover.transforms import angle_between_rotations, make_T, rot_z
+from contacthandover.transforms import make_T, quaternion_angle, rot_z
 
 
 @dataclass(frozen=True)
@@ -296,12 +297,20 @@ class ArmRobot:
         self.set_joint_positions(self.arm_joints, saved)
         return T
 
-    def _pose_error(self, T_target: np.ndarray) -> tuple[float, float]:
-        """(m, rad) from the end-effector link now to `T_target` (4x4, world)."""
-        T = self.T_world_ee()
+    def _pose_error(
+        self, T_target: np.ndarray, quat_target_xyzw: np.ndarray | None = None
+    ) -> tuple[float, float]:
+        """(m, rad) from the end-effector link now to `T_target` (4x4, world), the angle from
+        the link's quaternion and the target's (`quat_target_xyzw`, unit (x, y, z, w); default
+        from `T_target`): the IK's inner loop measures it after every call."""
+        state = pb.getLinkState(
+            self.body, self.ee_link, computeForwardKinematics=True, physicsClientId=self.client
+        )
+        if quat_target_xyzw is None:
+            quat_target_xyzw = Rotation.from_matrix(T_target[:3, :3]).as_quat()
         return (
-            float(np.linalg.norm(T[:3, 3] - T_target[:3, 3])),
-            angle_between_rotations(T[:3, :3], T_target[:3, :3]),
+            float(np.linalg.norm(np.asarray(state[4]) - T_target[:3, 3])),
+            quaternion_angle(state[5], quat_target_xyzw),
         )
 
     # ---- gripper -------------------------------------------------------------------------

@@ -237,34 +237,38 @@ class Fetch(ArmRobot):
         damping = np.full(len(self.movable), config.frozen_damping)
         lower[self._ik_slots], upper[self._ik_slots] = self.lower, self.upper
         damping[self._ik_slots] = config.ik_damping
-        ranges = upper - lower
+        limits = dict(
+            lowerLimits=lower.tolist(),
+            upperLimits=upper.tolist(),
+            jointRanges=(upper - lower).tolist(),
+            jointDamping=damping.tolist(),
+        )
+        quat_target = np.asarray(quat_xyzw)
         best = (np.inf, np.inf, self.joint_positions(IK_JOINTS))
         attempts = 0
         start = np.asarray(q_start, float) if q_start is not None else best[2]
+        rest = current.copy()  # the rest pose: the frozen joints, then the IK joints as set
         for attempt in range(config.restarts + 1):
             attempts = attempt + 1
             q = start if attempt == 0 else self.random_configuration(rng)
-            self.set_joint_positions(IK_JOINTS, np.clip(q, self.lower, self.upper))
+            q = np.clip(q, self.lower, self.upper)
+            self.set_joint_positions(IK_JOINTS, q)
             for _ in range(config.calls):
-                rest = current.copy()
-                rest[self._ik_slots] = self.joint_positions(IK_JOINTS)
+                rest[self._ik_slots] = q
                 sol = pb.calculateInverseKinematics(
                     self.body,
                     self.gripper_link,
                     pos,
                     quat_xyzw,
-                    lowerLimits=lower.tolist(),
-                    upperLimits=upper.tolist(),
-                    jointRanges=ranges.tolist(),
                     restPoses=rest.tolist(),
-                    jointDamping=damping.tolist(),
                     maxNumIterations=config.iterations_per_call,
                     residualThreshold=1e-5,
                     physicsClientId=self.client,
+                    **limits,
                 )
                 q = np.clip(np.asarray(sol)[self._ik_slots], self.lower, self.upper)
                 self.set_joint_positions(IK_JOINTS, q)
-                e_pos, e_ang = self._pose_error(T_target)
+                e_pos, e_ang = self._pose_error(T_target, quat_target)
                 if e_pos + 0.1 * e_ang < best[0] + 0.1 * best[1]:
                     best = (e_pos, e_ang, q.copy())
                 if e_pos < config.converged_position_m and e_ang < config.converged_angle_rad:
