@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from contacthandover.transforms import angle_between_rotations, quaternion_angle
+from contacthandover.transforms import R_from_quat_xyzw, angle_between_rotations, quaternion_angle
 
 
 def test_quaternion_angle_matches_the_matrix_angle_over_the_whole_range():
@@ -26,3 +26,13 @@ def test_quaternion_angle_matches_the_matrix_angle_over_the_whole_range():
 
 def test_quaternion_angle_of_a_half_turn_is_pi():
     assert quaternion_angle((0, 0, 0, 1), (0, 0, 1, 0)) == pytest.approx(np.pi)
+
+
+def test_the_quaternion_matrix_is_scipys_to_the_bit():
+    rng = np.random.default_rng(3)
+    quats = rng.normal(size=(20000, 4))
+    quats[:10000] /= np.linalg.norm(quats[:10000], axis=1, keepdims=True)  # unit and not
+    for q in quats:
+        assert np.array_equal(R_from_quat_xyzw(q), Rotation.from_quat(q).as_matrix())
+    with pytest.raises(ValueError):  # scipy's refusal of a zero quaternion stays
+        R_from_quat_xyzw((0.0, 0.0, 0.0, 0.0))

@@ -104,13 +104,23 @@ class GripperGeometry:
 
     def boxes_in_gripper(self, width_m: float) -> list[OrientedBox]:
         """Palm, right and left finger boxes in the gripper_link frame at opening `width_m`."""
-        q = float(self.finger_position_for_width(np.array([width_m]))[0])
-        out = [self.palm]
-        for f in self.fingers:
-            T = f.box_link.T_frame_box.copy()
-            T[:3, 3] = T[:3, 3] + f.origin_m + q * f.axis
-            out.append(OrientedBox(T, f.box_link.half_extents_m))
-        return out
+        T, half = self.box_frames(np.array([width_m]))
+        return [OrientedBox(T[0, b], half[b]) for b in range(len(PART_NAMES))]
+
+    def box_frames(self, widths_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``T_gripper_box`` (M, 3, 4, 4) and half extents (3, 3) of the palm, right and left
+        finger boxes (order `PART_NAMES`) at openings `widths_m` (M,) metres: the palm fixed,
+        each finger box moved along its axis by the finger position of that width."""
+        q = self.finger_position_for_width(np.asarray(widths_m, float).reshape(-1))
+        T = np.empty((len(q), 1 + len(self.fingers), 4, 4))
+        T[:, 0] = self.palm.T_frame_box
+        for k, f in enumerate(self.fingers, start=1):
+            T[:, k] = f.box_link.T_frame_box
+            T[:, k, :3, 3] = (f.box_link.T_frame_box[:3, 3] + f.origin_m) + q[:, None] * f.axis
+        half = np.stack(
+            [self.palm.half_extents_m] + [f.box_link.half_extents_m for f in self.fingers]
+        )
+        return T, np.asarray(half, float)
 
     def closing_box_in_gripper(self, width_m: float) -> OrientedBox:
         """The box between the inner finger faces (gripper_link frame) at opening `width_m`."""
@@ -379,7 +389,13 @@ def pose_gripper_boxes(
     (clamped to the finger range)."""
     T, w = _check_poses(T_world_gripper, widths_m)
     g = geometry or fetch_gripper_geometry()
-    return _pose_boxes(T, [g.boxes_in_gripper(float(wi)) for wi in w], len(PART_NAMES))
+    T_box, half = g.box_frames(w)
+    T_world_box = np.einsum("mij,mbjk->mbik", T, T_box)
+    return PosedBoxes(
+        T_world_box[..., :3, :3],
+        T_world_box[..., :3, 3],
+        np.array(np.broadcast_to(half, (len(w), *half.shape))),
+    )
 
 
 def pose_closing_volumes(
