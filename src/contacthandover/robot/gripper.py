@@ -368,15 +368,9 @@ def _check_poses(T_world_gripper: np.ndarray, widths_m: np.ndarray) -> tuple[np.
     return T, np.maximum(w, 0.0)
 
 
-def _pose_boxes(
-    T: np.ndarray, boxes_per_grasp: list[list[OrientedBox]], n_boxes: int
-) -> PosedBoxes:
-    if len(boxes_per_grasp) == 0:  # no grasps: empty (0, B, ...) arrays
-        return PosedBoxes(
-            np.zeros((0, n_boxes, 3, 3)), np.zeros((0, n_boxes, 3)), np.zeros((0, n_boxes, 3))
-        )
-    T_box = np.array([[b.T_frame_box for b in bs] for bs in boxes_per_grasp])  # (M, B, 4, 4)
-    half = np.array([[b.half_extents_m for b in bs] for bs in boxes_per_grasp])
+def _pose_boxes(T: np.ndarray, T_box: np.ndarray, half: np.ndarray) -> PosedBoxes:
+    """Boxes ``T_box`` (M, B, 4, 4, gripper frame) with half extents (M, B, 3) posed by the
+    grasps ``T`` (M, 4, 4, world)."""
     T_world_box = np.einsum("mij,mbjk->mbik", T, T_box)
     return PosedBoxes(T_world_box[..., :3, :3], T_world_box[..., :3, 3], half)
 
@@ -390,12 +384,7 @@ def pose_gripper_boxes(
     T, w = _check_poses(T_world_gripper, widths_m)
     g = geometry or fetch_gripper_geometry()
     T_box, half = g.box_frames(w)
-    T_world_box = np.einsum("mij,mbjk->mbik", T, T_box)
-    return PosedBoxes(
-        T_world_box[..., :3, :3],
-        T_world_box[..., :3, 3],
-        np.array(np.broadcast_to(half, (len(w), *half.shape))),
-    )
+    return _pose_boxes(T, T_box, np.array(np.broadcast_to(half, (len(w), *half.shape))))
 
 
 def pose_closing_volumes(
@@ -404,7 +393,10 @@ def pose_closing_volumes(
     """The between-the-fingers box (B = 1) for M gripper poses and widths, world frame."""
     T, w = _check_poses(T_world_gripper, widths_m)
     g = geometry or fetch_gripper_geometry()
-    return _pose_boxes(T, [[g.closing_box_in_gripper(float(wi))] for wi in w], 1)
+    boxes = [g.closing_box_in_gripper(float(wi)) for wi in w]
+    T_box = np.array([b.T_frame_box for b in boxes]).reshape(len(w), 1, 4, 4)
+    half = np.array([b.half_extents_m for b in boxes]).reshape(len(w), 1, 3)
+    return _pose_boxes(T, T_box, half)
 
 
 def points_in_boxes(points_world: np.ndarray, boxes: PosedBoxes) -> np.ndarray:

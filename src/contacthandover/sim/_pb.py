@@ -43,8 +43,16 @@ def get_T_world_link(body: int, link: int, client: int) -> np.ndarray:
     """4x4 pose of a link's URDF frame in the world (forward kinematics of the current state)."""
     if link == -1:
         return get_T_world_base(body, client)
+    return T_from_pos_quat_xyzw(*get_pos_quat_world_link(body, link, client))
+
+
+def get_pos_quat_world_link(body: int, link: int, client: int) -> tuple:
+    """Position (3,) and (x, y, z, w) quaternion of a link's URDF frame in the world, as
+    PyBullet gives them (forward kinematics of the current state; the base: ``link=-1``)."""
+    if link == -1:
+        return pos_quat_xyzw_from_T(get_T_world_base(body, client))
     state = pb.getLinkState(body, link, computeForwardKinematics=True, physicsClientId=client)
-    return T_from_pos_quat_xyzw(state[4], state[5])
+    return state[4], state[5]
 
 
 def link_distances(

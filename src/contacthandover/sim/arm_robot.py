@@ -23,7 +23,12 @@ from scipy.spatial.transform import Rotation
 from contacthandover.errors import AssetError, InputError
 from contacthandover.robot.description import RobotDescription
 from contacthandover.sim import recorded
-from contacthandover.sim._pb import get_T_world_link, link_distances, link_index
+from contacthandover.sim._pb import (
+    get_pos_quat_world_link,
+    get_T_world_link,
+    link_distances,
+    link_index,
+)
 from contacthandover.sim.base_path import turn_drive_turn
 from contacthandover.transforms import make_T, quaternion_angle, rot_z
 
@@ -303,14 +308,12 @@ class ArmRobot:
         """(m, rad) from the end-effector link now to `T_target` (4x4, world), the angle from
         the link's quaternion and the target's (`quat_target_xyzw`, unit (x, y, z, w); default
         from `T_target`): the IK's inner loop measures it after every call."""
-        state = pb.getLinkState(
-            self.body, self.ee_link, computeForwardKinematics=True, physicsClientId=self.client
-        )
+        pos, quat = get_pos_quat_world_link(self.body, self.ee_link, self.client)
         if quat_target_xyzw is None:
             quat_target_xyzw = Rotation.from_matrix(T_target[:3, :3]).as_quat()
         return (
-            float(np.linalg.norm(np.asarray(state[4]) - T_target[:3, 3])),
-            quaternion_angle(state[5], quat_target_xyzw),
+            float(np.linalg.norm(np.asarray(pos) - T_target[:3, 3])),
+            quaternion_angle(quat, quat_target_xyzw),
         )
 
     # ---- gripper -------------------------------------------------------------------------

@@ -243,7 +243,6 @@ class Fetch(ArmRobot):
             jointRanges=(upper - lower).tolist(),
             jointDamping=damping.tolist(),
         )
-        quat_target = np.asarray(quat_xyzw)
         best = (np.inf, np.inf, self.joint_positions(IK_JOINTS))
         attempts = 0
         start = np.asarray(q_start, float) if q_start is not None else best[2]
@@ -268,7 +267,7 @@ class Fetch(ArmRobot):
                 )
                 q = np.clip(np.asarray(sol)[self._ik_slots], self.lower, self.upper)
                 self.set_joint_positions(IK_JOINTS, q)
-                e_pos, e_ang = self._pose_error(T_target, quat_target)
+                e_pos, e_ang = self._pose_error(T_target, quat_xyzw)
                 if e_pos + 0.1 * e_ang < best[0] + 0.1 * best[1]:
                     best = (e_pos, e_ang, q.copy())
                 if e_pos < config.converged_position_m and e_ang < config.converged_angle_rad:
