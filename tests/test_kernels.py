@@ -149,3 +149,47 @@ def test_points_in_boxes_counts_what_the_box_test_counts():
     got = points_in_boxes(points, centres, R, half)
     np.testing.assert_array_equal(got, want)
     assert want.min() > 0
+
+
+def test_stacked_boxes_give_the_box_by_box_answers():
+    """`BoxStack`: the clearance and the point-in-box test of the boxes stacked once are the
+    sequence's, to the bit."""
+    from contacthandover.robot.boxes import inside_any_box, stack_boxes
+
+    rng = np.random.default_rng(5)
+    boxes = _random_boxes(rng, 9)
+    stack = stack_boxes(boxes)
+    pts = (rng.normal(size=(30, 40, 3)) * 0.05 + rng.normal(size=(30, 1, 3)) * 0.2).astype(
+        np.float32
+    )
+    centres = pts.mean(1).astype(float)
+    a = hs.box_clearance(pts, boxes, centres, 0.1)
+    b = hs.box_clearance(pts, stack, centres, 0.1)
+    assert a.tobytes() == b.tobytes()
+    flat = pts.reshape(-1, 3).astype(float)
+    inside = stack.contains_any(flat)
+    assert inside.any() and (~inside).any()
+    np.testing.assert_array_equal(inside, inside_any_box(flat, boxes))
+    empty = stack_boxes([])
+    assert len(empty) == 0 and not empty.contains_any(flat).any()
+    assert np.all(hs.box_clearance(pts, empty, centres, 0.1) == np.inf)
+
+
+@pytest.mark.parametrize("radius", [0.004, 0.01, 0.03])
+def test_within_radius_is_the_nearest_neighbour_test(radius):
+    """`kernels.within_radius` (a cell grid) answers what SciPy's KD-tree nearest-neighbour
+    query with the radius as upper bound answers, points at the radius itself included."""
+    from scipy.spatial import cKDTree
+
+    rng = np.random.default_rng(6)
+    pts = rng.normal(size=(700, 3)) * 0.04
+    queries = np.concatenate([rng.normal(size=(900, 3)) * 0.05, pts[:50] + [radius, 0.0, 0.0]])
+    got = kernels.within_radius(pts, queries, radius)
+    expect = cKDTree(pts).query(queries, distance_upper_bound=radius)[0] <= radius
+    assert expect.any() and (~expect).any()
+    np.testing.assert_array_equal(got, expect)
+    grid = np.stack(np.meshgrid(*[np.arange(4) * radius] * 3), -1).reshape(-1, 3)
+    near = grid + [0, 0, 0.999 * radius]  # a lattice the cells' own width apart, in reach
+    np.testing.assert_array_equal(kernels.within_radius(grid, near, radius), np.ones(64, bool))
+    assert not kernels.within_radius(pts[:0], queries, radius).any()
+    assert kernels.within_radius(pts, queries[:0], radius).shape == (0,)

@@ -212,3 +212,74 @@ def points_in_boxes(points, centre_box, R_box, half_box):  # pragma: no cover
                     n_in += 1
         out[k] = n_in
     return out
+
+
+@njit(cache=True)
+def within_radius(points, queries, radius_m):  # pragma: no cover
+    """(Q,) bool: which of the (Q, 3) float64 ``queries`` have one of the (P, 3) float64
+    ``points`` within ``radius_m``: a squared distance (summed in x, y, z order) below
+    ``radius_m ** 2``, the test of SciPy's KD-tree nearest-neighbour query with that
+    ``distance_upper_bound`` (a point at exactly the radius is out). The points
+    are binned into cubic cells a hair wider than the radius (counting sort), so each query
+    scans only the 27 cells around its own and stops at its first point within reach."""
+    P, Q = points.shape[0], queries.shape[0]
+    out = np.zeros(Q, np.bool_)
+    if P == 0 or Q == 0:
+        return out
+    r2 = radius_m * radius_m
+    cell = radius_m * (1.0 + 1e-9)
+    lo = np.empty(3)
+    n = np.empty(3, np.int64)
+    for a in range(3):
+        lo[a] = points[0, a]
+        hi = points[0, a]
+        for p in range(P):
+            lo[a] = min(lo[a], points[p, a])
+            hi = max(hi, points[p, a])
+        n[a] = np.int64(np.floor((hi - lo[a]) / cell)) + 1
+    cell_of = np.empty(P, np.int64)
+    start = np.zeros(n[0] * n[1] * n[2] + 1, np.int64)
+    for p in range(P):
+        i = np.int64(np.floor((points[p, 0] - lo[0]) / cell))
+        j = np.int64(np.floor((points[p, 1] - lo[1]) / cell))
+        k = np.int64(np.floor((points[p, 2] - lo[2]) / cell))
+        c = (i * n[1] + j) * n[2] + k
+        cell_of[p] = c
+        start[c + 1] += 1
+    for c in range(len(start) - 1):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    order = np.empty(P, np.int64)
+    for p in range(P):
+        c = cell_of[p]
+        order[fill[c]] = p
+        fill[c] += 1
+    for q in range(Q):
+        x, y, z = queries[q, 0], queries[q, 1], queries[q, 2]
+        fi = np.floor((x - lo[0]) / cell)
+        fj = np.floor((y - lo[1]) / cell)
+        fk = np.floor((z - lo[2]) / cell)
+        if fi < -1 or fj < -1 or fk < -1 or fi > n[0] or fj > n[1] or fk > n[2]:
+            continue
+        i0, j0, k0 = np.int64(fi), np.int64(fj), np.int64(fk)
+        found = False
+        for i in range(max(i0 - 1, 0), min(i0 + 2, n[0])):
+            for j in range(max(j0 - 1, 0), min(j0 + 2, n[1])):
+                for k in range(max(k0 - 1, 0), min(k0 + 2, n[2])):
+                    c = (i * n[1] + j) * n[2] + k
+                    for s in range(start[c], start[c + 1]):
+                        p = order[s]
+                        dx = points[p, 0] - x
+                        dy = points[p, 1] - y
+                        dz = points[p, 2] - z
+                        if dx * dx + dy * dy + dz * dz < r2:
+                            found = True
+                            break
+                    if found:
+                        break
+                if found:
+                    break
+            if found:
+                break
+        out[q] = found
+    return out

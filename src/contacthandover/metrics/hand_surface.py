@@ -23,7 +23,7 @@ from contacthandover import kernels
 from contacthandover.errors import InputError
 from contacthandover.metrics.base import check_points
 from contacthandover.robot import hand as mpl
-from contacthandover.robot.boxes import OrientedBox, as_box
+from contacthandover.robot.boxes import BoxStack, OrientedBox, stack_boxes
 from contacthandover.transforms import invert
 from contacthandover.voxelgrid import GridFrame
 
@@ -538,26 +538,26 @@ def surface_world(
 
 def box_clearance(
     points_world: np.ndarray,
-    boxes: Sequence[OrientedBox],
+    boxes: Sequence[OrientedBox] | BoxStack,
     centres_world: np.ndarray,
     radius_m: float,
 ) -> np.ndarray:
     """(U,) smallest signed distance (metres; negative: a point inside) from each hand's points
-    (U, N, 3) to the boxes; ``inf`` with no boxes. A box farther than ``radius_m`` (the hand's
-    reach about its centre ``centres_world`` (U, 3)) plus its own half diagonal from a hand is
-    not tested point by point: that hand gets the lower bound of the centre distance."""
+    (U, N, 3) to the boxes (a sequence, or stacked once with `stack_boxes` by a caller that
+    tests the same boxes often); ``inf`` with no boxes. A box farther than ``radius_m`` (the
+    hand's reach about its centre ``centres_world`` (U, 3)) plus its own half diagonal from a
+    hand is not tested point by point: that hand gets the lower bound of the centre
+    distance."""
     U = points_world.shape[0]
-    if len(boxes) == 0:
+    stack = boxes if isinstance(boxes, BoxStack) else stack_boxes(boxes)
+    if len(stack) == 0:
         return np.full(U, np.inf)
-    posed = [as_box(box) for box in boxes]
-    T = np.stack([b.T_frame_box for b in posed])
-    half = np.stack([b.half_extents_m for b in posed])
     return kernels.box_clearance(
         np.ascontiguousarray(points_world),
-        np.ascontiguousarray(T[:, :3, 3]),
-        np.ascontiguousarray(T[:, :3, :3]),
-        half,
-        np.linalg.norm(half, axis=1),
+        stack.centre,
+        stack.R,
+        stack.half,
+        stack.diag,
         np.ascontiguousarray(centres_world, float),
         float(radius_m),
     )

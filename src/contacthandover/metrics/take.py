@@ -71,16 +71,18 @@ import logging
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from scipy.spatial import cKDTree
 
+from contacthandover import kernels
 from contacthandover.errors import InputError
 from contacthandover.human_model import HumanModel
 from contacthandover.metrics import hand_surface as hs
 from contacthandover.metrics.base import check_points
 from contacthandover.robot import hand as mpl
-from contacthandover.robot.boxes import OrientedBox, as_box
+from contacthandover.robot.boxes import BoxStack, OrientedBox, as_box, stack_boxes
 from contacthandover.transforms import apply
 from contacthandover.voxelgrid import GridFrame
 
@@ -278,11 +280,32 @@ class TakeScene:
     model: mpl.HandModel
     kit: hs.HandKit
     config: TakeSearchConfig
-    dense: dict = field(default_factory=dict)  # closed candidate -> `_measured`'s KD-tree
+    dense: dict = field(default_factory=dict)  # closed candidate -> `_measured`'s samples
 
     @property
     def reach_limit_m(self) -> float:
         return self.human.upper_arm_m + self.human.forearm_m + self.config.reach_margin_m
+
+    @cached_property
+    def robot_stack(self) -> BoxStack:
+        """``robot_boxes`` stacked (`stack_boxes`), built once for the many clearance tests."""
+        return stack_boxes(self.robot_boxes)
+
+    @cached_property
+    def body_stack(self) -> BoxStack:
+        return stack_boxes(self.body_boxes)
+
+    @cached_property
+    def path_stack(self) -> BoxStack:
+        """The boxes an approach path must clear: the robot's, and the body's when
+        ``config.avoid_body``."""
+        return stack_boxes(self.robot_boxes + (self.body_boxes if self.config.avoid_body else ()))
+
+    @cached_property
+    def blocking_stack(self) -> BoxStack:
+        """The robot's boxes and the gripper's closing volumes: a contact inside one cannot be
+        covered."""
+        return stack_boxes(self.robot_boxes + self.closing_volumes)
 
 
 def _tangents(n: np.ndarray) -> np.ndarray:
@@ -383,6 +406,11 @@ class _MapRequest:
     first: np.ndarray
     measured: dict = field(default_factory=dict)  # candidate key -> `_measured` coverage
 
+    @cached_property
+    def coverable_contacts(self) -> np.ndarray:
+        """(Kc, 3) float64 contiguous: the contacts a hand can cover."""
+        return np.ascontiguousarray(self.contacts[self.coverable], float)
+
 
 def _patch_axis(points: np.ndarray, normals: np.ndarray) -> np.ndarray:
     """The wrap axis of a patch: the direction its normals vary least along when they vary
@@ -453,9 +481,7 @@ def _map_request(scene: TakeScene, contacts: np.ndarray) -> _MapRequest:
     if K == 0:
         none = np.zeros(0, np.int64)
         return _MapRequest(contacts, np.zeros(0, bool), none, none, np.zeros(0, bool))
-    coverable = np.ones(K, bool)
-    for box in scene.robot_boxes + scene.closing_volumes:
-        coverable &= ~box.contains(contacts)
+    coverable = ~scene.blocking_stack.contains_any(contacts)
     usable = contacts[coverable] if coverable.any() else contacts
     normals = scene.field.normals_world[scene.field.nearest(usable)]
     # contacts within the patch radius of each anchor (the boundary inside, as <= r)
@@ -605,8 +631,8 @@ def _evaluate(scene: TakeScene, keys: np.ndarray) -> _Batch:
         # already inside the robot (or the body) is invalid whatever its fingers do
         rp = (rigid_hand @ np.swapaxes(R[rows], 1, 2) + origin[rows, None, :]).astype(np.float32)
         mid = origin[rows] + R[rows] @ kit.palm_point
-        rigid_robot[rows] = hs.box_clearance(rp, scene.robot_boxes, mid, kit.radius_m)
-        rigid_body[rows] = hs.box_clearance(rp, scene.body_boxes, mid, kit.radius_m)
+        rigid_robot[rows] = hs.box_clearance(rp, scene.robot_stack, mid, kit.radius_m)
+        rigid_body[rows] = hs.box_clearance(rp, scene.body_stack, mid, kit.radius_m)
         blocked = (rigid_robot[rows] <= cfg.robot_clearance_m) | (
             cfg.avoid_body & (rigid_body[rows] <= 0.0)
         )
@@ -628,7 +654,7 @@ def _evaluate(scene: TakeScene, keys: np.ndarray) -> _Batch:
     centres = origin + R @ kit.palm_point
     nan = np.full(U, np.nan)
     clear = [nan.copy(), nan.copy()]
-    for i, boxes in enumerate((scene.robot_boxes, scene.body_boxes)):
+    for i, boxes in enumerate((scene.robot_stack, scene.body_stack)):
         clear[i][live] = hs.box_clearance(pts[live], boxes, centres[live], kit.radius_m)
     # only samples near the object can cover a contact on it: kept, first, for `covered`
     near = sdf < cfg.coverage_radius_m + 2 * f.cell_m
@@ -673,9 +699,11 @@ def _measured(scene: TakeScene, b: _Batch, rows: np.ndarray, req: _MapRequest) -
     that decides a pose's validity. The search's own samples (``per_link_cover``, 16 per
     link, about a centimetre apart) leave gaps as wide as the radius and read low (docs/take.md,
     "Measuring the cover"; `tests/metrics/test_take.py` checks the measure against the posed
-    link meshes). Memoised per map and candidate key; each closed candidate's dense samples
-    near the object are kept on the scene (``scene.dense``, keyed by the candidate's key and
-    its closed pose, so a scene reused with settings that close it elsewhere recomputes)."""
+    link meshes). Only the coverable contacts can count, so only they are tested
+    (`kernels.within_radius`). Memoised per map and candidate key; each closed candidate's
+    dense samples near the object are kept on the scene (``scene.dense``, keyed by the
+    candidate's key and its closed pose, so a scene reused with settings that close it
+    elsewhere recomputes)."""
     cfg = scene.config
 
     def closed(r: int) -> tuple:
@@ -689,14 +717,11 @@ def _measured(scene: TakeScene, b: _Batch, rows: np.ndarray, req: _MapRequest) -
         pts = hs.surface_world(scene.model, b.q[new], dense, b.R[new] @ scene.kit.M, b.origin[new])
         near = scene.field.distance(pts) < cfg.coverage_radius_m + 2 * scene.field.cell_m
         for r, p, m in zip(new.tolist(), pts, near, strict=True):
-            scene.dense[keys[r]] = cKDTree(p[m]) if m.any() else None
+            scene.dense[keys[r]] = np.ascontiguousarray(p[m], float)
+    targets = req.coverable_contacts
     for r in todo:
-        tree = scene.dense[keys[r]]
-        hit = np.zeros(len(req.contacts), bool)
-        if tree is not None and len(req.contacts):
-            hit = tree.query(req.contacts, distance_upper_bound=cfg.coverage_radius_m)[0]
-            hit = hit <= cfg.coverage_radius_m
-        req.measured[int(b.keys[r])] = float((hit & req.coverable).sum() / max(len(hit), 1))
+        hit = kernels.within_radius(scene.dense[keys[r]], targets, cfg.coverage_radius_m)
+        req.measured[int(b.keys[r])] = float(hit.sum() / max(len(req.contacts), 1))
     return np.array([req.measured[int(b.keys[r])] for r in rows.tolist()], float)
 
 
@@ -792,7 +817,6 @@ def path_clearance(
     R = b.R[r]
     A = R @ kit.M
     back = R[:, :, 2] if back_world is None else np.asarray(back_world, float).reshape(-1, 3)
-    boxes = scene.robot_boxes + (scene.body_boxes if cfg.avoid_body else ())
     out = np.full(len(r), np.inf)
     steps = [
         (d, q_path)
@@ -804,7 +828,7 @@ def path_clearance(
         o = b.origin[r] + d * back
         pts = hs.surface_world(model, qk, kit.close_surface, A, o)
         mid = o + R @ kit.palm_point
-        out = np.minimum(out, hs.box_clearance(pts, boxes, mid, kit.radius_m))
+        out = np.minimum(out, hs.box_clearance(pts, scene.path_stack, mid, kit.radius_m))
     return out
 
 

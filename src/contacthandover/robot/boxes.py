@@ -59,6 +59,45 @@ def as_box(box) -> OrientedBox:
     return OrientedBox(T, half)
 
 
+@dataclass(frozen=True)
+class BoxStack:
+    """B boxes as arrays, for tests over many points at once: centres (B, 3) and rotations
+    frame <- box (B, 3, 3), half extents (B, 3) and half diagonals (B,) metres. Built by
+    `stack_boxes`; each box's arithmetic is `OrientedBox.contains`' own."""
+
+    centre: np.ndarray
+    R: np.ndarray
+    half: np.ndarray
+    diag: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.half)
+
+    def contains_any(self, points_frame: np.ndarray) -> np.ndarray:
+        """(N,) bool: which (N, 3) points lie inside at least one box (boundary inside), the
+        same answer as `OrientedBox.contains` box by box."""
+        points = np.asarray(points_frame, float)
+        if len(self) == 0:
+            return np.zeros(len(points), bool)
+        local = (points[None] - self.centre[:, None, :]) @ self.R  # (B, N, 3)
+        return np.all(np.abs(local) <= self.half[:, None, :], axis=2).any(axis=0)
+
+
+def stack_boxes(boxes: Iterable) -> BoxStack:
+    """The checked boxes (`as_box` each) as one `BoxStack`."""
+    posed = [as_box(b) for b in boxes]
+    if not posed:
+        return BoxStack(np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 3)), np.zeros(0))
+    T = np.stack([b.T_frame_box for b in posed])
+    half = np.stack([b.half_extents_m for b in posed])
+    return BoxStack(
+        np.ascontiguousarray(T[:, :3, 3]),
+        np.ascontiguousarray(T[:, :3, :3]),
+        half,
+        np.linalg.norm(half, axis=1),
+    )
+
+
 def inside_any_box(points: np.ndarray, boxes: Iterable) -> np.ndarray:
     """(N,) bool: which (N, 3) points lie inside at least one of the boxes (same frame)."""
     points = np.asarray(points, float)

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import cached_property, lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -127,24 +127,46 @@ class HandModel:
         """Joint angles (..., J) clipped to the file's ranges."""
         return np.clip(np.asarray(q, float), self.lower, self.upper)
 
+    @cached_property
+    def _fk_terms(self) -> tuple:
+        """Per link, what `forward_kinematics` needs besides the angles: (parent, joint
+        index, T_parent_link, and for a hinge its skew matrix K of the unit axis, K @ K and
+        its position), the terms of `_axis_angle_R` computed once."""
+        terms = []
+        for link in self.links:
+            hinge = None
+            if link.joint >= 0:
+                j = self.joints[link.joint]
+                a = np.asarray(j.axis, float) / np.linalg.norm(j.axis)
+                K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+                hinge = (K, K @ K, np.asarray(j.pos_m, float))
+            terms.append((link.parent, link.joint, np.asarray(link.T_parent_link, float), hinge))
+        return tuple(terms)
+
     def forward_kinematics(self, q: np.ndarray) -> np.ndarray:
         """(..., L, 4, 4) link poses in the hand frame for joint angles (..., J) radians
-        (not clipped: clip first with `clip` to stay in range)."""
+        (not clipped: clip first with `clip` to stay in range). Each hinge turns by
+        `_axis_angle_R`'s rotation about its position."""
         q = np.asarray(q, float)
         if q.shape[-1] != len(self.joints):
             raise InputError(f"hand joint angles need {len(self.joints)} values, got {q.shape}")
         batch = q.shape[:-1]
         out = np.empty((*batch, len(self.links), 4, 4))
-        for i, link in enumerate(self.links):
-            T = np.broadcast_to(link.T_parent_link, (*batch, 4, 4)).copy()
-            if link.parent >= 0:
-                T = out[..., link.parent, :, :] @ T
-            if link.joint >= 0:
-                j = self.joints[link.joint]
-                R = _axis_angle_R(j.axis, q[..., link.joint])
-                J = np.broadcast_to(np.eye(4), (*batch, 4, 4)).copy()
+        eye3 = np.eye(3)
+        J = np.zeros((*batch, 4, 4))
+        J[..., 3, 3] = 1.0
+        for i, (parent, joint, T_parent_link, hinge) in enumerate(self._fk_terms):
+            if parent >= 0:
+                T = out[..., parent, :, :] @ T_parent_link
+            else:
+                T = np.broadcast_to(T_parent_link, (*batch, 4, 4)).copy()
+            if hinge is not None:
+                K, KK, pos = hinge
+                angle = q[..., joint]
+                s, c = np.sin(angle)[..., None, None], np.cos(angle)[..., None, None]
+                R = eye3 + s * K + (1 - c) * KK
                 J[..., :3, :3] = R
-                J[..., :3, 3] = j.pos_m - np.einsum("...ij,j->...i", R, j.pos_m)
+                J[..., :3, 3] = pos - np.einsum("...ij,j->...i", R, pos)
                 T = T @ J
             out[..., i, :, :] = T
         return out
