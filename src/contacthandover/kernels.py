@@ -24,7 +24,8 @@ def box_clearance(
     """(U,) float64: the least signed distance (metres, negative inside) from each hand's
     points (U, N, 3) to B boxes (world centres (B, 3), rotations world <- box (B, 3, 3), half
     extents (B, 3), half diagonals (B,)); a box farther than ``radius_m`` plus its half
-    diagonal from a hand's centre (U, 3) gives that hand the lower bound instead."""
+    diagonal from a hand's centre (U, 3) gives that hand the lower bound instead. A point that
+    cannot come nearer than the best so far is not tested: the same minimum, to the bit."""
     U, N, B = points.shape[0], points.shape[1], centre_box.shape[0]
     out = np.full(U, np.inf)
     for u in range(U):
@@ -41,6 +42,12 @@ def box_clearance(
                 px = np.float64(points[u, n, 0]) - centre_box[b, 0]
                 py = np.float64(points[u, n, 1]) - centre_box[b, 1]
                 pz = np.float64(points[u, n, 2]) - centre_box[b, 2]
+                # a point's signed distance is at least its distance to the centre less the
+                # half diagonal, so one farther than the best so far plus the half diagonal
+                # (and a margin far above rounding) cannot lower the minimum
+                reach = best + diag_box[b] + 1e-9
+                if px * px + py * py + pz * pz > reach * reach:
+                    continue
                 lx = abs(px * R_box[b, 0, 0] + py * R_box[b, 1, 0] + pz * R_box[b, 2, 0])
                 ly = abs(px * R_box[b, 0, 1] + py * R_box[b, 1, 1] + pz * R_box[b, 2, 1])
                 lz = abs(px * R_box[b, 0, 2] + py * R_box[b, 1, 2] + pz * R_box[b, 2, 2])
