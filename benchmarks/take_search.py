@@ -13,12 +13,21 @@ and graspable share of search settings side by side, in one process.
    samples (16 per link) and the exact share against the posed link meshes
    (`metrics.take.hand_mesh_world`, trimesh closest points), contacts inside the gripper
    excluded as the reading excludes them (docs/take.md, "Measuring the cover").
+4. ``stage``: the take step's whole search stage (`pipeline.take_step._search_all`: the
+   scene, every map's search and the executed pose's way in) on live episodes, each call
+   repeated ``--repeat`` more times (the first call, which also fills caches, is not
+   timed); prints per object the seconds of the repeats and their median over objects, and
+   stores every call's result (``--out``/stage.pkl: the hand poses, graspable share, chosen
+   participants and way-in checks, as their repr) so that ``--against`` another version's
+   file checks that both return the same.
 
 Usage: .venv/bin/python -m benchmarks.take_search collect [--objects mug,...] [--seed 0]
     [--method ours+] [--out runs/take_search]
     .venv/bin/python -m benchmarks.take_search compare [--offsets "0,0.5,1;0,0.25,0.5,0.75,1"]
     [--out runs/take_search]
     .venv/bin/python -m benchmarks.take_search cover [--maps 12] [--out runs/take_search]
+    .venv/bin/python -m benchmarks.take_search stage [--objects ...] [--repeat 2]
+    [--out runs/take_search] [--against OTHER/stage.pkl]
 """
 
 from __future__ import annotations
@@ -132,9 +141,59 @@ def compare(lattices: list[tuple[float, ...]], out: Path) -> None:
         print(f"offsets {o}: median {t:.2f} s per episode's maps, mean graspable {g:.3f}")
 
 
+def stage(objects: list[str], seed: int, method: str, repeat: int, out: Path, against) -> None:
+    from contacthandover.config import PipelineConfig
+    from contacthandover.errors import InputError
+    from contacthandover.pipeline import take_step
+    from contacthandover.pipeline.episode import run_method
+    from contacthandover.pipeline.prepare import prepare, release
+
+    search = take_step._search_all
+    results, times, current = {}, {}, {}
+
+    def timed(*a, **k):
+        first = search(*a, **k)
+        ts = []
+        for _ in range(repeat):
+            t = time.perf_counter()
+            search(*a, **k)
+            ts.append(time.perf_counter() - t)
+        key = current["key"]
+        times.setdefault(key, []).extend(ts)
+        poses, _scene, _maps, graspable, chosen, checks = first  # the scene and maps: inputs
+        results.setdefault(key, []).append(repr((poses, graspable, chosen, checks)))
+        return first
+
+    take_step._search_all = timed
+    try:
+        for name in objects:
+            p = prepare(name, seed, PipelineConfig(save_pictures=False))
+            try:
+                current["key"] = name
+                run_method(p, method)
+            finally:
+                release(p)
+            print(f"{name:16s} {' '.join(f'{t:.3f}' for t in times.get(name, []))} s", flush=True)
+    finally:
+        take_step._search_all = search
+    if times:
+        med = np.median([np.median(v) for v in times.values()])
+        print(f"median over objects of each one's median: {med:.3f} s ({method}, seed {seed})")
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "stage.pkl").write_bytes(pickle.dumps(results))
+    if against is not None:
+        if not Path(against).is_file():
+            raise InputError(f"--against: no such file {against}")
+        other = pickle.loads(Path(against).read_bytes())
+        same = [k for k in results if other.get(k) == results[k]]
+        print(f"same results as {against}: {len(same)} of {len(results)} objects")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("step", choices=("collect", "compare", "cover"))
+    ap.add_argument("step", choices=("collect", "compare", "cover", "stage"))
+    ap.add_argument("--repeat", type=int, default=2)
+    ap.add_argument("--against", type=Path, default=None)
     ap.add_argument("--maps", type=int, default=12)
     ap.add_argument("--objects", default="mug,apple,cell_phone,door_knob,wine_glass")
     ap.add_argument("--seed", type=int, default=0)
@@ -146,6 +205,8 @@ def main() -> None:
         collect(args.objects.split(","), args.seed, args.method, args.out)
     elif args.step == "cover":
         cover(args.out, args.maps)
+    elif args.step == "stage":
+        stage(args.objects.split(","), args.seed, args.method, args.repeat, args.out, args.against)
     else:
         lattices = [tuple(float(v) for v in s.split(",")) for s in args.offsets.split(";")]
         compare(lattices, args.out)
