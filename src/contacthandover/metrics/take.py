@@ -71,7 +71,7 @@ import logging
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -287,6 +287,17 @@ class TakeScene:
         return self.human.upper_arm_m + self.human.forearm_m + self.config.reach_margin_m
 
     @cached_property
+    def anchor_prior(self) -> tuple[np.ndarray, np.ndarray]:
+        """(A,) and (A,): each anchor's weight factors in `_pick_anchors`, its facing the
+        shoulder (1.25 plus the cosine of its normal to the shoulder) and its clearance of
+        the robot (the distance to the nearest robot box over ``anchor_clear_m``, in 0.2 to
+        1)."""
+        to_sh = self.human.shoulder_world - self.anchors
+        to_sh /= np.linalg.norm(to_sh, axis=1, keepdims=True)
+        facing = 1.25 + np.einsum("ij,ij->i", self.anchor_normals, to_sh)
+        return facing, np.clip(self.anchor_robot_m / self.config.anchor_clear_m, 0.2, 1.0)
+
+    @cached_property
     def robot_stack(self) -> BoxStack:
         """``robot_boxes`` stacked (`stack_boxes`), built once for the many clearance tests."""
         return stack_boxes(self.robot_boxes)
@@ -427,19 +438,20 @@ def _pick_anchors(scene: TakeScene, counts: np.ndarray) -> np.ndarray:
     patch radius (``counts`` (A,) per anchor), weighted toward surfaces facing the shoulder
     and away from the robot (an anchor within ``anchor_clear_m`` of a robot box weighs in
     proportion to its distance, at least a fifth: a palm placed there would mostly meet the
-    gripper), at least 1.5 lattice spacings apart."""
+    gripper; `TakeScene.anchor_prior`), at least 1.5 lattice spacings apart."""
     cfg = scene.config
-    to_sh = scene.human.shoulder_world - scene.anchors
-    to_sh /= np.linalg.norm(to_sh, axis=1, keepdims=True)
-    weight = counts * (1.25 + np.einsum("ij,ij->i", scene.anchor_normals, to_sh))
-    weight *= np.clip(scene.anchor_robot_m / cfg.anchor_clear_m, 0.2, 1.0)
+    facing, clear = scene.anchor_prior
+    weight = counts * facing
+    weight *= clear
     chosen: list[int] = []
+    nearest = np.full(len(counts), np.inf)  # each anchor's distance to the nearest chosen
     for a in np.argsort(-weight, kind="stable"):
         if counts[a] == 0 or len(chosen) == cfg.anchors:
             break
-        gaps = np.linalg.norm(scene.anchors[chosen] - scene.anchors[a], axis=1)
-        if not chosen or gaps.min() >= 1.5 * cfg.anchor_spacing_m:
+        if not chosen or nearest[a] >= 1.5 * cfg.anchor_spacing_m:
             chosen.append(int(a))
+            gaps = np.linalg.norm(scene.anchors - scene.anchors[a], axis=1)
+            nearest = np.minimum(nearest, gaps)
     return np.array(chosen, dtype=np.int64)
 
 
@@ -461,16 +473,25 @@ def _anchor_keys(
     cfg = scene.config
     t1, t2 = scene.anchor_tangents[a]
     b0 = int(np.rint(np.arctan2(axis @ t2, axis @ t1) / (2 * np.pi / cfg.yaw_bins)))
-    around = np.arange(-cfg.yaw_neighbours, cfg.yaw_neighbours + 1)
-    yaws = (b0 + np.r_[around, around + cfg.yaw_bins // 2]) % cfg.yaw_bins
-    yaws, at = np.unique(yaws, return_index=True)
-    nearest = np.abs(np.r_[around, around][at]) == 0
+    yaws, nearest = _yaw_bins(b0 % cfg.yaw_bins, cfg.yaw_neighbours, cfg.yaw_bins)
     y, o = yaws[:, None, None], np.arange(len(cfg.offsets))[None, :, None]
     keys = (((a * cfg.yaw_bins + y) * MAX_OFFSETS + o) * N_KINDS + kinds[None, None, :]).ravel()
     lead = np.broadcast_to(
         (nearest & first)[:, None, None], (len(yaws), len(cfg.offsets), len(kinds))
     )
     return keys, lead.ravel()
+
+
+@lru_cache(maxsize=256)
+def _yaw_bins(b0: int, neighbours: int, bins: int) -> tuple[np.ndarray, np.ndarray]:
+    """The yaw bins about bin ``b0`` and its opposite (``neighbours`` either side), sorted and
+    unique, and which of them are the two nearest (offset 0); read-only arrays."""
+    around = np.arange(-neighbours, neighbours + 1)
+    yaws, at = np.unique((b0 + np.r_[around, around + bins // 2]) % bins, return_index=True)
+    nearest = np.abs(np.r_[around, around][at]) == 0
+    yaws.setflags(write=False)
+    nearest.setflags(write=False)
+    return yaws, nearest
 
 
 def _map_request(scene: TakeScene, contacts: np.ndarray) -> _MapRequest:
