@@ -193,3 +193,33 @@ def test_within_radius_is_the_nearest_neighbour_test(radius):
     np.testing.assert_array_equal(kernels.within_radius(grid, near, radius), np.ones(64, bool))
     assert not kernels.within_radius(pts[:0], queries, radius).any()
     assert kernels.within_radius(pts, queries[:0], radius).shape == (0,)
+
+
+def test_sphere_trace_is_the_vectorised_approach_to_the_bit():
+    """`hand_surface.approach` (now `kernels.sphere_trace`, hand by hand) against the
+    vectorised loop it replaced, on a sphere's field: the same standoffs to the bit."""
+    rng = np.random.default_rng(7)
+    n = rng.normal(size=(3000, 3))
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    field = hs.build_object_field(0.05 * n, n, 0.003, 0.06)
+    pts_hand = (rng.normal(size=(120, 3)) * 0.03).astype(np.float32)
+    R = Rotation.random(40, random_state=rng).as_matrix()
+    normal = rng.normal(size=(40, 3))
+    normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+    start = 0.05 * normal
+    s_max, iters, eps = 0.15, 40, 0.002
+
+    rel = pts_hand @ np.swapaxes(R, 1, 2).astype(np.float32)
+    s = np.full(len(rel), s_max)
+    active = np.arange(len(rel))
+    for _ in range(iters):
+        x = start[active, None, :] + s[active, None, None] * normal[active, None, :]
+        d = field.distance(x.astype(np.float32) + rel[active]).min(1)
+        step = np.minimum(np.maximum(d - eps, 0.0), s[active])
+        s[active] -= step
+        active = active[step > 0.1 * eps]
+        if active.size == 0:
+            break
+    got = hs.approach(field, pts_hand, R, start, normal, s_max, iters, eps)
+    assert (got > 0).any() and (got < s_max).all()
+    assert got.tobytes() == s.tobytes()

@@ -62,6 +62,28 @@ def box_clearance(
 
 
 @njit(cache=True)
+def _grid_value(x, y, z, origin, inv_cell, cell, shape, values):  # pragma: no cover
+    """The field's float32 value at one float32 point (`grid_distance`'s definition)."""
+    zero, half = np.float32(0.0), np.float32(0.5)
+    idx = 0
+    lo = zero
+    hi = zero
+    for a in range(3):
+        p = x if a == 0 else (y if a == 1 else z)
+        f = (p - origin[a]) * inv_cell
+        fc = min(max(f, zero), np.float32(shape[a] - 1))
+        i = np.int64(np.int32(fc + half))
+        idx = idx * shape[a] + i
+        r = abs(f - fc)
+        lo = max(lo, r)
+        hi = hi + r
+    v = values[idx]
+    if hi != zero:
+        v = max(cell * lo, v - cell * hi)
+    return v
+
+
+@njit(cache=True)
 def grid_distance(points, origin, inv_cell, cell, shape, values):  # pragma: no cover
     """(M,) float32 signed distances of the (M, 3) float32 points on a grid field (float32
     ``origin`` (3,), ``inv_cell`` = 1 / ``cell``, ``shape`` (3,) int, ``values`` flat): the
@@ -70,25 +92,50 @@ def grid_distance(points, origin, inv_cell, cell, shape, values):  # pragma: no 
     as `hand_surface.ObjectField.distance` defines it)."""
     M = points.shape[0]
     out = np.empty(M, np.float32)
-    zero, half = np.float32(0.0), np.float32(0.5)
-    n0, n1, n2 = shape[0], shape[1], shape[2]
-    top = (np.float32(n0 - 1), np.float32(n1 - 1), np.float32(n2 - 1))
     for m in range(M):
-        idx = 0
-        lo = zero
-        hi = zero
-        for a in range(3):
-            f = (points[m, a] - origin[a]) * inv_cell
-            fc = min(max(f, zero), top[a])
-            i = np.int64(np.int32(fc + half))
-            idx = idx * shape[a] + i
-            r = abs(f - fc)
-            lo = max(lo, r)
-            hi = hi + r
-        v = values[idx]
-        if hi != zero:
-            v = max(cell * lo, v - cell * hi)
-        out[m] = v
+        out[m] = _grid_value(
+            points[m, 0], points[m, 1], points[m, 2], origin, inv_cell, cell, shape, values
+        )
+    return out
+
+
+@njit(cache=True)
+def sphere_trace(
+    rel, start, normal, s_max, iters, eps, origin, inv_cell, cell, shape, values
+):  # pragma: no cover
+    """(U,) float64 standoffs of `hand_surface.approach`, hand by hand: from ``s_max`` each
+    step moves hand u in by its nearest sample's field value less ``eps`` (at least 0, at
+    most what is left), until a step is under a tenth of ``eps`` or ``iters`` steps are
+    done. The samples sit at float32(``start`` + s ``normal``) + ``rel`` (float32 (U, N,
+    3)); the arithmetic is the NumPy form's, precision for precision."""
+    U, N = rel.shape[0], rel.shape[1]
+    out = np.full(U, s_max)
+    eps32 = np.float32(eps)
+    zero = np.float32(0.0)
+    for u in range(U):
+        s = s_max
+        for _ in range(iters):
+            x = np.float32(start[u, 0] + s * normal[u, 0])
+            y = np.float32(start[u, 1] + s * normal[u, 1])
+            z = np.float32(start[u, 2] + s * normal[u, 2])
+            d = np.float32(np.inf)
+            for n in range(N):
+                v = _grid_value(
+                    x + rel[u, n, 0],
+                    y + rel[u, n, 1],
+                    z + rel[u, n, 2],
+                    origin,
+                    inv_cell,
+                    cell,
+                    shape,
+                    values,
+                )
+                d = min(d, v)
+            step = min(np.float64(max(d - eps32, zero)), s)
+            s -= step
+            if not step > 0.1 * eps:
+                break
+        out[u] = s
     return out
 
 

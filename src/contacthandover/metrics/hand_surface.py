@@ -80,15 +80,18 @@ class ObjectField:
         is bounded below by its largest axis part and above by the sum of its parts)."""
         shape = np.shape(points_world)[:-1]
         pts = np.ascontiguousarray(np.reshape(points_world, (-1, 3)), np.float32)
-        out = kernels.grid_distance(
-            pts,
+        return kernels.grid_distance(pts, *self.kernel_grid()).reshape(shape)
+
+    def kernel_grid(self) -> tuple:
+        """The grid as the compiled lookups take it: float32 origin, 1 / cell and cell, the
+        shape (3,) int64 and the flat values."""
+        return (
             self.origin_world.astype(np.float32),
             np.float32(1 / self.cell_m),
             np.float32(self.cell_m),
             np.asarray(self.values.shape, np.int64),
             self.values.ravel(),
         )
-        return out.reshape(shape)
 
 
 def _border_slices() -> tuple:
@@ -413,19 +416,19 @@ def approach(
     object (sphere tracing: each step is the nearest sample's distance less ``eps``, so no
     sample crosses the surface): (U,) standoffs in [0, s_max] metres. The hand's sample p
     (``pts_hand`` (N, 3), relative to the placed centre) sits at ``start + s * normal +
-    R p``; ``R_world_hand`` (U, 3, 3), ``start_world`` and ``normal_world`` (U, 3)."""
+    R p``; ``R_world_hand`` (U, 3, 3), ``start_world`` and ``normal_world`` (U, 3). Each
+    hand is traced on its own (`kernels.sphere_trace`: the arithmetic of the vectorised
+    form, step for step)."""
     rel = np.asarray(pts_hand, np.float32) @ np.swapaxes(R_world_hand, 1, 2).astype(np.float32)
-    s = np.full(len(rel), float(s_max))
-    active = np.arange(len(rel))
-    for _ in range(iters):
-        x = start_world[active, None, :] + s[active, None, None] * normal_world[active, None, :]
-        d = field.distance(x.astype(np.float32) + rel[active]).min(1)
-        step = np.minimum(np.maximum(d - eps, 0.0), s[active])
-        s[active] -= step
-        active = active[step > 0.1 * eps]
-        if active.size == 0:
-            break
-    return s
+    return kernels.sphere_trace(
+        np.ascontiguousarray(rel),
+        np.ascontiguousarray(start_world, float),
+        np.ascontiguousarray(normal_world, float),
+        float(s_max),
+        int(iters),
+        float(eps),
+        *field.kernel_grid(),
+    )
 
 
 def _first_contact(field, tb, c, lev, k0, G, g, every, eps, tol):
