@@ -1096,6 +1096,32 @@ def search_hand_pose(
     return search_maps(scene, [contact_points_world])[0]
 
 
+@dataclass(frozen=True)
+class GridObject:
+    """What `grid_scene` reads from an object's grids, in the object frame (the same for
+    every delivered pose of it): the surface samples and normals (S, 3) and every map's
+    contact points, concatenated (K, 3) with the split points ``ends`` between maps."""
+
+    points_obj: np.ndarray
+    normals_obj: np.ndarray
+    contacts_obj: np.ndarray
+    ends: np.ndarray
+
+
+def grid_object(labels: np.ndarray, frame: GridFrame, solid: np.ndarray) -> GridObject:
+    """The `GridObject` of ``labels`` (P, R, R, R) uint8 (1 = contact) on the grid ``frame``
+    (``T_frame_grid`` = T_obj_grid) and the ``solid`` (R, R, R) bool grid (surface samples
+    and normals via `hand_surface.surface_samples`)."""
+    labels = np.asarray(labels)
+    if labels.ndim != 4:
+        raise InputError(f"labels must be (P, R, R, R), got shape {labels.shape}")
+    pts_obj, nrm_obj = hs.surface_samples(solid, frame)
+    which, flat = np.nonzero(labels.reshape(len(labels), -1) == 1)
+    ijk = np.stack(np.unravel_index(flat, labels.shape[1:]), axis=1)
+    ends = np.cumsum(np.bincount(which, minlength=len(labels)))[:-1]
+    return GridObject(pts_obj, nrm_obj, frame.indices_to_points(ijk), ends)
+
+
 def grid_scene(
     labels: np.ndarray,
     frame: GridFrame,
@@ -1107,20 +1133,20 @@ def grid_scene(
     model: mpl.HandModel,
     config: TakeSearchConfig | None = None,
     closing_volumes: Sequence[OrientedBox] = (),
+    grid_obj: GridObject | None = None,
 ) -> tuple[TakeScene, list[np.ndarray]]:
     """The `TakeScene` of an object given as grids, and each participant map's (K, 3) world
     contact points: ``labels`` (P, R, R, R) uint8 (1 = contact) on the object's grid
     ``frame`` (``T_frame_grid`` = T_obj_grid), the object posed by ``T_world_obj`` (4, 4), its
     ``solid`` (R, R, R) bool grid (surface samples and normals via
-    `hand_surface.surface_samples`); the rest as in `take_scene`."""
-    labels = np.asarray(labels)
-    if labels.ndim != 4:
-        raise InputError(f"labels must be (P, R, R, R), got shape {labels.shape}")
+    `hand_surface.surface_samples`); the rest as in `take_scene`. ``grid_obj``: the
+    `grid_object` of these grids, when the caller keeps it for several poses."""
+    if grid_obj is None:
+        grid_obj = grid_object(labels, frame, solid)
     T = np.asarray(T_world_obj, float)
-    pts_obj, nrm_obj = hs.surface_samples(solid, frame)
     scene = take_scene(
-        apply(T, pts_obj),
-        nrm_obj @ T[:3, :3].T,
+        apply(T, grid_obj.points_obj),
+        grid_obj.normals_obj @ T[:3, :3].T,
         robot_boxes,
         body_boxes,
         human,
@@ -1128,11 +1154,7 @@ def grid_scene(
         config,
         closing_volumes,
     )
-    which, flat = np.nonzero(labels.reshape(len(labels), -1) == 1)
-    ijk = np.stack(np.unravel_index(flat, labels.shape[1:]), axis=1)
-    points = apply(T, frame.indices_to_points(ijk))
-    ends = np.cumsum(np.bincount(which, minlength=len(labels)))[:-1]
-    return scene, np.split(points, ends)
+    return scene, np.split(apply(T, grid_obj.contacts_obj), grid_obj.ends)
 
 
 def search_all_maps(*args, **kwargs) -> list[HandPose]:

@@ -43,6 +43,7 @@ from contacthandover.delivery.orientation import to_object_frame
 from contacthandover.metrics.take import (
     executable_pose,
     graspable_share,
+    grid_object,
     grid_scene,
     search_maps,
     squeezed_angles,
@@ -89,8 +90,21 @@ def _search(ep: Episode):
     model = receiver_hand_model(ep.world)
     gt = prepared.ground_truth
     if gt is not None:
+        key = ("take_grid_object",)  # the maps in the object frame: the same for every method
+        if key not in prepared.variants:
+            prepared.variants[key] = grid_object(gt.labels, gt.frame, gt.solid)
         scene, maps = grid_scene(
-            gt.labels, gt.frame, T_world_obj, gt.solid, robot, body, ep.human, model, cfg, closing
+            gt.labels,
+            gt.frame,
+            T_world_obj,
+            gt.solid,
+            robot,
+            body,
+            ep.human,
+            model,
+            cfg,
+            closing,
+            prepared.variants[key],
         )
         return search_maps(scene, maps), scene, maps
     # no maps: the fused grid as the object and the predicted cluster as the one map
