@@ -1107,6 +1107,10 @@ class GridObject:
     contacts_obj: np.ndarray
     ends: np.ndarray
 
+    def maps_world(self, T_world_obj: np.ndarray) -> list[np.ndarray]:
+        """Each map's (K, 3) contact points with the object posed by ``T_world_obj``."""
+        return np.split(apply(np.asarray(T_world_obj, float), self.contacts_obj), self.ends)
+
 
 def grid_object(labels: np.ndarray, frame: GridFrame, solid: np.ndarray) -> GridObject:
     """The `GridObject` of ``labels`` (P, R, R, R) uint8 (1 = contact) on the grid ``frame``
@@ -1154,7 +1158,7 @@ def grid_scene(
         config,
         closing_volumes,
     )
-    return scene, np.split(apply(T, grid_obj.contacts_obj), grid_obj.ends)
+    return scene, grid_obj.maps_world(T)
 
 
 def search_all_maps(*args, **kwargs) -> list[HandPose]:

@@ -44,7 +44,6 @@ from contacthandover.metrics.take import (
     executable_pose,
     graspable_share,
     grid_object,
-    grid_scene,
     search_maps,
     squeezed_angles,
     take_scene,
@@ -89,26 +88,16 @@ def _search(ep: Episode):
     robot, closing, body = _obstacles(ep)
     model = receiver_hand_model(ep.world)
     gt = prepared.ground_truth
-    if gt is not None:
-        key = ("take_grid_object",)  # the maps in the object frame: the same for every method
+    if gt is not None:  # the maps in the object frame: the same for every method of the task
+        key = ("take_grid_object",)
         if key not in prepared.variants:
             prepared.variants[key] = grid_object(gt.labels, gt.frame, gt.solid)
-        scene, maps = grid_scene(
-            gt.labels,
-            gt.frame,
-            T_world_obj,
-            gt.solid,
-            robot,
-            body,
-            ep.human,
-            model,
-            cfg,
-            closing,
-            prepared.variants[key],
-        )
-        return search_maps(scene, maps), scene, maps
-    # no maps: the fused grid as the object and the predicted cluster as the one map
-    pts_obj, nrm_obj = estimate_surface_obj(prepared)
+        obj = prepared.variants[key]
+        pts_obj, nrm_obj, maps = obj.points_obj, obj.normals_obj, obj.maps_world(T_world_obj)
+    else:  # no maps: the fused grid as the object and the predicted cluster as the one map
+        pts_obj, nrm_obj = estimate_surface_obj(prepared)
+        cluster_obj = to_object_frame(prepared.T_world_obj_rest, prepared.cluster.points_world)
+        maps = [apply(T_world_obj, cluster_obj)]
     scene = take_scene(
         apply(T_world_obj, pts_obj),
         nrm_obj @ T_world_obj[:3, :3].T,
@@ -119,8 +108,6 @@ def _search(ep: Episode):
         cfg,
         closing,
     )
-    cluster_obj = to_object_frame(prepared.T_world_obj_rest, prepared.cluster.points_world)
-    maps = [apply(T_world_obj, cluster_obj)]
     return search_maps(scene, maps), scene, maps
 
 
