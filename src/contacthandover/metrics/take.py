@@ -1137,16 +1137,14 @@ def grid_scene(
     model: mpl.HandModel,
     config: TakeSearchConfig | None = None,
     closing_volumes: Sequence[OrientedBox] = (),
-    grid_obj: GridObject | None = None,
 ) -> tuple[TakeScene, list[np.ndarray]]:
     """The `TakeScene` of an object given as grids, and each participant map's (K, 3) world
     contact points: ``labels`` (P, R, R, R) uint8 (1 = contact) on the object's grid
     ``frame`` (``T_frame_grid`` = T_obj_grid), the object posed by ``T_world_obj`` (4, 4), its
     ``solid`` (R, R, R) bool grid (surface samples and normals via
-    `hand_surface.surface_samples`); the rest as in `take_scene`. ``grid_obj``: the
-    `grid_object` of these grids, when the caller keeps it for several poses."""
-    if grid_obj is None:
-        grid_obj = grid_object(labels, frame, solid)
+    `hand_surface.surface_samples`); the rest as in `take_scene`. (The take step keeps the
+    `grid_object` of its task and poses it itself.)"""
+    grid_obj = grid_object(labels, frame, solid)
     T = np.asarray(T_world_obj, float)
     scene = take_scene(
         apply(T, grid_obj.points_obj),

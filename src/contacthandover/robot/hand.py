@@ -52,13 +52,25 @@ def _quat_wxyz_to_R(q: np.ndarray) -> np.ndarray:
     )
 
 
+def _axis_terms(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The skew matrix K (3, 3) of the unit ``axis`` (3,) and K @ K: a hinge's constant
+    terms of `_rotation`."""
+    a = np.asarray(axis, float) / np.linalg.norm(axis)
+    K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    return K, K @ K
+
+
+def _rotation(K: np.ndarray, KK: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) Rodrigues rotations by ``angle`` (...,) radians about the axis of the skew
+    matrix ``K`` (``KK`` = K @ K, `_axis_terms`)."""
+    angle = np.asarray(angle, float)
+    s, c = np.sin(angle)[..., None, None], np.cos(angle)[..., None, None]
+    return np.eye(3) + s * K + (1 - c) * KK
+
+
 def _axis_angle_R(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
     """(..., 3, 3) rotations by ``angle`` (...,) radians about the unit ``axis`` (3,)."""
-    a = np.asarray(axis, float) / np.linalg.norm(axis)
-    angle = np.asarray(angle, float)
-    K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
-    s, c = np.sin(angle)[..., None, None], np.cos(angle)[..., None, None]
-    return np.eye(3) + s * K + (1 - c) * (K @ K)
+    return _rotation(*_axis_terms(axis), angle)
 
 
 @dataclass(frozen=True)
@@ -137,9 +149,7 @@ class HandModel:
             hinge = None
             if link.joint >= 0:
                 j = self.joints[link.joint]
-                a = np.asarray(j.axis, float) / np.linalg.norm(j.axis)
-                K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
-                hinge = (K, K @ K, np.asarray(j.pos_m, float))
+                hinge = (*_axis_terms(j.axis), np.asarray(j.pos_m, float))
             terms.append((link.parent, link.joint, np.asarray(link.T_parent_link, float), hinge))
         return tuple(terms)
 
@@ -152,7 +162,6 @@ class HandModel:
             raise InputError(f"hand joint angles need {len(self.joints)} values, got {q.shape}")
         batch = q.shape[:-1]
         out = np.empty((*batch, len(self.links), 4, 4))
-        eye3 = np.eye(3)
         J = np.zeros((*batch, 4, 4))
         J[..., 3, 3] = 1.0
         for i, (parent, joint, T_parent_link, hinge) in enumerate(self._fk_terms):
@@ -162,9 +171,7 @@ class HandModel:
                 T = np.broadcast_to(T_parent_link, (*batch, 4, 4)).copy()
             if hinge is not None:
                 K, KK, pos = hinge
-                angle = q[..., joint]
-                s, c = np.sin(angle)[..., None, None], np.cos(angle)[..., None, None]
-                R = eye3 + s * K + (1 - c) * KK
+                R = _rotation(K, KK, q[..., joint])
                 J[..., :3, :3] = R
                 J[..., :3, 3] = pos - np.einsum("...ij,j->...i", R, pos)
                 T = T @ J
